@@ -1,0 +1,122 @@
+"""Input checks shared by every public entry point.
+
+Checks that look at *values* (NaN, ordering) run once, at construction; per-call checks
+only look at shapes, dtypes and devices, which costs no device synchronisation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+Tensor = torch.Tensor
+
+
+def as_float_tensor(
+    name: str,
+    value,
+    *,
+    dtype: torch.dtype | None = None,
+    device: torch.device | str | None = None,
+) -> Tensor:
+    """Return ``value`` as a real floating tensor, or raise ``TypeError`` naming ``name``.
+
+    Tensors and NumPy arrays must already hold floating data (an integer array is almost
+    always a mistake, e.g. pixel coordinates that will lose their fraction under division);
+    Python numbers and nested sequences become the default floating dtype.
+    """
+    if isinstance(value, Tensor):
+        if not value.dtype.is_floating_point:
+            raise TypeError(
+                f"{name} must be a floating-point tensor, got dtype {value.dtype}; "
+                f"convert it with {name}.to(torch.float32) or .double()"
+            )
+        out = value
+    elif isinstance(value, np.ndarray):
+        if not np.issubdtype(value.dtype, np.floating):
+            raise TypeError(
+                f"{name} must hold floating-point numbers, got a NumPy array of dtype "
+                f"{value.dtype}; use {name}.astype(np.float64)"
+            )
+        out = torch.from_numpy(np.ascontiguousarray(value))
+    elif isinstance(value, (int, float, Sequence)) and not isinstance(value, (str, bytes)):
+        try:
+            out = torch.as_tensor(value, dtype=dtype or torch.get_default_dtype())
+        except (TypeError, ValueError, RuntimeError) as err:
+            raise TypeError(f"{name} could not be converted to a tensor: {err}") from err
+    else:
+        raise TypeError(
+            f"{name} must be a torch.Tensor, NumPy array or nested sequence of numbers, "
+            f"got {type(value).__name__}"
+        )
+    if dtype is not None or device is not None:
+        out = out.to(dtype=dtype or out.dtype, device=device or out.device)
+    return out
+
+
+def check_finite(name: str, value: Tensor) -> None:
+    """Raise ``ValueError`` if ``value`` holds NaN or infinity (a construction-time check)."""
+    if value.numel() and not bool(torch.isfinite(value).all()):
+        bad = (~torch.isfinite(value)).sum().item()
+        raise ValueError(f"{name} must be finite, but {bad} entries are NaN or infinite")
+
+
+def control_points(name: str, value, *, min_points: int, what: str = "") -> Tensor:
+    """Validate control data of shape ``(*batch, n, D)`` with ``n >= min_points``."""
+    points = as_float_tensor(name, value)
+    if points.ndim < 2:
+        raise ValueError(
+            f"{name} must have shape (*batch, n, D), got shape {tuple(points.shape)}; "
+            f"a single 2D point set of n points is a tensor of shape (n, 2)"
+        )
+    if points.shape[-1] < 1:
+        raise ValueError(f"{name} must have at least one coordinate (D >= 1), got shape "
+                         f"{tuple(points.shape)}")
+    n = points.shape[-2]
+    if n < min_points:
+        reason = f" {what}" if what else ""
+        raise ValueError(
+            f"{name} needs at least {min_points} points along dimension -2{reason}, "
+            f"got shape {tuple(points.shape)} (n = {n})"
+        )
+    check_finite(name, points)
+    return points
+
+
+def broadcast_batch(name_a: str, shape_a, name_b: str, shape_b) -> torch.Size:
+    """Broadcast two batch shapes, or raise ``ValueError`` naming both."""
+    try:
+        return torch.broadcast_shapes(tuple(shape_a), tuple(shape_b))
+    except RuntimeError as err:
+        raise ValueError(
+            f"batch shapes do not broadcast: {name_a} has batch shape {tuple(shape_a)} and "
+            f"{name_b} has batch shape {tuple(shape_b)}"
+        ) from err
+
+
+def check_device(name: str, value: Tensor, device: torch.device) -> None:
+    if value.device != device:
+        raise ValueError(
+            f"{name} is on {value.device} but the curve is on {device}; move it with "
+            f"{name}.to({str(device)!r})"
+        )
+
+
+def check_choice(name: str, value: str, choices: Sequence[str]) -> str:
+    """Raise ``ValueError`` listing the valid choices if ``value`` is not one of them."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a string, one of {list(choices)}, got "
+                        f"{type(value).__name__}")
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; valid choices are {list(choices)}")
+    return value
+
+
+def check_positive_int(name: str, value, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)

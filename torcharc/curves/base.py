@@ -1,0 +1,155 @@
+"""The abstract ``Curve``: write a family's geometry once, get every query for free."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .._math import safe_norm
+from .._validation import as_float_tensor, broadcast_batch, check_device
+
+Tensor = torch.Tensor
+
+
+class Curve(nn.Module):
+    """Abstract base of every curve: a batch of maps ``t -> P(t)`` from ``[0, 1]`` to ``R^D``.
+
+    A family implements :meth:`_derivatives` (position and its exact ``t``-derivatives) and
+    the properties :attr:`batch_shape`, :attr:`dim`, :attr:`dtype` and :attr:`device`;
+    everything else — speed, arc length, inversion, sampling — is built on that by torcharc.
+
+    **Parameter convention.** ``t`` is clamped to ``[0, 1]``: a value outside is evaluated at
+    the nearest end (as ``t`` creeps past 1 by rounding in animation loops, an error would
+    be a trap, and a check would cost a device sync on every call). Derivatives are taken
+    with respect to this global ``t``.
+
+    Shape:
+        - ``t``: ``(N,)`` shared by every curve of the batch, or ``(*batch, N)`` (any shape
+          whose leading dimensions broadcast against :attr:`batch_shape`), or a scalar.
+        - returns: ``(*batch, N, D)`` (``(*batch, D)`` for a scalar ``t``).
+    """
+
+    # ------------------------------------------------------------------ what a family supplies
+    @property
+    def batch_shape(self) -> torch.Size:
+        """Batch shape of the curves held by this module (``()`` for a single curve)."""
+        raise NotImplementedError
+
+    @property
+    def dim(self) -> int:
+        """Dimension ``D`` of the space the curve lives in."""
+        raise NotImplementedError
+
+    @property
+    def dtype(self) -> torch.dtype:
+        raise NotImplementedError
+
+    @property
+    def device(self) -> torch.device:
+        raise NotImplementedError
+
+    @property
+    def closed(self) -> bool:
+        """Whether ``P(1) == P(0)`` by construction (closed loops may wrap distances)."""
+        return False
+
+    @property
+    def breakpoints(self) -> Tensor:
+        """Piece boundaries in ``t``, shape ``(K + 1,)``, from 0 to 1 inclusive.
+
+        The curve is smooth (analytic) strictly between consecutive breakpoints and may be
+        only C0/C1/C2 at them (segment joints, interior knots). Arc-length code integrates
+        and interpolates piece by piece and never across a breakpoint. Shared by the batch.
+        """
+        return torch.tensor([0.0, 1.0], dtype=self.dtype, device=self.device)
+
+    def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
+        """Return ``[P(t), P'(t), ..., P^(order)(t)]``, each of shape ``(*batch, N, D)``.
+
+        ``t`` arrives validated and clamped, either of shape ``(N,)`` (shared) or
+        ``(*batch, N)`` where ``batch`` is already broadcast with :attr:`batch_shape`.
+        """
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ what every curve gets
+    def _prepare_t(self, t) -> tuple[Tensor, bool]:
+        t = as_float_tensor("t", t, dtype=self.dtype)
+        check_device("t", t, self.device)
+        scalar = t.ndim == 0
+        if scalar:
+            t = t.reshape(1)
+        elif t.ndim > 1:
+            batch = broadcast_batch("the curve", self.batch_shape, "t", t.shape[:-1])
+            t = t.expand(*batch, t.shape[-1])
+        return t.clamp(0.0, 1.0), scalar
+
+    def derivatives(self, t, order: int = 2) -> list[Tensor]:
+        """Position and its first ``order`` derivatives with respect to ``t``, in one pass.
+
+        Args:
+            t: curve parameters in ``[0, 1]`` (clamped), see the class Shape.
+            order: highest derivative wanted (``0`` position only, ``1`` adds velocity,
+                ``2`` acceleration, ``3`` jerk).
+
+        Returns:
+            list of ``order + 1`` tensors of shape ``(*batch, N, D)``.
+        """
+        if isinstance(order, bool) or not isinstance(order, int) or order < 0:
+            raise ValueError(f"order must be a non-negative int, got {order!r}")
+        t, scalar = self._prepare_t(t)
+        out = self._derivatives(t, order)
+        return [d.squeeze(-2) for d in out] if scalar else out
+
+    def forward(self, t) -> Tensor:
+        """Positions ``P(t)``, shape ``(*batch, N, D)``."""
+        return self.derivatives(t, 0)[0]
+
+    def velocity(self, t) -> Tensor:
+        """``dP/dt``, shape ``(*batch, N, D)``."""
+        return self.derivatives(t, 1)[1]
+
+    def acceleration(self, t) -> Tensor:
+        """``d²P/dt²``, shape ``(*batch, N, D)``."""
+        return self.derivatives(t, 2)[2]
+
+    def speed(self, t) -> Tensor:
+        """``‖dP/dt‖``, shape ``(*batch, N)``; its gradient stays finite where it is 0."""
+        return safe_norm(self.velocity(t))
+
+    def extra_repr(self) -> str:
+        return f"batch_shape={tuple(self.batch_shape)}, dim={self.dim}"
+
+
+class ControlPointCurve(Curve):
+    """A curve defined by a tensor of control data ``(*batch, n, D)`` stored on the module.
+
+    The tensor is a learnable ``nn.Parameter`` when ``learnable=True`` and a buffer otherwise;
+    either way ``.to(device, dtype)`` moves it and gradients flow to it when it requires them.
+    """
+
+    def _store(self, name: str, value: Tensor, learnable: bool) -> None:
+        if learnable:
+            self.register_parameter(name, nn.Parameter(value))
+        else:
+            self.register_buffer(name, value)
+
+    @property
+    def _reference(self) -> Tensor:
+        """The tensor that defines batch shape, dimension, dtype and device."""
+        return self.control_points
+
+    @property
+    def batch_shape(self) -> torch.Size:
+        return self._reference.shape[:-2]
+
+    @property
+    def dim(self) -> int:
+        return self._reference.shape[-1]
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self._reference.dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self._reference.device

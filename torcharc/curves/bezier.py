@@ -1,0 +1,167 @@
+"""Bezier curves: one segment of any degree, and composite (piecewise) Bezier paths.
+
+Every piecewise-polynomial family of torcharc (Bezier paths, Hermite, Catmull-Rom,
+polylines) converts its data to Bezier control points per segment and is evaluated here.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .._math import bernstein_basis, falling_factorial, forward_differences
+from .._validation import check_positive_int, control_points
+from .base import ControlPointCurve
+
+Tensor = torch.Tensor
+
+
+def _bezier_derivatives(ctrl: Tensor, u: Tensor, order: int) -> list[Tensor]:
+    """Derivatives of Bezier curves with control points ``ctrl`` ``(*cb, d+1, D)`` at ``u``.
+
+    ``u`` is ``(N,)`` or ``(*batch, N)``. The k-th derivative of a degree-d Bezier is the
+    degree-(d-k) Bezier of the k-th forward differences, times ``d!/(d-k)!``.
+    """
+    degree = ctrl.shape[-2] - 1
+    out = []
+    for k in range(order + 1):
+        if k > degree:
+            out.append(torch.zeros_like(out[-1]))
+            continue
+        basis = bernstein_basis(u, degree - k)                         # (..., N, d+1-k)
+        val = torch.matmul(basis, forward_differences(ctrl, k))        # (..., N, D)
+        c = falling_factorial(degree, k)
+        out.append(val * c if c != 1.0 else val)
+    return out
+
+
+class Bezier(ControlPointCurve):
+    """A single Bezier curve of any degree, ``P(t) = Σ_i B_{i,n-1}(t) C_i``.
+
+    Evaluation uses the Bernstein basis built by the de Casteljau recursion (convex
+    combinations only, hence stable at any degree); derivatives are the Bezier curves of
+    the control points' forward differences, exact to rounding.
+
+    Args:
+        control_points: ``(*batch, n, D)`` with ``n >= 2`` (degree ``n - 1``).
+        learnable: store the control points as an ``nn.Parameter`` (else a buffer).
+
+    Raises:
+        TypeError: non-floating control points.
+        ValueError: wrong ndim, fewer than 2 points, NaN/Inf entries.
+
+    Example:
+        >>> curve = Bezier(torch.tensor([[0., 0.], [1., 2.], [3., 0.]]))
+        >>> curve(torch.linspace(0, 1, 5)).shape
+        torch.Size([5, 2])
+    """
+
+    def __init__(self, control_points, *, learnable: bool = False) -> None:
+        super().__init__()
+        pts = _checked(control_points, min_points=2, what="(degree >= 1)")
+        self._store("control_points", pts, learnable)
+
+    @property
+    def degree(self) -> int:
+        return self.control_points.shape[-2] - 1
+
+    def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
+        return _bezier_derivatives(self.control_points, t, order)
+
+
+def _checked(value, *, min_points: int, what: str) -> Tensor:
+    return control_points("control_points", value, min_points=min_points, what=what)
+
+
+class PiecewiseBezier(ControlPointCurve):
+    """Base of composite paths made of ``m`` Bezier segments of one degree.
+
+    The global parameter maps uniformly onto segments (three.js's convention): segment
+    ``k = floor(t·m)`` covers ``[k/m, (k+1)/m]`` with local parameter ``u = t·m - k``, and
+    ``t = 1`` belongs to the last segment. Subclasses implement :meth:`segment_control_points`.
+    """
+
+    def segment_control_points(self) -> Tensor:
+        """Bezier control points of every segment, shape ``(*batch, m, degree + 1, D)``."""
+        raise NotImplementedError
+
+    @property
+    def num_segments(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def breakpoints(self) -> Tensor:
+        return torch.linspace(0.0, 1.0, self.num_segments + 1, dtype=self.dtype,
+                              device=self.device)
+
+    def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
+        segments = self.segment_control_points()          # (*cb, m, d+1, D)
+        m = segments.shape[-3]
+        scaled = t * m
+        k = scaled.detach().floor().clamp_(0, m - 1)
+        u = scaled - k
+        index = k.long()
+        # Gather each query's segment: (*batch, N, d+1, D).
+        if t.ndim == 1:
+            gathered = segments.index_select(-3, index)
+        else:
+            lead = t.ndim - 1 - (segments.ndim - 3)
+            segments = segments.reshape((1,) * lead + segments.shape)
+            gathered = torch.take_along_dim(segments, index[..., None, None], dim=-3)
+        return _gathered_derivatives(gathered, u, order, float(m))
+
+
+def _gathered_derivatives(gathered: Tensor, u: Tensor, order: int, scale: float) -> list[Tensor]:
+    degree = gathered.shape[-2] - 1
+    out = []
+    for k in range(order + 1):
+        if k > degree:
+            out.append(torch.zeros_like(gathered[..., 0, :]))
+            continue
+        diffs = forward_differences(gathered, k)           # (..., N, d+1-k, D)
+        basis = bernstein_basis(u, degree - k)             # (..., N, d+1-k)
+        val = (basis.unsqueeze(-1) * diffs).sum(-2)
+        c = falling_factorial(degree, k) * scale**k
+        out.append(val * c if c != 1.0 else val)
+    return out
+
+
+class BezierSpline(PiecewiseBezier):
+    """A composite Bezier path of ``m`` segments of one degree sharing end points.
+
+    Args:
+        control_points: ``(*batch, degree·m + 1, D)``; segment ``k`` uses points
+            ``degree·k .. degree·(k+1)``.
+        degree: degree of every segment (default 3, cubic).
+        learnable: store the control points as an ``nn.Parameter`` (else a buffer).
+
+    Raises:
+        TypeError: non-floating control points, non-int degree.
+        ValueError: a point count that is not ``degree·m + 1`` with ``m >= 1``.
+    """
+
+    def __init__(self, control_points, degree: int = 3, *, learnable: bool = False) -> None:
+        super().__init__()
+        self._degree = check_positive_int("degree", degree)
+        pts = _checked(control_points, min_points=self._degree + 1,
+                       what=f"(one degree-{self._degree} segment)")
+        n = pts.shape[-2]
+        if (n - 1) % self._degree:
+            raise ValueError(
+                f"control_points of a degree-{self._degree} BezierSpline must number "
+                f"degree·m + 1 (e.g. {self._degree + 1}, {2 * self._degree + 1}, ...), got n = {n}"
+            )
+        self._store("control_points", pts, learnable)
+
+    @property
+    def degree(self) -> int:
+        return self._degree
+
+    @property
+    def num_segments(self) -> int:
+        return (self.control_points.shape[-2] - 1) // self._degree
+
+    def segment_control_points(self) -> Tensor:
+        pts = self.control_points
+        d = self._degree
+        # Overlapping windows of d+1 points, stride d: (*batch, m, D, d+1) -> (*batch, m, d+1, D)
+        return pts.unfold(-2, d + 1, d).transpose(-1, -2)
