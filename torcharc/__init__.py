@@ -10,21 +10,27 @@ from .curves import (
     Arc,
     Bezier,
     BezierSpline,
+    CatmullRom,
     Circle,
     ControlPointCurve,
     Curve,
     Helix,
+    Hermite,
     PiecewiseBezier,
+    Polyline,
 )
 
 __all__ = [
     "Arc",
     "Bezier",
     "BezierSpline",
+    "CatmullRom",
     "Circle",
     "ControlPointCurve",
     "Curve",
     "Helix",
+    "Hermite",
     "PiecewiseBezier",
+    "Polyline",
     "__version__",
 ]

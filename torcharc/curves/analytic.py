@@ -89,7 +89,8 @@ class Arc(_AnalyticCurve):
     @property
     def closed(self) -> bool:
         return bool(torch.all(torch.isclose(self.sweep.abs(),
-                                            torch.tensor(2 * math.pi, dtype=self.dtype))))
+                                            torch.tensor(2 * math.pi, dtype=self.dtype,
+                                                         device=self.device))))
 
     def exact_length(self) -> Tensor:
         """Closed-form length ``r·|sweep|``, shape ``(*batch,)``."""
@@ -99,6 +100,9 @@ class Arc(_AnalyticCurve):
         r = self.radius[..., None]
         w = self.sweep[..., None]
         theta = self.start_angle[..., None] + t * w
+        # Every derivative has the full batch shape, whichever parameter carries the batch.
+        theta = theta.expand(*broadcast_batch("the curve", self.batch_shape, "t", t.shape[:-1]),
+                             t.shape[-1])
         c, s = torch.cos(theta), torch.sin(theta)
         # d^k/dt^k (cos θ, sin θ) = w^k (cos(θ + kπ/2), sin(θ + kπ/2)): cycle through 4 forms.
         forms = [(c, s), (-s, c), (-c, -s), (s, -c)]
@@ -166,6 +170,8 @@ class Helix(_AnalyticCurve):
         w = (2 * math.pi * self.turns)[..., None]
         h = (self.pitch * self.turns)[..., None]
         theta = t * w
+        theta = theta.expand(*broadcast_batch("the curve", self.batch_shape, "t", t.shape[:-1]),
+                             t.shape[-1])
         c, s = torch.cos(theta), torch.sin(theta)
         forms = [(c, s), (-s, c), (-c, -s), (s, -c)]
         out = []
@@ -175,8 +181,9 @@ class Helix(_AnalyticCurve):
             if k == 0:
                 z = h * t
             elif k == 1:
-                z = h.expand_as(theta)
+                z = h
             else:
                 z = torch.zeros_like(theta)
-            out.append(torch.stack([rw * fx, rw * fy, z.expand_as(theta)], dim=-1))
+            x, y = torch.broadcast_tensors(rw * fx, rw * fy)
+            out.append(torch.stack([x, y, z.expand_as(x)], dim=-1))
         return out

@@ -73,7 +73,9 @@ class Curve(nn.Module):
 
     # ------------------------------------------------------------------ what every curve gets
     def _prepare_t(self, t) -> tuple[Tensor, bool]:
-        t = as_float_tensor("t", t, dtype=self.dtype)
+        # Numbers and sequences are created on the curve's device; tensors must already be there.
+        device = None if isinstance(t, Tensor) else self.device
+        t = as_float_tensor("t", t, dtype=self.dtype, device=device)
         check_device("t", t, self.device)
         scalar = t.ndim == 0
         if scalar:
@@ -93,8 +95,15 @@ class Curve(nn.Module):
 
         Returns:
             list of ``order + 1`` tensors of shape ``(*batch, N, D)``.
+
+        Raises:
+            TypeError: ``order`` is not an int, or ``t`` is not floating point.
+            ValueError: ``order < 0``, ``t`` on another device, or a batch shape of ``t``
+                that does not broadcast against :attr:`batch_shape`.
         """
-        if isinstance(order, bool) or not isinstance(order, int) or order < 0:
+        if isinstance(order, bool) or not isinstance(order, int):
+            raise TypeError(f"order must be a non-negative int, got {type(order).__name__}")
+        if order < 0:
             raise ValueError(f"order must be a non-negative int, got {order!r}")
         t, scalar = self._prepare_t(t)
         out = self._derivatives(t, order)

@@ -1,0 +1,89 @@
+"""Cubic Hermite splines: a path through given points with given tangents."""
+
+from __future__ import annotations
+
+import torch
+
+from .._validation import check_device, control_points
+from .bezier import PiecewiseBezier
+
+Tensor = torch.Tensor
+
+
+def hermite_to_bezier(p0: Tensor, t0: Tensor, p1: Tensor, t1: Tensor) -> Tensor:
+    """Cubic Bezier controls ``(P0, P0 + T0/3, P1 - T1/3, P1)`` stacked on dim ``-2``.
+
+    The tangents are derivatives with respect to the segment's own parameter ``u`` in [0, 1].
+
+    Shape:
+        - each input: ``(..., D)``.
+        - returns: ``(..., 4, D)``.
+    """
+    return torch.stack([p0, p0 + t0 / 3.0, p1 - t1 / 3.0, p1], dim=-2)
+
+
+class Hermite(PiecewiseBezier):
+    """A cubic Hermite spline: ``m = n - 1`` cubic segments through ``n`` points.
+
+    Segment ``k`` runs from ``P_k`` to ``P_{k+1}`` with end derivatives ``T_k`` and
+    ``T_{k+1}`` taken with respect to the **local** segment parameter ``u`` in [0, 1] (the
+    usual Hermite convention): its Bezier control points are
+    ``P_k, P_k + T_k/3, P_{k+1} - T_{k+1}/3, P_{k+1}``. The global ``t`` maps uniformly onto
+    the segments (``u = t·m - k``), so at the knot ``t = k/m``::
+
+        P(k/m) = P_k,    dP/dt(k/m) = m·T_k.
+
+    Both one-sided derivatives at an interior knot equal ``m·T_k``: the path is C1.
+
+    Args:
+        points: ``(*batch, n, D)`` with ``n >= 2``, the points passed through.
+        tangents: ``(*batch, n, D)``, same shape, ``dP/du`` at each point.
+        learnable: store points and tangents as ``nn.Parameter`` (else buffers).
+
+    Raises:
+        TypeError: non-floating points or tangents.
+        ValueError: wrong ndim, fewer than 2 points, NaN/Inf entries, tangents whose shape
+            differs from the points', or tangents on another device.
+
+    Shape:
+        - ``points``, ``tangents``: ``(*batch, n, D)``.
+        - :meth:`segment_control_points`: ``(*batch, n - 1, 4, D)``.
+
+    Example:
+        >>> pts = torch.tensor([[0., 0.], [1., 1.], [2., 0.]])
+        >>> curve = Hermite(pts, torch.tensor([[1., 0.], [1., 0.], [1., 0.]]))
+        >>> curve(torch.tensor([0.5])).tolist()
+        [[1.0, 1.0]]
+    """
+
+    def __init__(self, points, tangents, *, learnable: bool = False) -> None:
+        super().__init__()
+        pts = control_points("points", points, min_points=2, what="(one segment)")
+        tan = control_points("tangents", tangents, min_points=1)
+        if tan.shape != pts.shape:
+            raise ValueError(
+                f"tangents must have the same shape as points (one tangent per point), got "
+                f"points of shape {tuple(pts.shape)} and tangents of shape {tuple(tan.shape)}"
+            )
+        check_device("tangents", tan, pts.device)
+        dtype = torch.promote_types(pts.dtype, tan.dtype)
+        self._store("points", pts.to(dtype), learnable)
+        self._store("tangents", tan.to(dtype), learnable)
+
+    @property
+    def _reference(self) -> Tensor:
+        return self.points
+
+    @property
+    def degree(self) -> int:
+        """Degree of every segment (3)."""
+        return 3
+
+    @property
+    def num_segments(self) -> int:
+        return self.points.shape[-2] - 1
+
+    def segment_control_points(self) -> Tensor:
+        """Bezier control points of every segment, shape ``(*batch, n - 1, 4, D)``."""
+        p, v = self.points, self.tangents
+        return hermite_to_bezier(p[..., :-1, :], v[..., :-1, :], p[..., 1:, :], v[..., 1:, :])
