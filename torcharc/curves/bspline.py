@@ -1,0 +1,321 @@
+"""B-splines and NURBS of any degree, on any knot vector, with derivatives of any order.
+
+Evaluation follows *The NURBS Book* (Piegl & Tiller): the knot span of every query is found
+with :func:`torch.searchsorted` on the (detached) knots, the ``p + 1`` non-zero basis
+functions and their derivatives come from algorithm A2.3 (``DersBasisFuns``), vectorised over
+all queries at once, and the ``p + 1`` control points of each query are gathered and
+contracted. Rational curves (NURBS) are evaluated in homogeneous coordinates and
+differentiated by the quotient rule (eq. 4.8, algorithm A4.2).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from .._validation import as_float_tensor, check_finite, check_positive_int, control_points
+from .base import ControlPointCurve
+
+Tensor = torch.Tensor
+
+
+def _basis_function_derivatives(knots: Tensor, span: Tensor, u: Tensor, degree: int,
+                                order: int) -> Tensor:
+    """Non-zero B-spline basis functions and their ``u``-derivatives (NURBS Book A2.3).
+
+    Args:
+        knots: ``(m,)`` knot vector (no gradient needed).
+        span: ``(*S,)`` long, knot span index ``i`` with ``knots[i] <= u < knots[i+1]``
+            (a non-empty span), ``degree <= i``.
+        u: ``(*S,)`` knot-domain parameters.
+        degree: ``p >= 1``.
+        order: highest derivative, ``0 <= order <= p``.
+
+    Returns:
+        ``(order + 1, *S, p + 1)``: entry ``[k, ..., j]`` is ``d^k/du^k N_{span-p+j, p}(u)``.
+    """
+    p = degree
+    offsets = torch.arange(1 - p, p + 1, device=span.device)
+    kv = knots[span[..., None] + offsets]                 # (*S, 2p): knots[span + j], j=1-p..p
+
+    def knot(j: int) -> Tensor:                           # knots[span + j]
+        return kv[..., j + p - 1]
+
+    left = [None] + [u - knot(1 - j) for j in range(1, p + 1)]
+    right = [None] + [knot(j) - u for j in range(1, p + 1)]
+    # ndu[j][r], r < j: knot differences knots[span+r+1] - knots[span+1-j+r] (> 0 on a
+    # non-empty span); ndu[r][j], r <= j: basis functions of degree j.
+    ndu: list[list] = [[None] * (p + 1) for _ in range(p + 1)]
+    ndu[0][0] = torch.ones_like(u)
+    for j in range(1, p + 1):
+        saved = torch.zeros_like(u)
+        for r in range(j):
+            ndu[j][r] = knot(r + 1) - knot(1 - j + r)
+            temp = ndu[r][j - 1] / ndu[j][r]
+            ndu[r][j] = saved + right[r + 1] * temp
+            saved = left[j - r] * temp
+        ndu[j][j] = saved
+    ders = [[ndu[j][p] for j in range(p + 1)]]
+    ders += [[None] * (p + 1) for _ in range(order)]
+    for r in range(p + 1):
+        a: list[list] = [[None] * (p + 1) for _ in range(2)]
+        s1, s2 = 0, 1
+        a[0][0] = 1.0
+        for k in range(1, order + 1):
+            d = 0.0
+            rk, pk = r - k, p - k
+            if r >= k:
+                a[s2][0] = a[s1][0] / ndu[pk + 1][rk]
+                d = a[s2][0] * ndu[rk][pk]
+            j1 = 1 if rk >= -1 else -rk
+            j2 = k - 1 if r - 1 <= pk else p - r
+            for j in range(j1, j2 + 1):
+                a[s2][j] = (a[s1][j] - a[s1][j - 1]) / ndu[pk + 1][rk + j]
+                d = d + a[s2][j] * ndu[rk + j][pk]
+            if r <= pk:
+                a[s2][k] = -a[s1][k - 1] / ndu[pk + 1][r]
+                d = d + a[s2][k] * ndu[r][pk]
+            ders[k][r] = d
+            s1, s2 = s2, s1
+    out = torch.stack([torch.stack(row, dim=-1) for row in ders])   # (order+1, *S, p+1)
+    if order:
+        factors = torch.tensor([float(math.perm(p, k)) for k in range(order + 1)],
+                               dtype=u.dtype, device=u.device)
+        out = out * factors.reshape((-1,) + (1,) * (out.ndim - 1))
+    return out
+
+
+def _clamped_uniform_knots(n: int, degree: int, dtype, device) -> Tensor:
+    inner = torch.linspace(0.0, 1.0, n - degree + 1, dtype=dtype, device=device)
+    return torch.cat([inner[:1].expand(degree), inner, inner[-1:].expand(degree)])
+
+
+def _periodic_uniform_knots(n: int, degree: int, dtype, device) -> Tensor:
+    # n + degree wrapped points need n + 2·degree + 1 knots; the domain is [0, 1].
+    steps = torch.arange(-degree, n + degree + 1, dtype=torch.float64, device=device)
+    return (steps / n).to(dtype)
+
+
+class BSpline(ControlPointCurve):
+    """A B-spline (or, with ``weights``, a NURBS) curve of any degree on any knot vector.
+
+    ``P(u) = Σ_i N_{i,p}(u) w_i C_i / Σ_i N_{i,p}(u) w_i`` (all ``w_i = 1`` without weights),
+    with ``u`` the knot-domain parameter. The curve parameter ``t ∈ [0, 1]`` maps linearly
+    onto the valid domain, ``u = knots[p] + t·(knots[n] - knots[p])``, and every derivative
+    is taken with respect to ``t`` (the chain-rule factor ``(knots[n] - knots[p])^k`` is
+    applied). Any order of derivative is exact: a non-rational spline's derivatives beyond
+    its degree are zero; a NURBS's come from the quotient rule on homogeneous coordinates.
+
+    The default knots are clamped and uniform (``p + 1`` copies of 0 and of 1, interior knots
+    evenly spaced), so the curve starts at the first control point and ends at the last.
+
+    ``closed=True`` builds a *periodic uniform* B-spline instead: the first ``degree``
+    control points are appended again at the end (on the fly, so a learnable tensor keeps one
+    copy) and the knots are uniform and unclamped, ``(k - p) / n`` for
+    ``k = 0 .. n + 2p``. The result is a closed loop through ``n`` pieces with ``C^(p-1)``
+    continuity everywhere, including at ``t = 0 ≡ 1``; it does not pass through its control
+    points. Weights, if given, are wrapped the same way.
+
+    Args:
+        control_points: ``(*batch, n, D)`` with ``n >= degree + 1``.
+        degree: polynomial degree ``p >= 1`` (default 3, cubic).
+        knots: ``(n + degree + 1,)`` non-decreasing finite knot vector shared by the batch,
+            with a non-empty valid domain ``knots[degree] < knots[n]``; any multiplicity (up
+            to ``p + 1``) is allowed. Default: clamped uniform. Not allowed with ``closed``.
+        weights: ``(*batch, n)`` positive finite weights; makes the curve a rational NURBS.
+        closed: build a periodic closed spline (see above).
+        learnable: store control points (and weights) as ``nn.Parameter`` (else buffers);
+            knots are always a buffer. Learned weights are not kept positive by the module.
+
+    Raises:
+        TypeError: non-floating control points, knots or weights; non-int degree.
+        ValueError: degree < 1, fewer than ``degree + 1`` points, NaN/Inf entries, a knot
+            count other than ``n + degree + 1``, decreasing knots, an empty domain, knots
+            given with ``closed=True``, weights of the wrong shape or not ``> 0``.
+
+    Shape:
+        - ``control_points``: ``(*batch, n, D)``; ``knots``: ``(n + degree + 1,)``;
+          ``weights``: ``(*batch, n)``.
+        - ``t``: ``(N,)`` or ``(*batch, N)``; returns ``(*batch, N, D)``.
+
+    Example:
+        >>> pts = torch.tensor([[0., 0.], [1., 2.], [2., -1.], [3., 1.], [4., 0.]])
+        >>> curve = BSpline(pts, degree=3)
+        >>> curve(torch.tensor([0., 1.]))
+        tensor([[0., 0.],
+                [4., 0.]])
+    """
+
+    def __init__(self, control_points, degree: int = 3, knots=None, weights=None, *,
+                 closed: bool = False, learnable: bool = False) -> None:
+        super().__init__()
+        p = check_positive_int("degree", degree)
+        pts = _checked_points(control_points, p)
+        n = pts.shape[-2]
+        dtype, device = pts.dtype, pts.device
+        self._degree = p
+        self._closed = bool(closed)
+        if self._closed:
+            if knots is not None:
+                raise ValueError(
+                    "knots cannot be given with closed=True: a closed BSpline is periodic on "
+                    "uniform knots; pass knots=None, or closed=False for a custom knot vector"
+                )
+            knot_vec = _periodic_uniform_knots(n, p, dtype, device)
+        elif knots is None:
+            knot_vec = _clamped_uniform_knots(n, p, dtype, device)
+        else:
+            knot_vec = _checked_knots(knots, n, p, dtype, device)
+        w = None if weights is None else _checked_weights(weights, pts)
+        self._store("control_points", pts, learnable)
+        if w is None:
+            self.register_buffer("weights", None)
+        else:
+            self._store("weights", w, learnable)
+        self.register_buffer("knots", knot_vec)
+        num = n + p if self._closed else n                 # points seen by the evaluator
+        k = knot_vec.detach()
+        lo, hi = k[p], k[num]
+        # Last non-empty span: the largest i with knots[i] < knots[num] (t = 1 belongs to it).
+        self._last_span = int(torch.searchsorted(k, hi, right=False)) - 1
+        inner = torch.unique(k[(k > lo) & (k < hi)])
+        breaks = torch.cat([lo.reshape(1), inner, hi.reshape(1)])
+        breaks = ((breaks - lo) / (hi - lo)).clamp(0.0, 1.0)
+        breaks[0], breaks[-1] = 0.0, 1.0
+        self.register_buffer("_breakpoints", breaks, persistent=False)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def degree(self) -> int:
+        """Polynomial degree ``p``."""
+        return self._degree
+
+    @property
+    def rational(self) -> bool:
+        """Whether the curve has weights (is a NURBS)."""
+        return self.weights is not None
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def breakpoints(self) -> Tensor:
+        """Distinct interior knots mapped to ``t``, plus 0 and 1, shape ``(K + 1,)``."""
+        return self._breakpoints
+
+    def extra_repr(self) -> str:
+        return (f"batch_shape={tuple(self.batch_shape)}, dim={self.dim}, degree={self.degree}, "
+                f"n={self.control_points.shape[-2]}, rational={self.rational}, "
+                f"closed={self.closed}")
+
+    # ------------------------------------------------------------------ evaluation
+    def _homogeneous_points(self) -> Tensor:
+        """Control points seen by the evaluator: ``(*batch, n', D)`` or ``(*batch, n', D+1)``."""
+        pts = self.control_points
+        if self.weights is not None:
+            w = self.weights[..., None]
+            pts = torch.cat([pts * w, w], dim=-1)
+        if self._closed:
+            pts = torch.cat([pts, pts[..., : self._degree, :]], dim=-2)
+        return pts
+
+    def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
+        p = self._degree
+        knots = self.knots.detach()
+        num = knots.shape[0] - p - 1
+        lo, hi = knots[p], knots[num]
+        scale = hi - lo
+        u = lo + t * scale
+        span = torch.searchsorted(knots, u.detach().contiguous(), right=True) - 1
+        span = span.clamp_(p, self._last_span)
+        n_basis = min(order, p)
+        basis = _basis_function_derivatives(knots, span, u, p, n_basis)   # (K, *S, p+1)
+        if n_basis:
+            powers = scale ** torch.arange(n_basis + 1, dtype=u.dtype, device=u.device)
+            basis = basis * powers.reshape((-1,) + (1,) * (basis.ndim - 1))
+
+        ctrl = self._homogeneous_points()                                 # (*cb, n', E)
+        index = span[..., None] + torch.arange(-p, 1, device=span.device)  # (*S, p+1)
+        if t.ndim == 1:
+            gathered = ctrl.index_select(-2, index.reshape(-1))
+        else:
+            lead = t.ndim - 1 - (ctrl.ndim - 2)
+            ctrl = ctrl.reshape((1,) * lead + ctrl.shape)
+            gathered = torch.take_along_dim(ctrl, index.reshape(*index.shape[:-2], -1, 1),
+                                            dim=-2)
+        gathered = gathered.reshape(*gathered.shape[:-2], t.shape[-1], p + 1, ctrl.shape[-1])
+        # Contract (K, ..., N, 1, p+1) @ (*B, N, p+1, E) -> (K, *B, N, E).
+        extra = gathered.ndim - 2 - t.ndim
+        basis = basis.reshape(basis.shape[:1] + (1,) * extra + basis.shape[1:])
+        values = torch.matmul(basis.unsqueeze(-2), gathered).squeeze(-2)
+        derivs = list(values.unbind(0))
+        derivs += [torch.zeros_like(derivs[0]) for _ in range(order - n_basis)]
+        if self.weights is None:
+            return derivs
+        return _rational_derivatives(derivs, order)
+
+
+def _rational_derivatives(homogeneous: list[Tensor], order: int) -> list[Tensor]:
+    """Quotient rule ``C^(k) = (A^(k) - Σ_{i=1..k} C(k,i) w^(i) C^(k-i)) / w`` (NURBS Book 4.8)."""
+    a = [h[..., :-1] for h in homogeneous]
+    w = [h[..., -1:] for h in homogeneous]
+    out: list[Tensor] = []
+    for k in range(order + 1):
+        v = a[k]
+        for i in range(1, k + 1):
+            v = v - math.comb(k, i) * w[i] * out[k - i]
+        out.append(v / w[0])
+    return out
+
+
+# ---------------------------------------------------------------------- validation
+def _checked_points(value, degree: int) -> Tensor:
+    return control_points("control_points", value, min_points=degree + 1,
+                          what=f"(a degree-{degree} BSpline needs n >= degree + 1)")
+
+
+def _checked_knots(value, n: int, degree: int, dtype, device) -> Tensor:
+    knots = as_float_tensor("knots", value, dtype=dtype, device=device)
+    expected = n + degree + 1
+    if knots.ndim != 1:
+        raise ValueError(
+            f"knots must be a 1-D tensor shared by the batch, of length n + degree + 1 = "
+            f"{expected}, got shape {tuple(knots.shape)}"
+        )
+    if knots.shape[0] != expected:
+        raise ValueError(
+            f"knots must have n + degree + 1 = {n} + {degree} + 1 = {expected} entries for "
+            f"{n} control points of degree {degree}, got {knots.shape[0]}"
+        )
+    check_finite("knots", knots)
+    drops = torch.nonzero(knots[1:] < knots[:-1])
+    if drops.numel():
+        i = int(drops[0, 0])
+        raise ValueError(
+            f"knots must be non-decreasing, but knots[{i}] = {float(knots[i])} > "
+            f"knots[{i + 1}] = {float(knots[i + 1])}"
+        )
+    if not bool(knots[degree] < knots[n]):
+        raise ValueError(
+            f"knots must leave a non-empty valid domain knots[degree] < knots[n], got "
+            f"knots[{degree}] = {float(knots[degree])} and knots[{n}] = {float(knots[n])}"
+        )
+    return knots
+
+
+def _checked_weights(value, pts: Tensor) -> Tensor:
+    w = as_float_tensor("weights", value, dtype=pts.dtype, device=pts.device)
+    if w.shape != pts.shape[:-1]:
+        raise ValueError(
+            f"weights must have shape (*batch, n) = {tuple(pts.shape[:-1])} matching "
+            f"control_points of shape {tuple(pts.shape)}, got shape {tuple(w.shape)}"
+        )
+    check_finite("weights", w)
+    if w.numel() and not bool((w > 0).all()):
+        raise ValueError(
+            f"weights must be > 0, got {int((w <= 0).sum())} entries <= 0 "
+            f"(smallest {float(w.min())})"
+        )
+    return w
