@@ -3,20 +3,26 @@
 from .analytic import Arc, Circle, Helix
 from .base import ControlPointCurve, Curve
 from .bezier import Bezier, BezierSpline, PiecewiseBezier
+from .bspline import BSpline
 from .catmull_rom import CatmullRom
+from .function import FunctionCurve
 from .hermite import Hermite
+from .neural import MLPCurve
 from .polyline import Polyline
 
 __all__ = [
     "Arc",
     "Bezier",
     "BezierSpline",
+    "BSpline",
     "CatmullRom",
     "Circle",
     "ControlPointCurve",
     "Curve",
+    "FunctionCurve",
     "Helix",
     "Hermite",
+    "MLPCurve",
     "PiecewiseBezier",
     "Polyline",
 ]
