@@ -1,0 +1,202 @@
+"""The ``torcharc`` command: parser behaviour and the numbers the demo prints."""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from scipy.integrate import quad
+
+import torcharc
+from torcharc.cli import DEMO_WAYPOINTS, main, segment_lengths
+
+ROW = re.compile(
+    r"^\s*(?P<k>\d+)\s+(?P<a>\([^)]*\))\s+(?P<b>\([^)]*\))\s+(?P<chord>[\d.]+)\s+"
+    r"(?P<length>[\d.]+)\s+(?P<t>[\d.]+)\s+(?P<s>[\d.]+)\s*$"
+)
+TOTAL = re.compile(r"^\s*total\s+(?P<length>[\d.]+)\s+(?P<t>[\d.]+)\s+(?P<s>[\d.]+)\s*$")
+SPEED = re.compile(r"min (?P<min>[\d.e+-]+) at t = [\d.]+, max (?P<max>[\d.e+-]+) at t = "
+                   r"[\d.]+, max/min = (?P<ratio>[\d.e+-]+|inf)")
+
+
+# --------------------------------------------------------------------- independent reference
+def _uniform_catmull_rom_segments(points: np.ndarray) -> np.ndarray:
+    """Bezier controls of the open uniform Catmull-Rom spline, written out from the textbook
+    formula ``B1 = P_i + (P_{i+1} - P_{i-1})/6``, ``B2 = P_{i+1} - (P_{i+2} - P_i)/6`` with the
+    phantom end points ``2 P_0 - P_1`` and ``2 P_{n-1} - P_{n-2}``."""
+    ext = np.vstack([2 * points[0] - points[1], points, 2 * points[-1] - points[-2]])
+    segs = []
+    for i in range(1, len(ext) - 2):
+        p0, p1, p2, p3 = ext[i - 1], ext[i], ext[i + 1], ext[i + 2]
+        segs.append([p1, p1 + (p2 - p0) / 6, p2 - (p3 - p1) / 6, p2])
+    return np.array(segs)
+
+
+def _bezier_speed(b: np.ndarray, u):
+    """``|dB/du|`` of a cubic Bezier with controls ``b`` (4, D)."""
+    u = np.asarray(u)[..., None]
+    d = 3 * ((1 - u) ** 2 * (b[1] - b[0]) + 2 * u * (1 - u) * (b[2] - b[1])
+             + u**2 * (b[3] - b[2]))
+    return np.linalg.norm(d, axis=-1)
+
+
+def _reference():
+    segs = _uniform_catmull_rom_segments(np.array(DEMO_WAYPOINTS, dtype=np.float64))
+    m = len(segs)
+    lengths = np.array([quad(lambda u, b=b: float(_bezier_speed(b, u)), 0, 1,
+                             epsabs=1e-13, epsrel=1e-13, limit=200)[0] for b in segs])
+    # Speed in the global t (dt = du / m) on the demo's grid of 10001 values.
+    t = np.linspace(0.0, 1.0, 10_001)
+    k = np.minimum(np.floor(t * m).astype(int), m - 1)
+    u = t * m - k
+    speed = m * np.array([_bezier_speed(segs[j], uj) for j, uj in zip(k, u, strict=True)])
+    return lengths, speed.max() / speed.min()
+
+
+def _run_demo(capsys, *extra):
+    assert main(["demo", *extra]) == 0
+    out = capsys.readouterr().out
+    rows = [m.groupdict() for line in out.splitlines() if (m := ROW.match(line))]
+    total = next(m.groupdict() for line in out.splitlines() if (m := TOTAL.match(line)))
+    speed = SPEED.search(out).groupdict()
+    return out, rows, total, speed
+
+
+# --------------------------------------------------------------------------------- demo
+def test_demo_prints_consistent_shares(capsys):
+    out, rows, total, speed = _run_demo(capsys)
+    assert "Catmull-Rom" in out and "alpha = 0" in out
+    assert [int(r["k"]) for r in rows] == list(range(1, len(DEMO_WAYPOINTS)))
+    t_share = np.array([float(r["t"]) for r in rows])
+    s_share = np.array([float(r["s"]) for r in rows])
+    lengths = np.array([float(r["length"]) for r in rows])
+    # Shares sum to 1, uniform segments share t equally, and the total row agrees.
+    assert t_share.sum() == pytest.approx(1.0, abs=2e-4)
+    assert s_share.sum() == pytest.approx(1.0, abs=2e-4)
+    np.testing.assert_allclose(t_share, 1.0 / len(rows), atol=1e-4)
+    assert float(total["t"]) == pytest.approx(1.0, abs=1e-4)
+    assert float(total["s"]) == pytest.approx(1.0, abs=1e-4)
+    assert float(total["length"]) == pytest.approx(lengths.sum(), abs=2e-4)
+    np.testing.assert_allclose(s_share, lengths / lengths.sum(), atol=2e-4)
+    # The short first segment takes half of t but a much smaller share of the length.
+    assert s_share[0] < t_share[0] / 3
+    # The lurch: the speed at constant t varies a lot.
+    assert float(speed["ratio"]) > 1.0
+    assert float(speed["max"]) / float(speed["min"]) == pytest.approx(
+        float(speed["ratio"]), rel=2e-3)
+
+
+def test_demo_numbers_match_an_independent_reference(capsys):
+    _, rows, _, speed = _run_demo(capsys)
+    ref_lengths, ref_ratio = _reference()
+    np.testing.assert_allclose([float(r["length"]) for r in rows], ref_lengths, atol=1.5e-4)
+    chords = np.linalg.norm(np.diff(np.array(DEMO_WAYPOINTS), axis=0), axis=-1)
+    np.testing.assert_allclose([float(r["chord"]) for r in rows], chords, atol=1.5e-4)
+    assert float(speed["ratio"]) == pytest.approx(ref_ratio, rel=1e-3)
+    assert ref_ratio > 10
+
+
+def test_demo_intervals_option(capsys):
+    _, rows, _, _ = _run_demo(capsys, "--intervals", "4")
+    ref_lengths, _ = _reference()
+    np.testing.assert_allclose([float(r["length"]) for r in rows], ref_lengths, atol=1e-3)
+
+
+@pytest.mark.parametrize("intervals", ["0", "-3"])
+def test_demo_rejects_bad_intervals(capsys, intervals):
+    assert main(["demo", "--intervals", intervals]) == 2
+    assert f"--intervals must be >= 1, got {intervals}" in capsys.readouterr().err
+
+
+def test_demo_rejects_non_integer_intervals(capsys):
+    assert main(["demo", "--intervals", "1.5"]) == 2
+    assert "invalid int value" in capsys.readouterr().err
+
+
+def test_python_dash_m_runs_the_demo():
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    proc = subprocess.run([sys.executable, "-m", "torcharc", "demo"], capture_output=True,
+                          text=True, env=env, cwd=root, stdin=subprocess.DEVNULL, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "share of length" in proc.stdout
+
+
+# ------------------------------------------------------------------------------- parser
+def test_help_exits_zero(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "usage: torcharc" in out and "demo" in out
+
+
+def test_demo_help_exits_zero(capsys):
+    assert main(["demo", "--help"]) == 0
+    assert "--intervals" in capsys.readouterr().out
+
+
+def test_version(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"torcharc {torcharc.__version__}"
+
+
+def test_unknown_command_fails(capsys):
+    assert main(["no-such-command"]) != 0
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_unknown_option_fails(capsys):
+    assert main(["demo", "--no-such-option"]) != 0
+    assert "unrecognized arguments" in capsys.readouterr().err
+
+
+def test_no_command_prints_help_and_fails(capsys):
+    assert main([]) == 2
+    assert "usage: torcharc" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------- segment_lengths
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_segment_lengths_of_arcs_match_closed_form(dtype):
+    radius = torch.tensor([1.0, 2.5, 0.5], dtype=dtype)
+    sweep = torch.tensor([math.pi, -1.0, 2 * math.pi], dtype=dtype)
+    arcs = torcharc.Arc(radius=radius, sweep=sweep)
+    lengths = segment_lengths(arcs, 8)
+    assert lengths.shape == (3, 1) and lengths.dtype == dtype
+    tol = 1e-5 if dtype == torch.float32 else 1e-12
+    torch.testing.assert_close(lengths[:, 0], radius * sweep.abs(), rtol=tol, atol=tol)
+
+
+def test_segment_lengths_of_a_polyline_are_its_edge_lengths():
+    # Degree-1 Bezier splines: straight pieces at constant speed, lengths |P_{k+1} - P_k|,
+    # meeting at corners where the speed jumps (and one piece of length 0).
+    pts = torch.tensor([[[0.0, 0.0], [3.0, 4.0], [3.0, 5.0], [-1.0, 5.0]],
+                        [[1.0, 1.0], [1.0, 1.0], [2.0, 2.0], [2.0, 0.0]]], dtype=torch.float64)
+    curve = torcharc.BezierSpline(pts, degree=1)
+    lengths = segment_lengths(curve, 1)
+    expected = torch.tensor([[5.0, 1.0, 4.0], [0.0, math.sqrt(2.0), 2.0]], dtype=torch.float64)
+    torch.testing.assert_close(lengths, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_segment_lengths_are_exact_for_quadratic_speed():
+    # A straight cubic with monotone progress has a quadratic speed, which Gauss-Legendre
+    # integrates exactly: the length is the distance between the ends.
+    ctrl = torch.tensor([[0.0, 0.0], [0.1, 0.2], [0.5, 1.0], [2.0, 4.0]], dtype=torch.float64)
+    lengths = segment_lengths(torcharc.Bezier(ctrl), 1)
+    torch.testing.assert_close(lengths, torch.tensor([math.hypot(2.0, 4.0)],
+                                                     dtype=torch.float64))
+
+
+def test_segment_lengths_errors():
+    curve = torcharc.Bezier(torch.tensor([[0.0, 0.0], [1.0, 0.0]]))
+    with pytest.raises(TypeError, match="intervals must be an int, got float"):
+        segment_lengths(curve, 8.0)
+    with pytest.raises(TypeError, match="intervals must be an int, got bool"):
+        segment_lengths(curve, True)
+    with pytest.raises(ValueError, match="intervals must be >= 1, got 0"):
+        segment_lengths(curve, 0)
