@@ -1,0 +1,136 @@
+"""The README's promises: its quick example runs, and CI runs exactly its two commands.
+
+The Python examples of the documentation pages run here too.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import re
+import shutil
+import stat
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+CI = ROOT / ".ci" / "run"
+
+INSTALL_COMMAND = 'pip install -e ".[dev]" && python -m torcharc demo'
+TEST_COMMAND = "python -m pytest"
+
+FENCE = re.compile(r"^```(?P<lang>[\w-]*)\n(?P<body>.*?)^```\s*$", re.S | re.M)
+
+
+def _blocks(text: str, lang: str) -> list[str]:
+    return [m["body"] for m in FENCE.finditer(text) if m["lang"] == lang]
+
+
+def _section(text: str, title: str) -> str:
+    match = re.search(rf"^## {re.escape(title)}\s*$(?P<body>.*?)(?=^## |\Z)", text, re.S | re.M)
+    assert match, f"README.md has no '## {title}' section"
+    return match["body"]
+
+
+def _exec_blocks(blocks: list[str], name: str) -> str:
+    namespace: dict = {"__name__": name}
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        for block in blocks:
+            exec(compile(block, name, "exec"), namespace)
+    return out.getvalue()
+
+
+# ----------------------------------------------------------------------------- README
+def test_readme_quick_example_runs():
+    blocks = _blocks(README.read_text(), "python")
+    assert len(blocks) == 1, "README.md should have exactly one python example"
+    out = _exec_blocks(blocks, "README.md")
+    factor = float(re.search(r"speed varies by a factor of ([\d.]+)", out)[1])
+    assert factor > 1.0
+
+
+def test_readme_quick_start_has_exactly_the_two_commands():
+    quick = _section(README.read_text(), "Quick start")
+    commands = [b.strip() for b in _blocks(quick, "bash")]
+    assert commands == [INSTALL_COMMAND, TEST_COMMAND]
+    assert len(FENCE.findall(quick)) == 2, "the Quick start must hold only the two commands"
+    # Each block follows the marker that .ci/run reads it by.
+    for marker, command in [("install-command", INSTALL_COMMAND), ("test-command", TEST_COMMAND)]:
+        assert re.search(rf"<!-- {marker} -->\n```bash\n{re.escape(command)}\n```", quick)
+    assert "pip install torch==2.13.0" in quick
+
+
+# ----------------------------------------------------------------------------- .ci/run
+needs_bash = pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+
+
+def _print_commands(root: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", str(root / ".ci" / "run"), "--print-commands"],
+                          capture_output=True, text=True, stdin=subprocess.DEVNULL, timeout=60)
+
+
+def test_ci_script_is_an_executable_strict_bash_script():
+    text = CI.read_text()
+    assert text.startswith("#!/usr/bin/env bash\n")
+    assert "\nset -euo pipefail\n" in text
+    assert os.stat(CI).st_mode & stat.S_IXUSR
+    # The pinned CPU torch comes first; lint and the strict docs build after the tests.
+    order = [text.index(s) for s in ("pip install torch==2.13.0\n", 'eval "$install_command"',
+                                     'eval "$test_command"', "ruff check .\n",
+                                     "mkdocs build --strict\n")]
+    assert order == sorted(order)
+
+
+@needs_bash
+def test_ci_runs_the_readme_commands_verbatim():
+    proc = _print_commands(ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == [INSTALL_COMMAND, TEST_COMMAND]
+
+
+@needs_bash
+@pytest.mark.parametrize("readme, problem", [
+    ("# x\n<!-- test-command -->\n```bash\npython -m pytest\n```\n", "missing marker"),
+    ("<!-- install-command -->\n```bash\npip install .\npython -m x\n```\n"
+     "<!-- test-command -->\n```bash\npython -m pytest\n```\n", "two lines"),
+    ("<!-- install-command -->\n```bash\n```\n"
+     "<!-- test-command -->\n```bash\npython -m pytest\n```\n", "empty block"),
+    ("<!-- install-command -->\ntext first\n```bash\npip install .\n```\n"
+     "<!-- test-command -->\n```bash\npython -m pytest\n```\n", "block not right after"),
+])
+def test_ci_refuses_a_readme_without_one_clear_command(tmp_path, readme, problem):
+    (tmp_path / ".ci").mkdir()
+    shutil.copy(CI, tmp_path / ".ci" / "run")
+    (tmp_path / "README.md").write_text(readme)
+    proc = _print_commands(tmp_path)
+    assert proc.returncode != 0, problem
+    assert "install-command" in proc.stderr
+    assert proc.stdout == ""
+
+
+@needs_bash
+def test_ci_rejects_unknown_arguments():
+    proc = subprocess.run(["bash", str(CI), "--bogus"], capture_output=True, text=True,
+                          stdin=subprocess.DEVNULL, timeout=60)
+    assert proc.returncode == 2
+    assert "usage" in proc.stderr
+
+
+# ----------------------------------------------------------------------------- docs
+@pytest.mark.parametrize("page", ["getting-started.md", "conventions.md"])
+def test_documentation_examples_run(page):
+    blocks = _blocks((ROOT / "docs" / page).read_text(), "python")
+    assert blocks, f"docs/{page} has no python example"
+    _exec_blocks(blocks, f"docs/{page}")
+
+
+def test_mkdocs_nav_lists_every_page():
+    config = (ROOT / "mkdocs.yml").read_text()
+    pages = sorted(p.name for p in (ROOT / "docs").glob("*.md"))
+    listed = sorted(re.findall(r"^\s+- [^:]+: (\S+\.md)\s*$", config, re.M))
+    assert listed == pages
