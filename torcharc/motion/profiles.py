@@ -1,0 +1,889 @@
+"""Speed profiles and timelines: animation time ``τ`` to distance ``s`` along a path.
+
+A :class:`SpeedProfile` is a batched, differentiable map ``τ -> s(τ)`` on ``[0, T]`` with
+its derivative ``ds/dτ`` (the speed). Every curve of a batch may have its own parameters:
+pass them as tensors of shape ``(*batch,)`` (or ``(*batch, K)`` for keyed profiles). A
+:class:`Timeline` adds the playback clock: frames at an ``fps`` and a loop mode
+(``"once"``, ``"loop"``, ``"ping-pong"``). Distances then go through any inversion method
+(``s -> t``) and the curve (``t -> P``); :func:`torcharc.animate` does all of that in one call.
+
+Profiles that need to know how far to go (:class:`ConstantSpeed`, :class:`FixedDuration`,
+:class:`Ease`, :class:`Trapezoid`) take ``length``; left as ``None`` it is filled with the
+curve length by :meth:`SpeedProfile.bind` (which :func:`torcharc.animate` calls).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import math
+from collections.abc import Callable
+
+import torch
+
+from .._validation import as_float_tensor, check_choice, check_finite, check_positive_int
+
+Tensor = torch.Tensor
+
+__all__ = [
+    "LOOP_MODES",
+    "Checkpoints",
+    "ConstantSpeed",
+    "Ease",
+    "FixedDuration",
+    "PiecewiseLinearSpeed",
+    "SpeedFunction",
+    "SpeedProfile",
+    "Timeline",
+    "Trapezoid",
+    "wrap_distance",
+]
+
+LOOP_MODES = ("once", "loop", "ping-pong")
+EASINGS = ("smoothstep", "cubic", "sine")
+EASE_ENDS = ("in-out", "in", "out")
+
+
+# ---------------------------------------------------------------------------- helpers
+def _tensors(**values) -> dict[str, Tensor]:
+    """Convert named numbers/tensors to finite floating tensors of one dtype and device."""
+    given = {k: v for k, v in values.items() if v is not None}
+    floating = [v.dtype for v in given.values() if isinstance(v, Tensor)]
+    dtype = functools.reduce(torch.promote_types, floating) if floating else None
+    devices = {v.device for v in given.values() if isinstance(v, Tensor)}
+    if len(devices) > 1:
+        raise ValueError(f"profile parameters are on different devices: "
+                         f"{sorted(map(str, devices))}")
+    device = devices.pop() if devices else None
+    out = {}
+    for name, value in given.items():
+        tensor = as_float_tensor(name, value, dtype=dtype, device=device)
+        check_finite(name, tensor)
+        out[name] = tensor
+    if out:
+        common = functools.reduce(torch.promote_types, [v.dtype for v in out.values()])
+        out = {k: v.to(common) for k, v in out.items()}
+    return out
+
+
+def _check_positive(name: str, value: Tensor, *, allow_zero: bool = False) -> None:
+    bad = (value < 0) if allow_zero else (value <= 0)
+    if bool(bad.any()):
+        relation = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be {relation} everywhere, got min {value.min().item():g}")
+
+
+def _check_keys(times: Tensor, values: Tensor, names: tuple[str, str]) -> None:
+    if times.ndim < 1 or values.ndim < 1:
+        raise ValueError(f"{names[0]} and {names[1]} must have shape (*batch, K) or (K,), got "
+                         f"{tuple(times.shape)} and {tuple(values.shape)}")
+    if times.shape[-1] != values.shape[-1]:
+        raise ValueError(f"{names[0]} and {names[1]} must have the same number of keys K, got "
+                         f"shapes {tuple(times.shape)} and {tuple(values.shape)}")
+    if times.shape[-1] < 2:
+        raise ValueError(f"{names[0]} needs at least 2 keys, got shape {tuple(times.shape)}")
+    try:
+        torch.broadcast_shapes(times.shape[:-1], values.shape[:-1])
+    except RuntimeError as err:
+        raise ValueError(f"batch shapes of {names[0]} {tuple(times.shape)} and {names[1]} "
+                         f"{tuple(values.shape)} do not broadcast") from err
+    if bool((torch.diff(times, dim=-1) <= 0).any()):
+        raise ValueError(f"{names[0]} must be strictly increasing along the last dimension")
+    if bool((times[..., 0] < 0).any()):
+        raise ValueError(f"{names[0]} must start at a time >= 0")
+
+
+def _search(knots: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
+    """Interval index ``k`` with ``knots[k] <= x < knots[k+1]`` (clamped to ``[0, K-2]``).
+
+    ``knots`` is ``(K,)`` or ``(*kb, K)``, ``x`` is ``(*xb, N)``; returns the index and the
+    knots expanded to the common batch shape (for :func:`_gather`).
+    """
+    k = knots.shape[-1]
+    if knots.ndim == 1:
+        idx = torch.searchsorted(knots.detach(), x.detach().contiguous(), right=True) - 1
+        return idx.clamp_(0, k - 2), knots
+    batch = torch.broadcast_shapes(knots.shape[:-1], x.shape[:-1])
+    kx = knots.expand(*batch, k)
+    xx = x.expand(*batch, x.shape[-1])
+    idx = torch.searchsorted(kx.detach().contiguous(), xx.detach().contiguous(), right=True) - 1
+    return idx.clamp_(0, k - 2), kx
+
+
+def _gather(values: Tensor, idx: Tensor) -> Tensor:
+    """``values[..., idx]`` for keyed values ``(K,)`` or ``(*vb, K)`` and indices ``(*b, N)``."""
+    if values.ndim == 1:
+        return values[idx]
+    batch = torch.broadcast_shapes(values.shape[:-1], idx.shape[:-1])
+    return values.expand(*batch, values.shape[-1]).gather(-1, idx.expand(*batch, idx.shape[-1]))
+
+
+def wrap_distance(s: Tensor, length: Tensor, closed: bool) -> Tensor:
+    """Distances mapped onto a curve of length ``L``: modulo ``L`` if closed, else clamped.
+
+    Args:
+        s: distances, ``(*batch, N)``.
+        length: curve lengths ``L``, ``(*batch,)``.
+        closed: whether the curve is a closed loop.
+
+    Returns:
+        ``s mod L`` (closed; ``L = 0`` gives 0) or ``clamp(s, 0, L)`` (open), ``(*batch, N)``.
+    """
+    length = length[..., None]
+    if closed:
+        positive = length > 0
+        safe = torch.where(positive, length, torch.ones_like(length))
+        return torch.where(positive, torch.remainder(s, safe), torch.zeros_like(s))
+    return torch.minimum(s.clamp(min=0.0), length)
+
+
+# ---------------------------------------------------------------------------- base class
+class SpeedProfile:
+    """Abstract base of speed profiles: a batched map ``τ -> s`` on ``[0, T]``.
+
+    A subclass implements :meth:`_distance` and :meth:`_speed` for ``τ`` already clamped to
+    ``[0, T]`` and the property :attr:`duration`. Before ``τ = 0`` the follower waits at
+    ``s(0)``, after ``T`` at ``s(T)`` (speed 0 outside ``[0, T]``).
+
+    Shape:
+        - ``tau``: ``(N,)`` shared, ``(*batch, N)``, or a scalar.
+        - :meth:`distance`, :meth:`speed`: ``(*batch, N)`` (``(*batch,)`` for a scalar).
+        - :attr:`duration`, :attr:`total_distance`: ``(*batch,)``.
+    """
+
+    _fields: tuple[str, ...] = ()
+    needs_length: bool = False
+
+    # ------------------------------------------------------------ what a profile supplies
+    @property
+    def duration(self) -> Tensor:
+        """Duration ``T`` of the motion, ``(*batch,)``."""
+        raise NotImplementedError
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        raise NotImplementedError
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------ what every profile gets
+    def _values(self) -> list[Tensor]:
+        return [getattr(self, f) for f in self._fields if getattr(self, f) is not None]
+
+    @property
+    def dtype(self) -> torch.dtype:
+        values = self._values()
+        return values[0].dtype if values else torch.get_default_dtype()
+
+    @property
+    def device(self) -> torch.device:
+        values = self._values()
+        return values[0].device if values else torch.device("cpu")
+
+    @property
+    def batch_shape(self) -> torch.Size:
+        """Broadcast batch shape of the parameters (``()`` for one profile)."""
+        return torch.Size(self.duration.shape)
+
+    def to(self, dtype: torch.dtype | None = None,
+           device: torch.device | str | None = None) -> SpeedProfile:
+        """A copy with every parameter tensor cast to ``dtype`` and moved to ``device``."""
+        out = copy.copy(self)
+        for name in self._fields:
+            value = getattr(self, name)
+            if value is not None:
+                setattr(out, name, value.to(dtype=dtype or value.dtype,
+                                            device=device or value.device))
+        out._post_to()
+        return out
+
+    def _post_to(self) -> None:
+        """Hook to recompute derived tensors after :meth:`to`."""
+
+    def bind(self, length) -> SpeedProfile:
+        """Return the profile with its ``length`` set, if it needs one and has none.
+
+        Profiles whose total distance follows from their own keys (speed keys,
+        checkpoints, a speed function) are returned unchanged.
+        """
+        return self
+
+    def _prepare(self, tau) -> tuple[Tensor, bool]:
+        device = None if isinstance(tau, Tensor) else self.device
+        tau = as_float_tensor("tau", tau, dtype=self.dtype, device=device)
+        if tau.device != self.device:
+            raise ValueError(f"tau is on {tau.device} but the profile is on {self.device}; "
+                             f"move it with tau.to({str(self.device)!r})")
+        scalar = tau.ndim == 0
+        return (tau.reshape(1) if scalar else tau), scalar
+
+    def _clamped(self, tau: Tensor) -> Tensor:
+        end = self.duration[..., None]
+        return torch.minimum(tau.clamp(min=0.0), end)
+
+    def distance(self, tau) -> Tensor:
+        """Distance ``s(τ)`` travelled at time ``τ`` (clamped to ``[0, T]``).
+
+        Args:
+            tau: animation times, see the class Shape.
+
+        Returns:
+            ``(*batch, N)`` distances.
+        """
+        tau, scalar = self._prepare(tau)
+        out = self._distance(self._clamped(tau))
+        out = out.expand(torch.broadcast_shapes(out.shape, (*self.batch_shape, tau.shape[-1])))
+        return out[..., 0] if scalar else out
+
+    def speed(self, tau) -> Tensor:
+        """Speed ``ds/dτ`` at time ``τ``, 0 outside ``[0, T]``, shape ``(*batch, N)``."""
+        tau, scalar = self._prepare(tau)
+        inside = (tau >= 0) & (tau <= self.duration[..., None])
+        v = self._speed(self._clamped(tau))
+        v = torch.where(inside, v, torch.zeros_like(v))
+        v = v.expand(torch.broadcast_shapes(v.shape, (*self.batch_shape, tau.shape[-1])))
+        return v[..., 0] if scalar else v
+
+    __call__ = distance
+
+    @property
+    def total_distance(self) -> Tensor:
+        """Distance travelled by the end, ``s(T)``, shape ``(*batch,)``."""
+        return self.distance(self.duration[..., None])[..., 0]
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(batch_shape={tuple(self.batch_shape)})"
+
+
+class _LengthProfile(SpeedProfile):
+    """A profile that covers a given distance ``length`` (filled in by :meth:`bind`)."""
+
+    needs_length = True
+    length: Tensor | None
+
+    def _init_length(self, length) -> None:
+        if length is None:
+            self.length = None
+            return
+        self.length = _tensors(length=length)["length"]
+        _check_positive("length", self.length, allow_zero=True)
+        self._harmonize()
+
+    def _harmonize(self) -> None:
+        """Cast every parameter to their promoted dtype (numbers next to float64 tensors)."""
+        values = self._values()
+        dtype = functools.reduce(torch.promote_types, [v.dtype for v in values])
+        devices = {v.device for v in values}
+        if len(devices) > 1:
+            raise ValueError(f"profile parameters are on different devices: "
+                             f"{sorted(map(str, devices))}")
+        for name in self._fields:
+            value = getattr(self, name)
+            if value is not None:
+                setattr(self, name, value.to(dtype))
+
+    def _require_length(self) -> Tensor:
+        if self.length is None:
+            raise ValueError(
+                f"{type(self).__name__} has no length yet: pass length= when creating it, "
+                f"or call .bind(length) (torcharc.animate binds the curve length)"
+            )
+        return self.length
+
+    def bind(self, length) -> SpeedProfile:
+        if self.length is not None:
+            return self
+        out = copy.copy(self)
+        value = as_float_tensor("length", length,
+                                dtype=None if isinstance(length, Tensor) else self.dtype)
+        check_finite("length", value)
+        _check_positive("length", value, allow_zero=True)
+        out.length = value
+        # Adopt the length's dtype/device when the other parameters were plain numbers.
+        return out.to(dtype=torch.promote_types(value.dtype, out.dtype), device=value.device)
+
+
+# ---------------------------------------------------------------------------- profiles
+class ConstantSpeed(_LengthProfile):
+    """Constant speed ``v``: ``s(τ) = v·τ`` until ``length`` is covered at ``T = length / v``.
+
+    Args:
+        speed: ``v > 0``, a number or ``(*batch,)`` tensor.
+        length: distance to cover, ``(*batch,)``; ``None`` to bind the curve length later.
+
+    Raises:
+        TypeError: non-floating tensors.
+        ValueError: NaN/Inf values, ``speed <= 0``, ``length < 0``.
+
+    Example:
+        >>> ConstantSpeed(2.0, length=10.0).duration
+        tensor(5.)
+    """
+
+    _fields = ("v", "length")
+
+    def __init__(self, speed, length=None) -> None:
+        self.v = _tensors(speed=speed)["speed"]
+        _check_positive("speed", self.v)
+        self._init_length(length)
+
+    @property
+    def duration(self) -> Tensor:
+        return torch.broadcast_tensors(self._require_length() / self.v, self.v)[0]
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        return self.v[..., None] * tau
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        return self.v[..., None] * torch.ones_like(tau)
+
+
+class FixedDuration(_LengthProfile):
+    """Constant speed chosen to cover ``length`` in ``duration``: ``s(τ) = length·τ / T``.
+
+    Args:
+        duration: ``T > 0``, a number or ``(*batch,)`` tensor.
+        length: distance to cover; ``None`` to bind the curve length later.
+
+    Raises:
+        TypeError: non-floating tensors.
+        ValueError: NaN/Inf values, ``duration <= 0``, ``length < 0``.
+    """
+
+    _fields = ("T", "length")
+
+    def __init__(self, duration, length=None) -> None:
+        self.T = _tensors(duration=duration)["duration"]
+        _check_positive("duration", self.T)
+        self._init_length(length)
+
+    @property
+    def duration(self) -> Tensor:
+        return torch.broadcast_tensors(self.T, self._require_length())[0]
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        return (self._require_length() / self.T)[..., None] * tau
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        return (self._require_length() / self.T)[..., None] * torch.ones_like(tau)
+
+
+def _easing(kind: str, x: Tensor) -> tuple[Tensor, Tensor]:
+    """In-out easing ``e(x)`` on ``[0, 1]`` and its derivative ``e'(x)``."""
+    if kind == "smoothstep":
+        return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
+    if kind == "cubic":
+        low = x < 0.5
+        y = 1.0 - x
+        return (torch.where(low, 4.0 * x**3, 1.0 - 4.0 * y**3),
+                torch.where(low, 12.0 * x * x, 12.0 * y * y))
+    return 0.5 * (1.0 - torch.cos(math.pi * x)), 0.5 * math.pi * torch.sin(math.pi * x)
+
+
+class Ease(_LengthProfile):
+    """Eased motion over ``duration``: ``s(τ) = length · e(τ / T)``.
+
+    The in-out easings ``e`` are smoothstep ``3x² - 2x³``, cubic (``4x³`` then
+    ``1 - 4(1-x)³``) and sine ``(1 - cos πx)/2``. ``ease="in"`` uses the first half of the
+    curve rescaled, ``e_in(x) = 2e(x/2)`` (accelerate from rest, arrive at full speed), and
+    ``"out"`` the second half, ``e_out(x) = 2e((1+x)/2) - 1``; for cubic and sine these are
+    the usual ``x³``, ``1 - (1-x)³``, ``1 - cos(πx/2)``, ``sin(πx/2)``.
+
+    Args:
+        duration: ``T > 0``, a number or ``(*batch,)`` tensor.
+        length: distance to cover; ``None`` to bind the curve length later.
+        kind: ``"smoothstep"``, ``"cubic"`` or ``"sine"``.
+        ease: ``"in-out"``, ``"in"`` or ``"out"``.
+
+    Raises:
+        TypeError: non-floating tensors, a non-string ``kind``/``ease``.
+        ValueError: NaN/Inf values, ``duration <= 0``, ``length < 0``, an unknown ``kind``
+            or ``ease``.
+    """
+
+    _fields = ("T", "length")
+
+    def __init__(self, duration, length=None, *, kind: str = "smoothstep",
+                 ease: str = "in-out") -> None:
+        self.kind = check_choice("kind", kind, EASINGS)
+        self.ease = check_choice("ease", ease, EASE_ENDS)
+        self.T = _tensors(duration=duration)["duration"]
+        _check_positive("duration", self.T)
+        self._init_length(length)
+
+    @property
+    def duration(self) -> Tensor:
+        return torch.broadcast_tensors(self.T, self._require_length())[0]
+
+    def _unit(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        if self.ease == "in":
+            e, de = _easing(self.kind, 0.5 * x)
+            return 2.0 * e, de
+        if self.ease == "out":
+            e, de = _easing(self.kind, 0.5 * (1.0 + x))
+            return 2.0 * e - 1.0, de
+        return _easing(self.kind, x)
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        e, _ = self._unit(tau / self.T[..., None])
+        return self._require_length()[..., None] * e
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        _, de = self._unit(tau / self.T[..., None])
+        return (self._require_length() / self.T)[..., None] * de
+
+
+class Trapezoid(_LengthProfile):
+    """Trapezoidal speed: accelerate at ``a`` to ``v``, cruise, decelerate at ``a`` to rest.
+
+    Give exactly two of ``a_max``, ``v_max`` and ``duration``; the third follows in closed
+    form (per curve). With ramp time ``t_a = v/a`` the profile covers ``L = v·(T - t_a)``:
+
+    - ``a_max, v_max`` (fit the time): ``T = L/v + v/a``; if ``L < v²/a`` the top speed is
+      never reached and the profile is triangular with peak ``sqrt(a·L)``, ``T = 2·sqrt(L/a)``.
+    - ``a_max, duration`` (fit the top speed): ``v = (aT - sqrt(a²T² - 4aL)) / 2``; needs
+      ``a·T² >= 4L`` (equality is the triangular profile).
+    - ``v_max, duration`` (fit the acceleration): ``t_a = T - L/v``, ``a = v/t_a``; needs
+      ``L < v·T``. If ``L < v·T/2`` the cruise speed cannot be reached within ``T``: the
+      profile is triangular with peak ``2L/T`` and ``a = 4L/T²``.
+
+    Args:
+        length: distance to cover; ``None`` to bind the curve length later.
+        a_max, v_max, duration: positive numbers or ``(*batch,)`` tensors (two of them).
+
+    Raises:
+        TypeError: non-floating tensors.
+        ValueError: not exactly two of the three given, NaN/Inf or non-positive values,
+            a duration too short for the distance at the given ``a_max`` or ``v_max``.
+
+    Attributes (after the length is known):
+        acceleration, peak_speed, ramp_time: ``(*batch,)`` tensors of the fitted profile.
+    """
+
+    _fields = ("a_max", "v_max", "T", "length")
+
+    def __init__(self, length=None, *, a_max=None, v_max=None, duration=None) -> None:
+        given = [n for n, v in (("a_max", a_max), ("v_max", v_max), ("duration", duration))
+                 if v is not None]
+        if len(given) != 2:
+            raise ValueError(f"Trapezoid needs exactly two of a_max, v_max, duration; got "
+                             f"{given or 'none'}")
+        params = _tensors(a_max=a_max, v_max=v_max, duration=duration)
+        for name, value in params.items():
+            _check_positive(name, value)
+        self.a_max = params.get("a_max")
+        self.v_max = params.get("v_max")
+        self.T = params.get("duration")
+        self._init_length(length)
+        self._post_to()
+
+    def _post_to(self) -> None:
+        self._fit() if self.length is not None else None
+
+    def _fit(self) -> None:
+        L = self.length
+        if self.T is None:                                  # a_max, v_max: fit the time
+            a, v = torch.broadcast_tensors(self.a_max, self.v_max)
+            L = L.expand(torch.broadcast_shapes(L.shape, a.shape))
+            a, v = a.expand_as(L), v.expand_as(L)
+            triangular = L < v * v / a
+            peak = torch.where(triangular, torch.sqrt(a * L), v)
+            ta = peak / a
+            T = torch.where(triangular, 2.0 * ta, L / v + ta)
+        elif self.v_max is None:                            # a_max, duration: fit the speed
+            a, T = torch.broadcast_tensors(self.a_max, self.T)
+            L = L.expand(torch.broadcast_shapes(L.shape, a.shape))
+            a, T = a.expand_as(L), T.expand_as(L)
+            disc = a * a * T * T - 4.0 * a * L
+            tol = 64 * torch.finfo(L.dtype).eps * (a * a * T * T)
+            if bool((disc < -tol).any()):
+                worst = (4.0 * L / (a * T * T)).max().item()
+                raise ValueError(
+                    f"duration is too short: covering length L at a_max needs "
+                    f"a_max·duration² >= 4·L, but 4L/(a_max·T²) reaches {worst:.6g} > 1; "
+                    f"lengthen duration or raise a_max"
+                )
+            peak = 0.5 * (a * T - torch.sqrt(disc.clamp(min=0.0)))
+            ta = peak / a
+        else:                                               # v_max, duration: fit the accel.
+            v, T = torch.broadcast_tensors(self.v_max, self.T)
+            L = L.expand(torch.broadcast_shapes(L.shape, v.shape))
+            v, T = v.expand_as(L), T.expand_as(L)
+            if bool((L >= v * T).any()):
+                worst = (L / (v * T)).max().item()
+                raise ValueError(
+                    f"duration is too short: length L needs L < v_max·duration to be covered "
+                    f"with finite acceleration, but L/(v_max·T) reaches {worst:.6g}; "
+                    f"lengthen duration or raise v_max"
+                )
+            triangular = L < 0.5 * v * T
+            peak = torch.where(triangular, 2.0 * L / T, v)
+            ta = torch.where(triangular, 0.5 * T, T - L / v)
+            safe_ta = torch.where(ta > 0, ta, torch.ones_like(ta))
+            a = torch.where(ta > 0, peak / safe_ta, torch.zeros_like(ta))
+        self.acceleration, self.peak_speed, self.ramp_time, self._T = a, peak, ta, T
+        self._L = L
+
+    @property
+    def duration(self) -> Tensor:
+        self._require_length()
+        return self._T
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        self._require_length()
+        a, v = self.acceleration[..., None], self.peak_speed[..., None]
+        ta = self.ramp_time[..., None]
+        T, L = self._T[..., None], self._L[..., None]
+        rise = 0.5 * a * tau * tau
+        cruise = 0.5 * a * ta * ta + v * (tau - ta)
+        fall = L - 0.5 * a * (T - tau) ** 2
+        return torch.where(tau <= ta, rise, torch.where(tau >= T - ta, fall, cruise))
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        self._require_length()
+        a, v = self.acceleration[..., None], self.peak_speed[..., None]
+        ta = self.ramp_time[..., None]
+        T = self._T[..., None]
+        return torch.where(tau <= ta, a * tau,
+                           torch.where(tau >= T - ta, a * (T - tau), v.expand_as(tau)))
+
+
+class PiecewiseLinearSpeed(SpeedProfile):
+    """Speed keys ``(τ_k, v_k)`` joined linearly; distance is their exact integral.
+
+    On ``[τ_k, τ_{k+1}]`` with ``h = τ_{k+1} - τ_k`` and ``x = τ - τ_k``::
+
+        s(τ) = S_k + v_k·x + (v_{k+1} - v_k)·x² / (2h),   S_k = Σ_{j<k} h_j (v_j + v_{j+1}) / 2.
+
+    Before ``τ_0`` the follower waits at ``s = 0``; ``T = τ_{K-1}``; the total distance is
+    the area under the keys (clamped or wrapped onto the curve by the animation).
+
+    Args:
+        times: key times, strictly increasing, ``>= 0``, ``(K,)`` or ``(*batch, K)``.
+        speeds: key speeds ``>= 0``, same ``K``.
+
+    Raises:
+        TypeError: non-floating tensors.
+        ValueError: fewer than 2 keys, mismatched ``K``, non-increasing or negative times,
+            negative speeds, NaN/Inf values.
+    """
+
+    _fields = ("times", "speeds")
+
+    def __init__(self, times, speeds) -> None:
+        params = _tensors(times=times, speeds=speeds)
+        self.times, self.speeds = params["times"], params["speeds"]
+        _check_keys(self.times, self.speeds, ("times", "speeds"))
+        _check_positive("speeds", self.speeds, allow_zero=True)
+
+    @property
+    def batch_shape(self) -> torch.Size:
+        return torch.broadcast_shapes(self.times.shape[:-1], self.speeds.shape[:-1])
+
+    @property
+    def duration(self) -> Tensor:
+        return self.times[..., -1].expand(self.batch_shape)
+
+    def _cumulative(self) -> Tensor:
+        h = torch.diff(self.times, dim=-1)
+        area = 0.5 * h * (self.speeds[..., 1:] + self.speeds[..., :-1])
+        return torch.cat([torch.zeros_like(area[..., :1]), area.cumsum(-1)], dim=-1)
+
+    def _local(self, tau: Tensor):
+        idx, _ = _search(self.times, tau)
+        t0 = _gather(self.times, idx)
+        h = _gather(self.times, idx + 1) - t0
+        v0 = _gather(self.speeds, idx)
+        slope = (_gather(self.speeds, idx + 1) - v0) / h
+        x = (tau - t0).clamp(min=0.0)
+        return idx, x, v0, slope
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        idx, x, v0, slope = self._local(tau)
+        return _gather(self._cumulative(), idx) + v0 * x + 0.5 * slope * x * x
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        idx, x, v0, slope = self._local(tau)
+        before = tau < _gather(self.times, torch.zeros_like(idx))
+        v = v0 + slope * x
+        return torch.where(before, torch.zeros_like(v), v)
+
+
+def _pchip_slopes(x: Tensor, y: Tensor, rest: bool) -> Tensor:
+    """Monotone (Fritsch-Carlson / Fritsch-Butland) slopes, as SciPy's ``PchipInterpolator``."""
+    h = torch.diff(x, dim=-1)
+    delta = torch.diff(y, dim=-1) / h
+    batch = torch.broadcast_shapes(h.shape[:-1], delta.shape[:-1])
+    h, delta = h.expand(*batch, h.shape[-1]), delta.expand(*batch, delta.shape[-1])
+    if h.shape[-1] == 1:
+        m = torch.cat([delta, delta], dim=-1)
+    else:
+        d0, d1 = delta[..., :-1], delta[..., 1:]
+        h0, h1 = h[..., :-1], h[..., 1:]
+        w1, w2 = 2.0 * h1 + h0, h1 + 2.0 * h0
+        same = (d0 * d1) > 0
+        one = torch.ones_like(d0)
+        inner = (w1 + w2) / (w1 / torch.where(same, d0, one) + w2 / torch.where(same, d1, one))
+        inner = torch.where(same, inner, torch.zeros_like(inner))
+
+        def edge(ha, hb, da, db):
+            d = ((2.0 * ha + hb) * da - ha * db) / (ha + hb)
+            d = torch.where(torch.sign(d) != torch.sign(da), torch.zeros_like(d), d)
+            clip = (torch.sign(da) != torch.sign(db)) & (d.abs() > 3.0 * da.abs())
+            return torch.where(clip, 3.0 * da, d)
+
+        first = edge(h[..., 0], h[..., 1], delta[..., 0], delta[..., 1])
+        last = edge(h[..., -1], h[..., -2], delta[..., -1], delta[..., -2])
+        m = torch.cat([first[..., None], inner, last[..., None]], dim=-1)
+    if rest:
+        m = torch.cat([torch.zeros_like(m[..., :1]), m[..., 1:-1], torch.zeros_like(m[..., :1])],
+                      dim=-1)
+    return m
+
+
+class Checkpoints(SpeedProfile):
+    """Reach distance ``s_k`` at time ``τ_k`` ("be at s = 40 at τ = 12"), monotonically.
+
+    Between checkpoints ``s(τ)`` is the monotone piecewise-cubic Hermite interpolant
+    (PCHIP: Fritsch-Carlson slopes, the same as SciPy's ``PchipInterpolator``), so the
+    follower never moves backwards and never overshoots a checkpoint; the speed is
+    continuous. ``ends="rest"`` sets the speed to 0 at the first and last checkpoint
+    (start and stop at rest). Before ``τ_0`` the follower waits at ``s_0``; ``T = τ_{K-1}``.
+
+    Args:
+        times: strictly increasing times ``>= 0``, ``(K,)`` or ``(*batch, K)``.
+        distances: non-decreasing distances ``>= 0``, same ``K``.
+        ends: ``"pchip"`` (SciPy's one-sided end slopes) or ``"rest"``.
+
+    Raises:
+        TypeError: non-floating tensors.
+        ValueError: fewer than 2 keys, mismatched ``K``, non-increasing times, decreasing or
+            negative distances, NaN/Inf values, an unknown ``ends``.
+    """
+
+    _fields = ("times", "distances")
+
+    def __init__(self, times, distances, *, ends: str = "pchip") -> None:
+        self.ends = check_choice("ends", ends, ("pchip", "rest"))
+        params = _tensors(times=times, distances=distances)
+        self.times, self.distances = params["times"], params["distances"]
+        _check_keys(self.times, self.distances, ("times", "distances"))
+        if bool((torch.diff(self.distances, dim=-1) < 0).any()):
+            raise ValueError("distances must be non-decreasing (a follower cannot move back "
+                             "along the path); use ping-pong playback to reverse")
+        _check_positive("distances", self.distances, allow_zero=True)
+
+    @property
+    def batch_shape(self) -> torch.Size:
+        return torch.broadcast_shapes(self.times.shape[:-1], self.distances.shape[:-1])
+
+    @property
+    def duration(self) -> Tensor:
+        return self.times[..., -1].expand(self.batch_shape)
+
+    def _local(self, tau: Tensor):
+        slopes = _pchip_slopes(self.times, self.distances, self.ends == "rest")
+        idx, _ = _search(self.times, tau)
+        x0 = _gather(self.times, idx)
+        h = _gather(self.times, idx + 1) - x0
+        u = ((tau - x0) / h).clamp(0.0, 1.0)
+        return (u, h, _gather(self.distances, idx), _gather(self.distances, idx + 1),
+                _gather(slopes, idx), _gather(slopes, idx + 1))
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        u, h, y0, y1, m0, m1 = self._local(tau)
+        u2, u3 = u * u, u * u * u
+        return ((2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * m0
+                + (-2 * u3 + 3 * u2) * y1 + (u3 - u2) * h * m1)
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        u, h, y0, y1, m0, m1 = self._local(tau)
+        u2 = u * u
+        v = ((6 * u2 - 6 * u) * (y0 - y1) / h + (3 * u2 - 4 * u + 1) * m0 + (3 * u2 - 2 * u) * m1)
+        before = tau < _gather(self.times, torch.zeros_like(u, dtype=torch.long))
+        return torch.where(before, torch.zeros_like(v), v)
+
+
+class SpeedFunction(SpeedProfile):
+    """A user speed function ``v(τ)`` integrated to ``s(τ) = ∫_0^τ v``.
+
+    With ``antiderivative=S`` the distance is exact, ``s(τ) = S(τ) - S(0)``; otherwise it is
+    integrated with ``torchdiffeq.odeint`` (adaptive, to ``rtol``/``atol``) at exactly the
+    requested times, gradients flowing through the solver. Speeds should be ``>= 0`` for a
+    monotone path position (negative speeds move the follower back).
+
+    Args:
+        fn: ``v(τ)``: takes times ``(M,)`` and returns speeds ``(*batch, M)`` (or ``(M,)``).
+        duration: ``T > 0``, a number or ``(*batch,)`` tensor.
+        antiderivative: optional ``S(τ)`` with the same signature, ``S' = v``.
+        method: a ``torchdiffeq`` solver name (default ``"dopri5"``).
+        rtol, atol: solver tolerances.
+
+    Raises:
+        TypeError: ``fn`` or ``antiderivative`` not callable, non-floating tensors.
+        ValueError: ``duration <= 0`` or NaN/Inf, an ``fn`` whose output shape does not end
+            in the number of times it was given.
+    """
+
+    _fields = ("T",)
+
+    def __init__(self, fn: Callable[[Tensor], Tensor], duration, *,
+                 antiderivative: Callable[[Tensor], Tensor] | None = None,
+                 method: str = "dopri5", rtol: float = 1e-7, atol: float = 1e-9) -> None:
+        if not callable(fn):
+            raise TypeError(f"fn must be callable, got {type(fn).__name__}")
+        if antiderivative is not None and not callable(antiderivative):
+            raise TypeError(f"antiderivative must be callable, got "
+                            f"{type(antiderivative).__name__}")
+        self.fn, self.antiderivative = fn, antiderivative
+        self.method, self.rtol, self.atol = method, float(rtol), float(atol)
+        self.T = _tensors(duration=duration)["duration"]
+        _check_positive("duration", self.T)
+        probe = self._call(fn, "fn", torch.zeros(1, dtype=self.T.dtype, device=self.T.device))
+        self._batch = torch.broadcast_shapes(probe.shape[:-1], self.T.shape)
+
+    @staticmethod
+    def _call(fn, name: str, tau: Tensor) -> Tensor:
+        out = fn(tau)
+        if not isinstance(out, Tensor) or out.ndim < 1 or out.shape[-1] != tau.shape[-1]:
+            shape = tuple(out.shape) if isinstance(out, Tensor) else type(out).__name__
+            raise ValueError(f"{name} must return a tensor of shape (*batch, M) for times of "
+                             f"shape (M,) = {tuple(tau.shape)}, got {shape}")
+        return out
+
+    @property
+    def batch_shape(self) -> torch.Size:
+        return torch.Size(self._batch)
+
+    @property
+    def duration(self) -> Tensor:
+        return self.T.expand(self.batch_shape)
+
+    def _on_sorted(self, tau: Tensor, kind: str):
+        """Evaluate on the sorted unique values of ``tau`` (plus 0), then gather back."""
+        batch = torch.broadcast_shapes(self.batch_shape, tau.shape[:-1])
+        tau = tau.expand(*batch, tau.shape[-1])
+        zero = torch.zeros(1, dtype=tau.dtype, device=tau.device)
+        grid, inverse = torch.unique(torch.cat([zero, tau.detach().reshape(-1)]),
+                                     sorted=True, return_inverse=True)
+        inverse = inverse[1:].reshape(tau.shape)
+        if kind == "speed":
+            values = self._call(self.fn, "fn", grid)
+        elif self.antiderivative is not None:
+            values = self._call(self.antiderivative, "antiderivative", grid)
+            values = values - values[..., :1]
+        else:
+            values = self._integrate(grid)
+        values = values.expand(*batch, grid.shape[0])
+        return values.gather(-1, inverse)
+
+    def _integrate(self, grid: Tensor) -> Tensor:
+        from torchdiffeq import odeint
+
+        y0 = torch.zeros(self.batch_shape, dtype=grid.dtype, device=grid.device)
+        if grid.shape[0] == 1:
+            return y0[..., None]
+
+        def rhs(tau, _state):
+            v = self._call(self.fn, "fn", tau.reshape(1))[..., 0]
+            return v.expand(self.batch_shape)
+
+        sol = odeint(rhs, y0, grid, method=self.method, rtol=self.rtol, atol=self.atol)
+        return sol.movedim(0, -1)
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        return self._on_sorted(tau, "distance")
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        return self._on_sorted(tau, "speed")
+
+
+# ---------------------------------------------------------------------------- timeline
+class Timeline:
+    """A playback clock around a profile: frames at ``fps`` and a loop mode.
+
+    - ``"once"``: play ``[0, T]`` and hold the end.
+    - ``"loop"``: restart at ``τ mod T`` (period ``T``); :meth:`unwrapped_distance` keeps
+      counting laps, ``k·s(T) + s(τ mod T)``, for marker crossings.
+    - ``"ping-pong"``: forward then backward, period ``2T``; the speed changes sign.
+
+    Args:
+        profile: the :class:`SpeedProfile` to play.
+        mode: one of ``"once"``, ``"loop"``, ``"ping-pong"``.
+        fps: frames per second, ``> 0``.
+
+    Raises:
+        TypeError: ``profile`` not a :class:`SpeedProfile`, a non-string mode, non-real fps.
+        ValueError: an unknown mode, ``fps <= 0``.
+
+    Shape:
+        - ``tau``: ``(N,)`` or ``(*batch, N)``; outputs ``(*batch, N)``.
+    """
+
+    def __init__(self, profile: SpeedProfile, *, mode: str = "once", fps: float = 30.0) -> None:
+        if not isinstance(profile, SpeedProfile):
+            raise TypeError(f"profile must be a SpeedProfile, got {type(profile).__name__}")
+        self.profile = profile
+        self.mode = check_choice("mode", mode, LOOP_MODES)
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)):
+            raise TypeError(f"fps must be a real number, got {type(fps).__name__}")
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be a finite number > 0, got {fps}")
+        self.fps = float(fps)
+
+    @property
+    def period(self) -> Tensor:
+        """Length of one playback cycle, ``(*batch,)``: ``T`` (once, loop) or ``2T``."""
+        T = self.profile.duration
+        return 2.0 * T if self.mode == "ping-pong" else T
+
+    def frame_count(self) -> int:
+        """Frames in one cycle of the longest curve: ``once`` includes both ends
+        (``ceil(T·fps) + 1``); ``loop`` and ``ping-pong`` leave out the frame that repeats
+        the first (``ceil(period·fps)``)."""
+        longest = float(self.period.detach().max()) if self.period.numel() else 0.0
+        frames = math.ceil(longest * self.fps - 1e-9)
+        return frames + 1 if self.mode == "once" else max(frames, 1)
+
+    def frame_times(self, num_frames: int | None = None) -> Tensor:
+        """Times ``τ_k = k / fps`` of ``num_frames`` frames (default :meth:`frame_count`)."""
+        n = self.frame_count() if num_frames is None else check_positive_int("num_frames",
+                                                                              num_frames)
+        p = self.profile
+        return torch.arange(n, dtype=p.dtype, device=p.device) / self.fps
+
+    def _cycle(self, tau) -> tuple[Tensor, Tensor, Tensor]:
+        tau, _ = self.profile._prepare(tau)
+        T = self.profile.duration[..., None]
+        if self.mode == "once":
+            return tau, torch.zeros_like(tau + T), torch.ones_like(tau + T)
+        period = 2.0 * T if self.mode == "ping-pong" else T
+        safe = torch.where(period > 0, period, torch.ones_like(period))
+        laps = torch.floor(tau / safe).detach()
+        r = tau - laps * safe
+        if self.mode == "loop":
+            return r, laps, torch.ones_like(r)
+        back = r > T
+        return torch.where(back, 2.0 * T - r, r), laps, torch.where(back, -1.0, 1.0).to(r.dtype)
+
+    def local_time(self, tau) -> Tensor:
+        """Profile time after the loop mode, in ``[0, T]``, ``(*batch, N)``."""
+        return self._cycle(tau)[0]
+
+    def distance(self, tau) -> Tensor:
+        """Distance along the path at playback time ``τ``, ``(*batch, N)``."""
+        return self.profile.distance(self.local_time(tau))
+
+    def speed(self, tau) -> Tensor:
+        """Signed speed ``ds/dτ`` (negative on the way back in ping-pong), ``(*batch, N)``."""
+        local, _, sign = self._cycle(tau)
+        return sign * self.profile.speed(local)
+
+    def unwrapped_distance(self, tau) -> Tensor:
+        """Distance counting completed loops, ``laps·s(T) + s(local τ)`` (``"loop"`` mode);
+        equal to :meth:`distance` otherwise. Feed it to marker crossing queries."""
+        local, laps, _ = self._cycle(tau)
+        s = self.profile.distance(local)
+        if self.mode != "loop":
+            return s
+        return s + laps * self.profile.total_distance[..., None]
