@@ -1,0 +1,376 @@
+"""BSpline and NURBS against Cox-de Boor, scipy, explicit rational sums and autograd."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.interpolate import BSpline as ScipyBSpline
+
+from torcharc import BSpline
+
+F64 = torch.float64
+CUDA = torch.cuda.is_available()
+
+
+# ---------------------------------------------------------------------------- references
+def cox_de_boor(i: int, p: int, u: float, knots: list[float], last_span: int) -> float:
+    """``N_{i,p}(u)`` by the Cox-de Boor recursion, scalar Python, ``0/0 := 0``.
+
+    Degree-0 functions are the half-open indicators ``[k_i, k_{i+1})``, except that the
+    domain end ``u = knots[n]`` belongs to the last non-empty span ``last_span``.
+    """
+    if p == 0:
+        if u == knots[last_span + 1]:
+            return 1.0 if i == last_span else 0.0
+        return 1.0 if knots[i] <= u < knots[i + 1] else 0.0
+    out = 0.0
+    den = knots[i + p] - knots[i]
+    if den > 0:
+        out += (u - knots[i]) / den * cox_de_boor(i, p - 1, u, knots, last_span)
+    den = knots[i + p + 1] - knots[i + 1]
+    if den > 0:
+        out += (knots[i + p + 1] - u) / den * cox_de_boor(i + 1, p - 1, u, knots, last_span)
+    return out
+
+
+def reference_curve(ctrl: np.ndarray, knots: list[float], p: int, t: np.ndarray,
+                    weights: np.ndarray | None = None) -> np.ndarray:
+    """``Σ N_i w_i P_i / Σ N_i w_i`` at ``u = k_p + t (k_n - k_p)``, term by term."""
+    n = ctrl.shape[0]
+    a, b = knots[p], knots[n]
+    last_span = max(i for i in range(len(knots) - 1) if knots[i] < b)
+    w = np.ones(n) if weights is None else weights
+    out = np.zeros((len(t), ctrl.shape[1]))
+    for j, tj in enumerate(t):
+        u = b if tj == 1.0 else a + tj * (b - a)
+        basis = np.array([cox_de_boor(i, p, u, knots, last_span) for i in range(n)])
+        out[j] = (basis * w) @ ctrl / (basis * w).sum()
+    return out
+
+
+def autograd_derivatives(curve, t: torch.Tensor, order: int) -> list[torch.Tensor]:
+    """Derivatives of the positions by reverse-mode autograd (P(t_j) depends on t_j only)."""
+    t = t.clone().requires_grad_(True)
+    out = [curve(t)]
+    for _ in range(order):
+        prev = out[-1]
+        cols = [torch.autograd.grad(prev[:, j].sum(), t, create_graph=True)[0]
+                for j in range(prev.shape[1])]
+        out.append(torch.stack(cols, dim=-1))
+    return [o.detach() for o in out]
+
+
+def rel_err(a: torch.Tensor, b: torch.Tensor) -> float:
+    return float((a - b).abs().max() / b.abs().max().clamp_min(1e-300))
+
+
+def random_points(*shape: int, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn(*shape, generator=g, dtype=F64)
+
+
+def knot_vectors(p: int, n: int) -> dict[str, list[float]]:
+    """Knot vectors for ``n`` points of degree ``p``: clamped uniform, clamped non-uniform with
+    an interior knot of multiplicity ``p`` (a C0 joint), and unclamped non-uniform."""
+    m = n + p + 1
+    inner = n - p - 1                                           # interior knot count
+    uniform = [0.0] * p + list(np.linspace(0.0, 1.0, inner + 2)) + [1.0] * p
+    rng = np.random.default_rng(p)
+    interior = sorted(rng.uniform(0.1, 0.9, inner - p)) + [0.55] * p
+    nonuniform = [0.0] * (p + 1) + sorted(interior) + [3.0] * (p + 1)
+    unclamped = list(np.cumsum(rng.uniform(0.2, 1.0, m)))
+    return {"uniform": uniform, "multiple": nonuniform, "unclamped": unclamped}
+
+
+T = np.concatenate([np.linspace(0.0, 1.0, 41), [0.3141, 0.999999]])
+
+
+# ---------------------------------------------------------------------------- positions
+@pytest.mark.parametrize("kind", ["uniform", "multiple", "unclamped"])
+@pytest.mark.parametrize("p", range(1, 6))
+def test_positions_match_cox_de_boor(p, kind):
+    n = 2 * p + 3
+    knots = knot_vectors(p, n)[kind]
+    ctrl = random_points(n, 3, seed=p)
+    curve = BSpline(ctrl, p, None if kind == "uniform" else torch.tensor(knots, dtype=F64))
+    got = curve(torch.from_numpy(T)).numpy()
+    want = reference_curve(ctrl.numpy(), knots, p, T)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["uniform", "multiple", "unclamped"])
+@pytest.mark.parametrize("p", range(1, 6))
+def test_derivatives_match_scipy(p, kind):
+    n = 2 * p + 3
+    knots = np.array(knot_vectors(p, n)[kind])
+    ctrl = random_points(n, 2, seed=10 + p)
+    curve = BSpline(ctrl, p, torch.from_numpy(knots))
+    # Avoid the C0 knot of the "multiple" vector, where derivatives jump.
+    t = np.linspace(0.0, 1.0, 37)
+    a, b = knots[p], knots[n]
+    u = a + t * (b - a)
+    got = curve.derivatives(torch.from_numpy(t), p + 2)
+    ref = ScipyBSpline(knots, ctrl.numpy(), p)
+    # scipy differentiates across an interior knot of multiplicity p only once (C0 joint).
+    for k in range(2 if kind == "multiple" else p + 1):
+        want = (ref.derivative(k) if k else ref)(u) * (b - a) ** k
+        if kind == "multiple":
+            keep = np.abs(u - 0.55) > 1e-9
+            want, g = want[keep], got[k].numpy()[keep]
+        else:
+            g = got[k].numpy()
+        scale = np.abs(want).max()
+        np.testing.assert_allclose(g, want, rtol=0, atol=1e-11 * scale)
+    for k in (p + 1, p + 2):                               # beyond the degree: exactly zero
+        assert torch.count_nonzero(got[k]) == 0
+
+
+@pytest.mark.parametrize("kind", ["uniform", "multiple", "unclamped"])
+@pytest.mark.parametrize("p", [1, 3, 5])
+def test_derivatives_match_autograd(p, kind):
+    n = 2 * p + 3
+    knots = torch.tensor(knot_vectors(p, n)[kind], dtype=F64)
+    curve = BSpline(random_points(n, 2, seed=40 + p), p, knots)
+    t = torch.linspace(0.0, 1.0, 29, dtype=F64)
+    got = curve.derivatives(t, p)
+    want = autograd_derivatives(curve, t, p)
+    for k in range(p + 1):
+        assert rel_err(got[k], want[k]) <= 1e-9, k
+
+
+def test_domain_maps_onto_t_with_chain_rule():
+    knots = torch.tensor([2.0, 2.0, 2.0, 2.5, 4.0, 4.0, 4.0], dtype=F64)
+    ctrl = random_points(4, 2, seed=3)
+    curve = BSpline(ctrl, 2, knots)
+    ref = ScipyBSpline(knots.numpy(), ctrl.numpy(), 2)
+    t = np.array([0.0, 0.25, 0.6, 1.0])
+    u = 2.0 + 2.0 * t
+    d = curve.derivatives(torch.from_numpy(t), 2)
+    np.testing.assert_allclose(d[0].numpy(), ref(u), atol=1e-13)
+    np.testing.assert_allclose(d[1].numpy(), 2.0 * ref.derivative(1)(u), atol=1e-12)
+    np.testing.assert_allclose(d[2].numpy(), 4.0 * ref.derivative(2)(u), atol=1e-11)
+
+
+@pytest.mark.parametrize("p", [1, 2, 3, 5])
+def test_clamped_ends_interpolate(p):
+    ctrl = random_points(2, 3, p + 3, 2, seed=p)
+    w = 0.5 + random_points(2, 3, p + 3, seed=p + 1).abs()
+    for curve in (BSpline(ctrl, p), BSpline(ctrl, p, weights=w)):
+        ends = curve(torch.tensor([0.0, 1.0], dtype=F64))
+        torch.testing.assert_close(ends[..., 0, :], ctrl[..., 0, :], rtol=0, atol=1e-14)
+        torch.testing.assert_close(ends[..., 1, :], ctrl[..., -1, :], rtol=0, atol=1e-14)
+
+
+# ---------------------------------------------------------------------------- NURBS
+@pytest.mark.parametrize("p", [1, 2, 3, 4])
+def test_nurbs_matches_explicit_rational_sum(p):
+    n = p + 5
+    knots = knot_vectors(p, n)["multiple"]
+    ctrl = random_points(n, 3, seed=20 + p)
+    w = np.random.default_rng(p).uniform(0.2, 3.0, n)
+    curve = BSpline(ctrl, p, torch.tensor(knots, dtype=F64), torch.from_numpy(w))
+    assert curve.rational
+    got = curve(torch.from_numpy(T)).numpy()
+    want = reference_curve(ctrl.numpy(), knots, p, T, weights=w)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def quarter_circle(dtype=F64) -> BSpline:
+    ctrl = torch.tensor([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], dtype=dtype)
+    w = torch.tensor([1.0, math.sqrt(0.5), 1.0], dtype=dtype)
+    return BSpline(ctrl, 2, weights=w)
+
+
+def test_nurbs_quarter_circle_lies_on_unit_circle():
+    curve = quarter_circle()
+    t = torch.linspace(0.0, 1.0, 201, dtype=F64)
+    p, v, a = curve.derivatives(t, 2)
+    r2 = (p * p).sum(-1)
+    torch.testing.assert_close(r2, torch.ones_like(r2), rtol=0, atol=1e-15)
+    # |P|² = 1 differentiated: P·P' = 0 and P·P'' + |P'|² = 0.
+    assert float((p * v).sum(-1).abs().max()) < 1e-14
+    assert float(((p * a).sum(-1) + (v * v).sum(-1)).abs().max()) < 1e-13
+    # End tangents: (0, 2·w1/w0) at t=0, as the NURBS end-derivative formula p·w1/w0·(P1-P0).
+    torch.testing.assert_close(v[0], torch.tensor([0.0, 2 * math.sqrt(0.5)], dtype=F64))
+    torch.testing.assert_close(quarter_circle(torch.float32)(t.float()), p.float())
+
+
+@pytest.mark.parametrize("p", [2, 3])
+def test_nurbs_derivatives_match_autograd(p):
+    n = p + 4
+    knots = torch.tensor(knot_vectors(p, n)["unclamped"], dtype=F64)
+    ctrl = random_points(n, 3, seed=30 + p)
+    w = torch.from_numpy(np.random.default_rng(p).uniform(0.3, 2.5, n))
+    curve = BSpline(ctrl, p, knots, w)
+    t = torch.linspace(0.0, 1.0, 23, dtype=F64)
+    order = p + 2                                   # rational: non-zero beyond the degree
+    got = curve.derivatives(t, order)
+    want = autograd_derivatives(curve, t, order)
+    for k in range(order + 1):
+        assert rel_err(got[k], want[k]) <= 1e-9, k
+    assert float(got[p + 1].abs().max()) > 1e-3
+
+
+def test_gradcheck_control_points_and_weights():
+    ctrl = random_points(5, 2, seed=4).requires_grad_(True)
+    w = (1.0 + random_points(5, seed=5).abs()).requires_grad_(True)
+    t = torch.linspace(0.0, 1.0, 7, dtype=F64)
+
+    def f(c, ww):
+        d = BSpline(c, 3, weights=ww).derivatives(t, 2)
+        return d[0], d[1], d[2]
+
+    assert torch.autograd.gradcheck(f, (ctrl, w))
+
+
+# ---------------------------------------------------------------------------- closed
+def uniform_cubic_closed(ctrl: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """Periodic uniform cubic B-spline in matrix form, segment ``i`` blends ``P_i..P_{i+3}``."""
+    n = ctrl.shape[0]
+    s = t * n
+    i = torch.clamp(s.floor(), max=n - 1).long()
+    u = (s - i)[:, None]
+    b = [(1 - u) ** 3 / 6, (3 * u**3 - 6 * u**2 + 4) / 6, (-3 * u**3 + 3 * u**2 + 3 * u + 1) / 6,
+         u**3 / 6]
+    return sum(b[j] * ctrl[(i + j) % n] for j in range(4))
+
+
+def test_closed_cubic_matches_uniform_matrix_form():
+    ctrl = random_points(6, 2, seed=7)
+    curve = BSpline(ctrl, 3, closed=True)
+    assert curve.closed
+    t = torch.linspace(0.0, 1.0, 61, dtype=F64)
+    torch.testing.assert_close(curve(t), uniform_cubic_closed(ctrl, t), rtol=0, atol=1e-14)
+    torch.testing.assert_close(curve.breakpoints, torch.linspace(0, 1, 7, dtype=F64))
+
+
+@pytest.mark.parametrize("p", [1, 2, 3, 4])
+def test_closed_curve_is_periodic_with_cp_minus_1_continuity(p):
+    n = p + 3
+    ctrl = random_points(2, n, 3, seed=p)
+    w = 0.5 + random_points(2, n, seed=p).abs()
+    for curve in (BSpline(ctrl, p, closed=True), BSpline(ctrl, p, weights=w, closed=True)):
+        d = curve.derivatives(torch.tensor([0.0, 1.0], dtype=F64), p)
+        for k in range(p):                           # C^(p-1) across t = 0 ≡ 1
+            scale = float(d[k].abs().max())
+            torch.testing.assert_close(d[k][..., 0, :], d[k][..., 1, :], rtol=0,
+                                       atol=1e-12 * scale)
+        if not curve.rational:                       # the p-th derivative jumps in general
+            assert float((d[p][..., 0, :] - d[p][..., 1, :]).abs().max()) > 1e-6
+        # ... and at the interior joints: one-sided values agree to O(h).
+        joints = curve.breakpoints[1:-1]
+        h = 1e-7
+        left = curve.derivatives(joints - h, p - 1)
+        right = curve.derivatives(joints + h, p - 1)
+        for k in range(p):
+            scale = 1.0 + float(left[k].abs().max())
+            assert float((left[k] - right[k]).abs().max()) < 1e-4 * scale
+
+
+# ---------------------------------------------------------------------------- API
+def test_breakpoints_are_distinct_interior_knots():
+    knots = torch.tensor([0, 0, 0, 0.25, 0.25, 0.7, 1, 1, 1], dtype=F64)
+    curve = BSpline(random_points(6, 2), 2, knots)
+    torch.testing.assert_close(curve.breakpoints, torch.tensor([0, 0.25, 0.7, 1], dtype=F64))
+    # Unclamped: only knots inside the valid domain [k_p, k_n] = [2, 6] count.
+    curve = BSpline(random_points(6, 2), 2, torch.arange(9.0, dtype=F64))
+    torch.testing.assert_close(curve.breakpoints,
+                               torch.tensor([0, 0.25, 0.5, 0.75, 1], dtype=F64))
+    assert curve.breakpoints.dtype == F64
+    assert BSpline(random_points(4, 2), 3).breakpoints.tolist() == [0.0, 1.0]
+
+
+def test_batched_curves_and_t():
+    ctrl = random_points(2, 3, 6, 2, seed=9)
+    w = 0.5 + random_points(2, 3, 6, seed=9).abs()
+    curve = BSpline(ctrl, 3, weights=w)
+    assert curve.batch_shape == (2, 3) and curve.dim == 2
+    t = torch.rand(2, 3, 11, dtype=F64)
+    got = curve.derivatives(t, 2)
+    for i in range(2):
+        for j in range(3):
+            single = BSpline(ctrl[i, j], 3, weights=w[i, j]).derivatives(t[i, j], 2)
+            for k in range(3):
+                torch.testing.assert_close(got[k][i, j], single[k], rtol=1e-13, atol=1e-13)
+    shared = curve(t[0, 0])
+    assert shared.shape == (2, 3, 11, 2)
+    torch.testing.assert_close(shared[1, 2], BSpline(ctrl[1, 2], 3, weights=w[1, 2])(t[0, 0]))
+    # A single curve against a batch of parameters broadcasts.
+    single = BSpline(ctrl[0, 0], 3)
+    assert single(t).shape == (2, 3, 11, 2)
+    assert single(torch.tensor(0.5, dtype=F64)).shape == (2,)
+
+
+def test_learnable_parameters_knots_buffer_and_gradients():
+    ctrl = random_points(5, 2, seed=1)
+    w = torch.ones(5, dtype=F64)
+    curve = BSpline(ctrl, 2, weights=w, learnable=True)
+    names = {name for name, _ in curve.named_parameters()}
+    assert names == {"control_points", "weights"}
+    assert "knots" in dict(curve.named_buffers())
+    curve.speed(torch.linspace(0, 1, 9, dtype=F64)).sum().backward()
+    assert curve.control_points.grad.abs().sum() > 0
+    assert curve.weights.grad.abs().sum() > 0
+    frozen = BSpline(ctrl, 2)
+    assert list(frozen.parameters()) == [] and frozen.weights is None and not frozen.rational
+
+
+def test_dtype_conversion_and_float32():
+    curve = BSpline(random_points(5, 2).float(), 3, torch.tensor([0, 0, 0, 0, .4, 1, 1, 1, 1.]))
+    assert curve.dtype == torch.float32 and curve.knots.dtype == torch.float32
+    t32 = torch.linspace(0, 1, 9)
+    out32 = curve(t32)
+    curve = curve.double()
+    assert curve.knots.dtype == F64 and curve.breakpoints.dtype == F64
+    torch.testing.assert_close(curve(t32.double()).float(), out32)
+
+
+@pytest.mark.skipif(not CUDA, reason="needs a CUDA device")
+def test_cuda_matches_cpu():
+    ctrl = random_points(3, 7, 3, seed=2)
+    w = 0.5 + random_points(3, 7, seed=2).abs()
+    cpu = BSpline(ctrl, 3, torch.tensor([0, 0, 0, 0, .2, .5, .5, 1, 1, 1, 1.], dtype=F64), w)
+    gpu = cpu.to("cuda")
+    t = torch.rand(3, 17, dtype=F64)
+    for a, b in zip(cpu.derivatives(t, 3), gpu.derivatives(t.cuda(), 3), strict=True):
+        torch.testing.assert_close(b.cpu(), a)
+
+
+# ---------------------------------------------------------------------------- validation
+def test_validation_errors():
+    pts = random_points(5, 2)
+    with pytest.raises(ValueError, match=r"n \+ degree \+ 1 = 5 \+ 3 \+ 1 = 9 entries"):
+        BSpline(pts, 3, torch.linspace(0, 1, 8, dtype=F64))
+    with pytest.raises(ValueError, match="knots must be a 1-D tensor"):
+        BSpline(pts, 3, torch.zeros(2, 9, dtype=F64))
+    with pytest.raises(ValueError, match=r"non-decreasing, but knots\[4\] = 0.6 > knots\[5\]"):
+        BSpline(pts, 3, torch.tensor([0, 0, 0, 0, 0.6, 0.5, 1, 1, 1], dtype=F64))
+    with pytest.raises(ValueError, match="knots must be finite"):
+        BSpline(pts, 3, torch.tensor([0, 0, 0, 0, float("nan"), 1, 1, 1, 1], dtype=F64))
+    with pytest.raises(ValueError, match="non-empty valid domain"):
+        BSpline(pts, 3, torch.tensor([0, 0, 0, 1, 1, 1, 1, 1, 1], dtype=F64))
+    with pytest.raises(ValueError, match="weights must be > 0"):
+        BSpline(pts, 3, weights=torch.tensor([1, 1, 0, 1, 1], dtype=F64))
+    with pytest.raises(ValueError, match="weights must be > 0"):
+        BSpline(pts, 3, weights=torch.tensor([1, 1, -2, 1, 1], dtype=F64))
+    with pytest.raises(ValueError, match="weights must be finite"):
+        BSpline(pts, 3, weights=torch.tensor([1, 1, float("inf"), 1, 1], dtype=F64))
+    with pytest.raises(ValueError, match=r"weights must have shape \(\*batch, n\) = \(5,\)"):
+        BSpline(pts, 3, weights=torch.ones(4, dtype=F64))
+    with pytest.raises(ValueError, match="degree must be >= 1"):
+        BSpline(pts, 0)
+    with pytest.raises(TypeError, match="degree must be an int"):
+        BSpline(pts, 2.0)
+    with pytest.raises(ValueError, match=r"at least 4 points .*degree-3 BSpline"):
+        BSpline(random_points(3, 2), 3)
+    with pytest.raises(ValueError, match="knots cannot be given with closed=True"):
+        BSpline(pts, 3, torch.linspace(0, 1, 9, dtype=F64), closed=True)
+    with pytest.raises(ValueError, match="control_points must be finite"):
+        BSpline(torch.full((5, 2), float("nan")), 3)
+    with pytest.raises(TypeError, match="control_points must be a floating-point tensor"):
+        BSpline(torch.zeros(5, 2, dtype=torch.long), 3)
+    with pytest.raises(TypeError, match="knots must be a floating-point tensor"):
+        BSpline(pts, 3, torch.arange(9))
