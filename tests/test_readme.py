@@ -48,8 +48,8 @@ def _exec_blocks(blocks: list[str], name: str) -> str:
 # ----------------------------------------------------------------------------- README
 def test_readme_quick_example_runs():
     blocks = _blocks(README.read_text(), "python")
-    assert len(blocks) == 1, "README.md should have exactly one python example"
-    out = _exec_blocks(blocks, "README.md")
+    assert blocks, "README.md has no python example"
+    out = _exec_blocks(blocks, "README.md")          # one namespace, in order
     factor = float(re.search(r"speed varies by a factor of ([\d.]+)", out)[1])
     assert factor > 1.0
 
