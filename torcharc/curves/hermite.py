@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from .._validation import check_device, control_points
+from .._validation import as_float_tensor, check_device, control_points
 from .bezier import PiecewiseBezier
 
 Tensor = torch.Tensor
@@ -59,13 +59,14 @@ class Hermite(PiecewiseBezier):
     def __init__(self, points, tangents, *, learnable: bool = False) -> None:
         super().__init__()
         pts = control_points("points", points, min_points=2, what="(one segment)")
-        tan = control_points("tangents", tangents, min_points=1)
+        tan = as_float_tensor("tangents", tangents)
+        check_device("tangents", tan, pts.device)
+        tan = control_points("tangents", tan, min_points=1)
         if tan.shape != pts.shape:
             raise ValueError(
                 f"tangents must have the same shape as points (one tangent per point), got "
                 f"points of shape {tuple(pts.shape)} and tangents of shape {tuple(tan.shape)}"
             )
-        check_device("tangents", tan, pts.device)
         dtype = torch.promote_types(pts.dtype, tan.dtype)
         self._store("points", pts.to(dtype), learnable)
         self._store("tangents", tan.to(dtype), learnable)
