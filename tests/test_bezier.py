@@ -219,3 +219,12 @@ def test_spline_errors():
         BezierSpline(torch.zeros(4, 2), degree=3.0)
     with pytest.raises(ValueError, match="degree must be >= 1"):
         BezierSpline(torch.zeros(4, 2), degree=0)
+
+
+def test_gradcheck_control_points_and_t():
+    ctrl = random_ctrl(5, 2, seed=6).requires_grad_(True)
+    t = torch.tensor([0.05, 0.2, 0.7, 0.95], dtype=F64, requires_grad=True)  # inside (0, 1)
+    assert torch.autograd.gradcheck(lambda c, s: Bezier(c).derivatives(s, 2), (ctrl, t))
+    spline = random_ctrl(7, 2, seed=7).requires_grad_(True)
+    s = torch.tensor([0.1, 0.4, 0.6, 0.9], dtype=F64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda c, u: BezierSpline(c).derivatives(u, 2), (spline, s))

@@ -275,3 +275,16 @@ def test_errors():
         CatmullRom(WAYPOINTS[:1])
     with pytest.raises(TypeError, match="points must be a floating-point tensor"):
         CatmullRom(WAYPOINTS.long())
+
+
+@pytest.mark.parametrize("alpha", ALPHAS)
+@pytest.mark.parametrize("closed", [False, True])
+def test_gradcheck_points(alpha, closed):
+    t = torch.tensor([0.0, 0.13, 0.5, 0.77, 1.0], dtype=F64)
+
+    def f(points):
+        pos, vel = CatmullRom(points, alpha=alpha, closed=closed).derivatives(t, 1)
+        return pos, vel
+
+    pts = WAYPOINTS[:4].clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(f, (pts,))

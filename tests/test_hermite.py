@@ -124,3 +124,13 @@ def test_errors():
         Hermite(p, torch.full_like(v, math.nan))
     with pytest.raises(ValueError, match=r"tangents must have shape \(\*batch, n, D\)"):
         Hermite(p, v[0])
+
+
+def test_gradcheck_points_tangents():
+    p, v = data(3, 2, seed=5)
+    t = torch.tensor([0.0, 0.3, 0.5, 0.8, 1.0], dtype=F64)
+
+    def f(points, tangents):
+        return Hermite(points, tangents).derivatives(t, 2)[0:3]
+
+    assert torch.autograd.gradcheck(f, (p.requires_grad_(True), v.requires_grad_(True)))

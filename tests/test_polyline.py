@@ -89,3 +89,9 @@ def test_errors():
         Polyline(POINTS, closed="yes")
     with pytest.raises(ValueError, match="points must be finite"):
         Polyline(torch.tensor([[0.0, 0.0], [float("inf"), 1.0]]))
+
+
+def test_gradcheck_points_and_t():
+    t = torch.tensor([0.1, 0.4, 0.6, 0.9], dtype=F64, requires_grad=True)
+    pts = POINTS.clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda p, s: Polyline(p, closed=True)(s), (pts, t))
