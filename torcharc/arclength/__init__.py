@@ -1,0 +1,7 @@
+"""Arc length ``s(t)``: adaptive Gauss–Legendre quadrature, torchdiffeq, and lookup tables."""
+
+from .api import arc_length
+from .pieces import piece_edges
+from .table import ArcLengthTable
+
+__all__ = ["ArcLengthTable", "arc_length", "piece_edges"]

@@ -1,0 +1,52 @@
+"""Gauss–Legendre rules applied to batches of intervals.
+
+All integrals in torcharc are of the speed ``‖P'(t)‖`` over parameter intervals that lie
+inside one smooth piece of the curve, where Gauss–Legendre converges geometrically.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import torch
+
+from .._math import safe_norm
+
+Tensor = torch.Tensor
+
+
+@functools.lru_cache(maxsize=64)
+def _legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(n)
+    # Map from [-1, 1] to [0, 1] once, in float64.
+    return (x + 1.0) / 2.0, w / 2.0
+
+
+def gauss_legendre(n: int, dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor]:
+    """Nodes and weights of the ``n``-point Gauss–Legendre rule on ``[0, 1]``, each ``(n,)``."""
+    x, w = _legendre(int(n))
+    return (torch.as_tensor(x, dtype=dtype, device=device),
+            torch.as_tensor(w, dtype=dtype, device=device))
+
+
+def interval_lengths(curve, lo: Tensor, hi: Tensor, n: int) -> Tensor:
+    """``∫_lo^hi ‖P'(t)‖ dt`` with the ``n``-point rule, per interval.
+
+    Shape:
+        - ``lo``, ``hi``: ``(*batch, I)`` interval ends (any order; ``hi < lo`` gives a
+          negative integral).
+        - returns: ``(*batch, I)``.
+    """
+    x, w = gauss_legendre(n, lo.dtype, lo.device)
+    h = hi - lo
+    nodes = lo.unsqueeze(-1) + h.unsqueeze(-1) * x          # (*batch, I, n)
+    v = speed_at_intervals(curve, nodes)
+    return (v * w).sum(-1) * h
+
+
+def speed_at_intervals(curve, nodes: Tensor) -> Tensor:
+    """Speeds at ``nodes`` of shape ``(*batch, I, n)`` (batch as the curve's), same shape."""
+    lead = nodes.shape[:-2]
+    v = safe_norm(curve.velocity(nodes.reshape(*lead, -1)))
+    return v.reshape(*v.shape[:-1], *nodes.shape[-2:])

@@ -1,0 +1,68 @@
+"""Arc length by integrating ``ds/dt = ‖P'(t)‖`` with torchdiffeq.
+
+Every piece ``[a_j, b_j]`` of every curve is integrated at once, in its own pseudo-time
+``σ ∈ [0, 1]`` (``t = a_j + σ (b_j - a_j)``), so the solver never steps across a joint or a
+cusp. Queries ``s(t_q)`` get states of their own, integrated from the start of their piece.
+States are divided by a rough size estimate so the tolerances act relatively for curves
+of any scale.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .._math import safe_norm
+from .._odeint import ODEOptions, solve
+
+Tensor = torch.Tensor
+
+
+class _SpeedAlongSegments(nn.Module):
+    """``d/dσ y = (b - a) ‖P'(a + σ (b - a))‖ / scale`` for a set of parameter segments."""
+
+    def __init__(self, curve, start: Tensor, width: Tensor, scale: Tensor) -> None:
+        super().__init__()
+        self.curve = curve
+        self.start, self.width, self.scale = start, width, scale
+
+    def forward(self, sigma: Tensor, y: Tensor) -> Tensor:
+        t = self.start + sigma * self.width
+        return self.width * safe_norm(self.curve.velocity(t)) / self.scale
+
+
+def _scale(curve, start: Tensor, width: Tensor) -> Tensor:
+    """A rough length of each segment (5-point average speed × width), never 0."""
+    with torch.no_grad():
+        frac = torch.tensor([0.1, 0.3, 0.5, 0.7, 0.9], dtype=start.dtype, device=start.device)
+        t = (start.unsqueeze(-1) + width.unsqueeze(-1) * frac)
+        v = safe_norm(curve.velocity(t.reshape(*t.shape[:-2], -1))).reshape(t.shape)
+        est = v.mean(-1) * width
+        return torch.where(est > 0, est, torch.ones_like(est))
+
+
+def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions) -> Tensor:
+    """``∫_{start}^{start+width} ‖P'‖ dt`` per segment by one ODE solve, ``(*batch, M)``."""
+    scale = _scale(curve, start, width)
+    func = _SpeedAlongSegments(curve, start, width, scale)
+    y0 = torch.zeros_like(start)
+    grid = torch.tensor([0.0, 1.0], dtype=start.dtype, device=start.device)
+    params = tuple(p for p in curve.parameters() if p.requires_grad)
+    y1 = solve(func, y0, grid, opts, adjoint_params=params)[-1]
+    return y1 * scale
+
+
+def ode_arc_length(curve, edges: Tensor, t: Tensor | None, opts: ODEOptions):
+    """Total length ``(*batch,)`` (``t=None``) or ``s(t)`` ``(*batch, N)`` by ODE."""
+    lo, hi = edges[..., :-1], edges[..., 1:]
+    pieces = lo.shape[-1]
+    if t is None:
+        return ode_segment_lengths(curve, lo, hi - lo, opts).sum(-1)
+    j = torch.searchsorted(edges[..., 1:-1].contiguous(), t.detach().contiguous(), right=True)
+    a = torch.gather(lo, -1, j)
+    start = torch.cat([lo, a], -1)
+    width = torch.cat([hi - lo, t - a], -1)
+    y = ode_segment_lengths(curve, start, width, opts)
+    piece_len, partial = y[..., :pieces], y[..., pieces:]
+    piece_start = torch.cumsum(piece_len, -1) - piece_len
+    return torch.gather(piece_start, -1, j) + partial

@@ -1,0 +1,70 @@
+"""Split a curve into smooth pieces: its breakpoints plus interior slow points (cusps).
+
+Between pieces the speed may jump (segment joints) or have a kink (a cusp, where
+``P'(t) = 0`` and ``‖P'‖`` behaves like ``|t - t0|``). Polynomial quadrature and
+interpolation converge slowly across either, so every arc-length method works piece by piece.
+"""
+
+from __future__ import annotations
+
+import torch
+
+Tensor = torch.Tensor
+
+# A piece is split at its slowest interior point when that speed is below this fraction of the
+# piece's fastest sampled speed: cusps (speed 0) and sharp slow turns, where |P'| has a kink or
+# nearly so. Above it the speed is smooth enough for Gauss–Legendre on the whole piece.
+SLOW_FRACTION = 0.05
+_SAMPLES = 16
+_NEWTON_STEPS = 12
+
+
+def curve_breakpoints(curve) -> Tensor:
+    """The curve's breakpoints expanded to ``(*batch, K + 1)``."""
+    b = curve.breakpoints
+    return b.expand(*curve.batch_shape, b.shape[-1]) if b.ndim == 1 else b
+
+
+@torch.no_grad()
+def piece_edges(curve, split_slow: bool = True) -> Tensor:
+    """Edges of the curve's smooth pieces, ``(*batch, P + 1)``, sorted, from 0 to 1.
+
+    Starts from :attr:`Curve.breakpoints`; with ``split_slow`` each piece whose slowest
+    sampled speed is below ``SLOW_FRACTION`` of its fastest is split at its speed minimum,
+    located by safeguarded Newton on ``d/dt ‖P'‖² / 2 = P'·P'' = 0``. Curves of a batch
+    that need no split get a zero-width piece instead, so every curve has the same count.
+    Edges carry no gradient (they are positions of knots, not values).
+    """
+    edges = curve_breakpoints(curve).detach()
+    if not split_slow:
+        return edges
+    lo, hi = edges[..., :-1], edges[..., 1:]
+    frac = torch.linspace(0.0, 1.0, _SAMPLES + 2, dtype=edges.dtype, device=edges.device)
+    grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
+    lead = grid.shape[:-2]
+    vel = curve.velocity(grid.reshape(*lead, -1))
+    speed = vel.norm(dim=-1).reshape(grid.shape)
+    vmax = speed.amax(-1)
+    interior = speed[..., 1:-1]
+    vmin, i = interior.min(-1)
+    slow = (vmin < SLOW_FRACTION * vmax) & (hi > lo)
+    if not bool(slow.any()):
+        return edges
+    # Bracket the minimum between its neighbouring samples, then Newton with bisection.
+    i = i + 1
+    a = torch.gather(grid, -1, (i - 1).unsqueeze(-1)).squeeze(-1)
+    b = torch.gather(grid, -1, (i + 1).unsqueeze(-1)).squeeze(-1)
+    x = torch.gather(grid, -1, i.unsqueeze(-1)).squeeze(-1)
+    for _ in range(_NEWTON_STEPS):
+        _, d1, d2, d3 = curve.derivatives(x, 3)
+        g = (d1 * d2).sum(-1)                                           # (1/2) d|P'|^2/dt
+        dg = (d2 * d2).sum(-1) + (d1 * d3).sum(-1)
+        a = torch.where(g < 0, x, a)
+        b = torch.where(g > 0, x, b)
+        step = torch.where(dg > 0, g / torch.where(dg > 0, dg, torch.ones_like(dg)),
+                           torch.zeros_like(g))
+        newton = x - step
+        ok = (dg > 0) & (newton > a) & (newton < b)
+        x = torch.where(ok, newton, 0.5 * (a + b))
+    split = torch.where(slow, x, lo)
+    return torch.sort(torch.cat([edges, split], dim=-1), dim=-1).values

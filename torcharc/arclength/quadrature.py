@@ -1,0 +1,99 @@
+"""Adaptive composite Gauss–Legendre quadrature of the speed, batched over curves.
+
+Each interval is integrated with the ``n``- and ``2n``-point rules; their difference is an
+(over-)estimate of the ``n``-point error and the ``2n``-point value is kept. Intervals are
+refined by bisection, the same number per curve in each round (those with the largest
+estimated errors), so a batch stays one rectangular tensor while every curve's intervals
+go where *its* speed needs them.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import torch
+
+from .gauss import interval_lengths
+
+Tensor = torch.Tensor
+
+DEFAULT_NODES = 8
+MAX_ROUNDS = 40
+
+
+def default_tol(dtype: torch.dtype) -> float:
+    """Default relative tolerance: near rounding level for the dtype."""
+    return 1e-13 if dtype == torch.float64 else 1e-6
+
+
+@dataclass
+class Intervals:
+    """Sorted, contiguous integration intervals per curve and their integrals.
+
+    Shape: every field is ``(*batch, I)``; ``lo[..., 0] = 0`` and ``hi[..., -1] = 1``.
+    """
+
+    lo: Tensor
+    hi: Tensor
+    length: Tensor
+    error: Tensor
+
+
+def _rule_pair(curve, lo: Tensor, hi: Tensor, n: int) -> tuple[Tensor, Tensor]:
+    fine = interval_lengths(curve, lo, hi, 2 * n)
+    coarse = interval_lengths(curve, lo.detach(), hi.detach(), n)
+    return fine, (fine.detach() - coarse.detach()).abs()
+
+
+def adaptive_intervals(curve, edges: Tensor, *, tol: float | None = None,
+                       nodes: int = DEFAULT_NODES, max_intervals: int = 1 << 14) -> Intervals:
+    """Refine ``edges`` until the estimated error of every curve's length is ``<= tol·L``.
+
+    Args:
+        curve: the curve.
+        edges: piece edges ``(*batch, P + 1)`` (see :func:`piece_edges`).
+        tol: relative tolerance on each curve's total length (default per dtype).
+        nodes: ``n`` of the ``n``/``2n`` Gauss–Legendre pair.
+        max_intervals: cap on intervals per curve; reaching it warns.
+    """
+    tol = default_tol(curve.dtype) if tol is None else float(tol)
+    lo, hi = edges[..., :-1].detach(), edges[..., 1:].detach()
+    length, error = _rule_pair(curve, lo, hi, nodes)
+    for _ in range(MAX_ROUNDS):
+        total = length.detach().sum(-1, keepdim=True).abs()
+        budget = tol * total
+        if bool((error.sum(-1, keepdim=True) <= budget).all()):
+            break
+        count = lo.shape[-1]
+        if count >= max_intervals:
+            worst = (error.sum(-1) / total.squeeze(-1).clamp_min(1e-300)).max().item()
+            warnings.warn(f"arc-length quadrature stopped at {count} intervals per curve with "
+                          f"estimated relative error {worst:.2e} > tol {tol:.1e}; raise "
+                          f"max_intervals or loosen tol", RuntimeWarning, stacklevel=3)
+            break
+        # Bisect, per curve, as many intervals as the worst curve has above its share.
+        share = budget / count
+        k = int((error > share).sum(-1).max().item())
+        k = max(1, min(k, count, max_intervals - count))
+        _, pick = torch.topk(error, k, dim=-1)
+        a = torch.gather(lo, -1, pick)
+        b = torch.gather(hi, -1, pick)
+        mid = 0.5 * (a + b)
+        new_lo = torch.cat([a, mid], -1)
+        new_hi = torch.cat([mid, b], -1)
+        new_len, new_err = _rule_pair(curve, new_lo, new_hi, nodes)
+        keep = torch.ones_like(lo, dtype=torch.bool).scatter(-1, pick, False)
+        lo, hi, length, error = (
+            _merge(old, keep, new, count - k)
+            for old, new in ((lo, new_lo), (hi, new_hi), (length, new_len), (error, new_err))
+        )
+        order = torch.argsort(lo, dim=-1)
+        lo, hi, length, error = (torch.gather(x, -1, order) for x in (lo, hi, length, error))
+    return Intervals(lo, hi, length, error)
+
+
+def _merge(old: Tensor, keep: Tensor, new: Tensor, kept: int) -> Tensor:
+    """Concatenate, per curve, the kept entries of ``old`` (same count per curve) and ``new``."""
+    kept_vals = old[keep].reshape(*old.shape[:-1], kept) if old.ndim > 1 else old[keep]
+    return torch.cat([kept_vals, new], -1)

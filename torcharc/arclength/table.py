@@ -1,0 +1,280 @@
+"""The arc-length lookup table ``(t_k, s_k)``: built once per batch of curves, reused per frame.
+
+Game engines build this table from chords at uniform ``t`` and invert it by binary search
+and linear interpolation. torcharc keeps that as ``mode="chord"``, ``interpolation="linear"``,
+and by default does better on both counts:
+
+- ``mode="integrated"``: ``s_k`` are Gauss–Legendre integrals of the speed (exact to
+  rounding), knots never straddle a piece edge (joints, interior knots, cusps), and with
+  ``tol`` the knots are refined where the interpolation error says they are needed;
+- ``interpolation="hermite"``: on each interval ``t(s)`` is the cubic Hermite interpolant with
+  the exact end slopes ``dt/ds = 1/‖P'(t_k)‖``, so ``t(s)`` is C1 and the speed of the
+  resampled curve has no jumps at knots. Slopes are limited to three times the secant
+  (Fritsch–Carlson), which keeps ``t(s)`` monotone, also next to a cusp where ``1/‖P'‖ = ∞``.
+
+The table is an explicit object: if the curve's parameters change (an optimiser step), build
+a new one. Gradients flow from ``s_k`` and the knot speeds to the curve's parameters; knot
+positions ``t_k`` and the search for the bracketing interval carry none.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from .._math import safe_norm
+from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
+from .gauss import interval_lengths
+from .pieces import piece_edges
+
+Tensor = torch.Tensor
+
+MODES = ("integrated", "chord")
+INTERPOLATIONS = ("hermite", "linear")
+_NODES = 8
+_MAX_ROUNDS = 30
+
+
+def default_table_tol(dtype: torch.dtype) -> float:
+    """Default relative tolerance on the spacing error ``|s(t(s)) - s| / L`` of a table."""
+    return 1e-11 if dtype == torch.float64 else 2e-7
+
+
+def _uniform_knots(edges: Tensor, per_piece: int) -> Tensor:
+    """``per_piece`` equal intervals in ``t`` inside every piece: ``(*batch, P·per_piece + 1)``."""
+    lo, hi = edges[..., :-1], edges[..., 1:]
+    frac = torch.arange(per_piece, dtype=edges.dtype, device=edges.device) / per_piece
+    inner = (lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac).flatten(-2)
+    return torch.cat([inner, edges[..., -1:]], dim=-1)
+
+
+def _chord_lengths(curve, knots: Tensor) -> Tensor:
+    pts = curve(knots)
+    return safe_norm(pts[..., 1:, :] - pts[..., :-1, :])
+
+
+def _cumulative(lengths: Tensor, dtype: torch.dtype) -> Tensor:
+    """``s_k`` from interval lengths, summed in float64 so long tables do not drift."""
+    zero = torch.zeros_like(lengths[..., :1])
+    acc = torch.cumsum(lengths.to(torch.float64), dim=-1).to(dtype)
+    return torch.cat([zero, acc], dim=-1)
+
+
+def _hermite_t_of_s(s0, s1, t0, t1, v0, v1, linear: bool) -> Tensor:
+    """Power-form coefficients ``(c0, c1, c2, c3)`` of ``t(x)``, ``x = (s - s0)/(s1 - s0)``."""
+    dt = t1 - t0
+    h = s1 - s0
+    zero = torch.zeros_like(dt)
+    if linear:
+        return torch.stack([t0, dt, zero, zero], dim=-1)
+    secant = h / torch.where(dt > 0, dt, torch.ones_like(dt))
+    # r = h·m / Δt with m = 1 / max(v, secant/3): the Fritsch–Carlson-limited slope ratio.
+    def ratio(v):
+        den = torch.maximum(v, secant / 3)
+        return torch.where(den > 0, secant / torch.where(den > 0, den, torch.ones_like(den)),
+                           torch.ones_like(den))
+    r0, r1 = ratio(v0), ratio(v1)
+    return torch.stack([t0, dt * r0, dt * (3 - 2 * r0 - r1), dt * (r0 + r1 - 2)], dim=-1)
+
+
+def _hermite_s_of_t(s0, s1, t0, t1, v0, v1, linear: bool) -> Tensor:
+    """Power-form coefficients of ``s(y)``, ``y = (t - t0)/(t1 - t0)``."""
+    dt = t1 - t0
+    h = s1 - s0
+    zero = torch.zeros_like(dt)
+    if linear:
+        return torch.stack([s0, h, zero, zero], dim=-1)
+    a, b = dt * v0, dt * v1
+    return torch.stack([s0, a, 3 * h - 2 * a - b, a + b - 2 * h], dim=-1)
+
+
+def _horner(c: Tensor, x: Tensor) -> Tensor:
+    c0, c1, c2, c3 = c.unbind(-1)
+    return c0 + x * (c1 + x * (c2 + x * c3))
+
+
+class ArcLengthTable:
+    """Lookup table of arc length ``s_k = s(t_k)`` for a batch of curves.
+
+    Args:
+        curve: the :class:`~torcharc.Curve` (any batch shape).
+        size: number of intervals per curve to start from, spread over the pieces
+            (default: 8 per piece for ``"integrated"``, 200 in all for ``"chord"``, the
+            three.js default). With ``tol=None`` and an explicit ``size`` the table has
+            exactly that resolution.
+        tol: target relative spacing error ``max |s(t(s)) - s| / L`` of :meth:`t_of_s`; knots
+            are added (bisecting the worst intervals of each curve) until every curve meets it.
+            Default ``1e-11`` (float64) / ``2e-7`` (float32) when ``size`` is not given.
+            Only for ``mode="integrated"``.
+        mode: ``"integrated"`` (Gauss–Legendre ``s_k``) or ``"chord"`` (cumulative chord
+            lengths at uniform ``t`` per piece, as game engines; biased low).
+        interpolation: ``"hermite"`` (C1 ``t(s)``, default) or ``"linear"``.
+        max_size: cap on intervals per curve.
+
+    Attributes:
+        t: knots ``(*batch, K)``, from 0 to 1.
+        s: arc length at the knots ``(*batch, K)``, from 0 to ``L``.
+        speed: ``‖P'(t_k)‖`` ``(*batch, K)``.
+        length: ``L`` ``(*batch,)``.
+
+    Raises:
+        TypeError: ``curve`` is not a Curve.
+        ValueError: unknown ``mode``/``interpolation``, ``tol`` with ``mode="chord"``.
+    """
+
+    def __init__(self, curve, *, size: int | None = None, tol: float | None = None,
+                 mode: str = "integrated", interpolation: str = "hermite",
+                 max_size: int = 1 << 14) -> None:
+        from ..curves.base import Curve
+
+        if not isinstance(curve, Curve):
+            raise TypeError(f"curve must be a torcharc.Curve, got {type(curve).__name__}")
+        self.mode = check_choice("mode", mode, MODES)
+        self.interpolation = check_choice("interpolation", interpolation, INTERPOLATIONS)
+        if size is not None:
+            size = check_positive_int("size", size)
+        max_size = check_positive_int("max_size", max_size)
+        if tol is not None:
+            if mode == "chord":
+                raise ValueError("tol applies to mode='integrated' only; a chord table is "
+                                 "sized by size=")
+            if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+                raise ValueError(f"tol must be a positive number, got {tol!r}")
+        elif size is None and mode == "integrated":
+            tol = default_table_tol(curve.dtype)
+        self.curve = curve
+        self.tol = tol
+        edges = piece_edges(curve, split_slow=(mode == "integrated"))
+        pieces = edges.shape[-1] - 1
+        if size is None:
+            size = 8 * pieces if mode == "integrated" else 200
+        knots = _uniform_knots(edges, max(1, math.ceil(size / pieces)))
+        if tol is not None:
+            knots = self._refine(knots, tol, max_size)
+        self._build(knots)
+
+    # ------------------------------------------------------------------ construction
+    def _interval_lengths(self, knots: Tensor) -> Tensor:
+        if self.mode == "chord":
+            return _chord_lengths(self.curve, knots)
+        return interval_lengths(self.curve, knots[..., :-1], knots[..., 1:], _NODES)
+
+    def _coefficients(self, t, s, v) -> tuple[Tensor, Tensor]:
+        linear = self.interpolation == "linear"
+        args = (s[..., :-1], s[..., 1:], t[..., :-1], t[..., 1:], v[..., :-1], v[..., 1:])
+        return _hermite_t_of_s(*args, linear), _hermite_s_of_t(*args, linear)
+
+    def _build(self, knots: Tensor) -> None:
+        self.t = knots.detach()
+        self.s = _cumulative(self._interval_lengths(self.t), self.curve.dtype)
+        self.speed = self.curve.speed(self.t)
+        self.length = self.s[..., -1]
+        t_coef, s_coef = self._coefficients(self.t, self.s, self.speed)
+        h = self.s[..., 1:] - self.s[..., :-1]
+        inv_h = torch.where(h > 0, 1 / torch.where(h > 0, h, torch.ones_like(h)),
+                            torch.zeros_like(h))
+        dt = self.t[..., 1:] - self.t[..., :-1]
+        inv_dt = torch.where(dt > 0, 1 / torch.where(dt > 0, dt, torch.ones_like(dt)),
+                             torch.zeros_like(dt))
+        # Per-interval columns (start, 1/width, c0..c3), each contiguous: six small gathers
+        # are several times faster than one gather of packed rows.
+        self._t_cols = (self.s[..., :-1], inv_h, *t_coef.unbind(-1))
+        self._s_cols = (self.t[..., :-1], inv_dt, *s_coef.unbind(-1))
+        self._t_cols = tuple(c.contiguous() for c in self._t_cols)
+        self._s_cols = tuple(c.contiguous() for c in self._s_cols)
+
+    @torch.no_grad()
+    def _refine(self, knots: Tensor, tol: float, max_size: int) -> Tensor:
+        """Bisect, per curve, the intervals whose midpoint spacing error exceeds ``tol·L``."""
+        curve = self.curve
+        for _ in range(_MAX_ROUNDS):
+            lengths = self._interval_lengths(knots)
+            s = _cumulative(lengths, curve.dtype)
+            v = curve.speed(knots)
+            err = self._midpoint_error(knots, s, v)
+            budget = tol * s[..., -1:].abs()
+            bad = err > budget
+            k = int(bad.sum(-1).max().item())
+            count = knots.shape[-1] - 1
+            if k == 0 or count >= max_size:
+                break
+            k = min(k, count, max_size - count)
+            _, pick = torch.topk(err, k, dim=-1)
+            mid = 0.5 * (torch.gather(knots, -1, pick) + torch.gather(knots, -1, pick + 1))
+            knots = torch.sort(torch.cat([knots, mid], -1), dim=-1).values
+        return knots
+
+    def _midpoint_error(self, t: Tensor, s: Tensor, v: Tensor) -> Tensor:
+        """``|s(t̂(s_mid)) - s_mid|`` per interval: the interpolant's error where it peaks."""
+        t_coef, _ = self._coefficients(t, s, v)
+        t_hat = _horner(t_coef, torch.full_like(t[..., :-1], 0.5))
+        exact = s[..., :-1] + interval_lengths(self.curve, t[..., :-1], t_hat, _NODES)
+        return (exact - 0.5 * (s[..., :-1] + s[..., 1:])).abs()
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def size(self) -> int:
+        """Number of intervals per curve."""
+        return self.t.shape[-1] - 1
+
+    def _queries(self, name: str, x, hi: Tensor) -> Tensor:
+        x = as_float_tensor(name, x, dtype=self.curve.dtype)
+        check_device(name, x, self.curve.device)
+        if x.ndim == 0:
+            raise ValueError(f"{name} must have shape (N,) or (*batch, N), got a scalar; "
+                             f"use {name}.reshape(1)")
+        batch = self.t.shape[:-1]
+        if x.ndim > 1 and x.shape[:-1] != batch:
+            try:
+                out_batch = torch.broadcast_shapes(x.shape[:-1], batch)
+            except RuntimeError as err:
+                raise ValueError(f"{name} has batch shape {tuple(x.shape[:-1])}, which does not "
+                                 f"broadcast with the table's {tuple(batch)}") from err
+            if out_batch != batch:
+                raise ValueError(f"{name} has batch shape {tuple(x.shape[:-1])}; expected "
+                                 f"(N,) or {tuple(batch)} + (N,)")
+        x = x.expand(*batch, x.shape[-1])
+        return torch.minimum(x.clamp_min(0.0), hi.unsqueeze(-1))
+
+    def _lookup(self, keys: Tensor, x: Tensor, cols: tuple[Tensor, ...]) -> Tensor:
+        inner = keys[..., 1:-1].detach().contiguous()
+        idx = torch.searchsorted(inner, x.detach().contiguous(), right=True)
+        start, inv_w, c0, c1, c2, c3 = (torch.gather(c, -1, idx) for c in cols)
+        y = (x - start) * inv_w
+        return c0 + y * (c1 + y * (c2 + y * c3))
+
+    def t_of_s(self, s, *, normalized: bool = False) -> Tensor:
+        """Curve parameter ``t`` at arc length ``s`` (clamped to ``[0, L]``).
+
+        Args:
+            s: distances ``(N,)`` shared or ``(*batch, N)``; with ``normalized=True`` they
+                are fractions ``u = s / L`` in ``[0, 1]``.
+
+        Returns:
+            ``t`` of shape ``(*batch, N)``; ``t = 0`` at ``s = 0`` and ``t = 1`` at ``s = L``
+            exactly. For a zero-length curve ``t = u`` (every ``t`` is the same point).
+        """
+        L = self.length
+        if normalized:
+            u = self._queries("u", s, torch.ones_like(L))
+            x = u * L.unsqueeze(-1)
+        else:
+            x = self._queries("s", s, L)
+            u = None
+        t = self._lookup(self.s, x, self._t_cols)
+        t = torch.where(x >= L.unsqueeze(-1), torch.ones_like(t), t)
+        positive = (L > 0).unsqueeze(-1)
+        if not bool(positive.all()):
+            u = x * 0 if u is None else u
+            t = torch.where(positive, t, u)
+        return t
+
+    def s_of_t(self, t) -> Tensor:
+        """Arc length ``s(t)`` from the table's interpolant, shape ``(*batch, N)``."""
+        x = self._queries("t", t, torch.ones_like(self.length))
+        return self._lookup(self.t, x, self._s_cols)
+
+    def __repr__(self) -> str:
+        return (f"ArcLengthTable(batch_shape={tuple(self.t.shape[:-1])}, size={self.size}, "
+                f"mode={self.mode!r}, interpolation={self.interpolation!r})")

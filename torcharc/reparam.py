@@ -1,0 +1,211 @@
+"""Arc-length reparametrisation: a curve that moves at constant speed, and samples of it."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+
+from . import methods as M
+from ._math import safe_norm
+from ._queries import check_curve
+from ._validation import as_float_tensor, check_positive_int
+from .arclength.api import arc_length
+from .arclength.table import ArcLengthTable
+from .curves.base import Curve
+from .inverse.api import invert
+
+Tensor = torch.Tensor
+
+METHODS = ("table", "ode", "newton")
+
+
+class ArcLengthCurve(Curve):
+    """``Q(u) = P(t(u·L))``: the curve ``base`` reparametrised by normalised arc length.
+
+    ``u ∈ [0, 1]`` is the fraction of the length, so ``‖dQ/du‖ = L`` everywhere (to the
+    inversion method's accuracy) and :meth:`at_distance` takes absolute distances. It is
+    itself a :class:`Curve`: it can be measured, sampled, framed or reparametrised again.
+    Derivatives follow from the chain rule with the exact ``dt/du = L/‖P'(t)‖``.
+
+    The table (for ``"table"`` and ``"newton"``) is built when the object is made: after the
+    base curve's parameters change, make a new one (``reparametrize(curve)`` again).
+
+    Args:
+        base: the curve to reparametrise.
+        method: ``"table"`` (default), ``"newton"`` or ``"ode"``, or a config object.
+        **options: fields of the method's config.
+
+    Attributes:
+        base: the original curve.
+        length: ``L`` ``(*batch,)``.
+        table: the :class:`ArcLengthTable` used, or ``None`` for ``"ode"``.
+    """
+
+    def __init__(self, base: Curve, method="table", **options) -> None:
+        super().__init__()
+        check_curve(base)
+        self.base = base
+        self.config = M.resolve(method, METHODS, options)
+        if isinstance(self.config, M.ODE):
+            self.table = None
+            self.length = arc_length(base, method=M.ODE(**{
+                k: getattr(self.config, k) for k in ("solver", "rtol", "atol", "adjoint",
+                                                     "solver_options")}))
+        else:
+            table_config = self.config if isinstance(self.config, M.Table) else self.config.table
+            self.table = ArcLengthTable(base, **table_config.table_kwargs())
+            self.length = self.table.length
+
+    # Curve protocol ---------------------------------------------------------------
+    @property
+    def batch_shape(self) -> torch.Size:
+        return self.base.batch_shape
+
+    @property
+    def dim(self) -> int:
+        return self.base.dim
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.base.dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self.base.device
+
+    @property
+    def closed(self) -> bool:
+        return self.base.closed
+
+    @property
+    def breakpoints(self) -> Tensor:
+        """The base curve's breakpoints mapped to ``u = s(t)/L``, ``(*batch, K + 1)``."""
+        b = self.base.breakpoints
+        b = b.expand(*self.batch_shape, b.shape[-1]) if b.ndim == 1 else b
+        L = self.length.detach().unsqueeze(-1)
+        s = arc_length(self.base, b) if self.table is None else self.table.s_of_t(b)
+        u = torch.where(L > 0, s.detach() / torch.where(L > 0, L, torch.ones_like(L)), b)
+        u = u.clamp(0.0, 1.0)
+        u[..., 0], u[..., -1] = 0.0, 1.0
+        return u
+
+    def parameter_at(self, u: Tensor) -> Tensor:
+        """The base curve's ``t`` at fractions ``u``, ``(*batch, N)``."""
+        return invert(self.base, u, method=self.config, normalized=True, table=self.table)
+
+    def at_distance(self, s) -> Tensor:
+        """Points at absolute distances ``s`` ``(N,)`` or ``(*batch, N)``: ``(*batch, N, D)``."""
+        t = invert(self.base, s, method=self.config, table=self.table)
+        return self.base(t)
+
+    def _derivatives(self, u: Tensor, order: int) -> list[Tensor]:
+        t = self.parameter_at(u)
+        ders = self.base.derivatives(t, max(order, 1) if order < 3 else 3)
+        out = [ders[0]]
+        if order == 0:
+            return out
+        L = self.length.reshape(*self.length.shape, 1, 1)
+        p1 = ders[1]
+        v = safe_norm(p1).unsqueeze(-1)
+        v_safe = torch.where(v > 0, v, torch.ones_like(v))
+        tangent = torch.where(v > 0, p1 / v_safe, torch.zeros_like(p1))
+        out.append(tangent * L)                                   # dQ/du = L T
+        if order == 1:
+            return out
+        # d²Q/du² = L² (P'' - (T·P'') T) / v²: the curvature vector times L².
+        p2 = ders[2]
+        along = (tangent * p2).sum(-1, keepdim=True)
+        normal_part = p2 - along * tangent
+        out.append(normal_part / v_safe**2 * L**2)
+        if order == 2:
+            return out
+        # d³Q/du³ = L³ (1/v) d/dt [w / v²] with w = P'' - (T·P'')T, dv/dt = T·P''.
+        p3 = ders[3]
+        dT = normal_part / v_safe
+        dw = p3 - ((dT * p2).sum(-1, keepdim=True) + (tangent * p3).sum(-1, keepdim=True)) \
+            * tangent - along * dT
+        third = (dw / v_safe**2 - 2 * normal_part * along / v_safe**3) / v_safe
+        out.append(third * L**3)
+        for _ in range(4, order + 1):
+            raise ValueError("ArcLengthCurve provides derivatives up to order 3")
+        return out
+
+
+def reparametrize(curve: Curve, method="table", **options) -> ArcLengthCurve:
+    """Reparametrise ``curve`` by normalised arc length ``u = s/L`` (constant speed ``L``).
+
+    Args:
+        curve: any :class:`Curve`.
+        method: ``"table"`` (default), ``"newton"``, ``"ode"`` or a config object.
+        **options: fields of the method's config (e.g. ``tol=1e-12``).
+
+    Returns:
+        an :class:`ArcLengthCurve`.
+
+    Example:
+        >>> import torch, torcharc
+        >>> q = torcharc.reparametrize(torcharc.Bezier(torch.tensor([[0., 0], [0, 1], [3, 1]])))
+        >>> q.speed(torch.linspace(0, 1, 5)).std() < 1e-4 * q.length
+        tensor(True)
+    """
+    return ArcLengthCurve(curve, method, **options)
+
+
+class ConstantSpeedSamples(NamedTuple):
+    """Points equally spaced in arc length and the curve parameters they came from.
+
+    Attributes:
+        points: ``(*batch, n, D)``.
+        t: ``(*batch, n)``.
+    """
+
+    points: Tensor
+    t: Tensor
+
+
+def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
+                          method="table", table: ArcLengthTable | None = None,
+                          **options) -> ConstantSpeedSamples:
+    """Points equally spaced in arc length: what a constant-speed animation shows.
+
+    Exactly one of:
+
+    - ``n``: that many points per curve from start to end, at ``u = k/(n-1)``;
+    - ``spacing``: a distance (number or ``(*batch,)``); points at ``s = 0, spacing,
+      2·spacing, …`` up to the longest curve's end. Each curve gets the same count
+      ``floor(max L / spacing) + 1``; points past a shorter curve's end repeat its end
+      point (their ``t`` is 1).
+
+    Args:
+        curve: any :class:`Curve`.
+        method, table, **options: as :func:`invert`.
+
+    Returns:
+        :class:`ConstantSpeedSamples` ``(points, t)``.
+
+    Raises:
+        ValueError: both or neither of ``n`` and ``spacing``; ``n < 2``; ``spacing <= 0``.
+    """
+    check_curve(curve)
+    if (n is None) == (spacing is None):
+        raise ValueError("give exactly one of n (a point count) and spacing (a distance)")
+    if n is not None:
+        n = check_positive_int("n", n, minimum=2)
+        u = torch.linspace(0.0, 1.0, n, dtype=curve.dtype, device=curve.device)
+        t = invert(curve, u, method=method, normalized=True, table=table, **options)
+    else:
+        step = as_float_tensor("spacing", spacing, dtype=curve.dtype, device=curve.device)
+        if not bool((step > 0).all()) or not bool(torch.isfinite(step).all()):
+            raise ValueError(f"spacing must be positive and finite, got {spacing!r}")
+        if table is None and not isinstance(M.resolve(method, METHODS, dict(options)), M.ODE):
+            config = M.resolve(method, METHODS, dict(options))
+            table_config = config if isinstance(config, M.Table) else config.table
+            table = ArcLengthTable(curve, **table_config.table_kwargs())
+        L = table.length if table is not None else arc_length(curve)
+        step = step.expand(curve.batch_shape) if step.ndim else step
+        count = int(torch.floor((L.detach() / step).max()).item()) + 1
+        k = torch.arange(count, dtype=curve.dtype, device=curve.device)
+        s = k * step.unsqueeze(-1) if step.ndim else k * step
+        t = invert(curve, s, method=method, table=table, **options)
+    return ConstantSpeedSamples(curve(t), t)
