@@ -9,6 +9,7 @@ import pytest
 import torch
 from scipy.interpolate import BSpline as ScipyBSpline
 
+import torcharc
 from torcharc import BSpline
 
 F64 = torch.float64
@@ -196,6 +197,12 @@ def test_nurbs_quarter_circle_lies_on_unit_circle():
     # End tangents: (0, 2·w1/w0) at t=0, as the NURBS end-derivative formula p·w1/w0·(P1-P0).
     torch.testing.assert_close(v[0], torch.tensor([0.0, 2 * math.sqrt(0.5)], dtype=F64))
     torch.testing.assert_close(quarter_circle(torch.float32)(t.float()), p.float())
+
+
+@pytest.mark.skipif(not hasattr(torcharc, "arc_length"), reason="arc-length API not present")
+def test_nurbs_quarter_circle_has_length_pi_over_2():
+    length = torcharc.arc_length(quarter_circle())
+    torch.testing.assert_close(length, torch.tensor(math.pi / 2, dtype=F64), rtol=1e-8, atol=0)
 
 
 @pytest.mark.parametrize("p", [2, 3])

@@ -8,6 +8,7 @@ import pytest
 import torch
 from torch import nn
 
+import torcharc
 from torcharc import FunctionCurve
 from torcharc.curves.function import forward_mode_derivatives
 
@@ -39,6 +40,13 @@ def test_circle_derivatives_match_closed_form(dtype):
             key: v * TWO_PI**k for key, v in TOL[dtype].items()})
     torch.testing.assert_close(curve.speed(t), torch.full_like(t, TWO_PI), **TOL[dtype])
     assert curve.velocity(torch.tensor(0.25, dtype=dtype)).shape == (2,)
+
+
+@pytest.mark.skipif(not hasattr(torcharc, "arc_length"), reason="arc-length API not present")
+def test_circle_has_length_two_pi():
+    radii = torch.tensor([1.0, 0.5], dtype=F64)
+    curve = FunctionCurve(lambda t: radii[:, None, None] * circle(t), batch_shape=(2,))
+    torch.testing.assert_close(torcharc.arc_length(curve), TWO_PI * radii, rtol=1e-8, atol=0)
 
 
 def test_dtype_inferred_from_the_function():

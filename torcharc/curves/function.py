@@ -69,7 +69,8 @@ class FunctionCurve(Curve):
     :func:`torch.func.jvp` on the whole batch at once. ``fn`` may close over tensors and
     ``nn.Parameter`` s: gradients reach them through positions and derivatives alike. If
     ``fn`` is an ``nn.Module`` it is registered as the submodule ``fn``, so its parameters
-    are the curve's (``.to()``, optimisers and ``state_dict`` see them).
+    are the curve's (``.to()``, optimisers and ``state_dict`` see them); tensors a plain
+    function closes over are not moved or cast by ``.to()``.
 
     ``fn`` is called once at construction on a probe ``t = linspace(0, 1, 3)`` to infer
     :attr:`dim`, :attr:`dtype` and :attr:`device` (when not given) and to check its output
