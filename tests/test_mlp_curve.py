@@ -7,6 +7,7 @@ import math
 import pytest
 import torch
 
+import torcharc
 from torcharc import MLPCurve
 
 F64 = torch.float64
@@ -130,6 +131,20 @@ def test_gradients_flow_to_parameters_through_velocity():
     curve.zero_grad()
     curve(t).sum().backward()
     assert float(curve.origin.grad.abs().min()) > 0
+
+
+@pytest.mark.skipif(not hasattr(torcharc, "arc_length"), reason="arc-length API not present")
+def test_single_layer_is_a_line_with_closed_form_length_and_gradient():
+    # layers=1, no Fourier features: P = p0 + t v + W^T (2t - 1) + b, a segment of velocity
+    # v + 2 W^T, so L = |v + 2 W^T| and dL/dv = (v + 2 W^T) / L.
+    curve = make(dim=3, layers=1, batch_shape=(2,), dtype=F64)
+    velocity = curve.direction.detach() + 2 * curve.weights[0].detach()[..., 0, :]
+    want = velocity.norm(dim=-1)
+    length = torcharc.arc_length(curve)
+    torch.testing.assert_close(length, want, rtol=1e-10, atol=0)
+    length.sum().backward()
+    torch.testing.assert_close(curve.direction.grad, velocity / want[:, None], rtol=1e-8,
+                               atol=1e-10)
 
 
 def test_dtype_and_device_kept():
