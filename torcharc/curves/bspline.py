@@ -173,7 +173,7 @@ class BSpline(ControlPointCurve):
             self.register_buffer("weights", None)
         else:
             self._store("weights", w, learnable)
-        self.register_buffer("knots", knot_vec)
+        self.register_buffer("knots", knot_vec.contiguous())
         num = n + p if self._closed else n                 # points seen by the evaluator
         k = knot_vec.detach()
         lo, hi = k[p], k[num]
