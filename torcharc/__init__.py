@@ -6,7 +6,7 @@ on batches of curves, on any device, with gradients.
 
 __version__ = "0.1.0"
 
-from . import methods
+from . import methods, motion
 from .arclength import ArcLengthTable, arc_length
 from .curves import (
     Arc,
@@ -25,6 +25,42 @@ from .curves import (
     Polyline,
 )
 from .inverse import compare_inversions, invert
+from .motion import (
+    Animation,
+    Checkpoints,
+    ClosestPoint,
+    ConstantSpeed,
+    DistanceKeyed,
+    Ease,
+    FixedDuration,
+    Frame,
+    FrenetFrame,
+    Markers,
+    PiecewiseLinearSpeed,
+    SpeedFunction,
+    SpeedProfile,
+    Timeline,
+    Trapezoid,
+    animate,
+    closest_point,
+    curvature,
+    frame_speeds,
+    frenet_frame,
+    load_animation,
+    load_samples,
+    look_along,
+    matrix_to_quaternion,
+    quaternion_continuity,
+    quaternion_to_matrix,
+    random_camera_paths,
+    rotation_minimizing_frame,
+    save_animation,
+    save_samples,
+    surge_ratio,
+    torsion,
+    unit_tangent,
+    up_frame,
+)
 from .reparam import ArcLengthCurve, ConstantSpeedSamples, reparametrize, sample_constant_speed
 
 __all__ = [
@@ -51,5 +87,40 @@ __all__ = [
     "MLPCurve",
     "PiecewiseBezier",
     "Polyline",
+    "Animation",
+    "Checkpoints",
+    "ClosestPoint",
+    "ConstantSpeed",
+    "DistanceKeyed",
+    "Ease",
+    "FixedDuration",
+    "Frame",
+    "FrenetFrame",
+    "Markers",
+    "PiecewiseLinearSpeed",
+    "SpeedFunction",
+    "SpeedProfile",
+    "Timeline",
+    "Trapezoid",
+    "animate",
+    "closest_point",
+    "curvature",
+    "frame_speeds",
+    "frenet_frame",
+    "load_animation",
+    "load_samples",
+    "look_along",
+    "matrix_to_quaternion",
+    "quaternion_continuity",
+    "quaternion_to_matrix",
+    "random_camera_paths",
+    "rotation_minimizing_frame",
+    "save_animation",
+    "save_samples",
+    "surge_ratio",
+    "torsion",
+    "unit_tangent",
+    "up_frame",
+    "motion",
     "__version__",
 ]

@@ -127,13 +127,17 @@ def wrap_distance(s: Tensor, length: Tensor, closed: bool) -> Tensor:
         closed: whether the curve is a closed loop.
 
     Returns:
-        ``s mod L`` (closed; ``L = 0`` gives 0) or ``clamp(s, 0, L)`` (open), ``(*batch, N)``.
+        ``(*batch, N)``: closed, ``s mod L`` taken in ``(0, L]`` for ``s > 0`` (so a
+        follower that stops after whole laps reads ``L``, not 0; ``L = 0`` gives 0); open,
+        ``clamp(s, 0, L)``.
     """
     length = length[..., None]
     if closed:
         positive = length > 0
         safe = torch.where(positive, length, torch.ones_like(length))
-        return torch.where(positive, torch.remainder(s, safe), torch.zeros_like(s))
+        r = torch.remainder(s, safe)
+        r = torch.where((r == 0) & (s > 0), safe.expand_as(r), r)
+        return torch.where(positive, r, torch.zeros_like(s))
     return torch.minimum(s.clamp(min=0.0), length)
 
 
