@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import os
 import re
@@ -21,6 +23,8 @@ ROW = re.compile(
     r"(?P<length>[\d.]+)\s+(?P<t>[\d.]+)\s+(?P<s>[\d.]+)\s*$"
 )
 TOTAL = re.compile(r"^\s*total\s+(?P<length>[\d.]+)\s+(?P<t>[\d.]+)\s+(?P<s>[\d.]+)\s*$")
+FRAMES = re.compile(r"frames of a (?P<n>\d+)-frame animation per segment: at constant t "
+                    r"(?P<t>[\d, ]+); at constant speed (?P<s>[\d, ]+)$", re.M)
 SPEED = re.compile(r"min (?P<min>[\d.e+-]+) at t = [\d.]+, max (?P<max>[\d.e+-]+) at t = "
                    r"[\d.]+, max/min = (?P<ratio>[\d.e+-]+|inf)")
 
@@ -55,22 +59,52 @@ def _reference():
     t = np.linspace(0.0, 1.0, 10_001)
     k = np.minimum(np.floor(t * m).astype(int), m - 1)
     u = t * m - k
-    speed = m * np.array([_bezier_speed(segs[j], uj) for j, uj in zip(k, u, strict=True)])
+    speed = m * np.choose(k, [_bezier_speed(b, u) for b in segs])
     return lengths, speed.max() / speed.min()
 
 
-def _run_demo(capsys, *extra):
-    assert main(["demo", *extra]) == 0
-    out = capsys.readouterr().out
+def _parse(out):
     rows = [m.groupdict() for line in out.splitlines() if (m := ROW.match(line))]
     total = next(m.groupdict() for line in out.splitlines() if (m := TOTAL.match(line)))
     speed = SPEED.search(out).groupdict()
     return out, rows, total, speed
 
 
+def _run_demo(*extra):
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        assert main(["demo", *extra]) == 0
+    return _parse(buffer.getvalue())
+
+
+@pytest.fixture(scope="module")
+def demo():
+    """The default demo's output, parsed: (text, rows, total row, speed line)."""
+    return _run_demo()
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return _reference()
+
+
+def _frames(out):
+    match = FRAMES.search(out)
+    return (int(match["n"]), [int(x) for x in match["t"].split(",")],
+            [int(x) for x in match["s"].split(",")])
+
+
+def _expected_frames(shares: np.ndarray, n: int) -> list[int]:
+    """Frames at ``k/(n-1)``, k = 0..n-1, per interval of the cumulative ``shares``; a
+    frame on a joint counts for the later interval."""
+    edges = np.cumsum(shares)[:-1]
+    index = np.searchsorted(edges, np.arange(n) / (n - 1), side="right")
+    return np.bincount(index, minlength=len(shares)).tolist()
+
+
 # --------------------------------------------------------------------------------- demo
-def test_demo_prints_consistent_shares(capsys):
-    out, rows, total, speed = _run_demo(capsys)
+def test_demo_prints_consistent_shares(demo):
+    out, rows, total, speed = demo
     assert "Catmull-Rom" in out and "alpha = 0" in out
     assert [int(r["k"]) for r in rows] == list(range(1, len(DEMO_WAYPOINTS)))
     t_share = np.array([float(r["t"]) for r in rows])
@@ -92,9 +126,9 @@ def test_demo_prints_consistent_shares(capsys):
         float(speed["ratio"]), rel=2e-3)
 
 
-def test_demo_numbers_match_an_independent_reference(capsys):
-    _, rows, _, speed = _run_demo(capsys)
-    ref_lengths, ref_ratio = _reference()
+def test_demo_numbers_match_an_independent_reference(demo, reference):
+    _, rows, _, speed = demo
+    ref_lengths, ref_ratio = reference
     np.testing.assert_allclose([float(r["length"]) for r in rows], ref_lengths, atol=1.5e-4)
     chords = np.linalg.norm(np.diff(np.array(DEMO_WAYPOINTS), axis=0), axis=-1)
     np.testing.assert_allclose([float(r["chord"]) for r in rows], chords, atol=1.5e-4)
@@ -102,9 +136,25 @@ def test_demo_numbers_match_an_independent_reference(capsys):
     assert ref_ratio > 10
 
 
-def test_demo_intervals_option(capsys):
-    _, rows, _, _ = _run_demo(capsys, "--intervals", "4")
-    ref_lengths, _ = _reference()
+@pytest.mark.parametrize("frames", [None, 7, 1000])
+def test_demo_counts_frames_per_segment(demo, reference, frames):
+    out = demo[0] if frames is None else _run_demo("--frames", str(frames))[0]
+    n, at_t, at_s = _frames(out)
+    assert n == (100 if frames is None else frames)
+    assert sum(at_t) == sum(at_s) == n
+    ref_lengths, _ = reference
+    m = len(ref_lengths)
+    assert at_t == _expected_frames(np.full(m, 1.0 / m), n)
+    # Constant speed: the frames are equally spaced in arc length, so each segment gets
+    # its share of the length (reference lengths by scipy quadrature).
+    assert at_s == _expected_frames(ref_lengths / ref_lengths.sum(), n)
+    if n >= 100:
+        assert at_s[0] < at_t[0] / 3
+
+
+def test_demo_intervals_option(reference):
+    _, rows, _, _ = _run_demo("--intervals", "4")
+    ref_lengths, _ = reference
     np.testing.assert_allclose([float(r["length"]) for r in rows], ref_lengths, atol=1e-3)
 
 
@@ -112,6 +162,12 @@ def test_demo_intervals_option(capsys):
 def test_demo_rejects_bad_intervals(capsys, intervals):
     assert main(["demo", "--intervals", intervals]) == 2
     assert f"--intervals must be >= 1, got {intervals}" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("frames", ["1", "0"])
+def test_demo_rejects_bad_frames(capsys, frames):
+    assert main(["demo", "--frames", frames]) == 2
+    assert f"--frames must be >= 2, got {frames}" in capsys.readouterr().err
 
 
 def test_demo_rejects_non_integer_intervals(capsys):
@@ -137,7 +193,8 @@ def test_help_exits_zero(capsys):
 
 def test_demo_help_exits_zero(capsys):
     assert main(["demo", "--help"]) == 0
-    assert "--intervals" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "--intervals" in out and "--frames" in out
 
 
 def test_version(capsys):

@@ -17,7 +17,8 @@ import numpy as np
 import torch
 
 from . import __version__
-from .curves.base import Curve
+from .curves import CatmullRom, Curve
+from .reparam import sample_constant_speed
 
 Tensor = torch.Tensor
 
@@ -73,6 +74,12 @@ def segment_lengths(curve: Curve, intervals: int = 256) -> Tensor:
     return (speed * (weights * h / 2.0)).sum((-1, -2))
 
 
+def _frames_per_segment(t: Tensor, knots: Tensor) -> list[int]:
+    """How many of the parameters ``t`` ``(F,)`` fall on each piece (a joint: the later)."""
+    index = torch.bucketize(t, knots[1:-1], right=True)
+    return torch.bincount(index, minlength=len(knots) - 1).tolist()
+
+
 def _fmt_point(point: Sequence[float]) -> str:
     return "(" + ", ".join(f"{x:g}" for x in point) + ")"
 
@@ -81,14 +88,18 @@ def _configure_demo(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--intervals", type=int, default=256, metavar="M",
         help="quadrature sub-intervals per segment for the lengths (default %(default)s)")
+    parser.add_argument(
+        "--frames", type=int, default=100, metavar="F",
+        help="frames of the example animation, counted per segment (default %(default)s)")
 
 
 def _run_demo(args: argparse.Namespace) -> int:
-    from .curves.catmull_rom import CatmullRom
-
     if args.intervals < 1:
         print(f"torcharc demo: --intervals must be >= 1, got {args.intervals}",
               file=sys.stderr)
+        return 2
+    if args.frames < 2:
+        print(f"torcharc demo: --frames must be >= 2, got {args.frames}", file=sys.stderr)
         return 2
     waypoints = torch.tensor(DEMO_WAYPOINTS, dtype=torch.float64)
     curve = CatmullRom(waypoints, alpha=0.0)
@@ -109,6 +120,11 @@ def _run_demo(args: argparse.Namespace) -> int:
     v_min, v_max = float(speed[i_min]), float(speed[i_max])
     ratio = v_max / v_min if v_min > 0 else float("inf")
 
+    # Frames of an animation that fall on each segment: stepping t, and moving at constant
+    # speed (frames equally spaced in arc length). A joint counts for the later segment.
+    t_const_t = torch.linspace(0.0, 1.0, args.frames, dtype=torch.float64)
+    t_const_s = sample_constant_speed(curve, args.frames).t
+
     points = ", ".join(_fmt_point(p) for p in DEMO_WAYPOINTS)
     print(f"torcharc demo: uniform Catmull-Rom spline (alpha = 0) through {points}")
     print()
@@ -127,6 +143,9 @@ def _run_demo(args: argparse.Namespace) -> int:
     print()
     print(f"speed |dP/dt| at constant t: min {v_min:.4g} at t = {float(t[i_min]):.4f}, "
           f"max {v_max:.4g} at t = {float(t[i_max]):.4f}, max/min = {ratio:.4g}")
+    print(f"frames of a {args.frames}-frame animation per segment: at constant t "
+          f"{', '.join(map(str, _frames_per_segment(t_const_t, knots)))}; at constant speed "
+          f"{', '.join(map(str, _frames_per_segment(t_const_s, knots)))}")
     k = int(torch.argmin(s_share / t_share))
     print(textwrap.fill(
         f"Stepping t at a constant rate spends {float(t_share[k]):.0%} of the animation on "
