@@ -45,25 +45,24 @@ EASE_ENDS = ("in-out", "in", "out")
 
 
 # ---------------------------------------------------------------------------- helpers
-def _tensors(**values) -> dict[str, Tensor]:
-    """Convert named numbers/tensors to finite floating tensors of one dtype and device."""
-    given = {k: v for k, v in values.items() if v is not None}
-    floating = [v.dtype for v in given.values() if isinstance(v, Tensor)]
-    dtype = functools.reduce(torch.promote_types, floating) if floating else None
-    devices = {v.device for v in given.values() if isinstance(v, Tensor)}
-    if len(devices) > 1:
-        raise ValueError(f"profile parameters are on different devices: "
-                         f"{sorted(map(str, devices))}")
-    device = devices.pop() if devices else None
-    out = {}
-    for name, value in given.items():
-        tensor = as_float_tensor(name, value, dtype=dtype, device=device)
+def _tensors(**values) -> tuple[dict[str, Tensor], set[str]]:
+    """Convert named numbers/tensors to finite floating tensors.
+
+    Tensors keep their dtype and device; Python numbers and sequences become float64 on the
+    CPU and are reported as *weak* (their dtype follows the tensors they meet, see
+    :meth:`SpeedProfile._harmonize`). ``None`` values are skipped.
+    """
+    out, weak = {}, set()
+    for name, value in values.items():
+        if value is None:
+            continue
+        if not isinstance(value, Tensor):
+            weak.add(name)
+        tensor = as_float_tensor(name, value, dtype=None if isinstance(value, Tensor)
+                                 else torch.float64)
         check_finite(name, tensor)
         out[name] = tensor
-    if out:
-        common = functools.reduce(torch.promote_types, [v.dtype for v in out.values()])
-        out = {k: v.to(common) for k, v in out.items()}
-    return out
+    return out, weak
 
 
 def _check_positive(name: str, value: Tensor, *, allow_zero: bool = False) -> None:
@@ -171,18 +170,55 @@ class SpeedProfile:
         raise NotImplementedError
 
     # ------------------------------------------------------------ what every profile gets
-    def _values(self) -> list[Tensor]:
-        return [getattr(self, f) for f in self._fields if getattr(self, f) is not None]
+    def _set(self, **attrs) -> None:
+        """Store parameters given as ``attr=(argument name, value)`` and harmonise dtypes."""
+        params, weak = _tensors(**{name: value for name, value in attrs.values()})
+        names = {name: attr for attr, (name, _) in attrs.items()}
+        for name, value in params.items():
+            setattr(self, names[name], value)
+        for attr, (_name, value) in attrs.items():
+            if value is None:
+                setattr(self, attr, None)
+        self._weak_fields = set(getattr(self, "_weak_fields", set())) | {names[n] for n in weak}
+        self._weak_fields -= {names[n] for n in params if n not in weak}
+        self._harmonize()
+
+    def _strong(self) -> list[Tensor]:
+        weak = getattr(self, "_weak_fields", set())
+        return [getattr(self, f) for f in self._fields
+                if f not in weak and getattr(self, f, None) is not None]
+
+    def _harmonize(self) -> None:
+        """Cast every parameter to the promoted dtype and the device of the tensor ones.
+
+        Parameters given as Python numbers are *weak*: they stay float64 on the CPU until a
+        tensor parameter (or :meth:`to`, or the times a profile is evaluated at) fixes the
+        dtype and device, like Python scalars in torch's own type promotion.
+        """
+        strong = self._strong()
+        if not strong:
+            return
+        dtype = functools.reduce(torch.promote_types, [v.dtype for v in strong])
+        devices = {v.device for v in strong}
+        if len(devices) > 1:
+            raise ValueError(f"profile parameters are on different devices: "
+                             f"{sorted(map(str, devices))}")
+        device = devices.pop()
+        for name in self._fields:
+            value = getattr(self, name, None)
+            if value is not None:
+                setattr(self, name, value.to(dtype=dtype, device=device))
 
     @property
     def dtype(self) -> torch.dtype:
-        values = self._values()
-        return values[0].dtype if values else torch.get_default_dtype()
+        """dtype of the parameters (the default dtype while all are Python numbers)."""
+        strong = self._strong()
+        return strong[0].dtype if strong else torch.get_default_dtype()
 
     @property
     def device(self) -> torch.device:
-        values = self._values()
-        return values[0].device if values else torch.device("cpu")
+        strong = self._strong()
+        return strong[0].device if strong else torch.device("cpu")
 
     @property
     def batch_shape(self) -> torch.Size:
@@ -193,11 +229,12 @@ class SpeedProfile:
            device: torch.device | str | None = None) -> SpeedProfile:
         """A copy with every parameter tensor cast to ``dtype`` and moved to ``device``."""
         out = copy.copy(self)
+        target = dtype or self.dtype
         for name in self._fields:
-            value = getattr(self, name)
+            value = getattr(self, name, None)
             if value is not None:
-                setattr(out, name, value.to(dtype=dtype or value.dtype,
-                                            device=device or value.device))
+                setattr(out, name, value.to(dtype=target, device=device or value.device))
+        out._weak_fields = set()
         out._post_to()
         return out
 
@@ -212,14 +249,27 @@ class SpeedProfile:
         """
         return self
 
-    def _prepare(self, tau) -> tuple[Tensor, bool]:
-        device = None if isinstance(tau, Tensor) else self.device
-        tau = as_float_tensor("tau", tau, dtype=self.dtype, device=device)
-        if tau.device != self.device:
-            raise ValueError(f"tau is on {tau.device} but the profile is on {self.device}; "
-                             f"move it with tau.to({str(self.device)!r})")
+    def _prepare(self, tau) -> tuple[SpeedProfile, Tensor, bool]:
+        """Validate ``tau`` and return the profile cast for it, ``tau`` and a scalar flag.
+
+        A floating tensor ``tau`` keeps its dtype (promoted with the profile's tensor
+        parameters); numbers take the profile's dtype and device.
+        """
+        if isinstance(tau, Tensor):
+            tau = as_float_tensor("tau", tau)
+        else:
+            tau = as_float_tensor("tau", tau, dtype=self.dtype, device=self.device)
+        if not self._strong():
+            profile = self.to(tau.dtype, tau.device)
+        else:
+            if tau.device != self.device:
+                raise ValueError(f"tau is on {tau.device} but the profile is on {self.device}; "
+                                 f"move it with tau.to({str(self.device)!r})")
+            dtype = torch.promote_types(tau.dtype, self.dtype)
+            profile = self if dtype == self.dtype else self.to(dtype)
+            tau = tau.to(dtype)
         scalar = tau.ndim == 0
-        return (tau.reshape(1) if scalar else tau), scalar
+        return profile, (tau.reshape(1) if scalar else tau), scalar
 
     def _clamped(self, tau: Tensor) -> Tensor:
         end = self.duration[..., None]
@@ -234,18 +284,18 @@ class SpeedProfile:
         Returns:
             ``(*batch, N)`` distances.
         """
-        tau, scalar = self._prepare(tau)
-        out = self._distance(self._clamped(tau))
-        out = out.expand(torch.broadcast_shapes(out.shape, (*self.batch_shape, tau.shape[-1])))
+        p, tau, scalar = self._prepare(tau)
+        out = p._distance(p._clamped(tau))
+        out = out.expand(torch.broadcast_shapes(out.shape, (*p.batch_shape, tau.shape[-1])))
         return out[..., 0] if scalar else out
 
     def speed(self, tau) -> Tensor:
         """Speed ``ds/dτ`` at time ``τ``, 0 outside ``[0, T]``, shape ``(*batch, N)``."""
-        tau, scalar = self._prepare(tau)
-        inside = (tau >= 0) & (tau <= self.duration[..., None])
-        v = self._speed(self._clamped(tau))
+        p, tau, scalar = self._prepare(tau)
+        inside = (tau >= 0) & (tau <= p.duration[..., None])
+        v = p._speed(p._clamped(tau))
         v = torch.where(inside, v, torch.zeros_like(v))
-        v = v.expand(torch.broadcast_shapes(v.shape, (*self.batch_shape, tau.shape[-1])))
+        v = v.expand(torch.broadcast_shapes(v.shape, (*p.batch_shape, tau.shape[-1])))
         return v[..., 0] if scalar else v
 
     __call__ = distance
@@ -266,25 +316,9 @@ class _LengthProfile(SpeedProfile):
     length: Tensor | None
 
     def _init_length(self, length) -> None:
-        if length is None:
-            self.length = None
-            return
-        self.length = _tensors(length=length)["length"]
-        _check_positive("length", self.length, allow_zero=True)
-        self._harmonize()
-
-    def _harmonize(self) -> None:
-        """Cast every parameter to their promoted dtype (numbers next to float64 tensors)."""
-        values = self._values()
-        dtype = functools.reduce(torch.promote_types, [v.dtype for v in values])
-        devices = {v.device for v in values}
-        if len(devices) > 1:
-            raise ValueError(f"profile parameters are on different devices: "
-                             f"{sorted(map(str, devices))}")
-        for name in self._fields:
-            value = getattr(self, name)
-            if value is not None:
-                setattr(self, name, value.to(dtype))
+        self._set(length=("length", length))
+        if self.length is not None:
+            _check_positive("length", self.length, allow_zero=True)
 
     def _require_length(self) -> Tensor:
         if self.length is None:
@@ -298,13 +332,9 @@ class _LengthProfile(SpeedProfile):
         if self.length is not None:
             return self
         out = copy.copy(self)
-        value = as_float_tensor("length", length,
-                                dtype=None if isinstance(length, Tensor) else self.dtype)
-        check_finite("length", value)
-        _check_positive("length", value, allow_zero=True)
-        out.length = value
-        # Adopt the length's dtype/device when the other parameters were plain numbers.
-        return out.to(dtype=torch.promote_types(value.dtype, out.dtype), device=value.device)
+        out._init_length(length)
+        out._post_to()
+        return out
 
 
 # ---------------------------------------------------------------------------- profiles
@@ -327,7 +357,7 @@ class ConstantSpeed(_LengthProfile):
     _fields = ("v", "length")
 
     def __init__(self, speed, length=None) -> None:
-        self.v = _tensors(speed=speed)["speed"]
+        self._set(v=("speed", speed))
         _check_positive("speed", self.v)
         self._init_length(length)
 
@@ -357,7 +387,7 @@ class FixedDuration(_LengthProfile):
     _fields = ("T", "length")
 
     def __init__(self, duration, length=None) -> None:
-        self.T = _tensors(duration=duration)["duration"]
+        self._set(T=("duration", duration))
         _check_positive("duration", self.T)
         self._init_length(length)
 
@@ -411,7 +441,7 @@ class Ease(_LengthProfile):
                  ease: str = "in-out") -> None:
         self.kind = check_choice("kind", kind, EASINGS)
         self.ease = check_choice("ease", ease, EASE_ENDS)
-        self.T = _tensors(duration=duration)["duration"]
+        self._set(T=("duration", duration))
         _check_positive("duration", self.T)
         self._init_length(length)
 
@@ -420,13 +450,19 @@ class Ease(_LengthProfile):
         return torch.broadcast_tensors(self.T, self._require_length())[0]
 
     def _unit(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        if self.ease == "in":
-            e, de = _easing(self.kind, 0.5 * x)
-            return 2.0 * e, de
-        if self.ease == "out":
-            e, de = _easing(self.kind, 0.5 * (1.0 + x))
-            return 2.0 * e - 1.0, de
-        return _easing(self.kind, x)
+        if self.ease == "in-out":
+            return _easing(self.kind, x)
+        if self.kind == "sine":            # exact zeros at the ends: no 1 - cos cancellation
+            h = 0.5 * math.pi
+            if self.ease == "in":
+                return 1.0 - torch.cos(h * x), h * torch.sin(h * x)
+            return torch.sin(h * x), h * torch.cos(h * x)
+        y = x if self.ease == "in" else 1.0 - x
+        if self.kind == "cubic":           # e_in = x³
+            e, de = y**3, 3.0 * y * y
+        else:                              # smoothstep: e_in = 2·e(x/2) = x²(3 - x)/2
+            e, de = 0.5 * y * y * (3.0 - y), 1.5 * y * (2.0 - y)
+        return (e, de) if self.ease == "in" else (1.0 - e, de)
 
     def _distance(self, tau: Tensor) -> Tensor:
         e, _ = self._unit(tau / self.T[..., None])
@@ -472,12 +508,10 @@ class Trapezoid(_LengthProfile):
         if len(given) != 2:
             raise ValueError(f"Trapezoid needs exactly two of a_max, v_max, duration; got "
                              f"{given or 'none'}")
-        params = _tensors(a_max=a_max, v_max=v_max, duration=duration)
-        for name, value in params.items():
-            _check_positive(name, value)
-        self.a_max = params.get("a_max")
-        self.v_max = params.get("v_max")
-        self.T = params.get("duration")
+        self._set(a_max=("a_max", a_max), v_max=("v_max", v_max), T=("duration", duration))
+        for name, attr in (("a_max", "a_max"), ("v_max", "v_max"), ("duration", "T")):
+            if getattr(self, attr) is not None:
+                _check_positive(name, getattr(self, attr))
         self._init_length(length)
         self._post_to()
 
@@ -575,8 +609,7 @@ class PiecewiseLinearSpeed(SpeedProfile):
     _fields = ("times", "speeds")
 
     def __init__(self, times, speeds) -> None:
-        params = _tensors(times=times, speeds=speeds)
-        self.times, self.speeds = params["times"], params["speeds"]
+        self._set(times=("times", times), speeds=("speeds", speeds))
         _check_keys(self.times, self.speeds, ("times", "speeds"))
         _check_positive("speeds", self.speeds, allow_zero=True)
 
@@ -669,8 +702,7 @@ class Checkpoints(SpeedProfile):
 
     def __init__(self, times, distances, *, ends: str = "pchip") -> None:
         self.ends = check_choice("ends", ends, ("pchip", "rest"))
-        params = _tensors(times=times, distances=distances)
-        self.times, self.distances = params["times"], params["distances"]
+        self._set(times=("times", times), distances=("distances", distances))
         _check_keys(self.times, self.distances, ("times", "distances"))
         if bool((torch.diff(self.distances, dim=-1) < 0).any()):
             raise ValueError("distances must be non-decreasing (a follower cannot move back "
@@ -741,9 +773,9 @@ class SpeedFunction(SpeedProfile):
                             f"{type(antiderivative).__name__}")
         self.fn, self.antiderivative = fn, antiderivative
         self.method, self.rtol, self.atol = method, float(rtol), float(atol)
-        self.T = _tensors(duration=duration)["duration"]
+        self._set(T=("duration", duration))
         _check_positive("duration", self.T)
-        probe = self._call(fn, "fn", torch.zeros(1, dtype=self.T.dtype, device=self.T.device))
+        probe = self._call(fn, "fn", torch.zeros(1, dtype=self.dtype, device=self.device))
         self._batch = torch.broadcast_shapes(probe.shape[:-1], self.T.shape)
 
     @staticmethod
@@ -753,7 +785,7 @@ class SpeedFunction(SpeedProfile):
             shape = tuple(out.shape) if isinstance(out, Tensor) else type(out).__name__
             raise ValueError(f"{name} must return a tensor of shape (*batch, M) for times of "
                              f"shape (M,) = {tuple(tau.shape)}, got {shape}")
-        return out
+        return out.to(tau.dtype)
 
     @property
     def batch_shape(self) -> torch.Size:
@@ -856,19 +888,20 @@ class Timeline:
         p = self.profile
         return torch.arange(n, dtype=p.dtype, device=p.device) / self.fps
 
-    def _cycle(self, tau) -> tuple[Tensor, Tensor, Tensor]:
-        tau, _ = self.profile._prepare(tau)
-        T = self.profile.duration[..., None]
+    def _cycle(self, tau) -> tuple[Tensor, Tensor, Tensor, SpeedProfile]:
+        p, tau, _ = self.profile._prepare(tau)
+        T = p.duration[..., None]
         if self.mode == "once":
-            return tau, torch.zeros_like(tau + T), torch.ones_like(tau + T)
+            return tau, torch.zeros_like(tau + T), torch.ones_like(tau + T), p
         period = 2.0 * T if self.mode == "ping-pong" else T
         safe = torch.where(period > 0, period, torch.ones_like(period))
         laps = torch.floor(tau / safe).detach()
         r = tau - laps * safe
         if self.mode == "loop":
-            return r, laps, torch.ones_like(r)
+            return r, laps, torch.ones_like(r), p
         back = r > T
-        return torch.where(back, 2.0 * T - r, r), laps, torch.where(back, -1.0, 1.0).to(r.dtype)
+        sign = torch.where(back, -1.0, 1.0).to(r.dtype)
+        return torch.where(back, 2.0 * T - r, r), laps, sign, p
 
     def local_time(self, tau) -> Tensor:
         """Profile time after the loop mode, in ``[0, T]``, ``(*batch, N)``."""
@@ -876,18 +909,19 @@ class Timeline:
 
     def distance(self, tau) -> Tensor:
         """Distance along the path at playback time ``τ``, ``(*batch, N)``."""
-        return self.profile.distance(self.local_time(tau))
+        local, _, _, p = self._cycle(tau)
+        return p.distance(local)
 
     def speed(self, tau) -> Tensor:
         """Signed speed ``ds/dτ`` (negative on the way back in ping-pong), ``(*batch, N)``."""
-        local, _, sign = self._cycle(tau)
-        return sign * self.profile.speed(local)
+        local, _, sign, p = self._cycle(tau)
+        return sign * p.speed(local)
 
     def unwrapped_distance(self, tau) -> Tensor:
         """Distance counting completed loops, ``laps·s(T) + s(local τ)`` (``"loop"`` mode);
         equal to :meth:`distance` otherwise. Feed it to marker crossing queries."""
-        local, laps, _ = self._cycle(tau)
-        s = self.profile.distance(local)
+        local, laps, _, p = self._cycle(tau)
+        s = p.distance(local)
         if self.mode != "loop":
             return s
-        return s + laps * self.profile.total_distance[..., None]
+        return s + laps * p.total_distance[..., None]
