@@ -15,6 +15,7 @@ products instead of ``K`` sequential steps), vectorised over the whole batch.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import torch
@@ -374,12 +375,13 @@ def _reference_grid(curve: Curve, samples: int) -> Tensor:
 
 
 def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bool | None = None,
-                              samples: int = 32) -> Frame:
+                              samples: int | None = None) -> Frame:
     """Rotation-minimising frame along a 3-D curve by double reflection (Wang et al. 2008).
 
     The frame is propagated along a reference grid of ``samples`` steps per curve piece
     (between :attr:`~torcharc.Curve.breakpoints`) with a log-depth scan, and carried from
-    the grid node below each requested ``t`` by one more double-reflection step, so any
+    the two grid nodes around each requested ``t`` by one more double-reflection step each
+    (blended by the position between them, so the result is continuous in ``t``). Any
     ``t`` — unsorted, repeated, per curve — gets the frame of the one continuous RMF (the
     method's global error is ``O(h⁴)`` in the grid step ``h``).
 
@@ -396,7 +398,8 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
         up: ``(3,)`` or ``(*batch, 3)`` up vector for the first frame.
         roll: ``(*batch, N)`` or a scalar, radians, applied last.
         closed: apply the closing twist correction.
-        samples: reference steps per curve piece (``>= 1``).
+        samples: reference steps per curve piece (``>= 1``; default 32, and at least 256
+            over the whole curve).
 
     Returns:
         :class:`Frame` with fields of shape ``(*batch, N, 3)``.
@@ -407,7 +410,9 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
     """
     _check_curve(curve)
     _check_3d(curve, "rotation_minimizing_frame")
-    samples = check_positive_int("samples", samples)
+    pieces = curve.breakpoints.shape[-1] - 1
+    samples = (max(32, math.ceil(256 / pieces)) if samples is None
+               else check_positive_int("samples", samples))
     closed = curve.closed if closed is None else bool(closed)
     up = _check_up(up, curve.dtype, curve.device)
     grid = _reference_grid(curve, samples)                               # (K,)
@@ -443,19 +448,27 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
     k = torch.searchsorted(grid, tq.detach().contiguous(), right=True) - 1
     k = k.clamp(0, grid.shape[0] - 2).expand(*batch, qx.shape[-2])
 
-    def pick(values: Tensor) -> Tensor:           # (*b, K, 3) -> (*batch, N, 3)
+    def pick(values: Tensor, index: Tensor) -> Tensor:     # (*b, K, 3) -> (*batch, N, 3)
         values = values.expand(*batch, *values.shape[-2:])
-        return values.gather(-2, k[..., None].expand(*k.shape, values.shape[-1]))
+        return values.gather(-2, index[..., None].expand(*index.shape, values.shape[-1]))
 
-    nx, nt, nr = pick(gx), pick(gt), pick(normals)
-    normal = _apply_step(nr, _reflection_step(nx, nt, qx, qt))
-    normal = _normalize(normal - _dot(normal, qt)[..., None] * qt)
+    # Carry the frames of both enclosing nodes to the query (one step forward from below,
+    # one backward from above) and blend their tiny difference by the position in the
+    # interval, so the frame is continuous at the nodes, not only accurate.
+    g0, g1 = grid[k], grid[k + 1]
+    frac = ((tq.expand_as(g0) - g0) / (g1 - g0)).clamp(0.0, 1.0)
+    below = [pick(v, k) for v in (gx, gt, normals)]
+    above = [pick(v, k + 1) for v in (gx, gt, normals)]
+    forward = _apply_step(below[2], _reflection_step(below[0], below[1], qx, qt))
+    backward = _apply_step(above[2], _reflection_step(above[0], above[1], qx, qt))
+    forward = _normalize(forward - _dot(forward, qt)[..., None] * qt)
+    backward = _normalize(backward - _dot(backward, qt)[..., None] * qt)
+    gap = torch.atan2(_dot(qt, torch.linalg.cross(forward, backward)), _dot(forward, backward))
+    angle = frac * gap
     if twist is not None:
         tw = twist.expand(*batch, twist.shape[-1])
-        g0, g1 = grid[k], grid[k + 1]
-        frac = ((tq.expand_as(g0) - g0) / (g1 - g0)).clamp(0.0, 1.0)
-        angle = torch.lerp(tw.gather(-1, k), tw.gather(-1, k + 1), frac)
-        normal = _rotate_about(normal, qt, angle)
+        angle = angle + torch.lerp(tw.gather(-1, k), tw.gather(-1, k + 1), frac)
+    normal = _rotate_about(forward, qt, angle)
     frame = Frame(qt, normal, torch.linalg.cross(qt, normal)).rolled(roll)
     if scalar:
         frame = Frame(*(f[..., 0, :] for f in frame))
