@@ -174,10 +174,10 @@ class Markers:
 
     A follower moving from ``s_from`` to ``s_to`` crosses the marker at ``m`` when ``m``
     lies in the half-open interval ``(s_from, s_to]`` (forward, counted ``+1``) or
-    ``(s_to, s_from]`` (backward, ``-1``): arriving exactly on a marker counts, leaving it
+    ``[s_to, s_from)`` (backward, ``-1``): arriving exactly on a marker counts, leaving it
     does not, so consecutive frames never count a marker twice. With ``period`` ``P`` (a
     closed loop) marker ``m`` stands at every ``m + kP`` and a query on *unwrapped*
-    distances counts each pass: ``floor((s_to - m)/P) - floor((s_from - m)/P)``.
+    distances counts each pass (forward ``floor((s_to - m)/P) - floor((s_from - m)/P)``).
 
     Args:
         distances: ``(M,)`` or ``(*batch, M)`` marker distances.
@@ -221,10 +221,15 @@ class Markers:
         a, b = torch.broadcast_tensors(a, b)
         m = self.distances[..., None, :]                                # (*mb, 1, M)
         a, b = a.detach()[..., None], b.detach()[..., None]            # (*batch, F, 1)
+        forward = b >= a
         if self.period is None:
-            return (m <= b).long() - (m <= a).long()
+            ahead = (m <= b).long() - (m <= a).long()             # m in (a, b]
+            back = (m < b).long() - (m < a).long()                # -[m in [b, a)]
+            return torch.where(forward, ahead, back)
         p = self.period[..., None, None]
-        return (torch.floor((b - m) / p) - torch.floor((a - m) / p)).long()
+        ahead = torch.floor((b - m) / p) - torch.floor((a - m) / p)
+        back = torch.ceil((b - m) / p) - torch.ceil((a - m) / p)
+        return torch.where(forward, ahead, back).long()
 
     def crossed(self, s_from, s_to) -> Tensor:
         """Boolean ``(*batch, F, M)``: whether each marker was passed (either way)."""
