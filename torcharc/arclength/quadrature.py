@@ -88,7 +88,11 @@ def adaptive_intervals(curve, edges: Tensor, *, tol: float | None = None,
             _merge(old, keep, new, count - k)
             for old, new in ((lo, new_lo), (hi, new_hi), (length, new_len), (error, new_err))
         )
-        order = torch.argsort(lo, dim=-1)
+        # Sort by (lo, hi): a zero-width piece [a, a] must come before [a, b], or the
+        # running sums of lengths would be assigned to the wrong interval.
+        order = torch.argsort(hi, dim=-1, stable=True)
+        order = torch.gather(order, -1, torch.argsort(torch.gather(lo, -1, order), dim=-1,
+                                                      stable=True))
         lo, hi, length, error = (torch.gather(x, -1, order) for x in (lo, hi, length, error))
     return Intervals(lo, hi, length, error)
 

@@ -20,6 +20,7 @@ positions ``t_k`` and the search for the bracketing interval carry none.
 from __future__ import annotations
 
 import math
+import warnings
 
 import torch
 
@@ -92,6 +93,35 @@ def _hermite_s_of_t(s0, s1, t0, t1, v0, v1, linear: bool) -> Tensor:
 def _horner(c: Tensor, x: Tensor) -> Tensor:
     c0, c1, c2, c3 = c.unbind(-1)
     return c0 + x * (c1 + x * (c2 + x * c3))
+
+
+def _resize(knots: Tensor, err: Tensor, budget: Tensor, max_size: int) -> Tensor:
+    """Subdivide every interval into the number of equal parts its error asks for.
+
+    With ``err`` falling as ``h^4``, interval ``i`` needs ``(err_i / budget)^(1/4)`` parts
+    (times a safety factor). Counts are scaled so every curve of the batch gets the same
+    total, the largest any curve needs, and the spare parts go where they help most.
+    """
+    ratio = err / budget.clamp_min(torch.finfo(err.dtype).tiny)
+    need = torch.ceil(1.25 * ratio.clamp_min(0.0) ** 0.25).clamp_min(1.0)     # (*batch, I)
+    total = need.sum(-1, keepdim=True)
+    K = float(min(total.max().item(), max_size))
+    share = need * (K / total)
+    parts = share.floor().clamp_min(1.0)
+    K = int(parts.sum(-1).max().item())
+    spare = K - parts.sum(-1, keepdim=True)                                    # >= 0
+    intervals = parts.shape[-1]
+    rank = torch.argsort(torch.argsort(parts - share, dim=-1), dim=-1)         # most short first
+    parts = parts + torch.floor(spare / intervals) + (rank < torch.remainder(spare, intervals))
+    parts = parts.long()
+    ends = torch.cumsum(parts, -1)                                             # inclusive
+    j = torch.arange(K, device=knots.device).expand(*parts.shape[:-1], K)
+    i = torch.searchsorted(ends, j.contiguous(), right=True)
+    first = torch.gather(ends - parts, -1, i)
+    lo = torch.gather(knots[..., :-1], -1, i)
+    hi = torch.gather(knots[..., 1:], -1, i)
+    frac = (j - first).to(knots.dtype) / torch.gather(parts, -1, i).to(knots.dtype)
+    return torch.cat([lo + (hi - lo) * frac, knots[..., -1:]], -1)
 
 
 class ArcLengthTable:
@@ -167,8 +197,13 @@ class ArcLengthTable:
 
     def _build(self, knots: Tensor) -> None:
         self.t = knots.detach()
-        self.s = _cumulative(self._interval_lengths(self.t), self.curve.dtype)
-        self.speed = self.curve.speed(self.t)
+        reusable = getattr(self, "_reusable", None)
+        if reusable is not None and reusable[0] is knots and not torch.is_grad_enabled():
+            lengths, self.speed = reusable[1], reusable[2]
+        else:
+            lengths, self.speed = self._interval_lengths(self.t), self.curve.speed(self.t)
+        self._reusable = None
+        self.s = _cumulative(lengths, self.curve.dtype)
         self.length = self.s[..., -1]
         t_coef, s_coef = self._coefficients(self.t, self.s, self.speed)
         h = self.s[..., 1:] - self.s[..., :-1]
@@ -186,8 +221,16 @@ class ArcLengthTable:
 
     @torch.no_grad()
     def _refine(self, knots: Tensor, tol: float, max_size: int) -> Tensor:
-        """Bisect, per curve, the intervals whose midpoint spacing error exceeds ``tol·L``."""
+        """Place knots until every interval's midpoint spacing error is ``<= tol·L``.
+
+        The first measurement predicts, per interval, how many equal parts bring its error
+        under the budget (the Hermite error falls as ``h^4``); the knots are then laid out
+        in one go, and any interval the prediction missed (near a cusp the error falls only
+        as ``h^2``) is bisected in further rounds.
+        """
         curve = self.curve
+        resized = False
+        self._reusable = None
         for _ in range(_MAX_ROUNDS):
             lengths = self._interval_lengths(knots)
             s = _cumulative(lengths, curve.dtype)
@@ -197,8 +240,19 @@ class ArcLengthTable:
             bad = err > budget
             k = int(bad.sum(-1).max().item())
             count = knots.shape[-1] - 1
-            if k == 0 or count >= max_size:
+            if k == 0:
+                self._reusable = (knots, lengths, v)
                 break
+            if count >= max_size:
+                worst = (err / budget.clamp_min(torch.finfo(err.dtype).tiny)).max().item()
+                warnings.warn(f"ArcLengthTable stopped at max_size={max_size} intervals with a "
+                              f"spacing error {worst:.1f}x the tolerance {tol:.1e}; raise "
+                              f"max_size or loosen tol", RuntimeWarning, stacklevel=3)
+                break
+            if not resized:
+                knots = _resize(knots, err, budget, max_size)
+                resized = True
+                continue
             k = min(k, count, max_size - count)
             _, pick = torch.topk(err, k, dim=-1)
             mid = 0.5 * (torch.gather(knots, -1, pick) + torch.gather(knots, -1, pick + 1))

@@ -31,7 +31,10 @@ class _InverseSpeed(nn.Module):
         self.curve, self.delta, self.floor = curve, delta, floor
 
     def forward(self, tau: Tensor, t: Tensor) -> Tensor:
-        v = safe_norm(self.curve.velocity(t))
+        if t.ndim == len(self.curve.batch_shape):       # one state per curve: (*batch,)
+            v = safe_norm(self.curve.velocity(t.unsqueeze(-1))).squeeze(-1)
+        else:
+            v = safe_norm(self.curve.velocity(t))
         return self.delta / torch.maximum(v, self.floor)
 
 
