@@ -4,7 +4,14 @@ Everything here is re-exported at the top level (``torcharc.animate``,
 ``torcharc.ConstantSpeed``, ...).
 """
 
-from .animation import Animation, animate, frame_speeds, random_camera_paths, surge_ratio
+from .animation import (
+    Animation,
+    animate,
+    apparent_speed,
+    frame_speeds,
+    random_camera_paths,
+    surge_ratio,
+)
 from .closest import ClosestPoint, closest_point
 from .export import (
     ANIMATION_SCHEMA,
@@ -65,6 +72,7 @@ __all__ = [
     "Timeline",
     "Trapezoid",
     "animate",
+    "apparent_speed",
     "closest_point",
     "curvature",
     "frame_speeds",

@@ -29,7 +29,8 @@ from .profiles import SpeedProfile, Timeline, wrap_distance
 
 Tensor = torch.Tensor
 
-__all__ = ["Animation", "animate", "frame_speeds", "random_camera_paths", "surge_ratio"]
+__all__ = ["Animation", "animate", "apparent_speed", "frame_speeds", "random_camera_paths",
+           "surge_ratio"]
 
 FRAMES = ("rmf", "frenet", "up", "none")
 ORIENTATIONS = ("frame", "camera")
@@ -250,6 +251,27 @@ def frame_speeds(positions: Tensor, fps: float) -> Tensor:
         ``(*batch, F - 1)`` speeds.
     """
     return safe_norm(torch.diff(positions, dim=-2)) * float(fps)
+
+
+def apparent_speed(curve: Curve, t: Tensor, tau: Tensor) -> Tensor:
+    """Speed a viewer sees: arc length between consecutive frames over their time step.
+
+    ``|s(t_{k+1}) - s(t_k)| / (τ_{k+1} - τ_k)`` with ``s`` measured by adaptive quadrature
+    (:func:`torcharc.arc_length`), independently of how the frames were made: a
+    constant-speed animation gives a flat line, a constant-``t`` one surges where the
+    parametrisation is uneven. Unlike chords between frames (:func:`frame_speeds`) it is
+    exact in tight turns.
+
+    Args:
+        curve: the animated curve.
+        t: frame parameters ``(*batch, F)``.
+        tau: frame times ``(F,)``.
+
+    Returns:
+        ``(*batch, F - 1)`` mean speeds of the frame intervals.
+    """
+    s = arc_length(curve, t)
+    return torch.diff(s, dim=-1).abs() / torch.diff(tau.to(s.dtype), dim=-1)
 
 
 def surge_ratio(speeds: Tensor) -> Tensor:
