@@ -33,7 +33,11 @@ Tensor = torch.Tensor
 
 MODES = ("integrated", "chord")
 INTERPOLATIONS = ("hermite", "linear")
-_NODES = 8
+# Gauss–Legendre points per table interval. Refined intervals are short next to the speed's
+# variation, where 6 points (exact for degree 11) integrate to rounding level; the midpoint
+# check only has to resolve errors near the tolerance, for which 4 suffice.
+_NODES = 6
+_CHECK_NODES = 4
 _MAX_ROUNDS = 30
 
 
@@ -263,7 +267,7 @@ class ArcLengthTable:
         """``|s(t̂(s_mid)) - s_mid|`` per interval: the interpolant's error where it peaks."""
         t_coef, _ = self._coefficients(t, s, v)
         t_hat = _horner(t_coef, torch.full_like(t[..., :-1], 0.5))
-        exact = s[..., :-1] + interval_lengths(self.curve, t[..., :-1], t_hat, _NODES)
+        exact = s[..., :-1] + interval_lengths(self.curve, t[..., :-1], t_hat, _CHECK_NODES)
         return (exact - 0.5 * (s[..., :-1] + s[..., 1:])).abs()
 
     # ------------------------------------------------------------------ queries

@@ -109,13 +109,26 @@ class Curve(nn.Module):
         out = self._derivatives(t, order)
         return [d.squeeze(-2) for d in out] if scalar else out
 
+    def _derivative(self, t: Tensor, k: int) -> Tensor:
+        """The ``k``-th derivative alone (same ``t`` contract as :meth:`_derivatives`).
+
+        Arc-length code needs the velocity far more often than anything else; families whose
+        derivatives are independent of each other override this to skip the lower orders.
+        """
+        return self._derivatives(t, k)[k]
+
+    def _single(self, t, k: int) -> Tensor:
+        t, scalar = self._prepare_t(t)
+        out = self._derivative(t, k)
+        return out.squeeze(-2) if scalar else out
+
     def forward(self, t) -> Tensor:
         """Positions ``P(t)``, shape ``(*batch, N, D)``."""
-        return self.derivatives(t, 0)[0]
+        return self._single(t, 0)
 
     def velocity(self, t) -> Tensor:
         """``dP/dt``, shape ``(*batch, N, D)``."""
-        return self.derivatives(t, 1)[1]
+        return self._single(t, 1)
 
     def acceleration(self, t) -> Tensor:
         """``d²P/dt²``, shape ``(*batch, N, D)``."""

@@ -15,23 +15,20 @@ from .base import ControlPointCurve
 Tensor = torch.Tensor
 
 
-def _bezier_derivatives(ctrl: Tensor, u: Tensor, order: int) -> list[Tensor]:
-    """Derivatives of Bezier curves with control points ``ctrl`` ``(*cb, d+1, D)`` at ``u``.
+def _bezier_derivative(ctrl: Tensor, u: Tensor, k: int) -> Tensor:
+    """k-th derivative of Bezier curves with control points ``ctrl`` ``(*cb, d+1, D)`` at ``u``.
 
     ``u`` is ``(N,)`` or ``(*batch, N)``. The k-th derivative of a degree-d Bezier is the
     degree-(d-k) Bezier of the k-th forward differences, times ``d!/(d-k)!``.
     """
     degree = ctrl.shape[-2] - 1
-    out = []
-    for k in range(order + 1):
-        if k > degree:
-            out.append(torch.zeros_like(out[-1]))
-            continue
-        basis = bernstein_basis(u, degree - k)                         # (..., N, d+1-k)
-        val = torch.matmul(basis, forward_differences(ctrl, k))        # (..., N, D)
-        c = falling_factorial(degree, k)
-        out.append(val * c if c != 1.0 else val)
-    return out
+    if k > degree:
+        shape = torch.broadcast_shapes(ctrl.shape[:-2], u.shape[:-1])
+        return ctrl.new_zeros(*shape, u.shape[-1], ctrl.shape[-1])
+    basis = bernstein_basis(u, degree - k)                             # (..., N, d+1-k)
+    val = torch.matmul(basis, forward_differences(ctrl, k))            # (..., N, D)
+    c = falling_factorial(degree, k)
+    return val * c if c != 1.0 else val
 
 
 class Bezier(ControlPointCurve):
@@ -65,7 +62,10 @@ class Bezier(ControlPointCurve):
         return self.control_points.shape[-2] - 1
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
-        return _bezier_derivatives(self.control_points, t, order)
+        return [_bezier_derivative(self.control_points, t, k) for k in range(order + 1)]
+
+    def _derivative(self, t: Tensor, k: int) -> Tensor:
+        return _bezier_derivative(self.control_points, t, k)
 
 
 def _checked(value, *, min_points: int, what: str) -> Tensor:
@@ -95,34 +95,34 @@ class PiecewiseBezier(ControlPointCurve):
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
         segments = self.segment_control_points()          # (*cb, m, d+1, D)
-        m = segments.shape[-3]
+        return [self._segment_derivative(segments, t, k) for k in range(order + 1)]
+
+    def _derivative(self, t: Tensor, k: int) -> Tensor:
+        return self._segment_derivative(self.segment_control_points(), t, k)
+
+    @staticmethod
+    def _segment_derivative(segments: Tensor, t: Tensor, k: int) -> Tensor:
+        m, degree = segments.shape[-3], segments.shape[-2] - 1
         scaled = t * m
-        k = scaled.detach().floor().clamp_(0, m - 1)
-        u = scaled - k
-        index = k.long()
-        # Gather each query's segment: (*batch, N, d+1, D).
-        if t.ndim == 1:
-            gathered = segments.index_select(-3, index)
-        else:
-            lead = t.ndim - 1 - (segments.ndim - 3)
-            segments = segments.reshape((1,) * lead + segments.shape)
-            gathered = torch.take_along_dim(segments, index[..., None, None], dim=-3)
-        return _gathered_derivatives(gathered, u, order, float(m))
-
-
-def _gathered_derivatives(gathered: Tensor, u: Tensor, order: int, scale: float) -> list[Tensor]:
-    degree = gathered.shape[-2] - 1
-    out = []
-    for k in range(order + 1):
+        seg = scaled.detach().floor().clamp_(0, m - 1)
+        u = scaled - seg
+        index = seg.long()
         if k > degree:
-            out.append(torch.zeros_like(gathered[..., 0, :]))
-            continue
-        diffs = forward_differences(gathered, k)           # (..., N, d+1-k, D)
+            shape = torch.broadcast_shapes(segments.shape[:-3], t.shape[:-1])
+            return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
+        # Difference the segments' control points first, then gather each query's segment:
+        # (*batch, N, d+1-k, D).
+        diffs = forward_differences(segments, k)
+        if t.ndim == 1:
+            gathered = diffs.index_select(-3, index)
+        else:
+            lead = t.ndim - 1 - (diffs.ndim - 3)
+            diffs = diffs.reshape((1,) * lead + diffs.shape)
+            gathered = torch.take_along_dim(diffs, index[..., None, None], dim=-3)
         basis = bernstein_basis(u, degree - k)             # (..., N, d+1-k)
-        val = (basis.unsqueeze(-1) * diffs).sum(-2)
-        c = falling_factorial(degree, k) * scale**k
-        out.append(val * c if c != 1.0 else val)
-    return out
+        val = (basis.unsqueeze(-1) * gathered).sum(-2)
+        c = falling_factorial(degree, k) * float(m) ** k
+        return val * c if c != 1.0 else val
 
 
 class BezierSpline(PiecewiseBezier):

@@ -1,0 +1,166 @@
+"""Speed, accuracy and memory of arc-length inversion, per method, on batches of cubics.
+
+For B random cubic 3D Bezier curves and N constant-speed targets ``u = k/(N-1)`` it measures,
+per method: wall time, points per second, length error, spacing error
+``max |s(t(s*)) - s*| / L``, ripple ``max |Δs_i / (L/(N-1)) - 1|``, and peak resident memory
+(each configuration runs in a fresh process, so ``ru_maxrss`` is its own). The baseline is
+plain evaluation of the same curves at ``N`` uniform ``t``, measured in the same process;
+the ratio column is the cost of not lurching.
+
+    python benchmarks/bench_arclength.py                 # B in {1, 64, 1024}, N in {1001, 100000}
+    python benchmarks/bench_arclength.py --quick         # B in {1, 1024}, N = 1001
+    python benchmarks/bench_arclength.py --dtype float32
+
+Reference ``s(t)`` comes from adaptive Gauss–Legendre at tolerance 1e-14 (float64), whose
+own accuracy the test suite checks against mpmath.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+
+METHODS = ("table", "table-linear-chord", "newton", "ode", "ode-per-query")
+# Work above which a method is skipped (points × relative cost); keeps the full run in minutes.
+BUDGET = {"table": 2e8, "table-linear-chord": 2e8, "newton": 2e7, "ode": 2e7,
+          "ode-per-query": 2e6}
+
+
+def _timeit(fn, repeat: int) -> float:
+    fn()
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def run_one(method: str, B: int, N: int, dtype_name: str, threads: int) -> dict:
+    import torch
+
+    if threads:
+        torch.set_num_threads(threads)
+
+    import torcharc
+    from torcharc.inverse.compare import _exact_s
+
+    torch.manual_seed(0)
+    dtype = getattr(torch, dtype_name)
+    curve = torcharc.Bezier(torch.randn(B, 4, 3, dtype=dtype))
+    u = torch.linspace(0, 1, N, dtype=dtype)
+    repeat = 5 if B * N <= 2e6 else 2
+
+    with torch.no_grad():
+        plain = _timeit(lambda: curve(u), repeat)
+        if method.startswith("table"):
+            kwargs = ({"mode": "chord", "interpolation": "linear"}
+                      if method == "table-linear-chord" else {})
+            build = _timeit(lambda: torcharc.ArcLengthTable(curve, **kwargs), 1)
+            table = torcharc.ArcLengthTable(curve, **kwargs)
+            def run():
+                return torcharc.sample_constant_speed(curve, N, table=table)
+        elif method == "newton":
+            table = torcharc.ArcLengthTable(curve, tol=1e-6)
+            build = _timeit(lambda: torcharc.ArcLengthTable(curve, tol=1e-6), 1)
+            def run():
+                return torcharc.sample_constant_speed(curve, N, method="newton", table=table)
+        else:
+            build = 0.0
+            grid = "shared" if method == "ode" else "per_query"
+            def run():
+                return torcharc.sample_constant_speed(curve, N, method="ode", grid=grid)
+        base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        elapsed = _timeit(run, repeat)
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base_rss
+        _, t = run()
+        # Errors, measured on at most 64 curves (the reference is costly).
+        sub = torcharc.Bezier(curve.control_points[:64].double())
+        s_ref, L_ref = _exact_s(sub, t[:64].double())
+        uu = u.double()
+        spacing = ((s_ref - uu * L_ref[:, None]).abs() / L_ref[:, None]).max().item()
+        ds = s_ref.diff(dim=-1) / (L_ref[:, None] / (N - 1))
+        ripple = (ds - 1).abs().max().item()
+        L_method = (table.length[:64].double() if method.startswith("table") or
+                    method == "newton" else torcharc.arc_length(sub, method="ode"))
+        length_err = ((L_method - L_ref).abs() / L_ref).max().item()
+    return {"method": method, "B": B, "N": N, "time_ms": elapsed * 1e3,
+            "plain_ms": plain * 1e3, "build_ms": build * 1e3,
+            "mpts_per_s": B * N / elapsed / 1e6, "ratio": elapsed / plain,
+            "length_err": length_err, "spacing_err": spacing, "ripple": ripple,
+            "peak_mb": peak / 1024}
+
+
+def single_curve_latency(dtype_name: str, threads: int) -> dict:
+    """One curve, 1001 points, table build included (the interactive case)."""
+    import torch
+
+    if threads:
+        torch.set_num_threads(threads)
+
+    import torcharc
+
+    dtype = getattr(torch, dtype_name)
+    torch.manual_seed(1)
+    curve = torcharc.Bezier(torch.randn(4, 3, dtype=dtype))
+    with torch.no_grad():
+        out = {}
+        for label, kwargs in (("default table", {}), ("table size=64", {"size": 64})):
+            t = _timeit(lambda kw=kwargs: torcharc.sample_constant_speed(curve, 1001, **kw), 20)
+            out[label] = t * 1e3
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="B in {1, 1024}, N = 1001 only")
+    parser.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    parser.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--threads", type=int, default=0,
+                        help="torch intra-op threads (0: torch's default)")
+    parser.add_argument("--one", nargs=3, metavar=("METHOD", "B", "N"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.one:
+        print(json.dumps(run_one(args.one[0], int(args.one[1]), int(args.one[2]), args.dtype,
+                                 args.threads)))
+        return 0
+    sizes_b = (1, 1024) if args.quick else (1, 64, 1024)
+    sizes_n = (1001,) if args.quick else (1001, 100000)
+    header = (f"{'method':<19} {'B':>5} {'N':>7} {'time ms':>9} {'Mpts/s':>8} {'x plain':>8} "
+              f"{'build ms':>9} {'len err':>9} {'spacing':>9} {'ripple':>9} {'peak MB':>8}")
+    import torch
+
+    threads = args.threads or torch.get_num_threads()
+    print(f"dtype {args.dtype}; torch {torch.__version__}; {threads} thread(s); "
+          f"baseline = curve(u) at N uniform t")
+    print(header)
+    print("-" * len(header))
+    for method in args.methods:
+        for B in sizes_b:
+            for N in sizes_n:
+                if B * N > BUDGET[method]:
+                    print(f"{method:<19} {B:>5} {N:>7}   skipped (B·N over this method's budget)")
+                    continue
+                cmd = [sys.executable, __file__, "--dtype", args.dtype, "--threads",
+                       str(args.threads), "--one", method, str(B), str(N)]
+                res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+                if res.returncode != 0:
+                    print(f"{method:<19} {B:>5} {N:>7}   failed: {res.stderr.strip()[-200:]}")
+                    continue
+                r = json.loads(res.stdout.strip().splitlines()[-1])
+                print(f"{method:<19} {B:>5} {N:>7} {r['time_ms']:>9.2f} {r['mpts_per_s']:>8.2f} "
+                      f"{r['ratio']:>8.2f} {r['build_ms']:>9.2f} {r['length_err']:>9.1e} "
+                      f"{r['spacing_err']:>9.1e} {r['ripple']:>9.1e} {r['peak_mb']:>8.1f}",
+                      flush=True)
+    print()
+    for label, ms in single_curve_latency(args.dtype, args.threads).items():
+        print(f"one curve, 1001 constant-speed points, {label} built each call: {ms:.3f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
