@@ -55,11 +55,14 @@ class Curve(nn.Module):
 
     @property
     def breakpoints(self) -> Tensor:
-        """Piece boundaries in ``t``, shape ``(K + 1,)``, from 0 to 1 inclusive.
+        """Piece boundaries in ``t``, from 0 to 1 inclusive, sorted.
 
         The curve is smooth (analytic) strictly between consecutive breakpoints and may be
         only C0/C1/C2 at them (segment joints, interior knots). Arc-length code integrates
-        and interpolates piece by piece and never across a breakpoint. Shared by the batch.
+        and interpolates piece by piece and never across a breakpoint.
+
+        Shape: ``(K + 1,)`` shared by the batch, or ``(*batch, K + 1)`` when the pieces differ
+        from curve to curve (e.g. an :class:`~torcharc.ArcLengthCurve`).
         """
         return torch.tensor([0.0, 1.0], dtype=self.dtype, device=self.device)
 
