@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import torch
 
@@ -29,8 +30,8 @@ from .profiles import SpeedProfile, Timeline, wrap_distance
 
 Tensor = torch.Tensor
 
-__all__ = ["Animation", "animate", "apparent_speed", "frame_speeds", "random_camera_paths",
-           "surge_ratio"]
+__all__ = ["Animation", "SpeedComparison", "animate", "apparent_speed", "compare_speeds",
+           "frame_speeds", "random_camera_paths", "surge_ratio"]
 
 FRAMES = ("rmf", "frenet", "up", "none")
 ORIENTATIONS = ("frame", "camera")
@@ -283,6 +284,63 @@ def surge_ratio(speeds: Tensor) -> Tensor:
     hi, lo = speeds.amax(-1), speeds.amin(-1)
     return torch.where(lo > 0, hi / torch.where(lo > 0, lo, torch.ones_like(lo)),
                        torch.full_like(hi, math.inf))
+
+
+class SpeedComparison(NamedTuple):
+    """Apparent speeds of the same motion stepped at constant ``t`` and at constant speed.
+
+    Attributes:
+        tau: frame times ``(F,)`` over ``[0, duration]``.
+        t_constant_t, t_constant_speed: frame parameters ``(*batch, F)``.
+        constant_t, constant_speed: apparent speeds ``(*batch, F - 1)`` per frame interval
+            (see :func:`apparent_speed`).
+        surge_constant_t, surge_constant_speed: their max/min ratios ``(*batch,)``.
+        method: the inversion method that produced the constant-speed frames.
+    """
+
+    tau: Tensor
+    t_constant_t: Tensor
+    t_constant_speed: Tensor
+    constant_t: Tensor
+    constant_speed: Tensor
+    surge_constant_t: Tensor
+    surge_constant_speed: Tensor
+    method: str
+
+
+def compare_speeds(curve: Curve, num_frames: int = 100, *, duration: float = 1.0,
+                   method="table", table: ArcLengthTable | None = None,
+                   **options) -> SpeedComparison:
+    """The lurch and its cure in numbers: constant ``t`` against constant speed.
+
+    Both animations take ``duration`` seconds over ``num_frames`` frames from ``P(0)`` to
+    ``P(1)``: one steps ``t`` uniformly, the other ``u = s/L`` (inverted with ``method``).
+    Their apparent speeds are measured the same way, by quadrature between frames.
+
+    Args:
+        curve: any :class:`~torcharc.Curve`.
+        num_frames: frames per animation, ``>= 2``.
+        duration: seconds.
+        method, table, **options: as :func:`torcharc.invert`.
+
+    Returns:
+        :class:`SpeedComparison`.
+
+    Raises:
+        ValueError: ``num_frames < 2`` or ``duration <= 0``.
+    """
+    num_frames = check_positive_int("num_frames", num_frames, minimum=2)
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a finite number > 0, got {duration!r}")
+    like = {"dtype": curve.dtype, "device": curve.device}
+    u = torch.linspace(0.0, 1.0, num_frames, **like)
+    tau = u * float(duration)
+    config = M.resolve(method, INVERT_METHODS, dict(options))
+    t_s = invert(curve, u, method=config, normalized=True, table=table)
+    t_t = u.expand_as(t_s)
+    v_t, v_s = apparent_speed(curve, t_t, tau), apparent_speed(curve, t_s, tau)
+    name = method if isinstance(method, str) else type(method).__name__.lower()
+    return SpeedComparison(tau, t_t, t_s, v_t, v_s, surge_ratio(v_t), surge_ratio(v_s), name)
 
 
 def random_camera_paths(num_paths: int, num_waypoints: int = 6, *, dim: int = 3,
