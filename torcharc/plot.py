@@ -210,7 +210,7 @@ def _render(fig, canvas, markers: list, tracks: list[Tensor], dim: int, count: i
     steps = range(count)
     if progress:
         from tqdm.auto import tqdm
-        steps = tqdm(steps, desc="rendering GIF", unit="frame", leave=False)
+        steps = tqdm(steps, desc="rendering GIF", unit="frame", leave=False, disable=None)
     for f in steps:
         canvas.restore_region(background)
         for marker, track in zip(markers, tracks, strict=True):
@@ -236,7 +236,7 @@ def save_glide_gif(curve: Curve, path: str | os.PathLike, *, num_frames: int = 6
         fps: playback rate.
         method, table, **options: inversion method for the constant-speed follower.
         dpi: resolution (the frames are about 8 in wide).
-        progress: show a progress bar (tqdm) while rendering.
+        progress: show a progress bar (tqdm, on a terminal only) while rendering.
 
     Returns:
         the path written.
@@ -281,7 +281,7 @@ def save_animation_gif(animation: Animation, path: str | os.PathLike, *,
         fps: playback rate (default the animation's).
         max_curves: draw at most this many curves of the batch.
         dpi: resolution of the 5×5 in frames.
-        progress: show a progress bar (tqdm) while rendering.
+        progress: show a progress bar (tqdm, on a terminal only) while rendering.
 
     Returns:
         the path written.
