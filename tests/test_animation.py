@@ -251,3 +251,18 @@ def test_animate_errors():
         animate(curve, Ease(1.0), num_frames=2, size=16).events()
     with pytest.raises(TypeError, match="curve must be a torcharc Curve"):
         animate(np.zeros(3), Ease(1.0))
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_animation_on_cuda_matches_cpu():
+    curve = paths(2)
+    profile = Trapezoid(a_max=3.0, v_max=4.0)
+    cpu = animate(curve, profile, fps=10, size=128, frame_samples=16)
+    gpu = animate(curve.to("cuda"), profile, fps=10, size=128, frame_samples=16)
+    assert gpu.positions.device.type == "cuda" and gpu.orientations.device.type == "cuda"
+    torch.testing.assert_close(gpu.positions.cpu(), cpu.positions, atol=1e-9, rtol=0)
+    torch.testing.assert_close(gpu.orientations.cpu(), cpu.orientations, atol=1e-9, rtol=0)
+    table = ArcLengthTable(curve, size=128)          # curve is on the GPU now (Module.to)
+    hit = torcharc.closest_point(curve, gpu.positions[:, ::3], table=table)
+    assert hit.distance.max() < 1e-7

@@ -40,7 +40,7 @@ def test_seam_of_closed_curve():
 def test_points_on_helix_recover_their_parameter():
     curve = Helix(1.0, 0.7, 3.0).double()
     t = torch.rand(300, generator=torch.Generator().manual_seed(1), dtype=F64)
-    hit = closest_point(curve, curve(t), table=ArcLengthTable(curve, size=64))
+    hit = closest_point(curve, curve(t))                     # s by quadrature, no table
     assert torch.allclose(hit.t, t, atol=1e-10)
     assert hit.distance.max() < 1e-9
     assert torch.allclose(hit.s, curve.exact_length() * t, atol=1e-8)

@@ -285,3 +285,11 @@ def test_frame_rolled_and_matrix_errors():
         matrix_to_quaternion(torch.eye(4))
     with pytest.raises(ValueError, match="quaternion must have shape"):
         quaternion_to_matrix(torch.ones(3))
+
+
+def test_rmf_gradcheck():
+    ctrl = torch.tensor([[0.0, 0, 0], [1, 2, 0.5], [3, -1, 1], [4, 0, 0]], dtype=F64,
+                        requires_grad=True)
+    t = torch.tensor([0.1, 0.45, 0.9], dtype=F64)
+    assert torch.autograd.gradcheck(
+        lambda c: rotation_minimizing_frame(Bezier(c), t, samples=4).normal, (ctrl,))

@@ -8,6 +8,7 @@ import torch
 
 from .._math import safe_norm
 from .._validation import as_float_tensor, check_finite, check_positive_int
+from ..arclength.api import arc_length
 from ..arclength.table import ArcLengthTable
 from ..curves.base import Curve
 
@@ -132,7 +133,8 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
         points: query points ``(Q, D)`` shared by the batch, ``(*batch, Q, D)``, or ``(D,)``.
         samples: global-search steps per curve piece, ``>= 1``.
         candidates: nearest chords refined per query, ``>= 1``.
-        table: an :class:`~torcharc.ArcLengthTable` of ``curve`` for ``s`` (built if not given).
+        table: an :class:`~torcharc.ArcLengthTable` of ``curve`` to read ``s`` from (default:
+            ``s`` by adaptive quadrature, :func:`torcharc.arc_length`).
         max_iter: Newton iterations at most (stops early once every ``|Δt| <= tol``).
         tol: step tolerance in ``t`` (default ``16·eps`` of the dtype).
 
@@ -192,9 +194,7 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
     delta = torch.where(interior, -(ratio - ratio.detach()), torch.zeros_like(ratio))
     t = t + delta
     point = p + v * delta[..., None]
-    if table is None:
-        table = ArcLengthTable(curve)
-    s = table.s_of_t(t)
+    s = table.s_of_t(t) if table is not None else arc_length(curve, t)
     distance = safe_norm(point - q)
     if single:
         return ClosestPoint(point[..., 0, :], t[..., 0], s[..., 0], distance[..., 0])
