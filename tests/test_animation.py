@@ -266,3 +266,19 @@ def test_animation_on_cuda_matches_cpu():
     table = ArcLengthTable(curve, size=128)          # curve is on the GPU now (Module.to)
     hit = torcharc.closest_point(curve, gpu.positions[:, ::3], table=table)
     assert hit.distance.max() < 1e-7
+
+
+def test_docs_motion_examples_run(tmp_path, monkeypatch):
+    """The python blocks of docs/motion.md run, in order, in one namespace."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "motion.md").read_text()
+    blocks = re.findall(r"^```python\n(.*?)^```\s*$", text, re.S | re.M)
+    assert len(blocks) >= 3
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {"__name__": "docs/motion.md"}
+    for block in blocks:
+        exec(compile(block, "docs/motion.md", "exec"), namespace)
+    assert namespace["positions"].shape == namespace["anim"].positions.shape
+    assert (tmp_path / "cameras.npz").is_file()
