@@ -43,7 +43,7 @@ _MAX_ROUNDS = 30
 
 def default_table_tol(dtype: torch.dtype) -> float:
     """Default relative tolerance on the spacing error ``|s(t(s)) - s| / L`` of a table."""
-    return 1e-11 if dtype == torch.float64 else 2e-7
+    return 1e-10 if dtype == torch.float64 else 2e-7
 
 
 def _uniform_knots(edges: Tensor, per_piece: int) -> Tensor:
@@ -139,7 +139,7 @@ class ArcLengthTable:
             exactly that resolution.
         tol: target relative spacing error ``max |s(t(s)) - s| / L`` of :meth:`t_of_s`; knots
             are added (bisecting the worst intervals of each curve) until every curve meets it.
-            Default ``1e-11`` (float64) / ``2e-7`` (float32) when ``size`` is not given.
+            Default ``1e-10`` (float64) / ``2e-7`` (float32) when ``size`` is not given.
             Only for ``mode="integrated"``.
         mode: ``"integrated"`` (Gauss–Legendre ``s_k``) or ``"chord"`` (cumulative chord
             lengths at uniform ``t`` per piece, as game engines; biased low).
@@ -149,7 +149,7 @@ class ArcLengthTable:
     Attributes:
         t: knots ``(*batch, K)``, from 0 to 1.
         s: arc length at the knots ``(*batch, K)``, from 0 to ``L``.
-        speed: ``‖P'(t_k)‖`` ``(*batch, K)``.
+        speed: ``‖P'(t_k)‖`` ``(*batch, K)`` (at a joint, the speed of the piece to its right).
         length: ``L`` ``(*batch,)``.
 
     Raises:
@@ -195,21 +195,40 @@ class ArcLengthTable:
         return interval_lengths(self.curve, knots[..., :-1], knots[..., 1:], _NODES)
 
     def _coefficients(self, t, s, v) -> tuple[Tensor, Tensor]:
+        """Per-interval cubics; ``v = (v_start, v_end)``, the speeds inside each interval's ends."""
         linear = self.interpolation == "linear"
-        args = (s[..., :-1], s[..., 1:], t[..., :-1], t[..., 1:], v[..., :-1], v[..., 1:])
+        args = (s[..., :-1], s[..., 1:], t[..., :-1], t[..., 1:], v[0], v[1])
         return _hermite_t_of_s(*args, linear), _hermite_s_of_t(*args, linear)
+
+    def _end_speeds(self, knots: Tensor) -> tuple[Tensor, Tensor]:
+        """Speeds at both ends of every interval, each seen from inside the interval.
+
+        At a joint the speed may jump; a curve evaluated exactly at the joint gives the speed
+        of the piece to its right, so each interval's right end is evaluated a few units in the
+        last place to its left, where the curve is still on the interval's own piece.
+        """
+        lo, hi = knots[..., :-1], knots[..., 1:]
+        inside = hi
+        for _ in range(4):
+            inside = torch.nextafter(inside, lo)
+        inside = torch.maximum(inside, lo)
+        v = self.curve.speed(torch.cat([knots, inside], -1))
+        count = knots.shape[-1]
+        return v[..., : count - 1], v[..., count:]
 
     def _build(self, knots: Tensor) -> None:
         self.t = knots.detach()
         reusable = getattr(self, "_reusable", None)
         if reusable is not None and reusable[0] is knots and not torch.is_grad_enabled():
-            lengths, self.speed = reusable[1], reusable[2]
+            lengths, ends = reusable[1], reusable[2]
         else:
-            lengths, self.speed = self._interval_lengths(self.t), self.curve.speed(self.t)
+            lengths, ends = self._interval_lengths(self.t), self._end_speeds(self.t)
         self._reusable = None
+        # Speeds at the knots, each seen from the interval to its right (the last from the left).
+        self.speed = torch.cat([ends[0], ends[1][..., -1:]], -1)
         self.s = _cumulative(lengths, self.curve.dtype)
         self.length = self.s[..., -1]
-        t_coef, s_coef = self._coefficients(self.t, self.s, self.speed)
+        t_coef, s_coef = self._coefficients(self.t, self.s, ends)
         h = self.s[..., 1:] - self.s[..., :-1]
         inv_h = torch.where(h > 0, 1 / torch.where(h > 0, h, torch.ones_like(h)),
                             torch.zeros_like(h))
@@ -238,7 +257,7 @@ class ArcLengthTable:
         for _ in range(_MAX_ROUNDS):
             lengths = self._interval_lengths(knots)
             s = _cumulative(lengths, curve.dtype)
-            v = curve.speed(knots)
+            v = self._end_speeds(knots)
             err = self._midpoint_error(knots, s, v)
             budget = tol * s[..., -1:].abs()
             bad = err > budget

@@ -112,17 +112,32 @@ class PiecewiseBezier(ControlPointCurve):
             return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
         # Difference the segments' control points first, then gather each query's segment:
         # (*batch, N, d+1-k, D).
-        diffs = forward_differences(segments, k)
-        if t.ndim == 1:
-            gathered = diffs.index_select(-3, index)
-        else:
-            lead = t.ndim - 1 - (diffs.ndim - 3)
-            diffs = diffs.reshape((1,) * lead + diffs.shape)
-            gathered = torch.take_along_dim(diffs, index[..., None, None], dim=-3)
+        gathered = _gather_segments(forward_differences(segments, k), index)
         basis = bernstein_basis(u, degree - k)             # (..., N, d+1-k)
-        val = (basis.unsqueeze(-1) * gathered).sum(-2)
+        # An explicit sum over the few control points beats a reduction over a tiny axis.
+        val = basis[..., 0:1] * gathered[..., 0, :]
+        for i in range(1, degree - k + 1):
+            val = val + basis[..., i:i + 1] * gathered[..., i, :]
         c = falling_factorial(degree, k) * float(m) ** k
         return val * c if c != 1.0 else val
+
+
+def _gather_segments(segments: Tensor, index: Tensor) -> Tensor:
+    """Each query's segment: ``(*cb, m, r, D)`` and ``index`` -> ``(*batch, N, r, D)``.
+
+    ``index`` is ``(N,)`` (shared by the batch) or ``(*batch, N)``. Rows are copied with one
+    ``index_select`` on a flattened view, much faster than a broadcasting gather.
+    """
+    if index.ndim == 1:
+        return segments.index_select(-3, index)
+    m, r, D = segments.shape[-3:]
+    batch = index.shape[:-1]
+    if segments.shape[:-3] != batch:
+        segments = segments.expand(*batch, m, r, D)
+    rows = segments.reshape(-1, r * D)
+    offsets = torch.arange(0, rows.shape[0], m, device=index.device).reshape(*batch, 1)
+    picked = rows.index_select(0, (index + offsets).reshape(-1))
+    return picked.reshape(*batch, index.shape[-1], r, D)
 
 
 class BezierSpline(PiecewiseBezier):
