@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -50,3 +51,38 @@ def forward_differences(points: Tensor, order: int, dim: int = -2) -> Tensor:
 def falling_factorial(n: int, k: int) -> float:
     """``n (n-1) ... (n-k+1)``: the constant in the k-th derivative of a degree-n Bezier."""
     return float(math.perm(n, k)) if k <= n else 0.0
+
+
+# Up to this degree, Bezier pieces are evaluated in the power basis: one `vander` kernel
+# builds [1, u, u², u³] for all queries, where the Bernstein recursion needs a dozen passes,
+# and on u ∈ [0, 1] the conversion loses at most a few units in the last place. Higher
+# degrees keep the Bernstein basis, whose stability does not degrade with degree.
+POWER_BASIS_MAX_DEGREE = 3
+
+
+@functools.lru_cache(maxsize=16)
+def _bernstein_to_power(degree: int) -> tuple[tuple[float, ...], ...]:
+    """``M`` with ``Σ_i B_{i,d}(u) c_i = Σ_j u^j (M c)_j``.
+
+    ``M[j][i] = C(d,j) C(j,i) (-1)^(j-i)`` for ``i <= j``, else 0.
+    """
+    return tuple(
+        tuple(float(math.comb(degree, j) * math.comb(j, i) * (-1) ** (j - i)) if i <= j else 0.0
+              for i in range(degree + 1))
+        for j in range(degree + 1))
+
+
+def bezier_basis(u: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
+    """A basis at ``u`` and matching coefficients, with ``basis @ coefficients = B(u)``.
+
+    Shape:
+        - ``u``: ``(..., N)``; ``control``: Bezier control points ``(..., d+1, D)``.
+        - returns ``(basis (..., N, d+1), coefficients (..., d+1, D))``.
+    """
+    degree = control.shape[-2] - 1
+    if degree > POWER_BASIS_MAX_DEGREE:
+        return bernstein_basis(u, degree), control
+    if degree == 0:
+        return torch.ones_like(u).unsqueeze(-1), control
+    m = torch.tensor(_bernstein_to_power(degree), dtype=control.dtype, device=control.device)
+    return torch.linalg.vander(u, N=degree + 1), torch.matmul(m, control)

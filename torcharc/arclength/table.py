@@ -41,8 +41,14 @@ _CHECK_NODES = 4
 _MAX_ROUNDS = 30
 
 
-def default_table_tol(dtype: torch.dtype) -> float:
-    """Default relative tolerance on the spacing error ``|s(t(s)) - s| / L`` of a table."""
+def default_table_tol(dtype: torch.dtype, interpolation: str = "hermite") -> float:
+    """Default relative tolerance on the spacing error ``|s(t(s)) - s| / L`` of a table.
+
+    Linear interpolation converges as ``h^2`` (Hermite as ``h^4``): at the Hermite default it
+    would need ~10^5 knots per curve, so its default is looser.
+    """
+    if interpolation == "linear":
+        return 1e-7 if dtype == torch.float64 else 1e-6
     return 1e-10 if dtype == torch.float64 else 2e-7
 
 
@@ -128,6 +134,16 @@ def _resize(knots: Tensor, err: Tensor, budget: Tensor, max_size: int) -> Tensor
     return torch.cat([lo + (hi - lo) * frac, knots[..., -1:]], -1)
 
 
+def _columns(keys: Tensor, coef: Tensor) -> tuple[Tensor, ...]:
+    """Lookup columns ``(start, c0, c1/w, c2/w², c3/w³)`` from power-form coefficients in
+    ``y = (key - start)/w`` (``w = 0`` for an empty interval gives a constant)."""
+    w = keys[..., 1:] - keys[..., :-1]
+    inv = torch.where(w > 0, 1 / torch.where(w > 0, w, torch.ones_like(w)), torch.zeros_like(w))
+    c0, c1, c2, c3 = coef.unbind(-1)
+    cols = (keys[..., :-1], c0, c1 * inv, c2 * inv * inv, c3 * inv * inv * inv)
+    return tuple(c.contiguous() for c in cols)
+
+
 class ArcLengthTable:
     """Lookup table of arc length ``s_k = s(t_k)`` for a batch of curves.
 
@@ -139,7 +155,8 @@ class ArcLengthTable:
             exactly that resolution.
         tol: target relative spacing error ``max |s(t(s)) - s| / L`` of :meth:`t_of_s`; knots
             are added (bisecting the worst intervals of each curve) until every curve meets it.
-            Default ``1e-10`` (float64) / ``2e-7`` (float32) when ``size`` is not given.
+            Default ``1e-10`` (float64) / ``2e-7`` (float32) when ``size`` is not given
+            (``1e-7`` / ``1e-6`` for ``interpolation="linear"``).
             Only for ``mode="integrated"``.
         mode: ``"integrated"`` (Gauss–Legendre ``s_k``) or ``"chord"`` (cumulative chord
             lengths at uniform ``t`` per piece, as game engines; biased low).
@@ -176,7 +193,7 @@ class ArcLengthTable:
             if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
                 raise ValueError(f"tol must be a positive number, got {tol!r}")
         elif size is None and mode == "integrated":
-            tol = default_table_tol(curve.dtype)
+            tol = default_table_tol(curve.dtype, interpolation)
         self.curve = curve
         self.tol = tol
         edges = piece_edges(curve, split_slow=(mode == "integrated"))
@@ -229,18 +246,13 @@ class ArcLengthTable:
         self.s = _cumulative(lengths, self.curve.dtype)
         self.length = self.s[..., -1]
         t_coef, s_coef = self._coefficients(self.t, self.s, ends)
-        h = self.s[..., 1:] - self.s[..., :-1]
-        inv_h = torch.where(h > 0, 1 / torch.where(h > 0, h, torch.ones_like(h)),
-                            torch.zeros_like(h))
-        dt = self.t[..., 1:] - self.t[..., :-1]
-        inv_dt = torch.where(dt > 0, 1 / torch.where(dt > 0, dt, torch.ones_like(dt)),
-                             torch.zeros_like(dt))
-        # Per-interval columns (start, 1/width, c0..c3), each contiguous: six small gathers
-        # are several times faster than one gather of packed rows.
-        self._t_cols = (self.s[..., :-1], inv_h, *t_coef.unbind(-1))
-        self._s_cols = (self.t[..., :-1], inv_dt, *s_coef.unbind(-1))
-        self._t_cols = tuple(c.contiguous() for c in self._t_cols)
-        self._s_cols = tuple(c.contiguous() for c in self._s_cols)
+        # Per-interval columns (start, c0, c1/w, c2/w², c3/w³) with w the interval's width, so a
+        # lookup is five small gathers (each contiguous: several times faster than one gather
+        # of packed rows) and a Horner step in the offset from the interval's start.
+        self._t_cols = _columns(self.s, t_coef)
+        self._s_cols = _columns(self.t, s_coef)
+        self._s_inner = self.s[..., 1:-1].detach().contiguous()
+        self._t_inner = self.t[..., 1:-1].contiguous()
 
     @torch.no_grad()
     def _refine(self, knots: Tensor, tol: float, max_size: int) -> Tensor:
@@ -314,11 +326,11 @@ class ArcLengthTable:
         x = x.expand(*batch, x.shape[-1])
         return torch.minimum(x.clamp_min(0.0), hi.unsqueeze(-1))
 
-    def _lookup(self, keys: Tensor, x: Tensor, cols: tuple[Tensor, ...]) -> Tensor:
-        inner = keys[..., 1:-1].detach().contiguous()
+    @staticmethod
+    def _lookup(inner: Tensor, x: Tensor, cols: tuple[Tensor, ...]) -> Tensor:
         idx = torch.searchsorted(inner, x.detach().contiguous(), right=True)
-        start, inv_w, c0, c1, c2, c3 = (torch.gather(c, -1, idx) for c in cols)
-        y = (x - start) * inv_w
+        start, c0, c1, c2, c3 = (torch.gather(c, -1, idx) for c in cols)
+        y = x - start
         return c0 + y * (c1 + y * (c2 + y * c3))
 
     def t_of_s(self, s, *, normalized: bool = False) -> Tensor:
@@ -339,18 +351,22 @@ class ArcLengthTable:
         else:
             x = self._queries("s", s, L)
             u = None
-        t = self._lookup(self.s, x, self._t_cols)
-        t = torch.where(x >= L.unsqueeze(-1), torch.ones_like(t), t)
+        t = self._t_of_distance(x)
         positive = (L > 0).unsqueeze(-1)
         if not bool(positive.all()):
             u = x * 0 if u is None else u
             t = torch.where(positive, t, u)
         return t
 
+    def _t_of_distance(self, x: Tensor) -> Tensor:
+        """``t`` at validated distances ``x`` ``(*batch, N)`` already clamped to ``[0, L]``."""
+        t = self._lookup(self._s_inner, x, self._t_cols)
+        return torch.where(x >= self.length.unsqueeze(-1), torch.ones_like(t), t)
+
     def s_of_t(self, t) -> Tensor:
         """Arc length ``s(t)`` from the table's interpolant, shape ``(*batch, N)``."""
         x = self._queries("t", t, torch.ones_like(self.length))
-        return self._lookup(self.t, x, self._s_cols)
+        return self._lookup(self._t_inner, x, self._s_cols)
 
     def __repr__(self) -> str:
         return (f"ArcLengthTable(batch_shape={tuple(self.t.shape[:-1])}, size={self.size}, "

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import torch
 
-from .._math import bernstein_basis, falling_factorial, forward_differences
+from .._math import bezier_basis, falling_factorial, forward_differences
 from .._validation import check_positive_int, control_points
 from .base import ControlPointCurve
 
@@ -25,8 +25,8 @@ def _bezier_derivative(ctrl: Tensor, u: Tensor, k: int) -> Tensor:
     if k > degree:
         shape = torch.broadcast_shapes(ctrl.shape[:-2], u.shape[:-1])
         return ctrl.new_zeros(*shape, u.shape[-1], ctrl.shape[-1])
-    basis = bernstein_basis(u, degree - k)                             # (..., N, d+1-k)
-    val = torch.matmul(basis, forward_differences(ctrl, k))            # (..., N, D)
+    basis, coef = bezier_basis(u, forward_differences(ctrl, k))        # (..., N, d+1-k)
+    val = torch.matmul(basis, coef)                                    # (..., N, D)
     c = falling_factorial(degree, k)
     return val * c if c != 1.0 else val
 
@@ -112,8 +112,8 @@ class PiecewiseBezier(ControlPointCurve):
             return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
         # Difference the segments' control points first, then gather each query's segment:
         # (*batch, N, d+1-k, D).
-        gathered = _gather_segments(forward_differences(segments, k), index)
-        basis = bernstein_basis(u, degree - k)             # (..., N, d+1-k)
+        basis, coef = bezier_basis(u, forward_differences(segments, k))
+        gathered = _gather_segments(coef, index)
         # An explicit sum over the few control points beats a reduction over a tiny axis.
         val = basis[..., 0:1] * gathered[..., 0, :]
         for i in range(1, degree - k + 1):

@@ -66,7 +66,7 @@ def invert(curve, s, *, method="table", normalized: bool = False,
             target = torch.remainder(target, L)
         target = torch.minimum(target.clamp_min(0.0), L)
         if isinstance(config, M.Table):
-            t = table.t_of_s(target)
+            t = table._t_of_distance(target)
         else:
             t = newton_invert(curve, target, table, config.iterations, config.nodes)
         t = _zero_length(t, x, L, normalized)
