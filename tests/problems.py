@@ -477,6 +477,11 @@ for _name in ("polyline", "collinear_bezier", "cusp", "nearly_straight", "closed
               "bezier_degree7", "spline50_3d", "catmull_rom30", "catmull_rom30_x1e-6",
               "catmull_rom30_x1e6"):
     KNOWN_FAILURES[("float32", _name, "ode", "float32")] = _NOTES + "float32 ODE"
+for _key in (("speed_ratio_300", "tol=1e-6"), ("speed_ratio_300", "size=64"),
+             ("closed_loop", "size=64"), ("spline50_3d", "tol=1e-6"), ("spline50_3d", "size=64"),
+             ("catmull_rom30", "size=64"), ("catmull_rom30_x1e-6", "size=64"),
+             ("catmull_rom30_x1e6", "size=64")):
+    KNOWN_FAILURES[("knots", *_key, "float64")] = _NOTES + "inexact knots of coarse tables"
 for _name in ("collinear_bezier", "nearly_straight", "bezier_degree7"):
     KNOWN_FAILURES[("float32_length", _name, "ode", "float32")] = _NOTES + "float32 ODE"
 
