@@ -6,7 +6,7 @@ on batches of curves, on any device, with gradients.
 
 __version__ = "0.1.0"
 
-from . import methods, motion
+from . import losses, methods, motion
 from .arclength import ArcLengthTable, arc_length
 from .curves import (
     Arc,
@@ -74,6 +74,7 @@ __all__ = [
     "arc_length",
     "compare_inversions",
     "invert",
+    "losses",
     "methods",
     "reparametrize",
     "sample_constant_speed",
