@@ -1,0 +1,101 @@
+"""Every example runs end to end at a tiny size through its ``main()`` and learns something."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def load(name: str):
+    """Import ``examples/<name>.py`` as a module (the folder is not a package)."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _is_png(path: Path) -> bool:
+    return path.is_file() and path.read_bytes()[:8] == PNG_SIGNATURE
+
+
+FIT = ["--curves", "3", "--observations", "12", "--control-points", "6", "--steps", "12",
+       "--no-progress"]
+GENERATOR = ["--train-size", "64", "--test-size", "16", "--batch", "16", "--steps", "12",
+             "--no-progress"]
+
+
+def test_fit_trajectories(tmp_path, capsys):
+    out = tmp_path / "fit.png"
+    result = load("fit_trajectories").main([*FIT, "--device", "cpu", "--output", str(out)])
+    assert result["spline_mse_final"] < 0.5 * result["spline_mse_start"]
+    assert result["mlp_mse_final"] < result["mlp_mse_start"]
+    assert result["spline_rms_error"] > 0 and _is_png(out)
+    printed = capsys.readouterr().out
+    assert "RMS error to the true motion" in printed and str(out) in printed
+
+
+def test_fit_trajectories_without_figure(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = load("fit_trajectories").main([*FIT, "--steps", "2", "--output", ""])
+    assert "figure" not in result and not list(tmp_path.iterdir())
+
+
+def test_curve_generator(tmp_path, capsys):
+    out = tmp_path / "generator.png"
+    result = load("curve_generator").main([*GENERATOR, "--device", "cpu", "--output", str(out)])
+    assert result["loss_final"] < result["loss_start"]
+    assert result["clear_before"] == 0.0            # every problem's straight line is blocked
+    assert _is_png(out)
+    assert "clear of the obstacle" in capsys.readouterr().out
+
+
+def test_shortest_path_around_a_disc():
+    """The reference of Example 2's score: tangent, arc, tangent, in closed form."""
+    gen = load("curve_generator")
+    # start (-2, 0), goal (2, 0), unit disc at the origin: 2·√3 + (π - 2·π/3) = 2√3 + π/3
+    problems = torch.tensor([[-2.0, 0.0, 2.0, 0.0, 0.0, 0.0, 1.0],
+                             [-2.0, 0.0, 2.0, 0.0, 0.0, 3.0, 1.0]], dtype=torch.float64)
+    got = gen.shortest_length(problems)
+    torch.testing.assert_close(got, torch.tensor([2 * 3**0.5 + torch.pi / 3, 4.0],
+                                                 dtype=torch.float64))
+
+
+def test_generated_problems_block_the_straight_line():
+    gen = load("curve_generator")
+    p = gen.make_problems(256, torch.Generator().manual_seed(3), dtype=torch.float64)
+    a, b, c, r = p[:, 0:2], p[:, 2:4], p[:, 4:6], p[:, 6]
+    # distance from the centre to the segment a-b is below r; both ends are outside the disc
+    d = b - a
+    w = ((c - a) * d).sum(-1) / (d * d).sum(-1)
+    foot = a + w.clamp(0, 1)[:, None] * d
+    assert bool(((c - foot).norm(dim=-1) < r).all())
+    assert bool(((a - c).norm(dim=-1) > r + 0.2).all() and ((b - c).norm(dim=-1) > r + 0.2).all())
+
+
+def test_ddp_example_runs_as_one_process(tmp_path, monkeypatch):
+    for var in ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT"):
+        monkeypatch.delenv(var, raising=False)
+    args = [*GENERATOR, "--steps", "30", "--device", "cpu", "--output", str(tmp_path)]
+    result = load("ddp_train").main(args)
+    assert result["world_size"] == 1 and result["loss_final"] < result["loss_start"]
+    assert (tmp_path / "pathnet.pt").is_file() and (tmp_path / "parameters_rank0.pt").is_file()
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_examples_on_cuda(tmp_path):
+    fit = load("fit_trajectories").main([*FIT, "--device", "cuda", "--output", ""])
+    gen = load("curve_generator").main([*GENERATOR, "--device", "cuda", "--output", ""])
+    assert fit["device"].startswith("cuda") and gen["device"].startswith("cuda")
+    assert fit["spline_mse_final"] < fit["spline_mse_start"]
+    assert gen["loss_final"] < gen["loss_start"]
