@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from ._validation import as_float_tensor, check_device
+from ._validation import as_float_tensor, check_device, reject_vmap
 
 Tensor = torch.Tensor
 
@@ -14,6 +14,8 @@ def check_curve(curve) -> None:
 
     if not isinstance(curve, Curve):
         raise TypeError(f"curve must be a torcharc.Curve, got {type(curve).__name__}")
+    for name, tensor in (*curve.named_parameters(), *curve.named_buffers()):
+        reject_vmap(f"the curve's {name}", tensor)
 
 
 def queries(name: str, value, curve) -> tuple[Tensor, bool, bool]:

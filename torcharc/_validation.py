@@ -28,6 +28,7 @@ def as_float_tensor(
     Python numbers and nested sequences become the default floating dtype.
     """
     if isinstance(value, Tensor):
+        reject_vmap(name, value)
         if not value.dtype.is_floating_point:
             raise TypeError(
                 f"{name} must be a floating-point tensor, got dtype {value.dtype}; "
@@ -54,6 +55,21 @@ def as_float_tensor(
     if dtype is not None or device is not None:
         out = out.to(dtype=dtype or out.dtype, device=device or out.device)
     return out
+
+
+def reject_vmap(name: str, value) -> None:
+    """Raise a clear ``TypeError`` for a tensor inside ``torch.func.vmap``.
+
+    Curves and arc-length methods choose pieces, table sizes and solver steps from the data
+    of every curve, which vmap cannot trace; batch dimensions do the same job natively.
+    """
+    if isinstance(value, Tensor) and torch._C._functorch.is_batchedtensor(value):
+        raise TypeError(
+            f"{name} is being transformed by torch.func.vmap, which torcharc does not support "
+            f"(its arc-length methods make data-dependent choices per curve). Use batch "
+            f"dimensions instead: control data of shape (*batch, n, D) is a batch of curves, "
+            f"and every torcharc function works on all of them at once."
+        )
 
 
 def check_finite(name: str, value: Tensor) -> None:

@@ -48,18 +48,21 @@ class ODE:
 
     Attributes:
         solver, rtol, atol, adjoint, solver_options: see :class:`torcharc._odeint.ODEOptions`;
-            defaults ``"dopri5"``, ``rtol`` 1e-11 (float64) / 1e-6 (float32).
+            defaults ``"dopri8"`` with ``rtol`` 1e-11 (float64), ``"dopri5"`` with 1e-6
+            (float32). Adaptive solvers use the L∞ error norm and end each solve exactly
+            on its last point.
         grid: inversion only. ``"per_query"`` gives every target its own state, integrated
             from the start of its piece in a pseudo-time ``τ ∈ [0, 1]`` (state size
             ``B·N``; never crosses a joint or cusp). ``"shared"`` solves one state per curve
             along the sorted union of shared targets (state size ``B``, the cheapest, but it
-            steps across joints). ``"auto"`` picks ``"shared"`` for 1-D targets on curves of
-            one smooth piece, else ``"per_query"``.
+            steps across joints; targets between steps come from the solver's dense
+            interpolant, ~1e-8 relative). ``"auto"`` picks ``"shared"`` for more than 64
+            1-D targets on curves of one smooth piece, else ``"per_query"``.
         speed_floor: ``dt/ds = 1 / max(‖P'‖, speed_floor · v̄)`` with ``v̄`` the piece's mean
             speed, which keeps the right-hand side finite at cusps and zero-length pieces.
     """
 
-    solver: str = "dopri5"
+    solver: str | None = None
     rtol: float | None = None
     atol: float | None = None
     adjoint: bool = False
@@ -76,18 +79,17 @@ class ODE:
 class Newton:
     """Safeguarded Newton on ``s(t) - s* = 0`` from the table's estimate (Eberly's hybrid).
 
-    ``s(t)`` is the knot below plus an ``nodes``-point Gauss–Legendre integral; a step that
-    leaves the bracket, or meets zero speed, is replaced by bisection.
+    ``s(t)`` comes from the adaptive quadrature behind the table (the lengths of the
+    intervals before ``t`` plus an 8-point Gauss–Legendre integral inside its own, exact to
+    rounding); a step that leaves the bracket, or meets zero speed, becomes a bisection step.
 
     Attributes:
         iterations: fixed number of batched iterations (quadratic convergence: the default
             table's ~1e-6 start reaches rounding level in float64 after 3).
-        nodes: Gauss–Legendre points of the local integral.
         table: the :class:`Table` that gives the start and the bracket.
     """
 
     iterations: int = 3
-    nodes: int = 8
     table: Table = field(default_factory=lambda: Table(size=None, tol=1e-6))
 
 

@@ -6,7 +6,6 @@ import torch
 
 from .. import methods as M
 from .._queries import check_curve, expand_shared, is_empty, queries
-from .gauss import interval_lengths
 from .ode import ode_arc_length
 from .pieces import piece_edges
 from .quadrature import adaptive_intervals
@@ -69,9 +68,4 @@ def arc_length(curve, t=None, *, method="quadrature", table: ArcLengthTable | No
 def _quadrature(curve, t: Tensor | None, config: M.Quadrature) -> Tensor:
     iv = adaptive_intervals(curve, piece_edges(curve), tol=config.tol, nodes=config.nodes,
                             max_intervals=config.max_intervals)
-    if t is None:
-        return iv.length.sum(-1)
-    before = torch.cumsum(iv.length, -1) - iv.length
-    k = torch.searchsorted(iv.lo[..., 1:].contiguous(), t.detach().contiguous(), right=True)
-    lo = torch.gather(iv.lo, -1, k)
-    return torch.gather(before, -1, k) + interval_lengths(curve, lo, t, 2 * config.nodes)
+    return iv.length.sum(-1) if t is None else iv.s_at(curve, t)

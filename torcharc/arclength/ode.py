@@ -41,15 +41,36 @@ def _scale(curve, start: Tensor, width: Tensor) -> Tensor:
         return torch.where(est > 0, est, torch.ones_like(est))
 
 
+def curve_tensors(curve) -> tuple[Tensor, ...]:
+    """Every tensor of the curve that requires grad: what an adjoint solve must see.
+
+    Buffers count too: a curve built from a network's output (``Bezier(net(x))``) holds its
+    control points as a buffer that requires grad. Tensors a user function merely closes
+    over cannot be found; register them on a module to have adjoint gradients reach them.
+    """
+    found = [p for p in curve.parameters() if p.requires_grad]
+    found += [b for b in curve.buffers() if b.requires_grad]
+    return tuple(found)
+
+
 def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions) -> Tensor:
-    """``∫_{start}^{start+width} ‖P'‖ dt`` per segment by one ODE solve, ``(*batch, M)``."""
-    scale = _scale(curve, start, width)
-    func = _SpeedAlongSegments(curve, start, width, scale)
+    """``∫_{start}^{start+width} ‖P'‖ dt`` per segment by one ODE solve, ``(*batch, M)``.
+
+    ``start`` carries no gradient; the gradient with respect to ``width`` (the queries' ``t``)
+    is attached outside the solve as ``∂/∂width = ‖P'(start + width)‖``, so the adjoint solve
+    needs only the curve's own tensors.
+    """
+    start = start.detach()
+    scale = _scale(curve, start, width.detach())
+    func = _SpeedAlongSegments(curve, start, width.detach(), scale)
     y0 = torch.zeros_like(start)
     grid = torch.tensor([0.0, 1.0], dtype=start.dtype, device=start.device)
-    params = tuple(p for p in curve.parameters() if p.requires_grad)
-    y1 = solve(func, y0, grid, opts, adjoint_params=params)[-1]
-    return y1 * scale
+    y1 = solve(func, y0, grid, opts, adjoint_params=curve_tensors(curve))[-1] * scale
+    if width.requires_grad and torch.is_grad_enabled():
+        with torch.no_grad():
+            v_end = safe_norm(curve.velocity(start + width))
+        y1 = y1 + (width - width.detach()) * v_end
+    return y1
 
 
 def ode_arc_length(curve, edges: Tensor, t: Tensor | None, opts: ODEOptions):

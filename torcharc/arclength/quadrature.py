@@ -38,6 +38,18 @@ class Intervals:
     hi: Tensor
     length: Tensor
     error: Tensor
+    nodes: int = DEFAULT_NODES
+
+    def s_at(self, curve, t: Tensor) -> Tensor:
+        """``s(t)`` to the quadrature's accuracy: the lengths before ``t``'s interval plus a
+        ``2n``-point integral inside it. ``t``: ``(*batch, N)``, returns the same shape."""
+        # Accumulated in float64 so that float32 curves do not drift over many intervals.
+        wide = self.length.to(torch.float64)
+        before = (torch.cumsum(wide, -1) - wide).to(self.length.dtype)
+        k = torch.searchsorted(self.lo[..., 1:].contiguous(), t.detach().contiguous(),
+                               right=True)
+        lo = torch.gather(self.lo, -1, k)
+        return torch.gather(before, -1, k) + interval_lengths(curve, lo, t, 2 * self.nodes)
 
 
 def _rule_pair(curve, lo: Tensor, hi: Tensor, n: int) -> tuple[Tensor, Tensor]:
@@ -94,7 +106,7 @@ def adaptive_intervals(curve, edges: Tensor, *, tol: float | None = None,
         order = torch.gather(order, -1, torch.argsort(torch.gather(lo, -1, order), dim=-1,
                                                       stable=True))
         lo, hi, length, error = (torch.gather(x, -1, order) for x in (lo, hi, length, error))
-    return Intervals(lo, hi, length, error)
+    return Intervals(lo, hi, length, error, nodes)
 
 
 def _merge(old: Tensor, keep: Tensor, new: Tensor, kept: int) -> Tensor:

@@ -25,9 +25,11 @@ import warnings
 import torch
 
 from .._math import safe_norm
+from .._queries import check_curve
 from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
 from .gauss import interval_lengths
 from .pieces import piece_edges
+from .quadrature import adaptive_intervals
 
 Tensor = torch.Tensor
 
@@ -38,6 +40,8 @@ INTERPOLATIONS = ("hermite", "linear")
 # check only has to resolve errors near the tolerance, for which 4 suffice.
 _NODES = 6
 _CHECK_NODES = 4
+# n of the n/2n pair of the adaptive quadrature behind s_k: local integrals then take 2n = 8.
+_QUADRATURE_NODES = 4
 _MAX_ROUNDS = 30
 
 
@@ -177,10 +181,7 @@ class ArcLengthTable:
     def __init__(self, curve, *, size: int | None = None, tol: float | None = None,
                  mode: str = "integrated", interpolation: str = "hermite",
                  max_size: int = 1 << 14) -> None:
-        from ..curves.base import Curve
-
-        if not isinstance(curve, Curve):
-            raise TypeError(f"curve must be a torcharc.Curve, got {type(curve).__name__}")
+        check_curve(curve)
         self.mode = check_choice("mode", mode, MODES)
         self.interpolation = check_choice("interpolation", interpolation, INTERPOLATIONS)
         if size is not None:
@@ -203,6 +204,10 @@ class ArcLengthTable:
         knots = _uniform_knots(edges, max(1, math.ceil(size / pieces)))
         if tol is not None:
             knots = self._refine(knots, tol, max_size)
+        # The knots' s_k come from adaptive quadrature (exact to rounding whatever the table's
+        # size); Newton inversion reuses it for its local integrals.
+        self.quadrature = (adaptive_intervals(curve, edges, nodes=_QUADRATURE_NODES)
+                           if mode == "integrated" else None)
         self._build(knots)
 
     # ------------------------------------------------------------------ construction
@@ -237,13 +242,17 @@ class ArcLengthTable:
         self.t = knots.detach()
         reusable = getattr(self, "_reusable", None)
         if reusable is not None and reusable[0] is knots and not torch.is_grad_enabled():
-            lengths, ends = reusable[1], reusable[2]
+            ends = reusable[2]
         else:
-            lengths, ends = self._interval_lengths(self.t), self._end_speeds(self.t)
+            ends = self._end_speeds(self.t)
         self._reusable = None
         # Speeds at the knots, each seen from the interval to its right (the last from the left).
         self.speed = torch.cat([ends[0], ends[1][..., -1:]], -1)
-        self.s = _cumulative(lengths, self.curve.dtype)
+        if self.quadrature is not None:
+            self.s = self.quadrature.s_at(self.curve, self.t)
+            self.s = torch.cat([torch.zeros_like(self.s[..., :1]), self.s[..., 1:]], -1)
+        else:
+            self.s = _cumulative(self._interval_lengths(self.t), self.curve.dtype)
         self.length = self.s[..., -1]
         t_coef, s_coef = self._coefficients(self.t, self.s, ends)
         # Per-interval columns (start, c0, c1/w, c2/w², c3/w³) with w the interval's width, so a

@@ -14,6 +14,9 @@ from .ode import ode_invert_per_query, ode_invert_shared, piece_lengths
 Tensor = torch.Tensor
 
 METHODS = ("table", "ode", "newton")
+# With grid="auto", shared targets use one state per curve only when they are this many or
+# more: below it a state per target costs little and avoids the dense interpolant's ~1e-8.
+SHARED_GRID_MIN_TARGETS = 64
 
 
 def invert(curve, s, *, method="table", normalized: bool = False,
@@ -68,7 +71,7 @@ def invert(curve, s, *, method="table", normalized: bool = False,
         if isinstance(config, M.Table):
             t = table._t_of_distance(target)
         else:
-            t = newton_invert(curve, target, table, config.iterations, config.nodes)
+            t = newton_invert(curve, target, table, config.iterations)
         t = _zero_length(t, x, L, normalized)
     return t.squeeze(-1) if scalar else t
 
@@ -92,7 +95,8 @@ def _invert_ode(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool,
         raise ValueError(f"unknown grid {grid!r}; valid choices are ['auto', 'shared', "
                          f"'per_query']")
     if grid == "auto":
-        grid = "shared" if shared and edges.shape[-1] == 2 else "per_query"
+        many = x.shape[-1] > SHARED_GRID_MIN_TARGETS
+        grid = "shared" if shared and many and edges.shape[-1] == 2 else "per_query"
     if grid == "shared" and not shared:
         raise ValueError("grid='shared' needs targets of shape (N,) shared by the batch; got "
                          f"shape {tuple(x.shape)}; use grid='per_query'")
@@ -109,4 +113,5 @@ def _invert_ode(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool,
         target = torch.minimum(target.clamp_min(0.0), L)
         t = ode_invert_per_query(curve, target, edges, lengths, config)
     t = torch.where(target >= L, torch.ones_like(t), t)
+    t = torch.where(target <= 0, torch.zeros_like(t), t)
     return _zero_length(t, xs, L, normalized)

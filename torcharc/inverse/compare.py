@@ -5,7 +5,6 @@ from __future__ import annotations
 import torch
 
 from .._validation import check_positive_int
-from ..arclength.gauss import interval_lengths
 from ..arclength.pieces import piece_edges
 from ..arclength.quadrature import adaptive_intervals
 from .api import invert
@@ -13,13 +12,10 @@ from .api import invert
 Tensor = torch.Tensor
 
 
-def _exact_s(curve, t: Tensor) -> Tensor:
-    """``s(t)`` by adaptive quadrature to rounding level (the reference for spacing errors)."""
+def _exact_s(curve, t: Tensor) -> tuple[Tensor, Tensor]:
+    """``s(t)`` and ``L`` by adaptive quadrature at rounding-level tolerance (the reference)."""
     iv = adaptive_intervals(curve, piece_edges(curve))
-    before = torch.cumsum(iv.length, -1) - iv.length
-    k = torch.searchsorted(iv.lo[..., 1:].contiguous(), t.contiguous(), right=True)
-    lo = torch.gather(iv.lo, -1, k)
-    return torch.gather(before, -1, k) + interval_lengths(curve, lo, t, 16), iv.length.sum(-1)
+    return iv.s_at(curve, t), iv.length.sum(-1)
 
 
 @torch.no_grad()

@@ -8,29 +8,28 @@ backward pass costs one local integral instead of unrolling the iterations.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 
 from .._math import safe_norm
-from ..arclength.gauss import interval_lengths
 
 Tensor = torch.Tensor
 
 
-def attach_implicit_gradient(curve, t_star: Tensor, s_target: Tensor, knot_t: Tensor,
-                             knot_s: Tensor, nodes: int, speed_floor: Tensor) -> Tensor:
+def attach_implicit_gradient(curve, t_star: Tensor, s_target: Tensor,
+                             s_of_t: Callable[[Tensor], Tensor], speed_floor: Tensor) -> Tensor:
     """Return ``t_star`` (same values) carrying the implicit-function-theorem gradient.
 
     Args:
         t_star: detached solution ``(*batch, N)``.
         s_target: the targets ``s*`` ``(*batch, N)`` (may require grad).
-        knot_t, knot_s: a knot below each solution and its arc length (``knot_s`` may carry
-            the gradient of the table's integrals), each ``(*batch, N)``.
-        nodes: Gauss–Legendre points of the local integral ``∫_{knot_t}^{t*} ‖P'‖``.
+        s_of_t: differentiable ``t -> s(t; θ)`` (the same relation the solve satisfied).
         speed_floor: lower bound for ``‖P'(t*)‖`` ``(*batch, 1)`` (cusps give finite slopes).
     """
     if not torch.is_grad_enabled():
         return t_star
-    s_theta = knot_s + interval_lengths(curve, knot_t, t_star, nodes)
+    s_theta = s_of_t(t_star)
     if not (s_theta.requires_grad or s_target.requires_grad):
         return t_star
     with torch.no_grad():
