@@ -27,7 +27,7 @@ import time
 METHODS = ("table", "table-linear-chord", "newton", "ode", "ode-per-query")
 # Work above which a method is skipped (points × relative cost); keeps the full run in minutes.
 BUDGET = {"table": 2e8, "table-linear-chord": 2e8, "newton": 2e7, "ode": 2e7,
-          "ode-per-query": 2e6}
+          "ode-per-query": 1e5}
 
 
 def _timeit(fn, repeat: int) -> float:
