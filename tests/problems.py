@@ -72,6 +72,7 @@ class Problem:
         hard: one of the issue's hard curves (an mpmath reference).
         exact_length: closed-form length (``None``: mpmath).
         exact_s: closed-form ``s(t)`` on float64 arrays (``None``: mpmath).
+        exact_speed: closed-form ``‖P'(t)‖`` (``None``: from the Bezier segments).
         slow: marks the problems whose ODE runs dominate the suite's time.
     """
 
@@ -81,6 +82,7 @@ class Problem:
     hard: bool = False
     exact_length: float | None = None
     exact_s: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
+    exact_speed: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     slow: bool = False
 
     def curve(self, dtype: torch.dtype = F64) -> torcharc.Curve:
@@ -95,14 +97,15 @@ def _line() -> Problem:
     a, b = np.array([0.5, -1.0, 2.0]), np.array([3.5, 3.0, -10.0])
     L = float(np.linalg.norm(b - a))
     return Problem("line", np.stack([a, b]), lambda d: Bezier(d), exact_length=L,
-                   exact_s=lambda t: L * t)
+                   exact_s=lambda t: L * t, exact_speed=lambda t: np.full_like(t, L))
 
 
 def _circle() -> Problem:
     r = 1.7
     L = 2 * math.pi * r
     return Problem("circle", np.array([r]), lambda d: Circle(d[0], center=(0.3, -0.2)),
-                   exact_length=L, exact_s=lambda t: L * t)
+                   exact_length=L, exact_s=lambda t: L * t,
+                   exact_speed=lambda t: np.full_like(t, L))
 
 
 def _arc() -> Problem:
@@ -110,14 +113,16 @@ def _arc() -> Problem:
     L = r * abs(sweep)
     return Problem("arc", np.array([r, sweep]),
                    lambda d: Arc(d[0], start_angle=0.4, sweep=d[1]),
-                   exact_length=L, exact_s=lambda t: L * t)
+                   exact_length=L, exact_s=lambda t: L * t,
+                   exact_speed=lambda t: np.full_like(t, L))
 
 
 def _helix() -> Problem:
     r, pitch, turns = 0.6, 0.35, 3.5
     L = turns * math.sqrt((2 * math.pi * r) ** 2 + pitch**2)
     return Problem("helix", np.array([r, pitch, turns]), lambda d: Helix(d[0], d[1], d[2]),
-                   exact_length=L, exact_s=lambda t: L * t)
+                   exact_length=L, exact_s=lambda t: L * t,
+                   exact_speed=lambda t: np.full_like(t, L))
 
 
 def _polyline() -> Problem:
@@ -130,8 +135,11 @@ def _polyline() -> Problem:
         k = np.clip(np.floor(t * m), 0, m - 1).astype(int)
         return cum[k] + (t * m - k) * seg[k]
 
+    def speed(t):
+        return m * seg[np.clip(np.floor(t * m), 0, m - 1).astype(int)]
+
     return Problem("polyline", pts, lambda d: Polyline(d), exact_length=float(cum[-1]),
-                   exact_s=s)
+                   exact_s=s, exact_speed=speed)
 
 
 def _collinear_bezier() -> Problem:
@@ -144,8 +152,12 @@ def _collinear_bezier() -> Problem:
         b = np.stack([(1 - t) ** 3, 3 * (1 - t) ** 2 * t, 3 * (1 - t) * t**2, t**3], -1)
         return norm * (b @ x)
 
+    def speed(t):
+        b = np.stack([(1 - t) ** 2, 2 * (1 - t) * t, t**2], -1)
+        return norm * 3 * (b @ np.diff(x))
+
     return Problem("collinear_bezier", x[:, None] * e, lambda d: Bezier(d),
-                   exact_length=norm * 4.0, exact_s=s)
+                   exact_length=norm * 4.0, exact_s=s, exact_speed=speed)
 
 
 def _cusp() -> Problem:
@@ -403,7 +415,7 @@ def reference(name: str) -> Reference:
     """The reference of problem ``name`` (computed once per process)."""
     p = PROBLEMS[name]
     if p.exact_s is not None:
-        return Reference(p.exact_length, p.exact_s)
+        return Reference(p.exact_length, p.exact_s, speed=p.exact_speed)
     with mp.workdps(30):
         return piecewise_reference(segments_of(p.curve(F64)))
 
