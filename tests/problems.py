@@ -474,28 +474,7 @@ def slow(func):
 #: Each is asserted as a strict xfail (it must fail, so a fix is noticed) and is described in
 #: the project's failure notes.
 _NOTES = "see notes: "
-KNOWN_FAILURES: dict[tuple[str, str, str, str], str] = {
-    ("spacing", "cusp", "newton", "float64"): _NOTES + "Newton stalls at a cusp",
-    ("ripple", "cusp", "newton", "float64"): _NOTES + "Newton stalls at a cusp",
-    ("spacing", "spline50_3d", "newton", "float64"): _NOTES + "inexact Newton table knots",
-    ("ripple", "spline50_3d", "newton", "float64"): _NOTES + "inexact Newton table knots",
-    ("ripple", "speed_ratio_300", "newton", "float64"): _NOTES + "inexact Newton table knots",
-    ("length", "spline50_3d", "newton", "float64"): _NOTES + "inexact Newton table knots",
-    ("length", "speed_ratio_300", "newton", "float64"): _NOTES + "inexact Newton table knots",
-    ("targets", "speed_ratio_300", "newton", "float64"): _NOTES + "inexact Newton table knots",
-    ("s_of_t", "bezier_degree7", "ode", "float64"): _NOTES + "ODE s(t) with many queries",
-}
-for _name in ("polyline", "collinear_bezier", "cusp", "nearly_straight", "closed_loop",
-              "bezier_degree7", "spline50_3d", "catmull_rom30", "catmull_rom30_x1e-6",
-              "catmull_rom30_x1e6"):
-    KNOWN_FAILURES[("float32", _name, "ode", "float32")] = _NOTES + "float32 ODE"
-for _key in (("speed_ratio_300", "tol=1e-6"), ("speed_ratio_300", "size=64"),
-             ("closed_loop", "size=64"), ("spline50_3d", "tol=1e-6"), ("spline50_3d", "size=64"),
-             ("catmull_rom30", "size=64"), ("catmull_rom30_x1e-6", "size=64"),
-             ("catmull_rom30_x1e6", "size=64")):
-    KNOWN_FAILURES[("knots", *_key, "float64")] = _NOTES + "inexact knots of coarse tables"
-for _name in ("collinear_bezier", "nearly_straight", "bezier_degree7"):
-    KNOWN_FAILURES[("float32_length", _name, "ode", "float32")] = _NOTES + "float32 ODE"
+KNOWN_FAILURES: dict[tuple[str, str, str, str], str] = {}
 
 
 def case_marks(figure: str, name: str, method: str, dtype: str = "float64") -> list:
