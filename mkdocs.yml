@@ -8,6 +8,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Conventions (shapes & symbols): conventions.md
+  - How it works (arc length): how-it-works.md
   - Motion and animation: motion.md
   - API reference: api.md
 

@@ -455,7 +455,6 @@ INVERSIONS = ("newton", "table", "ode")
 #: the long paths); they carry ``pytest.mark.slow`` and run when ``TORCHARC_SLOW=1``.
 SLOW_RUNS = {
     ("spline50_3d", "table", "float64"), ("spline50_3d", "ode", "float64"),
-    ("catmull_rom30_x1e-6", "table", "float64"), ("catmull_rom30_x1e6", "table", "float64"),
     ("catmull_rom30_x1e-6", "ode", "float64"), ("catmull_rom30_x1e6", "ode", "float64"),
 }
 

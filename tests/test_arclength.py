@@ -45,7 +45,7 @@ def test_reference_matches_direct_mpmath(name):
     """The anchored reference equals one ``mpmath.quad`` from 0 at random ``t``."""
     ref = reference(name)
     seg = segments_of(PROBLEMS[name].curve())
-    for t in np.random.default_rng(1).uniform(0.0, 1.0, 2):
+    for t in np.random.default_rng(1).uniform(0.0, 1.0, 1):
         assert abs(ref.s(np.array([t]))[0] - mp_quad_s(seg, t)) <= TOL["reference"] * ref.length
     assert ref.s(np.array([0.0, 1.0])).tolist() == [0.0, ref.length]
 

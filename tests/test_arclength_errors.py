@@ -128,17 +128,12 @@ def test_empty_batch_inversion(method):
     assert points.shape == (0, 4, 2) and t.shape == (0, 4)
 
 
-_EMPTY_LENGTH = "see notes: empty batch, total length"
-
-
 @pytest.mark.parametrize("method", LENGTHS)
-@pytest.mark.xfail(strict=True, reason=_EMPTY_LENGTH)
 def test_empty_batch_length(method):
     """``L`` of an empty batch has shape ``(0,)``."""
     assert torcharc.arc_length(_batch((0,)), method=method).shape == (0,)
 
 
-@pytest.mark.xfail(strict=True, reason=_EMPTY_LENGTH)
 def test_empty_batch_table_and_reparametrisation():
     c = _batch((0, 2))
     assert torcharc.ArcLengthTable(c).length.shape == (0, 2)
@@ -238,6 +233,8 @@ def test_unknown_method_names_list_the_valid_ones():
         torcharc.ArcLengthTable(c, interpolation="cubic")
     with pytest.raises(ValueError, match=r"unknown grid 'dense'.*'per_query'"):
         torcharc.invert(c, [0.5], method="ode", grid="dense")
+    with pytest.raises(ValueError, match=r"grid='shared' needs targets of shape \(N,\)"):
+        torcharc.invert(_batch((2,)), torch.zeros(2, 3, dtype=F64), method="ode", grid="shared")
 
 
 def test_config_object_of_the_wrong_kind():

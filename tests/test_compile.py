@@ -99,8 +99,6 @@ def test_vmap_over_curve_evaluation_matches_batch():
                                rtol=0, atol=0)
 
 
-@pytest.mark.xfail(strict=True, reason="vmap over the table path stops in a data-dependent "
-                   "check with PyTorch's generic message (notes: issue 4 failures, 3)")
 def test_vmap_table_path_error_names_batch_dimensions():
     """Under vmap the table path must say to use batch dimensions instead."""
     u = torch.linspace(0.0, 1.0, 5, dtype=F64)
@@ -109,7 +107,7 @@ def test_vmap_table_path_error_names_batch_dimensions():
         return torcharc.ArcLengthTable(torcharc.BezierSpline(c), size=8).t_of_s(
             u, normalized=True)
 
-    with pytest.raises((ValueError, RuntimeError), match=r"batch dim"):
+    with pytest.raises(TypeError, match=r"torch\.func\.vmap.*batch dimensions"):
         vmap(lookup)(_control())
 
 

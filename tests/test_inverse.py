@@ -56,6 +56,7 @@ def test_float32_spacing(name, method):
     t = inverted(name, method, "float32")
     assert t.dtype == F32
     assert not bool(torch.isnan(t).any())
+    assert float(t[0]) == 0.0 and float(t[-1]) == 1.0
     ref = reference(name)
     err = ref.spacing(t, uniform_targets(ref.length))
     assert err <= TOL["float32"], f"{name}/{method} float32: spacing error {err:.2e}"
@@ -176,6 +177,20 @@ def test_batched_targets_per_curve(method):
     errors = [np.abs(r.s(t[i].numpy()) - s[i].numpy()).max() / r.length
               for i, r in enumerate(refs)]
     assert max(errors) <= TOL["spacing"][method], errors
+
+
+@pytest.mark.parametrize("grid", ["shared", "per_query"])
+def test_ode_grids(grid):
+    """Both ODE layouts meet the ODE target, on shared targets and (per_query) per-curve ones."""
+    name = "bezier_degree7"
+    ref = reference(name)
+    s = torch.from_numpy(uniform_targets(ref.length, 201))
+    t = torcharc.invert(curve(name), s, method="ode", grid=grid)
+    assert ref.spacing(t, s.numpy()) <= TOL["spacing"]["ode"]
+    if grid == "per_query":
+        c = torcharc.Bezier(curve(name).control_points.expand(2, 8, 2))
+        t2 = torcharc.invert(c, torch.stack([s, s.flip(0)]), method="ode", grid=grid)
+        assert ref.spacing(t2[1].flip(0), s.numpy()) <= TOL["spacing"]["ode"]
 
 
 # ---------------------------------------------------------------------------- comparisons

@@ -43,10 +43,7 @@ def _interior_u(n: int = 97) -> torch.Tensor:
 
 # ---------------------------------------------------------------------------- speed L
 @pytest.mark.parametrize(("name", "method"), [
-    (n, m) for n in ("bezier_degree7", "polyline") for m in INVERSIONS] + [
-    pytest.param("cusp", m, marks=pytest.mark.xfail(
-        strict=True, reason="see notes: ArcLengthCurve speed 0 at a cusp"))
-    if m == "newton" else ("cusp", m) for m in INVERSIONS])
+    (n, m) for n in ("bezier_degree7", "polyline", "cusp") for m in INVERSIONS])
 def test_speed_is_length(name, method):
     """``‖dQ/du‖ = L``: the analytic speed, and ``L`` itself against the reference."""
     q = _q(name, method)

@@ -101,20 +101,26 @@ class ArcLengthCurve(Curve):
 
     def _derivatives(self, u: Tensor, order: int) -> list[Tensor]:
         t = self.parameter_at(u)
-        ders = self.base.derivatives(t, max(order, 1) if order < 3 else 3)
-        out = [ders[0]]
         if order == 0:
-            return out
+            return [self.base(t)]
+        if order > 3:
+            raise ValueError(f"ArcLengthCurve provides derivatives up to order 3, got {order}")
+        ders = self.base.derivatives(t, max(order, 2))
+        out = [ders[0]]
         L = self.length.reshape(*self.length.shape, 1, 1)
-        p1 = ders[1]
+        p1, p2 = ders[1], ders[2]
         v = safe_norm(p1).unsqueeze(-1)
         v_safe = torch.where(v > 0, v, torch.ones_like(v))
-        tangent = torch.where(v > 0, p1 / v_safe, torch.zeros_like(p1))
+        # At a cusp (P' = 0) the unit tangent is the limit of P'/‖P'‖ from the right,
+        # P''/‖P''‖ (P' ≈ P''·(t - t0)), so the reparametrised speed is L there too.
+        a = safe_norm(p2).unsqueeze(-1)
+        limit = torch.where(a > 0, p2 / torch.where(a > 0, a, torch.ones_like(a)),
+                            torch.zeros_like(p2))
+        tangent = torch.where(v > 0, p1 / v_safe, limit)
         out.append(tangent * L)                                   # dQ/du = L T
         if order == 1:
             return out
         # d²Q/du² = L² (P'' - (T·P'') T) / v²: the curvature vector times L².
-        p2 = ders[2]
         along = (tangent * p2).sum(-1, keepdim=True)
         normal_part = p2 - along * tangent
         out.append(normal_part / v_safe**2 * L**2)
@@ -127,8 +133,6 @@ class ArcLengthCurve(Curve):
             * tangent - along * dT
         third = (dw / v_safe**2 - 2 * normal_part * along / v_safe**3) / v_safe
         out.append(third * L**3)
-        for _ in range(4, order + 1):
-            raise ValueError("ArcLengthCurve provides derivatives up to order 3")
         return out
 
 

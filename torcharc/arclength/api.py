@@ -53,6 +53,8 @@ def arc_length(curve, t=None, *, method="quadrature", table: ArcLengthTable | No
         t = t.clamp(0.0, 1.0)
     else:
         scalar = False
+        if any(d == 0 for d in curve.batch_shape):
+            return torch.zeros(curve.batch_shape, dtype=curve.dtype, device=curve.device)
     if isinstance(config, M.Table):
         table = table if table is not None else ArcLengthTable(curve, **config.table_kwargs())
         out = table.length if t is None else table.s_of_t(t)

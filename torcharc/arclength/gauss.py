@@ -48,5 +48,5 @@ def interval_lengths(curve, lo: Tensor, hi: Tensor, n: int) -> Tensor:
 def speed_at_intervals(curve, nodes: Tensor) -> Tensor:
     """Speeds at ``nodes`` of shape ``(*batch, I, n)`` (batch as the curve's), same shape."""
     lead = nodes.shape[:-2]
-    v = safe_norm(curve.velocity(nodes.reshape(*lead, -1)))
+    v = safe_norm(curve.velocity(nodes.reshape(*lead, nodes.shape[-2] * nodes.shape[-1])))
     return v.reshape(*v.shape[:-1], *nodes.shape[-2:])

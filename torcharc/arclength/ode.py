@@ -36,7 +36,8 @@ def _scale(curve, start: Tensor, width: Tensor) -> Tensor:
     with torch.no_grad():
         frac = torch.tensor([0.1, 0.3, 0.5, 0.7, 0.9], dtype=start.dtype, device=start.device)
         t = (start.unsqueeze(-1) + width.unsqueeze(-1) * frac)
-        v = safe_norm(curve.velocity(t.reshape(*t.shape[:-2], -1))).reshape(t.shape)
+        flat = t.reshape(*t.shape[:-2], t.shape[-2] * t.shape[-1])
+        v = safe_norm(curve.velocity(flat)).reshape(t.shape)
         est = v.mean(-1) * width
         return torch.where(est > 0, est, torch.ones_like(est))
 

@@ -36,13 +36,13 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
     Edges carry no gradient (they are positions of knots, not values).
     """
     edges = curve_breakpoints(curve).detach()
-    if not split_slow:
+    if not split_slow or edges.numel() == 0:
         return edges
     lo, hi = edges[..., :-1], edges[..., 1:]
     frac = torch.linspace(0.0, 1.0, _SAMPLES + 2, dtype=edges.dtype, device=edges.device)
     grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
     lead = grid.shape[:-2]
-    vel = curve.velocity(grid.reshape(*lead, -1))
+    vel = curve.velocity(grid.reshape(*lead, grid.shape[-2] * grid.shape[-1]))
     speed = vel.norm(dim=-1).reshape(grid.shape)
     vmax = speed.amax(-1)
     interior = speed[..., 1:-1]

@@ -202,7 +202,7 @@ class ArcLengthTable:
         if size is None:
             size = 8 * pieces if mode == "integrated" else 200
         knots = _uniform_knots(edges, max(1, math.ceil(size / pieces)))
-        if tol is not None:
+        if tol is not None and knots.numel():
             knots = self._refine(knots, tol, max_size)
         # The knots' s_k come from adaptive quadrature (exact to rounding whatever the table's
         # size); Newton inversion reuses it for its local integrals.
