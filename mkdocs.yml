@@ -10,6 +10,7 @@ nav:
   - Conventions (shapes & symbols): conventions.md
   - How it works (arc length): how-it-works.md
   - Motion and animation: motion.md
+  - Learning with torcharc: learning.md
   - API reference: api.md
 
 theme:
