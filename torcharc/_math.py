@@ -72,6 +72,39 @@ def _bernstein_to_power(degree: int) -> tuple[tuple[float, ...], ...]:
         for j in range(degree + 1))
 
 
+def power_coefficients(control: Tensor) -> Tensor:
+    """Power-basis coefficients ``a_j`` with ``Σ_j a_j u^j = B(u)``, for degree <= 3.
+
+    Shape: ``control`` ``(..., d+1, D)`` Bezier control points -> ``(..., d+1, D)``.
+    """
+    degree = control.shape[-2] - 1
+    m = torch.tensor(_bernstein_to_power(degree), dtype=control.dtype, device=control.device)
+    return torch.matmul(m, control)
+
+
+def horner(coef: Tensor, u: Tensor) -> Tensor:
+    """``Σ_j a_j u^j`` for per-curve parameters, computed one coordinate at a time.
+
+    Shape: ``coef`` ``(*cb, r, D)``, ``u`` ``(*batch, N)`` (broadcasting batches) ->
+    ``(*batch, N, D)``, returned as a transposed view of a ``(*batch, D, N)`` tensor.
+
+    Why that layout: with ``D`` (2 or 3) as the innermost axis every elementwise kernel
+    runs over rows of 2–3 numbers and cannot vectorise; with ``N`` innermost each Horner
+    step is one fused multiply-add over long contiguous rows, 2–3 times faster, and the
+    norms taken later (``‖P'‖``) reduce over an outer axis, which vectorises too.
+    """
+    r = coef.shape[-2]
+    c = coef.transpose(-1, -2).unsqueeze(-1)             # (*cb, D, r, 1)
+    uu = u.unsqueeze(-2)                                  # (*batch, 1, N)
+    acc = c[..., r - 1, :]
+    if r == 1:
+        shape = torch.broadcast_shapes(acc.shape, uu.shape)
+        return acc.expand(shape).transpose(-1, -2)
+    for j in range(r - 2, -1, -1):
+        acc = torch.addcmul(c[..., j, :], acc, uu)
+    return acc.transpose(-1, -2)
+
+
 def bezier_basis(u: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
     """A basis at ``u`` and matching coefficients, with ``basis @ coefficients = B(u)``.
 

@@ -27,6 +27,7 @@ import torch
 from .._math import safe_norm
 from .._queries import check_curve
 from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
+from .brackets import bracket
 from .gauss import interval_lengths
 from .pieces import piece_edges
 from .quadrature import adaptive_intervals
@@ -116,18 +117,25 @@ def _resize(knots: Tensor, err: Tensor, budget: Tensor, max_size: int) -> Tensor
     (times a safety factor). Counts are scaled so every curve of the batch gets the same
     total, the largest any curve needs, and the spare parts go where they help most.
     """
+    # Zero-width intervals (the padding pieces of curves with fewer pieces than others in
+    # the batch) get no parts: their knot survives as the next interval's start, and knots
+    # piled on one value would only cost work and memory.
+    real = knots[..., 1:] > knots[..., :-1]
     ratio = err / budget.clamp_min(torch.finfo(err.dtype).tiny)
-    need = torch.ceil(1.25 * ratio.clamp_min(0.0) ** 0.25).clamp_min(1.0)     # (*batch, I)
+    need = torch.ceil(1.25 * ratio.clamp_min(0.0) ** 0.25).clamp_min(1.0) * real  # (*batch, I)
     total = need.sum(-1, keepdim=True)
     K = float(min(total.max().item(), max_size))
     share = need * (K / total)
-    parts = share.floor().clamp_min(1.0)
+    parts = share.floor().clamp_min(1.0) * real
     K = int(parts.sum(-1).max().item())
     spare = K - parts.sum(-1, keepdim=True)                                    # >= 0
-    intervals = parts.shape[-1]
-    rank = torch.argsort(torch.argsort(parts - share, dim=-1), dim=-1)         # most short first
-    parts = parts + torch.floor(spare / intervals) + (rank < torch.remainder(spare, intervals))
-    parts = parts.long()
+    intervals = real.sum(-1, keepdim=True)
+    # Spare parts go to the real intervals shortchanged most by the rounding.
+    shortfall = torch.where(real, parts - share, torch.inf)
+    rank = torch.argsort(torch.argsort(shortfall, dim=-1), dim=-1)
+    extra = torch.div(spare, intervals, rounding_mode="floor") + (
+        rank < torch.remainder(spare, intervals))
+    parts = (parts + extra * real).long()
     ends = torch.cumsum(parts, -1)                                             # inclusive
     j = torch.arange(K, device=knots.device).expand(*parts.shape[:-1], K)
     i = torch.searchsorted(ends, j.contiguous(), right=True)
@@ -332,12 +340,16 @@ class ArcLengthTable:
             if out_batch != batch:
                 raise ValueError(f"{name} has batch shape {tuple(x.shape[:-1])}; expected "
                                  f"(N,) or {tuple(batch)} + (N,)")
-        x = x.expand(*batch, x.shape[-1])
-        return torch.minimum(x.clamp_min(0.0), hi.unsqueeze(-1))
+        shared = x.ndim == 1
+        x = x.clamp_min(0.0)
+        # Shared sorted targets (the constant-speed case) guide a faster exact search.
+        guide = x if shared and x.shape[-1] > 1 and bool((x[1:] >= x[:-1]).all()) else None
+        return torch.minimum(x.expand(*batch, x.shape[-1]), hi.unsqueeze(-1)), guide
 
     @staticmethod
-    def _lookup(inner: Tensor, x: Tensor, cols: tuple[Tensor, ...]) -> Tensor:
-        idx = torch.searchsorted(inner, x.detach().contiguous(), right=True)
+    def _lookup(inner: Tensor, x: Tensor, cols: tuple[Tensor, ...], guide: Tensor | None = None,
+                scale: Tensor | None = None) -> Tensor:
+        idx = bracket(inner, x, guide, scale)
         start, c0, c1, c2, c3 = (torch.gather(c, -1, idx) for c in cols)
         y = x - start
         return c0 + y * (c1 + y * (c2 + y * c3))
@@ -355,27 +367,33 @@ class ArcLengthTable:
         """
         L = self.length
         if normalized:
-            u = self._queries("u", s, torch.ones_like(L))
+            u, guide = self._queries("u", s, torch.ones_like(L))
             x = u * L.unsqueeze(-1)
+            scale = L if guide is not None and bool((L > 0).all()) else None
+            guide = guide if scale is not None else None
         else:
-            x = self._queries("s", s, L)
-            u = None
-        t = self._t_of_distance(x)
+            x, guide = self._queries("s", s, L)
+            u = scale = None
+        t = self._t_of_distance(x, guide, scale)
         positive = (L > 0).unsqueeze(-1)
         if not bool(positive.all()):
             u = x * 0 if u is None else u
             t = torch.where(positive, t, u)
         return t
 
-    def _t_of_distance(self, x: Tensor) -> Tensor:
-        """``t`` at validated distances ``x`` ``(*batch, N)`` already clamped to ``[0, L]``."""
-        t = self._lookup(self._s_inner, x, self._t_cols)
+    def _t_of_distance(self, x: Tensor, guide: Tensor | None = None,
+                       scale: Tensor | None = None) -> Tensor:
+        """``t`` at validated distances ``x`` ``(*batch, N)`` already clamped to ``[0, L]``.
+
+        ``guide``: shared sorted targets ``(N,)`` with ``x = min(guide · scale, L)`` per row.
+        """
+        t = self._lookup(self._s_inner, x, self._t_cols, guide, scale)
         return torch.where(x >= self.length.unsqueeze(-1), torch.ones_like(t), t)
 
     def s_of_t(self, t) -> Tensor:
         """Arc length ``s(t)`` from the table's interpolant, shape ``(*batch, N)``."""
-        x = self._queries("t", t, torch.ones_like(self.length))
-        return self._lookup(self._t_inner, x, self._s_cols)
+        x, guide = self._queries("t", t, torch.ones_like(self.length))
+        return self._lookup(self._t_inner, x, self._s_cols, guide)
 
     def __repr__(self) -> str:
         return (f"ArcLengthTable(batch_shape={tuple(self.t.shape[:-1])}, size={self.size}, "

@@ -8,7 +8,14 @@ from __future__ import annotations
 
 import torch
 
-from .._math import bezier_basis, falling_factorial, forward_differences
+from .._math import (
+    POWER_BASIS_MAX_DEGREE,
+    bezier_basis,
+    falling_factorial,
+    forward_differences,
+    horner,
+    power_coefficients,
+)
 from .._validation import check_positive_int, control_points
 from .base import ControlPointCurve
 
@@ -25,8 +32,14 @@ def _bezier_derivative(ctrl: Tensor, u: Tensor, k: int) -> Tensor:
     if k > degree:
         shape = torch.broadcast_shapes(ctrl.shape[:-2], u.shape[:-1])
         return ctrl.new_zeros(*shape, u.shape[-1], ctrl.shape[-1])
-    basis, coef = bezier_basis(u, forward_differences(ctrl, k))        # (..., N, d+1-k)
-    val = torch.matmul(basis, coef)                                    # (..., N, D)
+    diffs = forward_differences(ctrl, k)
+    if u.ndim > 1 and degree - k <= POWER_BASIS_MAX_DEGREE:
+        # Per-curve parameters: Horner in the power basis, coordinate by coordinate.
+        val = horner(power_coefficients(diffs), u)
+    else:
+        # Shared parameters: one (N, r) basis times every curve's coefficients is a matmul.
+        basis, coef = bezier_basis(u, diffs)                           # (..., N, d+1-k)
+        val = torch.matmul(basis, coef)                                # (..., N, D)
     c = falling_factorial(degree, k)
     return val * c if c != 1.0 else val
 

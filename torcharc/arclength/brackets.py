@@ -1,0 +1,63 @@
+"""Which table interval holds each query: ``searchsorted``, or a merge for uniform targets.
+
+The general case is one binary search per query in its curve's row of knots. The common
+constant-speed case — the same evenly spaced fractions ``u = linspace(0, 1, N)`` (or
+distances) for every curve — is a merge of two sorted lists instead: each *knot* finds its
+place among the evenly spaced queries by arithmetic, corrected against the actual queries
+so rounding cannot misplace it; a histogram of those places, summed cumulatively, gives every
+query its interval. That is exact (the same integers ``searchsorted`` returns) and replaces
+a binary search per query by a running sum, two to three times faster on CPU.
+"""
+
+from __future__ import annotations
+
+import torch
+
+Tensor = torch.Tensor
+
+# Below this many queries the plain search is as fast and simpler.
+_MERGE_MIN_QUERIES = 1 << 14
+# Rounding can misplace a knot's first guess by a query or two; a few correction steps
+# make it exact, and any knot still misplaced sends the whole call to the plain search.
+_CORRECTIONS = 1
+
+
+def bracket(inner: Tensor, x: Tensor, guide: Tensor | None = None,
+            scale: Tensor | None = None) -> Tensor:
+    """``searchsorted(inner, x, right=True)`` per row: the number of knots ``<= x``.
+
+    Args:
+        inner: sorted interior knots ``(*batch, K)``.
+        x: queries ``(*batch, N)``.
+        guide: optional shared sorted targets ``(N,)`` with ``x ≈ guide · scale`` per row
+            (``x`` must then be sorted along its last axis); enables the merge.
+        scale: ``(*batch,)`` factors of ``guide`` (default 1).
+
+    Returns:
+        long indices ``(*batch, N)`` in ``[0, K]``.
+    """
+    x = x.detach()
+    K, N = inner.shape[-1], x.shape[-1]
+    if guide is None or x.numel() < _MERGE_MIN_QUERIES or K == 0 or N == 0:
+        return torch.searchsorted(inner, x.contiguous(), right=True)
+    # q_k: the first query >= knot k (queries before it lie below the knot). Targets from
+    # linspace (the usual case) give it by arithmetic; a binary search costs as much as
+    # the plain search saves.
+    guide = guide.detach()
+    lo_g, hi_g = guide[0], guide[-1]
+    if not bool(hi_g > lo_g) or not torch.equal(guide, torch.linspace(
+            lo_g, hi_g, N, dtype=guide.dtype, device=guide.device)):
+        return torch.searchsorted(inner, x.contiguous(), right=True)
+    ratio = inner if scale is None else inner / scale.detach().unsqueeze(-1)
+    q = ((ratio - lo_g) * ((N - 1) / (hi_g - lo_g))).ceil_().clamp_(0, N).long()
+    lo = torch.full((*x.shape[:-1], 1), -torch.inf, dtype=x.dtype, device=x.device)
+    padded = torch.cat([lo, x, lo.neg()], -1)               # x[q - 1] at q, x[q] at q + 1
+    for _ in range(_CORRECTIONS):
+        q = q - (torch.gather(padded, -1, q) >= inner).long()
+        q = q + (torch.gather(padded, -1, q + 1) < inner).long()
+    placed = (torch.gather(padded, -1, q) < inner) & (torch.gather(padded, -1, q + 1) >= inner)
+    if not bool(placed.all()):
+        return torch.searchsorted(inner, x.contiguous(), right=True)
+    hist = torch.zeros(*x.shape[:-1], N + 1, dtype=torch.long, device=x.device)
+    hist.scatter_add_(-1, q, torch.ones_like(q))
+    return hist[..., :N].cumsum(-1)
