@@ -85,11 +85,11 @@ class Newton:
 
     Attributes:
         iterations: fixed number of batched iterations (quadratic convergence: the default
-            table's ~1e-6 start reaches rounding level in float64 after 3).
+            table's ~1e-6 start reaches rounding level in float64 after 2).
         table: the :class:`Table` that gives the start and the bracket.
     """
 
-    iterations: int = 3
+    iterations: int = 2
     table: Table = field(default_factory=lambda: Table(size=None, tol=1e-6))
 
 

@@ -17,9 +17,10 @@ Tensor = torch.Tensor
 
 # Below this many queries the plain search is as fast and simpler.
 _MERGE_MIN_QUERIES = 1 << 14
-# Rounding can misplace a knot's first guess by a query or two; a few correction steps
-# make it exact, and any knot still misplaced sends the whole call to the plain search.
-_CORRECTIONS = 1
+# Rounding can misplace a knot's first guess by a query; each round checks every knot and
+# moves the misplaced ones by one, and knots still misplaced after the last round send the
+# whole call to the plain search.
+_ROUNDS = 3
 
 
 def bracket(inner: Tensor, x: Tensor, guide: Tensor | None = None,
@@ -48,15 +49,18 @@ def bracket(inner: Tensor, x: Tensor, guide: Tensor | None = None,
     if not bool(hi_g > lo_g) or not torch.equal(guide, torch.linspace(
             lo_g, hi_g, N, dtype=guide.dtype, device=guide.device)):
         return torch.searchsorted(inner, x.contiguous(), right=True)
-    ratio = inner if scale is None else inner / scale.detach().unsqueeze(-1)
-    q = ((ratio - lo_g) * ((N - 1) / (hi_g - lo_g))).ceil_().clamp_(0, N).long()
+    per_row = ((N - 1) / (hi_g - lo_g)) / (1.0 if scale is None else scale.detach().unsqueeze(-1))
+    offset = lo_g if scale is None else lo_g * scale.detach().unsqueeze(-1)
+    q = ((inner - offset) * per_row).ceil_().clamp_(0, N).long()
     lo = torch.full((*x.shape[:-1], 1), -torch.inf, dtype=x.dtype, device=x.device)
     padded = torch.cat([lo, x, lo.neg()], -1)               # x[q - 1] at q, x[q] at q + 1
-    for _ in range(_CORRECTIONS):
-        q = q - (torch.gather(padded, -1, q) >= inner).long()
-        q = q + (torch.gather(padded, -1, q + 1) < inner).long()
-    placed = (torch.gather(padded, -1, q) < inner) & (torch.gather(padded, -1, q + 1) >= inner)
-    if not bool(placed.all()):
+    for _ in range(_ROUNDS):
+        too_far = torch.gather(padded, -1, q) >= inner      # the query before is not below
+        too_near = torch.gather(padded, -1, q + 1) < inner  # the query at q is below
+        if not bool((too_far | too_near).any()):
+            break
+        q = q - too_far.long() + too_near.long()
+    else:
         return torch.searchsorted(inner, x.contiguous(), right=True)
     hist = torch.zeros(*x.shape[:-1], N + 1, dtype=torch.long, device=x.device)
     hist.scatter_add_(-1, q, torch.ones_like(q))

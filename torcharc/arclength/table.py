@@ -352,7 +352,8 @@ class ArcLengthTable:
         idx = bracket(inner, x, guide, scale)
         start, c0, c1, c2, c3 = (torch.gather(c, -1, idx) for c in cols)
         y = x - start
-        return c0 + y * (c1 + y * (c2 + y * c3))
+        # Horner with fused multiply-adds: three kernels instead of six.
+        return torch.addcmul(c0, y, torch.addcmul(c1, y, torch.addcmul(c2, y, c3)))
 
     def t_of_s(self, s, *, normalized: bool = False) -> Tensor:
         """Curve parameter ``t`` at arc length ``s`` (clamped to ``[0, L]``).
@@ -388,7 +389,7 @@ class ArcLengthTable:
         ``guide``: shared sorted targets ``(N,)`` with ``x = min(guide · scale, L)`` per row.
         """
         t = self._lookup(self._s_inner, x, self._t_cols, guide, scale)
-        return torch.where(x >= self.length.unsqueeze(-1), torch.ones_like(t), t)
+        return t.masked_fill(x >= self.length.unsqueeze(-1), 1.0)
 
     def s_of_t(self, t) -> Tensor:
         """Arc length ``s(t)`` from the table's interpolant, shape ``(*batch, N)``."""

@@ -62,6 +62,11 @@ def invert(curve, s, *, method="table", normalized: bool = False,
         table_config = config if isinstance(config, M.Table) else config.table
         if table is None:
             table = ArcLengthTable(curve, **table_config.table_kwargs())
+        if isinstance(config, M.Table) and shared and not (wrap and curve.closed):
+            # Shared targets keep their (N,) form, which lets the table merge sorted,
+            # evenly spaced ones instead of searching for each.
+            t = table.t_of_s(x, normalized=normalized)
+            return t.squeeze(-1) if scalar else t
         L = table.length.unsqueeze(-1)
         x = expand_shared(x, curve)
         target = x * L if normalized else x
