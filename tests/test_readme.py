@@ -134,3 +134,18 @@ def test_mkdocs_nav_lists_every_page():
     pages = sorted(p.name for p in (ROOT / "docs").glob("*.md"))
     listed = sorted(re.findall(r"^\s+- [^:]+: (\S+\.md)\s*$", config, re.M))
     assert listed == pages
+
+
+def test_every_referenced_image_exists():
+    """Images linked from the README and the docs pages are committed where the links say."""
+    image = re.compile(r"!\[[^\]]*\]\((?P<path>[^)\s]+)\)", re.S)
+    pages = [README, *sorted((ROOT / "docs").glob("*.md"))]
+    found = 0
+    for page in pages:
+        for match in image.finditer(page.read_text()):
+            path = match["path"]
+            if path.startswith(("http://", "https://")):
+                continue
+            assert (page.parent / path).is_file(), f"{page.name} links a missing image {path}"
+            found += 1
+    assert found >= 3
