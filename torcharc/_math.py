@@ -99,7 +99,7 @@ def horner(coef: Tensor, u: Tensor) -> Tensor:
     acc = c[..., r - 1, :]
     if r == 1:
         shape = torch.broadcast_shapes(acc.shape, uu.shape)
-        return acc.expand(shape).transpose(-1, -2)
+        return acc.expand(shape).contiguous().transpose(-1, -2)   # a tensor of its own
     for j in range(r - 2, -1, -1):
         acc = torch.addcmul(c[..., j, :], acc, uu)
     return acc.transpose(-1, -2)

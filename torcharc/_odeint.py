@@ -50,7 +50,10 @@ class ODEOptions:
         return "dopri8" if dtype == torch.float64 else "dopri5"
 
     def tolerances(self, dtype: torch.dtype) -> tuple[float, float]:
-        rtol = self.rtol if self.rtol is not None else (1e-11 if dtype == torch.float64 else 1e-6)
+        # float32 curves are integrated in a float64 state, so a tolerance below float32's
+        # 1e-6 pays: at 1e-7 dopri5 meets the 1e-5 spacing target with its dense output
+        # too, and takes fewer rejected steps than at 1e-6.
+        rtol = self.rtol if self.rtol is not None else (1e-11 if dtype == torch.float64 else 1e-7)
         atol = self.atol if self.atol is not None else rtol * 1e-2
         return rtol, atol
 

@@ -33,14 +33,15 @@ def _bezier_derivative(ctrl: Tensor, u: Tensor, k: int) -> Tensor:
         shape = torch.broadcast_shapes(ctrl.shape[:-2], u.shape[:-1])
         return ctrl.new_zeros(*shape, u.shape[-1], ctrl.shape[-1])
     diffs = forward_differences(ctrl, k)
-    if u.ndim > 1 and degree - k <= POWER_BASIS_MAX_DEGREE:
-        # Per-curve parameters: Horner in the power basis, coordinate by coordinate.
-        val = horner(power_coefficients(diffs), u)
-    else:
-        # Shared parameters: one (N, r) basis times every curve's coefficients is a matmul.
-        basis, coef = bezier_basis(u, diffs)                           # (..., N, d+1-k)
-        val = torch.matmul(basis, coef)                                # (..., N, D)
     c = falling_factorial(degree, k)
+    if u.ndim > 1 and degree - k <= POWER_BASIS_MAX_DEGREE:
+        # Per-curve parameters: Horner in the power basis, coordinate by coordinate, with
+        # the derivative's constant folded into the few coefficients.
+        coef = power_coefficients(diffs)
+        return horner(coef * c if c != 1.0 else coef, u)
+    # Shared parameters: one (N, r) basis times every curve's coefficients is a matmul.
+    basis, coef = bezier_basis(u, diffs)                               # (..., N, d+1-k)
+    val = torch.matmul(basis, coef)                                    # (..., N, D)
     return val * c if c != 1.0 else val
 
 
@@ -123,16 +124,42 @@ class PiecewiseBezier(ControlPointCurve):
         if k > degree:
             shape = torch.broadcast_shapes(segments.shape[:-3], t.shape[:-1])
             return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
+        c = falling_factorial(degree, k) * float(m) ** k
+        diffs = forward_differences(segments, k)
+        if index.ndim > 1 and degree - k <= POWER_BASIS_MAX_DEGREE:
+            coef = power_coefficients(diffs)
+            return _horner_per_query(coef * c if c != 1.0 else coef, index, u)
         # Difference the segments' control points first, then gather each query's segment:
         # (*batch, N, d+1-k, D).
-        basis, coef = bezier_basis(u, forward_differences(segments, k))
+        basis, coef = bezier_basis(u, diffs)
         gathered = _gather_segments(coef, index)
         # An explicit sum over the few control points beats a reduction over a tiny axis.
         val = basis[..., 0:1] * gathered[..., 0, :]
         for i in range(1, degree - k + 1):
             val = val + basis[..., i:i + 1] * gathered[..., i, :]
-        c = falling_factorial(degree, k) * float(m) ** k
         return val * c if c != 1.0 else val
+
+
+def _horner_per_query(coef: Tensor, index: Tensor, u: Tensor) -> Tensor:
+    """Power-basis segments ``coef`` ``(*cb, m, r, D)`` at per-query ``(index, u)``
+    ``(*batch, N)``: ``(*batch, N, D)``, a transposed view of ``(*batch, D, N)``.
+
+    Each coordinate's coefficients are gathered as ``(*batch, N)`` rows, one small gather
+    per coefficient, and combined by fused multiply-adds along ``N``: several times faster
+    than gathering each query's ``(r, D)`` block and reducing over its tiny axes.
+    """
+    m, r, D = coef.shape[-3:]
+    batch = index.shape[:-1]
+    planes = coef.movedim(-3, -1)                                       # (*cb, r, D, m)
+    if planes.shape[:-3] != batch:
+        planes = planes.expand(*batch, r, D, m)
+    coords = []
+    for d in range(D):
+        acc = torch.gather(planes[..., r - 1, d, :], -1, index)
+        for j in range(r - 2, -1, -1):
+            acc = torch.addcmul(torch.gather(planes[..., j, d, :], -1, index), acc, u)
+        coords.append(acc)
+    return torch.stack(coords, -2).transpose(-1, -2)
 
 
 def _gather_segments(segments: Tensor, index: Tensor) -> Tensor:
