@@ -86,10 +86,31 @@ def test_t_shapes(family):
 
 
 def test_shared_t_equals_batched_t(family):
+    """Shared ``(N,)`` and per-curve ``(*batch, N)`` parameters take different code paths
+    (one basis for the batch, or per-query evaluation); they must agree, joints included."""
     curve, _ = make(family, (3,))
-    t = torch.linspace(0, 1, 9, dtype=F64)
-    for a, b in zip(curve.derivatives(t, 2), curve.derivatives(t.expand(3, 9), 2), strict=True):
-        torch.testing.assert_close(a, b)
+    joints = torch.linspace(0, 1, 13, dtype=F64)            # every joint of these families
+    t = torch.cat([joints, torch.rand(20, generator=torch.Generator().manual_seed(5),
+                                      dtype=F64)])
+    shared = curve.derivatives(t, 3)
+    for a, b in zip(shared, curve.derivatives(t.expand(3, -1), 3), strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+    # A batch of parameters wider than the curve's, broadcast against it.
+    for a, b in zip(shared, curve.derivatives(t.expand(2, 3, -1), 3), strict=True):
+        torch.testing.assert_close(a.expand(2, *a.shape), b, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("degree", [1, 2, 3, 5])
+def test_bezier_paths_agree_on_shared_and_batched_t(degree):
+    """Power basis (degree <= 3) and Bernstein basis, for one segment and for paths."""
+    g = torch.Generator().manual_seed(degree)
+    t = torch.rand(2, 50, generator=g, dtype=F64)
+    for curve in (Bezier(torch.randn(2, degree + 1, 2, generator=g, dtype=F64)),
+                  BezierSpline(torch.randn(2, 3 * degree + 1, 2, generator=g, dtype=F64),
+                               degree=degree)):
+        for k, batched in enumerate(curve.derivatives(t, 3)):
+            rows = [curve.derivatives(t[i], 3)[k][i] for i in range(2)]
+            torch.testing.assert_close(batched, torch.stack(rows), rtol=1e-12, atol=1e-11)
 
 
 def test_t_is_clamped(family):
