@@ -49,8 +49,8 @@ class ODE:
     Attributes:
         solver, rtol, atol, adjoint, solver_options: see :class:`torcharc._odeint.ODEOptions`;
             defaults ``"dopri8"`` with ``rtol`` 1e-11 (float64), ``"dopri5"`` with 1e-7
-            (float32, whose state is carried in float64). Adaptive solvers use the L∞ error norm and end each solve exactly
-            on its last point.
+            (float32, whose state is carried in float64). Adaptive solvers use the L∞
+            error norm and end each solve exactly on its last point.
         grid: inversion only. ``"per_query"`` gives every target its own state, integrated
             from the start of its piece in a pseudo-time ``τ ∈ [0, 1]`` (state size
             ``B·N``; never crosses a joint or cusp). ``"shared"`` solves one state per curve
