@@ -16,10 +16,19 @@ def safe_norm(v: Tensor, dim: int = -1) -> Tensor:
     ``torch.linalg.vector_norm`` has gradient ``v / |v|``, which is 0/0 at a cusp; every
     speed in torcharc goes through this function so cusps and zero-length pieces stay finite.
     """
-    sq = (v * v).sum(dim)
+    size = v.shape[dim]
+    if 1 <= size <= 4:
+        # Curves live in 2-4 dimensions: one fused multiply-add per coordinate over long rows
+        # is 1.5-3 times faster than a reduction over a tiny axis.
+        first = v.select(dim, 0)
+        sq = first * first
+        for d in range(1, size):
+            x = v.select(dim, d)
+            sq = torch.addcmul(sq, x, x)
+    else:
+        sq = (v * v).sum(dim)
     positive = sq > 0
-    return torch.where(positive, torch.sqrt(torch.where(positive, sq, torch.ones_like(sq))),
-                       torch.zeros_like(sq))
+    return torch.where(positive, torch.sqrt(torch.where(positive, sq, 1.0)), 0.0)
 
 
 def bernstein_basis(t: Tensor, degree: int) -> Tensor:

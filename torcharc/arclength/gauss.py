@@ -42,7 +42,7 @@ def interval_lengths(curve, lo: Tensor, hi: Tensor, n: int) -> Tensor:
     h = hi - lo
     nodes = lo.unsqueeze(-1) + h.unsqueeze(-1) * x          # (*batch, I, n)
     v = speed_at_intervals(curve, nodes)
-    return (v * w).sum(-1) * h
+    return torch.matmul(v, w) * h                              # a weighted sum over the nodes
 
 
 def speed_at_intervals(curve, nodes: Tensor) -> Tensor:
