@@ -264,10 +264,11 @@ class ArcLengthTable:
         self.length = self.s[..., -1]
         t_coef, s_coef = self._coefficients(self.t, self.s, ends)
         # Per-interval columns (start, c0, c1/w, c2/w², c3/w³) with w the interval's width, so a
-        # lookup is five small gathers (each contiguous: several times faster than one gather
-        # of packed rows) and a Horner step in the offset from the interval's start.
-        self._t_cols = _columns(self.s, t_coef)
-        self._s_cols = _columns(self.t, s_coef)
+        # lookup is five small gathers, three for a linear table (each contiguous: faster than
+        # one gather of packed rows) and a Horner step in the offset from the interval's start.
+        keep = 3 if self.interpolation == "linear" else 5
+        self._t_cols = _columns(self.s, t_coef)[:keep]
+        self._s_cols = _columns(self.t, s_coef)[:keep]
         self._s_inner = self.s[..., 1:-1].detach().contiguous()
         self._t_inner = self.t[..., 1:-1].contiguous()
 
@@ -350,10 +351,13 @@ class ArcLengthTable:
     def _lookup(inner: Tensor, x: Tensor, cols: tuple[Tensor, ...], guide: Tensor | None = None,
                 scale: Tensor | None = None) -> Tensor:
         idx = bracket(inner, x, guide, scale)
-        start, c0, c1, c2, c3 = (torch.gather(c, -1, idx) for c in cols)
+        start, *coef = (torch.gather(c, -1, idx) for c in cols)
         y = x - start
-        # Horner with fused multiply-adds: three kernels instead of six.
-        return torch.addcmul(c0, y, torch.addcmul(c1, y, torch.addcmul(c2, y, c3)))
+        # Horner with fused multiply-adds (a linear table has only c0 and c1).
+        acc = coef[-1]
+        for c in reversed(coef[:-1]):
+            acc = torch.addcmul(c, y, acc)
+        return acc
 
     def t_of_s(self, s, *, normalized: bool = False) -> Tensor:
         """Curve parameter ``t`` at arc length ``s`` (clamped to ``[0, L]``).
