@@ -11,7 +11,7 @@ import functools
 import numpy as np
 import torch
 
-from .._math import safe_norm
+from .._math import blocks, safe_norm
 
 Tensor = torch.Tensor
 
@@ -39,6 +39,17 @@ def interval_lengths(curve, lo: Tensor, hi: Tensor, n: int) -> Tensor:
         - returns: ``(*batch, I)``.
     """
     x, w = gauss_legendre(n, lo.dtype, lo.device)
+    lo, hi = torch.broadcast_tensors(lo, hi)
+    count = lo.shape[-1]
+    rows = lo.numel() // max(1, count)
+    step = blocks(count, rows, n * (curve.dim + 2) * lo.element_size())
+    if step >= count:
+        return _rule(curve, lo, hi, x, w)
+    return torch.cat([_rule(curve, a, b, x, w)
+                      for a, b in zip(lo.split(step, -1), hi.split(step, -1), strict=True)], -1)
+
+
+def _rule(curve, lo: Tensor, hi: Tensor, x: Tensor, w: Tensor) -> Tensor:
     h = hi - lo
     nodes = lo.unsqueeze(-1) + h.unsqueeze(-1) * x          # (*batch, I, n)
     v = speed_at_intervals(curve, nodes)
