@@ -79,3 +79,28 @@ def test_table_lookup_is_the_same_on_both_paths(dtype, monkeypatch):
     assert torch.equal(table.t_of_s(s), table.t_of_s(s.expand(8, -1).clone()))
     t = torch.linspace(0, 1, 4001, dtype=dtype)
     assert torch.equal(table.s_of_t(t), table.s_of_t(t.expand(8, -1).clone()))
+
+
+def test_a_slice_of_an_even_grid_merges(monkeypatch):
+    dtype = torch.float64
+    keys = _rows(2, 300, dtype, seed=3)
+    u = torch.linspace(0, 1, 40_001, dtype=dtype)[10_000:30_000]
+    x = u.expand(2, -1)
+    want = torch.searchsorted(keys, x.contiguous(), right=True)
+    assert torch.equal(_merged(monkeypatch, keys, x, u), want)
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_lookups_in_blocks_equal_one_lookup(monkeypatch, shared):
+    """Large lookups go in blocks; small blocks (forced here) give the very same result."""
+    import torcharc._math
+
+    torch.manual_seed(1)
+    c = torcharc.CatmullRom(torch.randn(3, 6, 2, dtype=torch.float64))
+    table = torcharc.ArcLengthTable(c)
+    u = torch.linspace(0, 1, 30_001, dtype=torch.float64)
+    u = u if shared else u.expand(3, -1).clone()
+    whole = table.t_of_s(u, normalized=True)
+    monkeypatch.setattr(torcharc._math, "BLOCK_BYTES", 1 << 10)
+    assert table._block(whole) < whole.shape[-1]                  # it really is blocked
+    assert torch.equal(table.t_of_s(u, normalized=True), whole)

@@ -2,11 +2,12 @@
 
 The general case is one binary search per query in its curve's row of knots. The common
 constant-speed case — the same evenly spaced fractions ``u = linspace(0, 1, N)`` (or
-distances) for every curve — is a merge of two sorted lists instead: each *knot* finds its
-place among the evenly spaced queries by arithmetic, corrected against the actual queries
-so rounding cannot misplace it; a histogram of those places, summed cumulatively, gives every
-query its interval. That is exact (the same integers ``searchsorted`` returns) and replaces
-a binary search per query by a running sum, two to three times faster on CPU.
+distances, or a slice of such a grid) for every curve — is a merge of two sorted lists
+instead: each *knot* finds its place among the evenly spaced queries by arithmetic,
+corrected against the actual queries so rounding cannot misplace it; a histogram of those
+places, summed cumulatively, gives every query its interval. That is exact (the same
+integers ``searchsorted`` returns) and replaces a binary search per query by a running
+sum, two to four times faster on CPU.
 """
 
 from __future__ import annotations
@@ -46,8 +47,11 @@ def bracket(inner: Tensor, x: Tensor, guide: Tensor | None = None,
     # the plain search saves.
     guide = guide.detach()
     lo_g, hi_g = guide[0], guide[-1]
-    if not bool(hi_g > lo_g) or not torch.equal(guide, torch.linspace(
-            lo_g, hi_g, N, dtype=guide.dtype, device=guide.device)):
+    # Evenly spaced to within a quarter of a step (linspace, or a slice of one, up to
+    # rounding): the first guess is then off by at most one query.
+    even = torch.linspace(lo_g, hi_g, N, dtype=guide.dtype, device=guide.device)
+    if not bool(hi_g > lo_g) or not bool(
+            (guide - even).abs().max() <= 0.25 * (hi_g - lo_g) / (N - 1)):
         return torch.searchsorted(inner, x.contiguous(), right=True)
     per_row = ((N - 1) / (hi_g - lo_g)) / (1.0 if scale is None else scale.detach().unsqueeze(-1))
     offset = lo_g if scale is None else lo_g * scale.detach().unsqueeze(-1)

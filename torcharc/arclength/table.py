@@ -24,7 +24,7 @@ import warnings
 
 import torch
 
-from .._math import safe_norm
+from .._math import blocks, safe_norm
 from .._queries import check_curve
 from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
 from .brackets import bracket
@@ -392,8 +392,23 @@ class ArcLengthTable:
 
         ``guide``: shared sorted targets ``(N,)`` with ``x = min(guide · scale, L)`` per row.
         """
+        count = x.shape[-1]
+        step = self._block(x)
+        if step < count:
+            xs = x.split(step, -1)
+            guides = guide.split(step) if guide is not None else [None] * len(xs)
+            parts = zip(xs, guides, strict=True)
+            return torch.cat([self._t_of_distance(xb, gb, scale) for xb, gb in parts], -1)
         t = self._lookup(self._s_inner, x, self._t_cols, guide, scale)
         return t.masked_fill(x >= self.length.unsqueeze(-1), 1.0)
+
+    def _block(self, x: Tensor) -> int:
+        """Queries per block of a lookup of ``x`` ``(*batch, N)``: a lookup makes about a dozen
+        temporaries of the size of ``x``; once each is larger than a few MB, blocks are
+        faster. Blocks hold at least four queries per knot: the merge visits every knot."""
+        count = x.shape[-1]
+        rows = x.numel() // max(1, count)
+        return max(blocks(count, rows, x.element_size()), 4 * self.t.shape[-1])
 
     def s_of_t(self, t) -> Tensor:
         """Arc length ``s(t)`` from the table's interpolant, shape ``(*batch, N)``."""
