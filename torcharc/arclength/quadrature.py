@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import torch
 
 from .gauss import interval_lengths
+from .subdivide import subdivide
 
 Tensor = torch.Tensor
 
@@ -72,6 +73,16 @@ def adaptive_intervals(curve, edges: Tensor, *, tol: float | None = None,
     tol = default_tol(curve.dtype) if tol is None else float(tol)
     lo, hi = edges[..., :-1].detach(), edges[..., 1:].detach()
     length, error = _rule_pair(curve, lo, hi, nodes)
+    # One predicted layout first: the n-point rule's error falls as h^(2n), so the first
+    # estimates say how many parts each piece needs (a few bisection rounds in one step);
+    # the bisections below then fix whatever the prediction missed.
+    total = length.detach().sum(-1, keepdim=True).abs()
+    if lo.shape[-1] and not bool((error.sum(-1, keepdim=True) <= tol * total).all()):
+        share = tol * total / lo.shape[-1]
+        knots = subdivide(torch.cat([lo, hi[..., -1:]], -1), error, share, max_intervals,
+                          order=2 * nodes)
+        lo, hi = knots[..., :-1], knots[..., 1:]
+        length, error = _rule_pair(curve, lo, hi, nodes)
     for _ in range(MAX_ROUNDS):
         total = length.detach().sum(-1, keepdim=True).abs()
         budget = tol * total

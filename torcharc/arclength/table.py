@@ -31,6 +31,7 @@ from .brackets import bracket
 from .gauss import interval_lengths
 from .pieces import piece_edges
 from .quadrature import adaptive_intervals
+from .subdivide import subdivide
 
 Tensor = torch.Tensor
 
@@ -108,42 +109,6 @@ def _hermite_s_of_t(s0, s1, t0, t1, v0, v1, linear: bool) -> Tensor:
 def _horner(c: Tensor, x: Tensor) -> Tensor:
     c0, c1, c2, c3 = c.unbind(-1)
     return c0 + x * (c1 + x * (c2 + x * c3))
-
-
-def _resize(knots: Tensor, err: Tensor, budget: Tensor, max_size: int) -> Tensor:
-    """Subdivide every interval into the number of equal parts its error asks for.
-
-    With ``err`` falling as ``h^4``, interval ``i`` needs ``(err_i / budget)^(1/4)`` parts
-    (times a safety factor). Counts are scaled so every curve of the batch gets the same
-    total, the largest any curve needs, and the spare parts go where they help most.
-    """
-    # Zero-width intervals (the padding pieces of curves with fewer pieces than others in
-    # the batch) get no parts: their knot survives as the next interval's start, and knots
-    # piled on one value would only cost work and memory.
-    real = knots[..., 1:] > knots[..., :-1]
-    ratio = err / budget.clamp_min(torch.finfo(err.dtype).tiny)
-    need = torch.ceil(1.25 * ratio.clamp_min(0.0) ** 0.25).clamp_min(1.0) * real  # (*batch, I)
-    total = need.sum(-1, keepdim=True)
-    K = float(min(total.max().item(), max_size))
-    share = need * (K / total)
-    parts = share.floor().clamp_min(1.0) * real
-    K = int(parts.sum(-1).max().item())
-    spare = K - parts.sum(-1, keepdim=True)                                    # >= 0
-    intervals = real.sum(-1, keepdim=True)
-    # Spare parts go to the real intervals shortchanged most by the rounding.
-    shortfall = torch.where(real, parts - share, torch.inf)
-    rank = torch.argsort(torch.argsort(shortfall, dim=-1), dim=-1)
-    extra = torch.div(spare, intervals, rounding_mode="floor") + (
-        rank < torch.remainder(spare, intervals))
-    parts = (parts + extra * real).long()
-    ends = torch.cumsum(parts, -1)                                             # inclusive
-    j = torch.arange(K, device=knots.device).expand(*parts.shape[:-1], K)
-    i = torch.searchsorted(ends, j.contiguous(), right=True)
-    first = torch.gather(ends - parts, -1, i)
-    lo = torch.gather(knots[..., :-1], -1, i)
-    hi = torch.gather(knots[..., 1:], -1, i)
-    frac = (j - first).to(knots.dtype) / torch.gather(parts, -1, i).to(knots.dtype)
-    return torch.cat([lo + (hi - lo) * frac, knots[..., -1:]], -1)
 
 
 def _columns(keys: Tensor, coef: Tensor) -> tuple[Tensor, ...]:
@@ -303,7 +268,7 @@ class ArcLengthTable:
                               f"max_size or loosen tol", RuntimeWarning, stacklevel=3)
                 break
             if not resized:
-                knots = _resize(knots, err, budget, max_size)
+                knots = subdivide(knots, err, budget, max_size, order=4)
                 resized = True
                 continue
             k = min(k, count, max_size - count)

@@ -1,0 +1,59 @@
+"""Split intervals into as many equal parts as their measured errors ask for, in one step.
+
+Adaptive refinement by bisection needs one round per halving; when the error's order in the
+interval width is known, the parts each interval needs follow from one measurement. Both the
+table (Hermite interpolation, error ``~ h^4``) and the adaptive quadrature (Gauss–Legendre,
+error ``~ h^(2n)``) lay out their intervals this way, then bisect what the prediction missed.
+"""
+
+from __future__ import annotations
+
+import torch
+
+Tensor = torch.Tensor
+
+
+def subdivide(knots: Tensor, err: Tensor, budget: Tensor, max_size: int, order: int) -> Tensor:
+    """Subdivide every interval into the number of equal parts its error asks for.
+
+    Args:
+        knots: sorted interval ends ``(*batch, I + 1)``.
+        err: each interval's error ``(*batch, I)``; ``budget``: what each may keep
+            (broadcasting against ``err``).
+        max_size: cap on intervals per curve.
+        order: the error falls as ``h^order`` when an interval is split into parts of
+            width ``h``, so interval ``i`` needs ``(err_i / budget)^(1/order)`` parts
+            (times a safety factor of 1.25).
+
+    Returns:
+        the new knots ``(*batch, K + 1)``, the old ones among them. Counts are scaled so
+        every curve of the batch gets the same total, the largest any curve needs, and the
+        spare parts go to the intervals the rounding shortchanged most.
+    """
+    # Zero-width intervals (the padding pieces of curves with fewer pieces than others in
+    # the batch) get no parts: their knot survives as the next interval's start, and knots
+    # piled on one value would only cost work and memory.
+    real = knots[..., 1:] > knots[..., :-1]
+    ratio = err / budget.clamp_min(torch.finfo(err.dtype).tiny)
+    need = torch.ceil(1.25 * ratio.clamp_min(0.0) ** (1.0 / order)).clamp_min(1.0) * real
+    total = need.sum(-1, keepdim=True)
+    K = float(min(total.max().item(), max_size))
+    share = need * (K / total)
+    parts = share.floor().clamp_min(1.0) * real
+    K = int(parts.sum(-1).max().item())
+    spare = K - parts.sum(-1, keepdim=True)                                    # >= 0
+    intervals = real.sum(-1, keepdim=True)
+    # Spare parts go to the real intervals shortchanged most by the rounding.
+    shortfall = torch.where(real, parts - share, torch.inf)
+    rank = torch.argsort(torch.argsort(shortfall, dim=-1), dim=-1)
+    extra = torch.div(spare, intervals, rounding_mode="floor") + (
+        rank < torch.remainder(spare, intervals))
+    parts = (parts + extra * real).long()
+    ends = torch.cumsum(parts, -1)                                             # inclusive
+    j = torch.arange(K, device=knots.device).expand(*parts.shape[:-1], K)
+    i = torch.searchsorted(ends, j.contiguous(), right=True)
+    first = torch.gather(ends - parts, -1, i)
+    lo = torch.gather(knots[..., :-1], -1, i)
+    hi = torch.gather(knots[..., 1:], -1, i)
+    frac = (j - first).to(knots.dtype) / torch.gather(parts, -1, i).to(knots.dtype)
+    return torch.cat([lo + (hi - lo) * frac, knots[..., -1:]], -1)
