@@ -290,7 +290,9 @@ class ArcLengthTable:
         """Number of intervals per curve."""
         return self.t.shape[-1] - 1
 
-    def _queries(self, name: str, x, hi: Tensor) -> Tensor:
+    def _queries(self, name: str, x, hi: Tensor) -> tuple[Tensor, Tensor | None]:
+        """Validated queries clamped to ``[0, hi]``, ``(*batch, N)``, and for shared sorted
+        ones their ``(N,)`` form (the merge search's guide), else ``None``."""
         x = as_float_tensor(name, x, dtype=self.curve.dtype)
         check_device(name, x, self.curve.device)
         if x.ndim == 0:
