@@ -317,7 +317,11 @@ class ArcLengthTable:
     @staticmethod
     def _lookup(inner: Tensor, x: Tensor, cols: tuple[Tensor, ...], guide: Tensor | None = None,
                 scale: Tensor | None = None) -> Tensor:
-        idx = bracket(inner, x, guide, scale)
+        return ArcLengthTable._interpolate(bracket(inner, x, guide, scale), x, cols)
+
+    @staticmethod
+    def _interpolate(idx: Tensor, x: Tensor, cols: tuple[Tensor, ...]) -> Tensor:
+        """The interpolant of interval ``idx`` at ``x``, both ``(*batch, N)``."""
         start, *coef = (torch.gather(c, -1, idx) for c in cols)
         y = x - start
         # Horner with fused multiply-adds (a linear table has only c0 and c1).
