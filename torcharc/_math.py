@@ -144,5 +144,4 @@ def bezier_basis(u: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
         return bernstein_basis(u, degree), control
     if degree == 0:
         return torch.ones_like(u).unsqueeze(-1), control
-    m = torch.tensor(_bernstein_to_power(degree), dtype=control.dtype, device=control.device)
-    return torch.linalg.vander(u, N=degree + 1), torch.matmul(m, control)
+    return torch.linalg.vander(u, N=degree + 1), power_coefficients(control)

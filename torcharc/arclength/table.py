@@ -345,8 +345,9 @@ class ArcLengthTable:
         if normalized:
             u, guide = self._queries("u", s, torch.ones_like(L))
             x = u * L.unsqueeze(-1)
-            scale = L if guide is not None and bool((L > 0).all()) else None
-            guide = guide if scale is not None else None
+            scale = L
+            if guide is not None and not bool((L > 0).all()):
+                guide = None                    # u -> s needs every L > 0
         else:
             x, guide = self._queries("s", s, L)
             u = scale = None
