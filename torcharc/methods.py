@@ -1,20 +1,109 @@
 """Method configurations: *what* to compute is the function, *how* is one of these objects.
 
-Every public function that takes ``method=`` accepts either a short name or one of these
-dataclasses; keyword options given next to a name override the defaults of that method,
-and an option the method does not have is an error that lists the ones it does.
+Every public function that takes ``method=`` accepts either a short name (a key of
+[`NAMES`][torcharc.methods.NAMES]) or one of these configs; keyword options given next to a
+name override that method's defaults. A config checks its fields when it is made and does its
+own work: it measures lengths ([`Method.arc_length`][torcharc.methods.Method.arc_length]),
+inverts them ([`Method.invert`][torcharc.methods.Method.invert]) and provides the table it
+inverts with ([`Method.table_for`][torcharc.methods.Method.table_for]). An option the
+method does not have, or one that does not apply to the call, is an error, never ignored.
 """
 
 from __future__ import annotations
 
+import abc
 import dataclasses
+import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
-from ._odeint import ODEOptions
+import torch
+
+from ._odeint import ADAPTIVE, ODEOptions
+from ._queries import expand_shared
+from ._validation import check_choice, check_positive_int
+from .arclength.ode import ode_arc_length
+from .arclength.pieces import piece_edges
+from .arclength.quadrature import adaptive_intervals
+from .arclength.table import INTERPOLATIONS, MODES, ArcLengthTable
+from .inverse.newton import newton_invert
+from .inverse.ode import ode_invert_per_query, ode_invert_shared, piece_lengths
+from .inverse.targets import distances, zero_length
+
+Tensor = torch.Tensor
+
+# With grid="auto", shared targets use one state per curve only when they are this many or
+# more: below it a state per target costs little and avoids the dense interpolant's ~1e-8.
+SHARED_GRID_MIN_TARGETS = 64
+GRIDS = ("auto", "shared", "per_query")
+FIXED_STEP_SOLVERS = ("euler", "midpoint", "rk4", "explicit_adams", "implicit_adams",
+                      "fixed_adams", "heun3")
+
+
+def _positive_number(name: str, value, *, optional: bool = True) -> None:
+    if value is None and optional:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a positive finite number{' or None' * optional}, "
+                         f"got {value!r}")
+
+
+class Method(abc.ABC):
+    """Abstract base of the method configs (frozen dataclasses, validated when made)."""
+
+    name: ClassVar[str]
+    uses_table: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        self._validate()
+
+    @abc.abstractmethod
+    def _validate(self) -> None:
+        """Raise TypeError/ValueError for a field of the wrong kind or value."""
+
+    # ------------------------------------------------------------------ what a method does
+    def arc_length(self, curve, t: Tensor | None = None, *, table=None) -> Tensor:
+        """``L`` ``(*batch,)`` for ``t=None``, else ``s(t)`` ``(*batch, N)`` at validated,
+        clamped ``t`` ``(*batch, N)``."""
+        raise TypeError(f"method {self.name!r} does not measure arc length; use one of "
+                        f"{[n for n, c in NAMES.items() if c.arc_length is not Method.arc_length]}")
+
+    def invert(self, curve, x: Tensor, *, shared: bool, normalized: bool, wrap: bool,
+               table=None) -> Tensor:
+        """``t`` ``(*batch, N)`` at validated targets ``x`` (``(N,)`` when ``shared``)."""
+        raise TypeError(f"method {self.name!r} does not invert arc length; use one of "
+                        f"{[n for n, c in NAMES.items() if c.invert is not Method.invert]}")
+
+    def table_for(self, curve, table=None) -> ArcLengthTable | None:
+        """The table this method inverts ``curve`` with: ``table`` checked against the curve,
+        or a new one; ``None`` for methods that use no table (``table`` must then be None)."""
+        if table is not None:
+            raise ValueError(f"table= applies to the methods that use a table "
+                             f"{[n for n, c in NAMES.items() if c.uses_table]}; method "
+                             f"{self.name!r} does not use one")
+        return None
+
+    def total_length(self, curve, table=None) -> Tensor:
+        """``L`` ``(*batch,)`` as this method's inversion measures it."""
+        table = self.table_for(curve, table)
+        return table.length if table is not None else self.arc_length(curve)
+
+    def _table_config(self) -> Table | None:
+        return None
+
+
+def _options_for_table(config: Method) -> list[str]:
+    """The table options of ``config`` that differ from their defaults (they configure a
+    table to build, so they conflict with a prebuilt ``table=``)."""
+    table = config._table_config()
+    if table is None:
+        return []
+    return [f.name for f in dataclasses.fields(table) if getattr(table, f.name) != f.default]
 
 
 @dataclass(frozen=True)
-class Quadrature:
+class Quadrature(Method):
     """Adaptive composite Gauss–Legendre (``n``/``2n`` pair, batched bisection).
 
     Attributes:
@@ -23,34 +112,102 @@ class Quadrature:
         max_intervals: cap on intervals per curve (reaching it warns).
     """
 
+    name: ClassVar[str] = "quadrature"
     tol: float | None = None
     nodes: int = 8
     max_intervals: int = 1 << 14
 
+    def _validate(self) -> None:
+        _positive_number("tol", self.tol)
+        check_positive_int("nodes", self.nodes)
+        check_positive_int("max_intervals", self.max_intervals)
+
+    def arc_length(self, curve, t=None, *, table=None) -> Tensor:
+        self.table_for(curve, table)
+        iv = adaptive_intervals(curve, piece_edges(curve), tol=self.tol, nodes=self.nodes,
+                                max_intervals=self.max_intervals)
+        return iv.length.sum(-1) if t is None else iv.s_at(curve, t)
+
 
 @dataclass(frozen=True)
-class Table:
-    """The arc-length lookup table (see :class:`~torcharc.ArcLengthTable` for each option)."""
+class Table(Method):
+    """The arc-length lookup table (see [`ArcLengthTable`][torcharc.ArcLengthTable] for each
+    option).
 
+    Attributes:
+        size: intervals per curve to start from.
+        tol: target relative spacing error.
+        mode: ``"integrated"`` or ``"chord"``.
+        interpolation: ``"hermite"`` or ``"linear"``.
+        max_size: cap on intervals per curve.
+    """
+
+    name: ClassVar[str] = "table"
+    uses_table: ClassVar[bool] = True
     size: int | None = None
     tol: float | None = None
     mode: str = "integrated"
     interpolation: str = "hermite"
     max_size: int = 1 << 14
 
-    def table_kwargs(self) -> dict:
-        return dataclasses.asdict(self)
+    def _validate(self) -> None:
+        if self.size is not None:
+            check_positive_int("size", self.size)
+        _positive_number("tol", self.tol)
+        check_choice("mode", self.mode, MODES)
+        check_choice("interpolation", self.interpolation, INTERPOLATIONS)
+        check_positive_int("max_size", self.max_size)
+        if self.tol is not None and self.mode == "chord":
+            raise ValueError("tol applies to mode='integrated' only; a chord table is sized by "
+                             "size=")
+
+    def _table_config(self) -> Table:
+        return self
+
+    def build(self, curve) -> ArcLengthTable:
+        """A new [`ArcLengthTable`][torcharc.ArcLengthTable] of ``curve`` with these options."""
+        return ArcLengthTable(curve, **dataclasses.asdict(self))
+
+    def table_for(self, curve, table=None) -> ArcLengthTable:
+        if table is None:
+            return self._table_config().build(curve)
+        if not isinstance(table, ArcLengthTable):
+            raise TypeError(f"table must be an ArcLengthTable, got {type(table).__name__}")
+        conflicting = _options_for_table(self)
+        if conflicting:
+            raise ValueError(f"option(s) {conflicting} configure a table to build, but a "
+                             f"prebuilt table= was given; drop one of them")
+        table.check_for(curve)
+        return table
+
+    def arc_length(self, curve, t=None, *, table=None) -> Tensor:
+        table = self.table_for(curve, table)
+        return table.length if t is None else table.s_of_t(t)
+
+    def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
+        table = self.table_for(curve, table)
+        if shared and not (wrap and curve.closed):
+            # Shared targets keep their (N,) form, which lets the table merge sorted,
+            # evenly spaced ones instead of searching for each.
+            return table.t_of_s(x, normalized=normalized)
+        x = expand_shared(x, curve)
+        L = table.length.unsqueeze(-1)
+        t = table.t_of_s(distances(x, L, normalized, wrap and curve.closed))
+        return zero_length(t, x, L, normalized)
 
 
 @dataclass(frozen=True)
-class ODE:
+class ODE(Method):
     """Solve with torchdiffeq: ``ds/dt = ‖P'(t)‖`` for lengths, ``dt/ds = 1/‖P'(t)‖`` to invert.
 
     Attributes:
-        solver, rtol, atol, adjoint, solver_options: see :class:`torcharc._odeint.ODEOptions`;
-            defaults ``"dopri8"`` with ``rtol`` 1e-11 (float64), ``"dopri5"`` with 1e-7
-            (float32, whose state is carried in float64). Adaptive solvers use the L∞
-            error norm and end each solve exactly on its last point.
+        solver: a torchdiffeq method name; default ``"dopri8"`` (float64) or ``"dopri5"``
+            (float32, whose state is carried in float64). Adaptive solvers use the L∞ error
+            norm and end each solve exactly on its last point.
+        rtol: relative tolerance (default 1e-11 float64, 1e-7 float32).
+        atol: absolute tolerance (default ``rtol / 100``).
+        adjoint: backpropagate with the adjoint method (``torchdiffeq.odeint_adjoint``).
+        solver_options: extra options passed to the solver (e.g. ``{"step_size": 1e-3}``).
         grid: inversion only. ``"per_query"`` gives every target its own state, integrated
             from the start of its piece in a pseudo-time ``τ ∈ [0, 1]`` (state size
             ``B·N``; never crosses a joint or cusp). ``"shared"`` solves one state per curve
@@ -58,10 +215,12 @@ class ODE:
             steps across joints; targets between steps come from the solver's dense
             interpolant, ~1e-8 relative). ``"auto"`` picks ``"shared"`` for more than 64
             1-D targets on curves of one smooth piece, else ``"per_query"``.
-        speed_floor: ``dt/ds = 1 / max(‖P'‖, speed_floor · v̄)`` with ``v̄`` the piece's mean
-            speed, which keeps the right-hand side finite at cusps and zero-length pieces.
+        speed_floor: inversion only. ``dt/ds = 1 / max(‖P'‖, speed_floor · v̄)`` with ``v̄``
+            the piece's mean speed, which keeps the right-hand side finite at cusps and
+            zero-length pieces.
     """
 
+    name: ClassVar[str] = "ode"
     solver: str | None = None
     rtol: float | None = None
     atol: float | None = None
@@ -70,13 +229,63 @@ class ODE:
     grid: str = "auto"
     speed_floor: float = 1e-8
 
+    def _validate(self) -> None:
+        if self.solver is not None:
+            check_choice("solver", self.solver, ADAPTIVE + FIXED_STEP_SOLVERS)
+        _positive_number("rtol", self.rtol)
+        _positive_number("atol", self.atol)
+        if not isinstance(self.adjoint, bool):
+            raise TypeError(f"adjoint must be a bool, got {type(self.adjoint).__name__}")
+        if not isinstance(self.solver_options, dict):
+            raise TypeError(f"solver_options must be a dict, got "
+                            f"{type(self.solver_options).__name__}")
+        check_choice("grid", self.grid, GRIDS)
+        _positive_number("speed_floor", self.speed_floor, optional=False)
+
     def ode_options(self) -> ODEOptions:
         return ODEOptions(self.solver, self.rtol, self.atol, self.adjoint,
                           dict(self.solver_options))
 
+    def arc_length(self, curve, t=None, *, table=None) -> Tensor:
+        self.table_for(curve, table)
+        inversion_only = [f.name for f in dataclasses.fields(self)
+                          if f.name in ("grid", "speed_floor") and getattr(self, f.name) != f.default]
+        if inversion_only:
+            raise ValueError(f"option(s) {inversion_only} apply to inversion only, not to "
+                             f"arc_length")
+        return ode_arc_length(curve, piece_edges(curve), t, self.ode_options())
+
+    def total_length(self, curve, table=None) -> Tensor:
+        self.table_for(curve, table)
+        return piece_lengths(curve, piece_edges(curve), self).sum(-1)
+
+    def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
+        self.table_for(curve, table)
+        edges = piece_edges(curve)
+        lengths = piece_lengths(curve, edges, self)                 # (*batch, P)
+        L = lengths.sum(-1, keepdim=True)
+        grid = self.grid
+        if grid == "auto":
+            many = x.shape[-1] > SHARED_GRID_MIN_TARGETS
+            grid = "shared" if shared and many and edges.shape[-1] == 2 else "per_query"
+        if grid == "shared" and not shared:
+            raise ValueError(f"grid='shared' needs targets of shape (N,) shared by the batch; "
+                             f"got shape {tuple(x.shape)}; use grid='per_query'")
+        xs = expand_shared(x, curve)
+        loop = wrap and curve.closed
+        target = distances(xs, L, normalized, loop)
+        if grid == "shared" and not loop:
+            t = ode_invert_shared(curve, x.clamp(0.0, 1.0) if normalized else x.clamp_min(0.0),
+                                  L.squeeze(-1), normalized, self)
+        else:
+            t = ode_invert_per_query(curve, target, edges, lengths, self)
+        t = torch.where(target >= L, torch.ones_like(t), t)
+        t = torch.where(target <= 0, torch.zeros_like(t), t)
+        return zero_length(t, xs, L, normalized)
+
 
 @dataclass(frozen=True)
-class Newton:
+class Newton(Method):
     """Safeguarded Newton on ``s(t) - s* = 0`` from the table's estimate (Eberly's hybrid).
 
     ``s(t)`` comes from the adaptive quadrature behind the table (the lengths of the
@@ -86,23 +295,70 @@ class Newton:
     Attributes:
         iterations: fixed number of batched iterations (quadratic convergence: the default
             table's ~1e-6 start reaches rounding level in float64 after 2).
-        table: the :class:`Table` that gives the start and the bracket.
+        table: the [`Table`][torcharc.methods.Table] that gives the start and the bracket
+            (a dict of its fields is accepted).
     """
 
+    name: ClassVar[str] = "newton"
+    uses_table: ClassVar[bool] = True
     iterations: int = 2
     table: Table = field(default_factory=lambda: Table(size=None, tol=1e-6))
 
+    def __post_init__(self) -> None:
+        if isinstance(self.table, dict):
+            object.__setattr__(self, "table", Table(**self.table))
+        super().__post_init__()
 
-NAMES = {"quadrature": Quadrature, "table": Table, "ode": ODE, "newton": Newton}
+    def _validate(self) -> None:
+        check_positive_int("iterations", self.iterations)
+        if not isinstance(self.table, Table):
+            raise TypeError(f"table must be a methods.Table or a dict of its fields, got "
+                            f"{type(self.table).__name__}")
+
+    def _table_config(self) -> Table:
+        return self.table
+
+    def table_for(self, curve, table=None) -> ArcLengthTable:
+        if table is None:
+            return self.table.build(curve)
+        if not isinstance(table, ArcLengthTable):
+            raise TypeError(f"table must be an ArcLengthTable, got {type(table).__name__}")
+        if self.table != _NEWTON_TABLE_DEFAULT:
+            raise ValueError("Newton(table=...) configures a table to build, but a prebuilt "
+                             "table= was given; drop one of them")
+        table.check_for(curve)
+        return table
+
+    def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
+        table = self.table_for(curve, table)
+        x = expand_shared(x, curve)
+        L = table.length.unsqueeze(-1)
+        t = newton_invert(curve, distances(x, L, normalized, wrap and curve.closed), table,
+                          self.iterations)
+        return zero_length(t, x, L, normalized)
 
 
-def resolve(method, allowed: tuple[str, ...], options: dict):
-    """Turn ``method`` (a name or a config object) plus keyword ``options`` into a config."""
+_NEWTON_TABLE_DEFAULT = Table(size=None, tol=1e-6)
+
+NAMES: dict[str, type[Method]] = {"quadrature": Quadrature, "table": Table, "ode": ODE,
+                                  "newton": Newton}
+"""The registry: each method's short name and its config class."""
+
+LENGTH_METHODS = ("quadrature", "ode", "table")
+INVERSION_METHODS = ("table", "ode", "newton")
+
+
+def resolve(method, allowed: tuple[str, ...], options: dict) -> Method:
+    """Turn ``method`` (a name or a config object) plus keyword ``options`` into a config.
+
+    Raises:
+        ValueError: an unknown name, or a bad option value.
+        TypeError: a config of a method not in ``allowed``, or an unknown option.
+    """
     if isinstance(method, str):
         if method not in allowed:
             raise ValueError(f"unknown method {method!r}; valid methods are {list(allowed)}")
-        cls = NAMES[method]
-        config = cls()
+        config = NAMES[method]()
     else:
         valid = tuple(NAMES[n] for n in allowed)
         if not isinstance(method, valid):
@@ -113,9 +369,7 @@ def resolve(method, allowed: tuple[str, ...], options: dict):
         names = {f.name for f in dataclasses.fields(config)}
         unknown = sorted(set(options) - names)
         if unknown:
-            raise TypeError(f"unknown option(s) {unknown} for method "
-                            f"{type(config).__name__.lower()!r}; valid options are {sorted(names)}")
-        if isinstance(config, Newton) and isinstance(options.get("table"), dict):
-            options = {**options, "table": Table(**options["table"])}
+            raise TypeError(f"unknown option(s) {unknown} for method {config.name!r}; valid "
+                            f"options are {sorted(names)}")
         config = dataclasses.replace(config, **options)
     return config

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import torch
@@ -11,22 +12,19 @@ from ._math import safe_norm
 from ._queries import check_curve
 from ._validation import as_float_tensor, check_positive_int
 from .arclength.api import arc_length
-from .arclength.table import ArcLengthTable
 from .curves.base import Curve
 from .inverse.api import invert
 
 Tensor = torch.Tensor
 
-METHODS = ("table", "ode", "newton")
-
-
 class ArcLengthCurve(Curve):
     """``Q(u) = P(t(u·L))``: the curve ``base`` reparametrised by normalised arc length.
 
     ``u ∈ [0, 1]`` is the fraction of the length, so ``‖dQ/du‖ = L`` everywhere (to the
-    inversion method's accuracy) and :meth:`at_distance` takes absolute distances. It is
-    itself a :class:`Curve`: it can be measured, sampled, framed or reparametrised again.
-    Derivatives follow from the chain rule with the exact ``dt/du = L/‖P'(t)‖``.
+    inversion method's accuracy) and [`at_distance`][torcharc.ArcLengthCurve.at_distance] takes
+    absolute distances. It is itself a [`Curve`][torcharc.Curve]: it can be measured, sampled,
+    framed or reparametrised again. Derivatives follow from the chain rule with the exact ``dt/du =
+    L/‖P'(t)‖``.
 
     The table (for ``"table"`` and ``"newton"``) is built when the object is made: after the
     base curve's parameters change, make a new one (``reparametrize(curve)`` again).
@@ -39,23 +37,17 @@ class ArcLengthCurve(Curve):
     Attributes:
         base: the original curve.
         length: ``L`` ``(*batch,)``.
-        table: the :class:`ArcLengthTable` used, or ``None`` for ``"ode"``.
+        table: the [`ArcLengthTable`][torcharc.ArcLengthTable] used, or ``None`` for ``"ode"``.
     """
 
     def __init__(self, base: Curve, method="table", **options) -> None:
         super().__init__()
         check_curve(base)
         self.base = base
-        self.config = M.resolve(method, METHODS, options)
-        if isinstance(self.config, M.ODE):
-            self.table = None
-            self.length = arc_length(base, method=M.ODE(**{
-                k: getattr(self.config, k) for k in ("solver", "rtol", "atol", "adjoint",
-                                                     "solver_options")}))
-        else:
-            table_config = self.config if isinstance(self.config, M.Table) else self.config.table
-            self.table = ArcLengthTable(base, **table_config.table_kwargs())
-            self.length = self.table.length
+        self.config = M.resolve(method, M.INVERSION_METHODS, options)
+        # The table is a submodule and the length a buffer, so .to() moves them with the base.
+        self.table = self.config.table_for(base)
+        self.register_buffer("length", self.config.total_length(base, self.table))
 
     # Curve protocol ---------------------------------------------------------------
     @property
@@ -140,12 +132,12 @@ def reparametrize(curve: Curve, method="table", **options) -> ArcLengthCurve:
     """Reparametrise ``curve`` by normalised arc length ``u = s/L`` (constant speed ``L``).
 
     Args:
-        curve: any :class:`Curve`.
+        curve: any [`Curve`][torcharc.Curve].
         method: ``"table"`` (default), ``"newton"``, ``"ode"`` or a config object.
         **options: fields of the method's config (e.g. ``tol=1e-12``).
 
     Returns:
-        an :class:`ArcLengthCurve`.
+        an [`ArcLengthCurve`][torcharc.ArcLengthCurve].
 
     Example:
         >>> import torch, torcharc
@@ -169,7 +161,7 @@ class ConstantSpeedSamples(NamedTuple):
 
 
 def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
-                          method="table", table: ArcLengthTable | None = None,
+                          method="table", table=None,
                           **options) -> ConstantSpeedSamples:
     """Points equally spaced in arc length: what a constant-speed animation shows.
 
@@ -182,11 +174,11 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
       point (their ``t`` is 1).
 
     Args:
-        curve: any :class:`Curve`.
-        method, table, **options: as :func:`invert`.
+        curve: any [`Curve`][torcharc.Curve].
+        method, table, **options: as [`invert`][torcharc.invert].
 
     Returns:
-        :class:`ConstantSpeedSamples` ``(points, t)``.
+        [`ConstantSpeedSamples`][torcharc.ConstantSpeedSamples] ``(points, t)``.
 
     Raises:
         ValueError: both or neither of ``n`` and ``spacing``; ``n < 2``; ``spacing <= 0``.
@@ -202,14 +194,28 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
         step = as_float_tensor("spacing", spacing, dtype=curve.dtype, device=curve.device)
         if not bool((step > 0).all()) or not bool(torch.isfinite(step).all()):
             raise ValueError(f"spacing must be positive and finite, got {spacing!r}")
-        if table is None and not isinstance(M.resolve(method, METHODS, dict(options)), M.ODE):
-            config = M.resolve(method, METHODS, dict(options))
-            table_config = config if isinstance(config, M.Table) else config.table
-            table = ArcLengthTable(curve, **table_config.table_kwargs())
-        L = table.length if table is not None else arc_length(curve)
+        config = M.resolve(method, M.INVERSION_METHODS, options)
+        table = config.table_for(curve, table)
+        L = config.total_length(curve, table)
         step = step.expand(curve.batch_shape) if step.ndim else step
-        count = int(torch.floor((L.detach() / step).max()).item()) + 1
+        count = _spacing_count(L, step)
         k = torch.arange(count, dtype=curve.dtype, device=curve.device)
         s = k * step.unsqueeze(-1) if step.ndim else k * step
-        t = invert(curve, s, method=method, table=table, **options)
+        t = invert(curve, s, method=config, table=table)
     return ConstantSpeedSamples(curve(t), t)
+
+
+# The most points a spacing= request may ask for per curve (8e7 float64 targets are ~0.6 GB,
+# and every method makes several temporaries of that size).
+MAX_SPACING_POINTS = 10_000_000
+
+
+def _spacing_count(L: Tensor, step: Tensor) -> int:
+    """Points per curve for ``spacing=step``: ``floor(max L / step) + 1``, bounded."""
+    ratio = (L.detach() / step).max() if L.numel() else L.new_zeros(())
+    count = float(torch.floor(ratio).item()) + 1 if math.isfinite(float(ratio)) else math.inf
+    if count > MAX_SPACING_POINTS:
+        raise ValueError(f"spacing={float(step.min()):g} would need {count:.3g} points per "
+                         f"curve (longest length {float(L.detach().max()):g}), more than the "
+                         f"limit of {MAX_SPACING_POINTS:,}; use a larger spacing")
+    return int(count)

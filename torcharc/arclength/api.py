@@ -4,29 +4,20 @@ from __future__ import annotations
 
 import torch
 
-from .. import methods as M
 from .._queries import check_curve, expand_shared, is_empty, queries
-from .ode import ode_arc_length
-from .pieces import piece_edges
-from .quadrature import adaptive_intervals
-from .table import ArcLengthTable
 
 Tensor = torch.Tensor
 
-METHODS = ("quadrature", "ode", "table")
-
-
-def arc_length(curve, t=None, *, method="quadrature", table: ArcLengthTable | None = None,
-               **options) -> Tensor:
+def arc_length(curve, t=None, *, method="quadrature", table=None, **options) -> Tensor:
     """Arc length ``s(t) = ∫_0^t ‖P'(u)‖ du``, or the total length ``L = s(1)``.
 
     Args:
-        curve: a :class:`~torcharc.Curve`.
+        curve: a [`Curve`][torcharc.Curve].
         t: parameters ``(N,)`` (shared) or ``(*batch, N)``, or ``None`` for ``L``.
         method: ``"quadrature"`` (adaptive Gauss–Legendre, default), ``"ode"``
-            (torchdiffeq on ``ds/dt = ‖P'‖``), ``"table"`` (an :class:`ArcLengthTable`;
-            ``s(t)`` from its Hermite interpolant), or a config object from
-            :mod:`torcharc.methods`.
+            (torchdiffeq on ``ds/dt = ‖P'‖``), ``"table"`` (an
+            [`ArcLengthTable`][torcharc.ArcLengthTable]; ``s(t)`` from its Hermite interpolant), or
+            a config object from [`torcharc.methods`][torcharc.methods].
         table: a prebuilt table for ``method="table"`` (else one is built from ``options``).
         **options: fields of the method's config (e.g. ``tol=1e-10``, ``rtol=1e-8``).
 
@@ -43,31 +34,21 @@ def arc_length(curve, t=None, *, method="quadrature", table: ArcLengthTable | No
         >>> abs(float(L) - 4 * math.pi) < 1e-12
         True
     """
+    from .. import methods as M
+
     check_curve(curve)
-    config = M.resolve(method, METHODS, options)
+    config = M.resolve(method, M.LENGTH_METHODS, options)
     if t is not None:
         t, shared, scalar = queries("t", t, curve)
         if is_empty(curve, t):
+            config.table_for(curve, table)       # options are still checked
             return torch.zeros(*curve.batch_shape, t.shape[-1], dtype=curve.dtype,
                                device=curve.device)
-        t = t.clamp(0.0, 1.0)
+        t = expand_shared(t.clamp(0.0, 1.0), curve)
     else:
         scalar = False
         if any(d == 0 for d in curve.batch_shape):
+            config.table_for(curve, table)
             return torch.zeros(curve.batch_shape, dtype=curve.dtype, device=curve.device)
-    if isinstance(config, M.Table):
-        table = table if table is not None else ArcLengthTable(curve, **config.table_kwargs())
-        out = table.length if t is None else table.s_of_t(t)
-    elif isinstance(config, M.ODE):
-        edges = piece_edges(curve)
-        out = ode_arc_length(curve, edges, None if t is None else expand_shared(t, curve),
-                             config.ode_options())
-    else:
-        out = _quadrature(curve, None if t is None else expand_shared(t, curve), config)
+    out = config.arc_length(curve, t, table=table)
     return out.squeeze(-1) if scalar else out
-
-
-def _quadrature(curve, t: Tensor | None, config: M.Quadrature) -> Tensor:
-    iv = adaptive_intervals(curve, piece_edges(curve), tol=config.tol, nodes=config.nodes,
-                            max_intervals=config.max_intervals)
-    return iv.length.sum(-1) if t is None else iv.s_at(curve, t)

@@ -25,13 +25,30 @@ def curve_breakpoints(curve) -> Tensor:
     return b.expand(*curve.batch_shape, b.shape[-1]) if b.ndim == 1 else b
 
 
+def piece_grid(edges: Tensor, per_piece: int) -> Tensor:
+    """``per_piece`` equal steps in ``t`` inside every piece, every edge included.
+
+    The one grid over a curve's pieces that tables, losses, frames, closest-point search and
+    the command line all start from. ``edges`` may be shared ``(P + 1,)`` (the grid stays
+    shared, which evaluates faster) or batched ``(*batch, P + 1)``.
+
+    Shape:
+        - ``edges``: ``(..., P + 1)``, sorted.
+        - returns: ``(..., P·per_piece + 1)``, sorted, ``edges`` at every ``per_piece``-th entry.
+    """
+    lo, hi = edges[..., :-1], edges[..., 1:]
+    frac = torch.arange(per_piece, dtype=edges.dtype, device=edges.device) / per_piece
+    inner = (lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac).flatten(-2)
+    return torch.cat([inner, edges[..., -1:]], dim=-1)
+
+
 @torch.no_grad()
 def piece_edges(curve, split_slow: bool = True) -> Tensor:
     """Edges of the curve's smooth pieces, ``(*batch, P + 1)``, sorted, from 0 to 1.
 
-    Starts from :attr:`Curve.breakpoints`; with ``split_slow`` each piece whose slowest
-    sampled speed is below ``SLOW_FRACTION`` of its fastest is split at its speed minimum,
-    located by safeguarded Newton on ``d/dt ‖P'‖² / 2 = P'·P'' = 0``. Curves of a batch
+    Starts from [`Curve.breakpoints`][torcharc.Curve.breakpoints]; with ``split_slow`` each piece
+    whose slowest sampled speed is below ``SLOW_FRACTION`` of its fastest is split at its speed
+    minimum, located by safeguarded Newton on ``d/dt ‖P'‖² / 2 = P'·P'' = 0``. Curves of a batch
     that need no split get a zero-width piece instead, so every curve has the same count.
     Edges carry no gradient (they are positions of knots, not values).
     """

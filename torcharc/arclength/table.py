@@ -23,14 +23,15 @@ import math
 import warnings
 
 import torch
+from torch import nn
 
 from .._math import blocks, safe_norm
 from .._queries import check_curve
 from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
 from .brackets import bracket
 from .gauss import interval_lengths
-from .pieces import piece_edges
-from .quadrature import adaptive_intervals
+from .pieces import piece_edges, piece_grid
+from .quadrature import Intervals, adaptive_intervals
 from .subdivide import subdivide
 
 Tensor = torch.Tensor
@@ -56,14 +57,6 @@ def default_table_tol(dtype: torch.dtype, interpolation: str = "hermite") -> flo
     if interpolation == "linear":
         return 1e-7 if dtype == torch.float64 else 1e-6
     return 1e-10 if dtype == torch.float64 else 2e-7
-
-
-def _uniform_knots(edges: Tensor, per_piece: int) -> Tensor:
-    """``per_piece`` equal intervals in ``t`` inside every piece: ``(*batch, P·per_piece + 1)``."""
-    lo, hi = edges[..., :-1], edges[..., 1:]
-    frac = torch.arange(per_piece, dtype=edges.dtype, device=edges.device) / per_piece
-    inner = (lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac).flatten(-2)
-    return torch.cat([inner, edges[..., -1:]], dim=-1)
 
 
 def _chord_lengths(curve, knots: Tensor) -> Tensor:
@@ -121,26 +114,32 @@ def _columns(keys: Tensor, coef: Tensor) -> tuple[Tensor, ...]:
     return tuple(c.contiguous() for c in cols)
 
 
-class ArcLengthTable:
+class ArcLengthTable(nn.Module):
     """Lookup table of arc length ``s_k = s(t_k)`` for a batch of curves.
 
     Args:
-        curve: the :class:`~torcharc.Curve` (any batch shape).
+        curve: the [`Curve`][torcharc.Curve] (any batch shape).
         size: number of intervals per curve to start from, spread over the pieces
             (default: 8 per piece for ``"integrated"``, 200 in all for ``"chord"``, the
             three.js default). With ``tol=None`` and an explicit ``size`` the table has
             exactly that resolution.
-        tol: target relative spacing error ``max |s(t(s)) - s| / L`` of :meth:`t_of_s`; knots
-            are added (bisecting the worst intervals of each curve) until every curve meets it.
-            Default ``1e-10`` (float64) / ``2e-7`` (float32) when ``size`` is not given
-            (``1e-7`` / ``1e-6`` for ``interpolation="linear"``).
-            Only for ``mode="integrated"``.
+        tol: target relative spacing error ``max |s(t(s)) - s| / L`` of
+            [`t_of_s`][torcharc.ArcLengthTable.t_of_s]; knots are added (bisecting the worst
+            intervals of each curve) until every curve meets it. Default ``1e-10`` (float64) /
+            ``2e-7`` (float32) when ``size`` is not given (``1e-7`` / ``1e-6`` for
+            ``interpolation="linear"``). Only for ``mode="integrated"``.
         mode: ``"integrated"`` (Gauss–Legendre ``s_k``) or ``"chord"`` (cumulative chord
             lengths at uniform ``t`` per piece, as game engines; biased low).
         interpolation: ``"hermite"`` (C1 ``t(s)``, default) or ``"linear"``.
         max_size: cap on intervals per curve.
 
+    The table is an ``nn.Module`` whose tensors are buffers: ``.to()`` moves it (a table held
+    by a module, as in [`ArcLengthCurve`][torcharc.ArcLengthCurve], moves with it). It
+    remembers the curve it was built for and refuses to answer for another
+    ([`check_for`][torcharc.ArcLengthTable.check_for]).
+
     Attributes:
+        curve: the curve the table was built for (not a submodule).
         t: knots ``(*batch, K)``, from 0 to 1.
         s: arc length at the knots ``(*batch, K)``, from 0 to ``L``.
         speed: ``‖P'(t_k)‖`` ``(*batch, K)`` (at a joint, the speed of the piece to its right).
@@ -151,9 +150,14 @@ class ArcLengthTable:
         ValueError: unknown ``mode``/``interpolation``, ``tol`` with ``mode="chord"``.
     """
 
+    quadrature_lo: Tensor
+    quadrature_hi: Tensor
+    quadrature_length: Tensor
+
     def __init__(self, curve, *, size: int | None = None, tol: float | None = None,
                  mode: str = "integrated", interpolation: str = "hermite",
                  max_size: int = 1 << 14) -> None:
+        super().__init__()
         check_curve(curve)
         self.mode = check_choice("mode", mode, MODES)
         self.interpolation = check_choice("interpolation", interpolation, INTERPOLATIONS)
@@ -168,20 +172,54 @@ class ArcLengthTable:
                 raise ValueError(f"tol must be a positive number, got {tol!r}")
         elif size is None and mode == "integrated":
             tol = default_table_tol(curve.dtype, interpolation)
-        self.curve = curve
+        # The curve is referenced, not registered: the table belongs to the curve, not the
+        # other way round (and a table's state_dict holds only the table).
+        object.__setattr__(self, "curve", curve)
         self.tol = tol
         edges = piece_edges(curve, split_slow=(mode == "integrated"))
         pieces = edges.shape[-1] - 1
         if size is None:
             size = 8 * pieces if mode == "integrated" else 200
-        knots = _uniform_knots(edges, max(1, math.ceil(size / pieces)))
+        knots = piece_grid(edges, max(1, math.ceil(size / pieces)))
         if tol is not None and knots.numel():
             knots = self._refine(knots, tol, max_size)
         # The knots' s_k come from adaptive quadrature (exact to rounding whatever the table's
         # size); Newton inversion reuses it for its local integrals.
-        self.quadrature = (adaptive_intervals(curve, edges, nodes=_QUADRATURE_NODES)
-                           if mode == "integrated" else None)
-        self._build(knots)
+        quadrature = (adaptive_intervals(curve, edges, nodes=_QUADRATURE_NODES)
+                      if mode == "integrated" else None)
+        for name in ("lo", "hi", "length"):
+            self.register_buffer(f"quadrature_{name}",
+                                 None if quadrature is None else getattr(quadrature, name))
+        self._build(knots, quadrature)
+
+    @property
+    def quadrature(self) -> Intervals | None:
+        """The adaptive quadrature behind ``s_k`` (``None`` for a chord table): ``s(t)`` to
+        rounding level anywhere, as Newton inversion uses it."""
+        if self.quadrature_lo is None:
+            return None
+        return Intervals(self.quadrature_lo, self.quadrature_hi, self.quadrature_length,
+                         torch.zeros_like(self.quadrature_length), _QUADRATURE_NODES)
+
+    def check_for(self, curve) -> None:
+        """Raise ValueError unless this table was built for ``curve``, as it is now.
+
+        A table answers for the curve it measured: another curve (even one of the same
+        family and shape), or this one moved to another dtype or device, gets an error
+        rather than wrong distances.
+        """
+        if curve is not self.curve:
+            raise ValueError(f"table= was built for another curve ({type(self.curve).__name__} "
+                             f"with batch shape {tuple(self.curve.batch_shape)}), not for this "
+                             f"{type(curve).__name__} with batch shape "
+                             f"{tuple(curve.batch_shape)}; build ArcLengthTable(curve) for it")
+        for what, mine, theirs in (("batch shape", tuple(self.t.shape[:-1]),
+                                    tuple(curve.batch_shape)),
+                                   ("dtype", self.t.dtype, curve.dtype),
+                                   ("device", self.t.device, curve.device)):
+            if mine != theirs:
+                raise ValueError(f"table= has {what} {mine} but its curve now has {theirs}; "
+                                 f"move the table with the curve (table.to(...)) or rebuild it")
 
     # ------------------------------------------------------------------ construction
     def _interval_lengths(self, knots: Tensor) -> Tensor:
@@ -211,31 +249,36 @@ class ArcLengthTable:
         count = knots.shape[-1]
         return v[..., : count - 1], v[..., count:]
 
-    def _build(self, knots: Tensor) -> None:
-        self.t = knots.detach()
+    def _build(self, knots: Tensor, quadrature: Intervals | None) -> None:
+        t = knots.detach()
         reusable = getattr(self, "_reusable", None)
         if reusable is not None and reusable[0] is knots and not torch.is_grad_enabled():
             ends = reusable[2]
         else:
-            ends = self._end_speeds(self.t)
+            ends = self._end_speeds(t)
         self._reusable = None
         # Speeds at the knots, each seen from the interval to its right (the last from the left).
-        self.speed = torch.cat([ends[0], ends[1][..., -1:]], -1)
-        if self.quadrature is not None:
-            self.s = self.quadrature.s_at(self.curve, self.t)
-            self.s = torch.cat([torch.zeros_like(self.s[..., :1]), self.s[..., 1:]], -1)
+        speed = torch.cat([ends[0], ends[1][..., -1:]], -1)
+        if quadrature is not None:
+            s = quadrature.s_at(self.curve, t)
+            s = torch.cat([torch.zeros_like(s[..., :1]), s[..., 1:]], -1)
         else:
-            self.s = _cumulative(self._interval_lengths(self.t), self.curve.dtype)
-        self.length = self.s[..., -1]
-        t_coef, s_coef = self._coefficients(self.t, self.s, ends)
+            s = _cumulative(self._interval_lengths(t), self.curve.dtype)
+        t_coef, s_coef = self._coefficients(t, s, ends)
         # Per-interval columns (start, c0, c1/w, c2/w², c3/w³) with w the interval's width, so a
         # lookup is five small gathers, three for a linear table (each contiguous: faster than
         # one gather of packed rows) and a Horner step in the offset from the interval's start.
         keep = 3 if self.interpolation == "linear" else 5
-        self._t_cols = _columns(self.s, t_coef)[:keep]
-        self._s_cols = _columns(self.t, s_coef)[:keep]
-        self._s_inner = self.s[..., 1:-1].detach().contiguous()
-        self._t_inner = self.t[..., 1:-1].contiguous()
+        buffers = {
+            "t": t, "s": s, "speed": speed, "length": s[..., -1],
+            # (columns, *batch, K - 1): each column t_columns[i] is contiguous.
+            "t_columns": torch.stack(_columns(s, t_coef)[:keep]),
+            "s_columns": torch.stack(_columns(t, s_coef)[:keep]),
+            "s_inner": s[..., 1:-1].detach().contiguous(),
+            "t_inner": t[..., 1:-1].contiguous(),
+        }
+        for name, value in buffers.items():
+            self.register_buffer(name, value)
 
     @torch.no_grad()
     def _refine(self, knots: Tensor, tol: float, max_size: int) -> Tensor:
@@ -314,15 +357,30 @@ class ArcLengthTable:
         guide = x if shared and x.shape[-1] > 1 and bool((x[1:] >= x[:-1]).all()) else None
         return torch.minimum(x.expand(*batch, x.shape[-1]), hi.unsqueeze(-1)), guide
 
+    def locate(self, s: Tensor) -> Tensor:
+        """Index ``k`` of the interval ``[s_k, s_{k+1}]`` holding each distance.
+
+        Args:
+            s: distances ``(*batch, N)`` in ``[0, L]`` (the last interval holds ``L``).
+
+        Returns:
+            ``k`` ``(*batch, N)``, int64, in ``[0, size - 1]``; carries no gradient.
+        """
+        return bracket(self.s_inner, s.detach())
+
+    def t_in_interval(self, k: Tensor, s: Tensor) -> Tensor:
+        """The interpolant ``t(s)`` of interval ``k`` at distances ``s``, both ``(*batch, N)``."""
+        return self._interpolate(k, s, self.t_columns)
+
     @staticmethod
-    def _lookup(inner: Tensor, x: Tensor, cols: tuple[Tensor, ...], guide: Tensor | None = None,
+    def _lookup(inner: Tensor, x: Tensor, cols: Tensor, guide: Tensor | None = None,
                 scale: Tensor | None = None) -> Tensor:
         return ArcLengthTable._interpolate(bracket(inner, x, guide, scale), x, cols)
 
     @staticmethod
-    def _interpolate(idx: Tensor, x: Tensor, cols: tuple[Tensor, ...]) -> Tensor:
+    def _interpolate(idx: Tensor, x: Tensor, cols: Tensor) -> Tensor:
         """The interpolant of interval ``idx`` at ``x``, both ``(*batch, N)``."""
-        start, *coef = (torch.gather(c, -1, idx) for c in cols)
+        start, *coef = (torch.gather(c, -1, idx) for c in cols.unbind(0))
         y = x - start
         # Horner with fused multiply-adds (a linear table has only c0 and c1).
         acc = coef[-1]
@@ -371,7 +429,7 @@ class ArcLengthTable:
             guides = guide.split(step) if guide is not None else [None] * len(xs)
             parts = zip(xs, guides, strict=True)
             return torch.cat([self._t_of_distance(xb, gb, scale) for xb, gb in parts], -1)
-        t = self._lookup(self._s_inner, x, self._t_cols, guide, scale)
+        t = self._lookup(self.s_inner, x, self.t_columns, guide, scale)
         return t.masked_fill(x >= self.length.unsqueeze(-1), 1.0)
 
     def _block(self, x: Tensor) -> int:
@@ -385,8 +443,8 @@ class ArcLengthTable:
     def s_of_t(self, t) -> Tensor:
         """Arc length ``s(t)`` from the table's interpolant, shape ``(*batch, N)``."""
         x, guide = self._queries("t", t, torch.ones_like(self.length))
-        return self._lookup(self._t_inner, x, self._s_cols, guide)
+        return self._lookup(self.t_inner, x, self.s_columns, guide)
 
-    def __repr__(self) -> str:
-        return (f"ArcLengthTable(batch_shape={tuple(self.t.shape[:-1])}, size={self.size}, "
-                f"mode={self.mode!r}, interpolation={self.interpolation!r})")
+    def extra_repr(self) -> str:
+        return (f"batch_shape={tuple(self.t.shape[:-1])}, size={self.size}, "
+                f"mode={self.mode!r}, interpolation={self.interpolation!r}")

@@ -40,13 +40,13 @@ def newton_invert(curve, s: Tensor, table, iterations: int) -> Tensor:
 def _solve(curve, quadrature, table, L: Tensor, s_d: Tensor, iterations: int) -> Tensor:
     """The detached Newton–bisection solve for targets ``s_d`` ``(*batch, M)``."""
     knots_t, knots_s = table.t, table.s.detach()
-    idx = torch.searchsorted(table._s_inner, s_d.contiguous(), right=True)
+    idx = table.locate(s_d)
     lo = torch.gather(knots_t, -1, idx)
     hi = torch.gather(knots_t, -1, idx + 1)
     s_lo = torch.gather(knots_s, -1, idx)
     s_hi = torch.gather(knots_s, -1, idx + 1)
     # The table's Hermite estimate on the interval just found: the start, ~tol·L from t*.
-    t = table._interpolate(idx, s_d, table._t_cols).clamp(lo, hi)
+    t = table.t_in_interval(idx, s_d).clamp(lo, hi)
     for _ in range(iterations):
         f = quadrature.s_at(curve, t) - s_d
         v = safe_norm(curve.velocity(t))

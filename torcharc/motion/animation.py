@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import torch
@@ -35,7 +36,6 @@ __all__ = ["Animation", "SpeedComparison", "animate", "apparent_speed", "compare
 
 FRAMES = ("rmf", "frenet", "up", "none")
 ORIENTATIONS = ("frame", "camera")
-INVERT_METHODS = ("table", "ode", "newton")
 
 
 @dataclass
@@ -53,14 +53,14 @@ class Animation:
         t: curve parameters ``(*batch, F)``.
         s: distances along the curve ``(*batch, F)`` in ``[0, L]``.
         s_unwrapped: distances counting laps (``"loop"`` playback and closed curves), for
-            :meth:`events`.
+            [`events`][torcharc.Animation.events].
         speed: signed ``ds/dτ`` of the profile ``(*batch, F)``.
         positions, tangents: ``(*batch, F, D)``.
         normals, binormals: ``(*batch, F, D)`` or ``None``.
         orientations: ``(*batch, F, 4)`` or ``None`` (curves in more than 3 dimensions).
         length: curve lengths ``L`` ``(*batch,)``.
         fps, mode, closed, frame, orientation: how the frames were made.
-        markers: optional :class:`~torcharc.Markers` carried along (exported with the frames).
+        markers: optional [`Markers`][torcharc.Markers] carried along (exported with the frames).
         metadata: free-form JSON-serialisable data (exported with the frames).
     """
 
@@ -96,14 +96,147 @@ class Animation:
         return self.positions.shape[-1]
 
     def rotation_matrices(self) -> Tensor | None:
-        """Rotation matrices of :attr:`orientations`, ``(*batch, F, 3, 3)`` (or ``None``)."""
+        """Rotation matrices of `orientations`, ``(*batch, F, 3, 3)`` (or ``None``)."""
         return None if self.orientations is None else quaternion_to_matrix(self.orientations)
 
     def events(self) -> list[dict]:
-        """Marker crossings between consecutive frames (see :meth:`Markers.events`)."""
+        """Marker crossings between consecutive frames (see
+        [`Markers.events`][torcharc.Markers.events])."""
         if self.markers is None:
             raise ValueError("this animation has no markers; pass markers= to animate()")
         return self.markers.events(self.s_unwrapped)
+
+    def __getitem__(self, index) -> Animation:
+        """The animation of some curves of the batch: ``anim[2]``, ``anim[1:3]``, ``anim[mask]``.
+
+        The index addresses the batch dimensions only, as it would index
+        [`length`][torcharc.Animation]; every per-curve field is indexed alike, while the
+        frame times ``tau``, the settings and the metadata are shared. Batched markers are
+        indexed with the curves.
+
+        Raises:
+            IndexError: an index with more dimensions than the batch, or out of range.
+
+        Shape:
+            - returns: batch shape ``length[index].shape``; ``F`` frames as before.
+        """
+        key = index if isinstance(index, tuple) else (index,)
+        try:
+            self.length[key]
+        except IndexError as err:
+            raise IndexError(f"index {index!r} does not fit an animation of batch shape "
+                             f"{tuple(self.batch_shape)}: {err}") from None
+        values = {name: None if getattr(self, name) is None
+                  else getattr(self, name)[(*key, *(slice(None),) * trailing)]
+                  for name, trailing in _PER_CURVE.items()}
+        markers = self.markers
+        if markers is not None:
+            batch = self.batch_shape
+            d, p = markers.distances, markers.period
+            if d.ndim > 1:
+                d = d.expand(*batch, d.shape[-1])[(*key, slice(None))]
+            if p is not None and p.ndim > 0:
+                p = p.expand(batch)[key]
+            markers = Markers(d, markers.names, period=p)
+        return replace(self, **values, markers=markers, metadata=dict(self.metadata))
+
+    @classmethod
+    def concat(cls, animations: Sequence[Animation], dim: int = 0) -> Animation:
+        """Join animations of the same frames along a batch dimension, like ``torch.cat``.
+
+        Every animation must have the same frame times ``tau``, settings (``fps``,
+        ``mode``, ``closed``, ``frame``, ``orientation``), metadata, dtype, space dimension
+        and optional fields, and batch shapes that differ only along ``dim``. Markers must
+        be absent from all or have the same names in all; shared markers that are equal
+        stay shared, others are joined per curve.
+
+        Args:
+            animations: one or more [`Animation`][torcharc.Animation] objects.
+            dim: the batch dimension to join along (negative counts from the last batch
+                dimension).
+
+        Returns:
+            the joined [`Animation`][torcharc.Animation].
+
+        Raises:
+            TypeError: an element that is not an Animation, a non-int ``dim``.
+            ValueError: no animations, a ``dim`` outside the batch dimensions, animations
+                that differ in anything but their curves.
+
+        Shape:
+            - returns: the batch shapes summed along ``dim``; ``F`` frames as before.
+        """
+        parts = list(animations)
+        if not parts:
+            raise ValueError("concat needs at least one animation")
+        for i, a in enumerate(parts):
+            if not isinstance(a, Animation):
+                raise TypeError(f"animations[{i}] must be an Animation, got {type(a).__name__}")
+        if isinstance(dim, bool) or not isinstance(dim, int):
+            raise TypeError(f"dim must be an int, got {type(dim).__name__}")
+        first = parts[0]
+        nb = len(first.batch_shape)
+        if not -nb <= dim < nb:
+            raise ValueError(f"dim must be a batch dimension in [{-nb}, {nb}) for batch shape "
+                             f"{tuple(first.batch_shape)}, got {dim}")
+        dim %= nb
+        for i, a in enumerate(parts[1:], start=1):
+            for name in ("fps", "mode", "closed", "frame", "orientation", "metadata", "dim"):
+                if getattr(a, name) != getattr(first, name):
+                    raise ValueError(f"animations[{i}] has {name} {getattr(a, name)!r}, "
+                                     f"animations[0] has {getattr(first, name)!r}")
+            if a.positions.dtype != first.positions.dtype:
+                raise ValueError(f"animations[{i}] has dtype {a.positions.dtype}, "
+                                 f"animations[0] has {first.positions.dtype}")
+            if a.tau.shape != first.tau.shape or not torch.equal(a.tau, first.tau):
+                raise ValueError(f"animations[{i}] has other frame times tau than animations[0]")
+            shapes = [list(x.batch_shape) for x in (a, first)]
+            if len(shapes[0]) != nb or shapes[0][:dim] + shapes[0][dim + 1:] != (
+                    shapes[1][:dim] + shapes[1][dim + 1:]):
+                raise ValueError(f"animations[{i}] has batch shape {tuple(a.batch_shape)}, which "
+                                 f"differs from {tuple(first.batch_shape)} outside dim {dim}")
+            missing = [n for n in _PER_CURVE if (getattr(a, n) is None) != (getattr(first, n) is None)]
+            if missing:
+                raise ValueError(f"animations[{i}] and animations[0] differ in which of "
+                                 f"{missing} they hold")
+        values = {name: None if getattr(first, name) is None
+                  else torch.cat([getattr(a, name) for a in parts], dim)
+                  for name in _PER_CURVE}
+        return replace(first, **values, markers=_concat_markers(parts, dim),
+                       metadata=dict(first.metadata))
+
+
+# Per-curve fields of an Animation and how many of their trailing dimensions are not batch
+# dimensions (``tau`` is shared by every curve).
+_PER_CURVE = {"t": 1, "s": 1, "s_unwrapped": 1, "speed": 1, "positions": 2, "tangents": 2,
+              "normals": 2, "binormals": 2, "orientations": 2, "length": 0}
+
+
+def _concat_markers(parts: list[Animation], dim: int) -> Markers | None:
+    """The markers of animations joined along batch dimension ``dim``."""
+    markers = [a.markers for a in parts]
+    first = markers[0]
+    if all(m is None for m in markers):
+        return None
+    if any(m is None or m.names != first.names or len(m) != len(first) for m in markers):
+        raise ValueError("animations to concat must all have no markers or markers with the "
+                         "same names")
+    periods = [m.period for m in markers]
+    if any((p is None) != (periods[0] is None) for p in periods):
+        raise ValueError("animations to concat must all have marker periods or none")
+
+    def same(m: Markers) -> bool:
+        return (m.distances.ndim == 1 and torch.equal(m.distances, first.distances)
+                and (m.period is None or (m.period.ndim == 0
+                                          and torch.equal(m.period, first.period))))
+
+    if all(same(m) for m in markers):
+        return first
+    distances = torch.cat([m.distances.expand(*a.batch_shape, len(m))
+                           for m, a in zip(markers, parts, strict=True)], dim)
+    period = None if periods[0] is None else torch.cat(
+        [p.expand(a.batch_shape) for p, a in zip(periods, parts, strict=True)], dim)
+    return Markers(distances, first.names, period=period)
 
 
 def _planar_orientation(tangent: Tensor) -> Tensor:
@@ -121,38 +254,42 @@ def animate(curve: Curve, profile: SpeedProfile, *, fps: float = 30.0,
     """Animate a batch of curves under a speed profile: ``τ -> s -> t -> P`` and frames.
 
     1. The curve length ``L`` is measured (from the table for ``"table"``/``"newton"``) and
-       bound to the profile if it has none (:meth:`SpeedProfile.bind`); the profile is cast
-       to the curve's dtype and device.
+       bound to the profile if it has none ([`SpeedProfile.bind`][torcharc.SpeedProfile.bind]); the
+       profile is cast to the curve's dtype and device.
     2. Frame times ``τ_k = k/fps`` (``num_frames`` of them, default one playback cycle, see
-       :meth:`Timeline.frame_count`), or the given ``tau``; the loop ``mode`` maps them to
-       profile time and distance ``s``; closed curves take ``s mod L``, open ones clamp.
+       [`Timeline.frame_count`][torcharc.Timeline.frame_count]), or the given ``tau``; the loop
+       ``mode`` maps them to profile time and distance ``s``; closed curves take ``s mod L``, open
+       ones clamp.
     3. ``t = invert(curve, s, method=...)``, then positions, unit tangents and frames.
 
     Args:
-        curve: any :class:`~torcharc.Curve` (frames need ``D = 3``; planar curves get
+        curve: any [`Curve`][torcharc.Curve] (frames need ``D = 3``; planar curves get
             headings).
-        profile: a :class:`SpeedProfile` whose batch shape broadcasts to the curve's.
+        profile: a [`SpeedProfile`][torcharc.SpeedProfile] whose batch shape broadcasts to the
+            curve's.
         fps: frames per second.
         num_frames: frame count (default: one cycle of the longest profile).
         tau: explicit frame times ``(F,)`` instead of ``fps``/``num_frames``.
         mode: ``"once"``, ``"loop"`` or ``"ping-pong"``.
         method: inversion method, ``"table"``, ``"newton"``, ``"ode"`` or a config object.
-        table: a prebuilt :class:`~torcharc.ArcLengthTable` of ``curve`` to reuse.
+        table: a prebuilt [`ArcLengthTable`][torcharc.ArcLengthTable] of ``curve`` to reuse.
         frame: ``"rmf"`` (rotation-minimising, default), ``"frenet"`` (falls back to the RMF
             where the curvature vanishes), ``"up"`` (level, normal towards ``up``) or
             ``"none"``.
         up: up vector ``(3,)`` or ``(*batch, 3)``: the RMF's first normal, the ``"up"``
             frame's target (default ``z``).
         roll: turn about the tangent in radians: a number, ``(*batch, F)`` tensor, or a
-            :class:`DistanceKeyed` evaluated at ``s``.
-        orientation: ``"frame"`` or ``"camera"`` quaternions (see :class:`Animation`).
+            [`DistanceKeyed`][torcharc.DistanceKeyed] evaluated at ``s``.
+        orientation: ``"frame"`` or ``"camera"`` quaternions (see
+            [`Animation`][torcharc.Animation]).
         frame_samples: RMF reference steps per curve piece.
-        markers: :class:`Markers` to carry along for :meth:`Animation.events` and export.
+        markers: [`Markers`][torcharc.Markers] to carry along for
+            [`Animation.events`][torcharc.Animation.events] and export.
         metadata: JSON-serialisable dict stored on the result.
         **options: options of the inversion method (e.g. ``iterations=4``, ``size=512``).
 
     Returns:
-        :class:`Animation`.
+        [`Animation`][torcharc.Animation].
 
     Raises:
         TypeError: ``curve`` not a Curve, ``profile`` not a SpeedProfile, bad option kinds.
@@ -172,15 +309,9 @@ def animate(curve: Curve, profile: SpeedProfile, *, fps: float = 30.0,
                         f"{type(profile).__name__}")
     frame = check_choice("frame", frame, FRAMES)
     orientation = check_choice("orientation", orientation, ORIENTATIONS)
-    config = M.resolve(method, INVERT_METHODS, dict(options))
-    if isinstance(config, M.ODE):
-        table = None
-        length = arc_length(curve)
-    else:
-        if table is None:
-            table_config = config if isinstance(config, M.Table) else config.table
-            table = ArcLengthTable(curve, **table_config.table_kwargs())
-        length = table.length
+    config = M.resolve(method, M.INVERSION_METHODS, dict(options))
+    table = config.table_for(curve, table)
+    length = config.total_length(curve, table)
 
     profile = profile.to(dtype=curve.dtype, device=curve.device).bind(length)
     batch = tuple(curve.batch_shape)
@@ -258,10 +389,10 @@ def apparent_speed(curve: Curve, t: Tensor, tau: Tensor) -> Tensor:
     """Speed a viewer sees: arc length between consecutive frames over their time step.
 
     ``|s(t_{k+1}) - s(t_k)| / (τ_{k+1} - τ_k)`` with ``s`` measured by adaptive quadrature
-    (:func:`torcharc.arc_length`), independently of how the frames were made: a
+    ([`torcharc.arc_length`][torcharc.arc_length]), independently of how the frames were made: a
     constant-speed animation gives a flat line, a constant-``t`` one surges where the
-    parametrisation is uneven. Unlike chords between frames (:func:`frame_speeds`) it is
-    exact in tight turns.
+    parametrisation is uneven. Unlike chords between frames
+    ([`frame_speeds`][torcharc.frame_speeds]) it is exact in tight turns.
 
     Args:
         curve: the animated curve.
@@ -293,7 +424,7 @@ class SpeedComparison(NamedTuple):
         tau: frame times ``(F,)`` over ``[0, duration]``.
         t_constant_t, t_constant_speed: frame parameters ``(*batch, F)``.
         constant_t, constant_speed: apparent speeds ``(*batch, F - 1)`` per frame interval
-            (see :func:`apparent_speed`).
+            (see [`apparent_speed`][torcharc.apparent_speed]).
         surge_constant_t, surge_constant_speed: their max/min ratios ``(*batch,)``.
         method: the inversion method that produced the constant-speed frames.
     """
@@ -318,13 +449,13 @@ def compare_speeds(curve: Curve, num_frames: int = 100, *, duration: float = 1.0
     Their apparent speeds are measured the same way, by quadrature between frames.
 
     Args:
-        curve: any :class:`~torcharc.Curve`.
+        curve: any [`Curve`][torcharc.Curve].
         num_frames: frames per animation, ``>= 2``.
         duration: seconds.
-        method, table, **options: as :func:`torcharc.invert`.
+        method, table, **options: as [`torcharc.invert`][torcharc.invert].
 
     Returns:
-        :class:`SpeedComparison`.
+        [`SpeedComparison`][torcharc.SpeedComparison].
 
     Raises:
         ValueError: ``num_frames < 2`` or ``duration <= 0``.
@@ -335,7 +466,7 @@ def compare_speeds(curve: Curve, num_frames: int = 100, *, duration: float = 1.0
     like = {"dtype": curve.dtype, "device": curve.device}
     u = torch.linspace(0.0, 1.0, num_frames, **like)
     tau = u * float(duration)
-    config = M.resolve(method, INVERT_METHODS, dict(options))
+    config = M.resolve(method, M.INVERSION_METHODS, dict(options))
     t_s = invert(curve, u, method=config, normalized=True, table=table)
     t_t = u.expand_as(t_s)
     v_t, v_s = apparent_speed(curve, t_t, tau), apparent_speed(curve, t_s, tau)
@@ -369,7 +500,7 @@ def random_camera_paths(num_paths: int, num_waypoints: int = 6, *, dim: int = 3,
         generator, dtype, device: for the random draws.
 
     Returns:
-        a :class:`~torcharc.CatmullRom` with batch shape ``(B,)``.
+        a [`CatmullRom`][torcharc.CatmullRom] with batch shape ``(B,)``.
 
     Raises:
         TypeError: non-int counts.

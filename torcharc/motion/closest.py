@@ -9,6 +9,7 @@ import torch
 from .._math import safe_norm
 from .._validation import as_float_tensor, check_finite, check_positive_int
 from ..arclength.api import arc_length
+from ..arclength.pieces import piece_grid
 from ..arclength.table import ArcLengthTable
 from ..curves.base import Curve
 
@@ -31,13 +32,6 @@ class ClosestPoint(NamedTuple):
     distance: Tensor
 
 
-def _grid(curve: Curve, samples: int) -> Tensor:
-    bp = curve.breakpoints.to(curve.dtype)
-    steps = torch.arange(samples, dtype=curve.dtype, device=curve.device) / samples
-    grid = (bp[:-1, None] + (bp[1:] - bp[:-1])[:, None] * steps).reshape(-1)
-    return torch.cat([grid, bp[-1:]])
-
-
 def _dot(a: Tensor, b: Tensor) -> Tensor:
     return (a * b).sum(-1)
 
@@ -46,9 +40,10 @@ def _search(curve: Curve, q: Tensor, samples: int, candidates: int, max_iter: in
             tol: float) -> Tensor:
     """Detached global search and Newton refinement; returns ``t`` ``(*batch, Q)``."""
     batch, (nq, dim) = q.shape[:-2], q.shape[-2:]
-    grid = _grid(curve, samples)                                          # (K,)
-    k = grid.shape[0]
+    grid = piece_grid(curve.breakpoints.to(curve.dtype), samples)        # (K,) or (*batch, K)
+    k = grid.shape[-1]
     gx = curve(grid).expand(*batch, k, dim)                               # (*batch, K, D)
+    grid = grid.expand(*batch, k)
     a, ab = gx[..., :-1, :], torch.diff(gx, dim=-2)                       # (*batch, K-1, D)
     rel = q[..., :, None, :] - a[..., None, :, :]                         # (*batch, Q, K-1, D)
     len2 = _dot(ab, ab)[..., None, :]
@@ -57,8 +52,12 @@ def _search(curve: Curve, q: Tensor, samples: int, candidates: int, max_iter: in
     gap = rel - w[..., None] * ab[..., None, :, :]
     c = min(candidates, k - 1)
     j = torch.topk(_dot(gap, gap), c, dim=-1, largest=False).indices     # (*batch, Q, c)
-    t = torch.lerp(grid[j], grid[j + 1], w.gather(-1, j))
-    lo0, hi0 = grid[(j - 1).clamp(min=0)], grid[(j + 2).clamp(max=k - 1)]
+
+    def at(index: Tensor) -> Tensor:                      # grid values at (*batch, Q, c)
+        return grid.gather(-1, index.flatten(-2)).reshape(index.shape)
+
+    t = torch.lerp(at(j), at(j + 1), w.gather(-1, j))
+    lo0, hi0 = at((j - 1).clamp(min=0)), at((j + 2).clamp(max=k - 1))
     t, lo0, hi0 = (x.reshape(*batch, nq * c) for x in (t, lo0, hi0))
     qr = q[..., :, None, :].expand(*batch, nq, c, dim).reshape(*batch, nq * c, dim)
 
@@ -111,7 +110,7 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
     """Closest point of each curve to each query point, with its ``t``, ``s`` and distance.
 
     1. **Global search.** The curve is sampled at ``samples`` uniform steps per piece
-       (between :attr:`~torcharc.Curve.breakpoints`); each query is projected onto every
+       (between [`breakpoints`][torcharc.Curve.breakpoints]); each query is projected onto every
        chord of that polyline; the ``candidates`` nearest chords each give a start ``t_0``
        and a bracket reaching one step beyond the chord on either side.
     2. **Safeguarded Newton** on ``f(t) = (P(t) - q)·P'(t) = 0`` with
@@ -129,17 +128,17 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
     points and the curve's parameters; at an end of the curve ``t`` is constant.
 
     Args:
-        curve: a :class:`~torcharc.Curve`.
+        curve: a [`Curve`][torcharc.Curve].
         points: query points ``(Q, D)`` shared by the batch, ``(*batch, Q, D)``, or ``(D,)``.
         samples: global-search steps per curve piece, ``>= 1``.
         candidates: nearest chords refined per query, ``>= 1``.
-        table: an :class:`~torcharc.ArcLengthTable` of ``curve`` to read ``s`` from (default:
-            ``s`` by adaptive quadrature, :func:`torcharc.arc_length`).
+        table: an [`ArcLengthTable`][torcharc.ArcLengthTable] of ``curve`` to read ``s`` from
+            (default: ``s`` by adaptive quadrature, [`torcharc.arc_length`][torcharc.arc_length]).
         max_iter: Newton iterations at most (stops early once every ``|Δt| <= tol``).
         tol: step tolerance in ``t`` (default ``16·eps`` of the dtype).
 
     Returns:
-        :class:`ClosestPoint` ``(point, t, s, distance)``.
+        [`ClosestPoint`][torcharc.ClosestPoint] ``(point, t, s, distance)``.
 
     Raises:
         TypeError: ``curve`` not a Curve, non-floating points, non-int ``samples``,

@@ -22,6 +22,7 @@ import torch
 
 from .._math import safe_norm
 from .._validation import as_float_tensor, check_finite, check_positive_int
+from ..arclength.pieces import piece_grid
 from ..curves.base import Curve
 
 Tensor = torch.Tensor
@@ -129,15 +130,18 @@ class Frame(NamedTuple):
         return torch.stack([self.tangent, self.normal, self.binormal], dim=-1)
 
     def quaternion(self) -> Tensor:
-        """Unit quaternions ``(x, y, z, w)`` of :meth:`matrix`, continuous along ``N``."""
+        """Unit quaternions ``(x, y, z, w)`` of [`matrix`][torcharc.Frame.matrix], continuous along
+        ``N``."""
         return quaternion_continuity(matrix_to_quaternion(self.matrix()))
 
     def camera_matrix(self) -> Tensor:
-        """A camera looking along the tangent with ``normal`` as up (see :func:`look_along`)."""
+        """A camera looking along the tangent with ``normal`` as up (see
+        [`look_along`][torcharc.look_along])."""
         return look_along(self.tangent, self.normal)
 
     def camera_quaternion(self) -> Tensor:
-        """Quaternions ``(x, y, z, w)`` of :meth:`camera_matrix`, continuous along ``N``."""
+        """Quaternions ``(x, y, z, w)`` of [`camera_matrix`][torcharc.Frame.camera_matrix],
+        continuous along ``N``."""
         return quaternion_continuity(matrix_to_quaternion(self.camera_matrix()))
 
     def rolled(self, roll) -> Frame:
@@ -169,7 +173,7 @@ class FrenetFrame(NamedTuple):
     defined: Tensor
 
     def frame(self) -> Frame:
-        """The :class:`Frame` ``(tangent, normal, binormal)``."""
+        """The [`Frame`][torcharc.Frame] ``(tangent, normal, binormal)``."""
         return Frame(self.tangent, self.normal, self.binormal)
 
 
@@ -177,7 +181,7 @@ def unit_tangent(curve: Curve, t) -> Tensor:
     """Unit tangent ``P'(t) / ‖P'(t)‖`` (0 where the speed is 0).
 
     Args:
-        curve: any :class:`~torcharc.Curve`.
+        curve: any [`Curve`][torcharc.Curve].
         t: curve parameters, ``(N,)``, ``(*batch, N)`` or a scalar.
 
     Returns:
@@ -204,7 +208,7 @@ def curvature(curve: Curve, t, *, signed: bool = False) -> Tensor:
     """Curvature ``κ = ‖P' × P''‖ / ‖P'‖³`` (any dimension; 0 where the speed is 0).
 
     Args:
-        curve: any :class:`~torcharc.Curve`.
+        curve: any [`Curve`][torcharc.Curve].
         t: curve parameters, ``(N,)``, ``(*batch, N)`` or a scalar.
         signed: for planar curves, positive when turning left (counter-clockwise).
 
@@ -237,7 +241,7 @@ def torsion(curve: Curve, t) -> Tensor:
     """Torsion ``(P' × P'')·P''' / ‖P' × P''‖²`` of a 3-D curve (0 where ``κ = 0``).
 
     Args:
-        curve: a 3-D :class:`~torcharc.Curve` (its family supplies the third derivative).
+        curve: a 3-D [`Curve`][torcharc.Curve] (its family supplies the third derivative).
         t: curve parameters, ``(N,)``, ``(*batch, N)`` or a scalar.
 
     Returns:
@@ -258,14 +262,14 @@ def frenet_frame(curve: Curve, t) -> FrenetFrame:
 
     ``T = P'/‖P'‖``, ``N`` = the unit component of ``P''`` orthogonal to ``T`` (towards the
     centre of curvature), ``B = T × N``. ``N`` flips where the curvature passes through 0;
-    for camera paths prefer :func:`rotation_minimizing_frame`.
+    for camera paths prefer [`rotation_minimizing_frame`][torcharc.rotation_minimizing_frame].
 
     Args:
-        curve: a 3-D :class:`~torcharc.Curve`.
+        curve: a 3-D [`Curve`][torcharc.Curve].
         t: curve parameters, ``(N,)``, ``(*batch, N)`` or a scalar.
 
     Returns:
-        :class:`FrenetFrame` (``defined`` marks where ``κ > 0``).
+        [`FrenetFrame`][torcharc.FrenetFrame] (``defined`` marks where ``κ > 0``).
 
     Raises:
         TypeError: ``curve`` is not a Curve.
@@ -295,13 +299,13 @@ def up_frame(curve: Curve, t, up=(0.0, 0.0, 1.0), *, roll=None) -> Frame:
     singularity where the tangent is parallel to ``up`` (the least-aligned axis is used).
 
     Args:
-        curve: a 3-D :class:`~torcharc.Curve`.
+        curve: a 3-D [`Curve`][torcharc.Curve].
         t: curve parameters, ``(N,)``, ``(*batch, N)`` or a scalar.
         up: world up vector, ``(3,)`` or ``(*batch, 3)``.
         roll: optional extra turn about the tangent in radians, ``(*batch, N)`` or scalar.
 
     Returns:
-        :class:`Frame` with fields of shape ``(*batch, N, 3)``.
+        [`Frame`][torcharc.Frame] with fields of shape ``(*batch, N, 3)``.
 
     Raises:
         TypeError: ``curve`` is not a Curve.
@@ -367,19 +371,12 @@ def _prefix_products(m: Tensor) -> Tensor:
     return m
 
 
-def _reference_grid(curve: Curve, samples: int) -> Tensor:
-    bp = curve.breakpoints.to(curve.dtype)
-    steps = torch.linspace(0.0, 1.0, samples + 1, dtype=curve.dtype, device=curve.device)[:-1]
-    grid = (bp[:-1, None] + (bp[1:] - bp[:-1])[:, None] * steps).reshape(-1)
-    return torch.cat([grid, bp[-1:]])
-
-
 def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bool | None = None,
                               samples: int | None = None) -> Frame:
     """Rotation-minimising frame along a 3-D curve by double reflection (Wang et al. 2008).
 
     The frame is propagated along a reference grid of ``samples`` steps per curve piece
-    (between :attr:`~torcharc.Curve.breakpoints`) with a log-depth scan, and carried from
+    (between [`breakpoints`][torcharc.Curve.breakpoints]) with a log-depth scan, and carried from
     the two grid nodes around each requested ``t`` by one more double-reflection step each
     (blended by the position between them, so the result is continuous in ``t``). Any
     ``t`` — unsorted, repeated, per curve — gets the frame of the one continuous RMF (the
@@ -393,7 +390,7 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
     - ``roll``: an extra turn about the tangent, in radians.
 
     Args:
-        curve: a 3-D :class:`~torcharc.Curve`.
+        curve: a 3-D [`Curve`][torcharc.Curve].
         t: curve parameters, ``(N,)``, ``(*batch, N)`` or a scalar.
         up: ``(3,)`` or ``(*batch, 3)`` up vector for the first frame.
         roll: ``(*batch, N)`` or a scalar, radians, applied last.
@@ -402,7 +399,7 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
             over the whole curve).
 
     Returns:
-        :class:`Frame` with fields of shape ``(*batch, N, 3)``.
+        [`Frame`][torcharc.Frame] with fields of shape ``(*batch, N, 3)``.
 
     Raises:
         TypeError: ``curve`` is not a Curve, non-int ``samples``.
@@ -415,7 +412,7 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
                else check_positive_int("samples", samples))
     closed = curve.closed if closed is None else bool(closed)
     up = _check_up(up, curve.dtype, curve.device)
-    grid = _reference_grid(curve, samples)                               # (K,)
+    grid = piece_grid(curve.breakpoints.to(curve.dtype), samples)        # (K,) or (*batch, K)
     gx, gv = curve.derivatives(grid, 1)                                  # (*batch, K, 3)
     gt = _normalize(gv)
     first = _perpendicular(gt[..., 0, :], up)                            # (*batch, 3)
@@ -445,8 +442,10 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
     tq = tq.clamp(0.0, 1.0)
     qt = _normalize(qv)
     batch = qx.shape[:-2]
-    k = torch.searchsorted(grid, tq.detach().contiguous(), right=True) - 1
-    k = k.clamp(0, grid.shape[0] - 2).expand(*batch, qx.shape[-2])
+    grid = grid.expand(*batch, grid.shape[-1])
+    tq_rows = tq.detach().expand(*batch, qx.shape[-2]).contiguous()
+    k = torch.searchsorted(grid.contiguous(), tq_rows, right=True) - 1
+    k = k.clamp(0, grid.shape[-1] - 2)
 
     def pick(values: Tensor, index: Tensor) -> Tensor:     # (*b, K, 3) -> (*batch, N, 3)
         values = values.expand(*batch, *values.shape[-2:])
@@ -455,7 +454,7 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
     # Carry the frames of both enclosing nodes to the query (one step forward from below,
     # one backward from above) and blend their tiny difference by the position in the
     # interval, so the frame is continuous at the nodes, not only accurate.
-    g0, g1 = grid[k], grid[k + 1]
+    g0, g1 = grid.gather(-1, k), grid.gather(-1, k + 1)
     frac = ((tq.expand_as(g0) - g0) / (g1 - g0)).clamp(0.0, 1.0)
     below = [pick(v, k) for v in (gx, gt, normals)]
     above = [pick(v, k + 1) for v in (gx, gt, normals)]
