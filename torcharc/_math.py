@@ -10,7 +10,7 @@ import torch
 Tensor = torch.Tensor
 
 
-#: Target size of the intermediates of one block of a large evaluation (see :func:`blocks`).
+#: Target size of the intermediates of one block of a large evaluation (see `blocks`).
 BLOCK_BYTES = 8 << 20
 
 

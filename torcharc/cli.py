@@ -1,6 +1,6 @@
 """The ``torcharc`` command line tool (also ``python -m torcharc``).
 
-Each subcommand is one :class:`_Command` in :data:`_COMMANDS`: a name, a one-line help, a
+Each subcommand is one `_Command` in `_COMMANDS`: a name, a one-line help, a
 function that adds its arguments to its parser and a function that runs it and returns the
 exit status. Adding a subcommand is adding one entry.
 """
@@ -47,9 +47,9 @@ class _Command:
 def segment_lengths(curve: Curve, intervals: int = 256) -> Tensor:
     """Length of every piece of ``curve``, integrating its speed by composite Gauss-Legendre.
 
-    Each piece between consecutive :attr:`Curve.breakpoints` is split into ``intervals``
-    equal sub-intervals with a 4-point Gauss-Legendre rule on each (error ``O(h^8)`` for a
-    smooth speed). No node falls on a breakpoint, so pieces that meet with a corner, where the
+    Each piece between consecutive [`Curve.breakpoints`][torcharc.Curve.breakpoints] is split into
+    ``intervals`` equal sub-intervals with a 4-point Gauss-Legendre rule on each (error ``O(h^8)``
+    for a smooth speed). No node falls on a breakpoint, so pieces that meet with a corner, where the
     speed jumps, are measured correctly. (The arc-length module of torcharc is the general
     tool; this is the demo's self-contained, float64-friendly reference.)
 

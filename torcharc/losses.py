@@ -52,11 +52,11 @@ def constant_speed_loss(curve, *, nodes: int = 8, intervals: int = 4,
     (``t = u``), so as a regulariser it pulls a learned curve's own parameter towards its
     arc-length parametrisation without moving its path; normalised, it does not depend on
     the curve's size. Both integrals use one composite Gauss–Legendre rule (``intervals``
-    equal sub-intervals in every piece between :attr:`~torcharc.Curve.breakpoints`,
+    equal sub-intervals in every piece between [`breakpoints`][torcharc.Curve.breakpoints],
     ``nodes`` points each), so ``R >= 0`` also numerically; a zero-length curve gives 0.
 
     Args:
-        curve: a :class:`~torcharc.Curve`.
+        curve: a [`Curve`][torcharc.Curve].
         nodes: Gauss–Legendre points per sub-interval.
         intervals: sub-intervals per piece of the curve.
         normalized: divide by ``L²`` (scale-free) or not (units of length²).
@@ -105,11 +105,11 @@ def length_loss(curve, target=None, *, relative: bool = False, method="quadratur
         ℓ = ((L - L*) / L*)²         (target L*, relative=True)
 
     Args:
-        curve: a :class:`~torcharc.Curve`.
+        curve: a [`Curve`][torcharc.Curve].
         target: the wanted length ``L*``: a number, or a tensor that broadcasts against the
             curve's batch shape (one target per curve). Positive when ``relative``.
         relative: measure the error relative to the target (scale-free).
-        method, **options: how ``L`` is measured, as :func:`torcharc.arc_length`
+        method, **options: how ``L`` is measured, as [`torcharc.arc_length`][torcharc.arc_length]
             (``"quadrature"`` by default; ``method="table", size=64`` is cheaper in a
             training loop, to the table's accuracy).
 
@@ -170,12 +170,12 @@ def arc_length_distance(curve_a, curve_b, n: int = 64, *, squared: bool = True,
     a reversed path, or a closed loop started elsewhere, counts as different.
 
     Args:
-        curve_a, curve_b: :class:`~torcharc.Curve` s of the same ``dim``, dtype and device,
+        curve_a, curve_b: [`Curve`][torcharc.Curve] s of the same ``dim``, dtype and device,
             whose batch shapes broadcast.
         n: number of fractions ``u_k = k/(n-1)`` (``>= 2``).
         squared: return ``D²`` (default: smooth everywhere, the usual loss) or ``D``
             (gradient taken as 0 where ``D = 0``).
-        method, **options: how each curve is inverted, as :func:`torcharc.invert`
+        method, **options: how each curve is inverted, as [`torcharc.invert`][torcharc.invert]
             (default ``"table"``; e.g. ``size=64`` for a fixed, cheap table).
 
     Returns:

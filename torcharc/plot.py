@@ -5,10 +5,12 @@ matplotlib (and Pillow for GIFs) are imported when a function here is called, ne
 built on matplotlib's object API (no ``pyplot``, no global backend change), so they work
 headless; save them with ``fig.savefig(path)``.
 
-- :func:`plot_sampling`: the path with equal-time dots, constant ``t`` beside constant speed.
-- :func:`plot_speeds`: apparent speed over time for both.
-- :func:`save_glide_gif`: an animated GIF of both followers side by side.
-- :func:`save_animation_gif`: an animated GIF of any :class:`~torcharc.Animation`.
+- [`plot_sampling`][torcharc.plot.plot_sampling]: the path with equal-time dots, constant ``t``
+  beside constant speed.
+- [`plot_speeds`][torcharc.plot.plot_speeds]: apparent speed over time for both.
+- [`save_glide_gif`][torcharc.plot.save_glide_gif]: an animated GIF of both followers side by side.
+- [`save_animation_gif`][torcharc.plot.save_animation_gif]: an animated GIF of any
+  [`Animation`][torcharc.Animation].
 
 Curves in 3-D are drawn on 3-D axes; curves in more dimensions by their first two
 coordinates. Every curve of a batch is drawn.
@@ -100,7 +102,7 @@ def plot_sampling(curve: Curve, num: int = 21, *, method="table", table=None, fi
     (max/min apparent speed) of each.
 
     Args:
-        curve: any :class:`~torcharc.Curve` (``D >= 2``).
+        curve: any [`Curve`][torcharc.Curve] (``D >= 2``).
         num: dots per curve, ``>= 2``.
         method, table, **options: inversion method for the constant-speed dots.
         fig: a matplotlib ``Figure`` to draw into (default: a new one; the panels are
@@ -140,11 +142,11 @@ def plot_speeds(curve: Curve, num_frames: int = 200, *, duration: float = 1.0,
     """Apparent speed over time of a constant-``t`` and a constant-speed animation.
 
     Both cover the curve in ``duration`` seconds; speeds are arc length per frame interval
-    over its time step (:func:`torcharc.apparent_speed`), the constant speed is ``L /
-    duration``.
+    over its time step ([`torcharc.apparent_speed`][torcharc.apparent_speed]), the constant speed is
+    ``L / duration``.
 
     Args:
-        curve: any :class:`~torcharc.Curve`.
+        curve: any [`Curve`][torcharc.Curve].
         num_frames: frames per animation, ``>= 2``.
         duration: seconds.
         method, table, **options: inversion method for the constant-speed frames.
@@ -230,7 +232,7 @@ def save_glide_gif(curve: Curve, path: str | os.PathLike, *, num_frames: int = 6
     """An animated GIF of two followers, one stepping ``t`` and one at constant speed.
 
     Args:
-        curve: any :class:`~torcharc.Curve` (``D >= 2``).
+        curve: any [`Curve`][torcharc.Curve] (``D >= 2``).
         path: output ``.gif``; parent folders are created.
         num_frames: frames of the loop, ``>= 2``.
         fps: playback rate.
@@ -271,12 +273,12 @@ def save_glide_gif(curve: Curve, path: str | os.PathLike, *, num_frames: int = 6
 def save_animation_gif(animation: Animation, path: str | os.PathLike, *,
                        fps: float | None = None, max_curves: int = 16, dpi: int = 80,
                        progress: bool = False) -> Path:
-    """An animated GIF of the followers of an :class:`~torcharc.Animation`.
+    """An animated GIF of the followers of an [`Animation`][torcharc.Animation].
 
     Each frame shows every path (drawn from the frames' positions) and a dot per follower.
 
     Args:
-        animation: the frames, e.g. from :func:`torcharc.animate`.
+        animation: the frames, e.g. from [`torcharc.animate`][torcharc.animate].
         path: output ``.gif``; parent folders are created.
         fps: playback rate (default the animation's).
         max_curves: draw at most this many curves of the batch.

@@ -65,7 +65,7 @@ def adaptive_intervals(curve, edges: Tensor, *, tol: float | None = None,
 
     Args:
         curve: the curve.
-        edges: piece edges ``(*batch, P + 1)`` (see :func:`piece_edges`).
+        edges: piece edges ``(*batch, P + 1)`` (see `piece_edges`).
         tol: relative tolerance on each curve's total length (default per dtype).
         nodes: ``n`` of the ``n``/``2n`` Gauss–Legendre pair.
         max_intervals: cap on intervals per curve; reaching it warns.

@@ -1,4 +1,4 @@
-"""Curve families. Each is a ``torch.nn.Module`` subclass of :class:`Curve`."""
+"""Curve families. Each is a ``torch.nn.Module`` subclass of [`Curve`][torcharc.Curve]."""
 
 from .analytic import Arc, Circle, Helix
 from .base import ControlPointCurve, Curve

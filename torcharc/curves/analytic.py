@@ -52,8 +52,8 @@ class _AnalyticCurve(Curve):
 class Arc(_AnalyticCurve):
     """A circular arc in the plane, ``P(t) = c + r (cos θ(t), sin θ(t))``, ``θ = θ0 + t·sweep``.
 
-    Its length is ``r·|sweep|`` exactly (:meth:`exact_length`). ``sweep = ±2π`` gives a full,
-    closed circle (see :class:`Circle`).
+    Its length is ``r·|sweep|`` exactly ([`exact_length`][torcharc.Arc.exact_length]).
+    ``sweep = ±2π`` gives a full, closed circle (see [`Circle`][torcharc.Circle]).
 
     Args:
         radius: ``(*batch,)`` or a number, ``> 0``... or ``0`` for a degenerate point.
@@ -132,7 +132,7 @@ class Helix(_AnalyticCurve):
     """A circular helix ``P(t) = (r cos θ, r sin θ, h·t)`` with ``θ = 2π·turns·t``.
 
     ``pitch`` is the rise per turn, so the total rise is ``h = pitch·turns`` and the length
-    is ``turns·sqrt((2πr)² + pitch²)`` (:meth:`exact_length`); curvature
+    is ``turns·sqrt((2πr)² + pitch²)`` ([`exact_length`][torcharc.Helix.exact_length]); curvature
     ``r / (r² + c²)`` and torsion ``c / (r² + c²)`` with ``c = pitch / 2π`` are constant.
 
     Args:

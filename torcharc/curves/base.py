@@ -14,9 +14,11 @@ Tensor = torch.Tensor
 class Curve(nn.Module):
     """Abstract base of every curve: a batch of maps ``t -> P(t)`` from ``[0, 1]`` to ``R^D``.
 
-    A family implements :meth:`_derivatives` (position and its exact ``t``-derivatives) and
-    the properties :attr:`batch_shape`, :attr:`dim`, :attr:`dtype` and :attr:`device`;
-    everything else — speed, arc length, inversion, sampling — is built on that by torcharc.
+    A family implements [`_derivatives`][torcharc.Curve._derivatives] (position and its exact
+    ``t``-derivatives) and the properties [`batch_shape`][torcharc.Curve.batch_shape],
+    [`dim`][torcharc.Curve.dim], [`dtype`][torcharc.Curve.dtype] and
+    [`device`][torcharc.Curve.device]; everything else — speed, arc length, inversion, sampling — is
+    built on that by torcharc.
 
     **Parameter convention.** ``t`` is clamped to ``[0, 1]``: a value outside is evaluated at
     the nearest end (as ``t`` creeps past 1 by rounding in animation loops, an error would
@@ -25,7 +27,8 @@ class Curve(nn.Module):
 
     Shape:
         - ``t``: ``(N,)`` shared by every curve of the batch, or ``(*batch, N)`` (any shape
-          whose leading dimensions broadcast against :attr:`batch_shape`), or a scalar.
+          whose leading dimensions broadcast against [`batch_shape`][torcharc.Curve.batch_shape]),
+          or a scalar.
         - returns: ``(*batch, N, D)`` (``(*batch, D)`` for a scalar ``t``).
     """
 
@@ -62,7 +65,7 @@ class Curve(nn.Module):
         and interpolates piece by piece and never across a breakpoint.
 
         Shape: ``(K + 1,)`` shared by the batch, or ``(*batch, K + 1)`` when the pieces differ
-        from curve to curve (e.g. an :class:`~torcharc.ArcLengthCurve`).
+        from curve to curve (e.g. an [`ArcLengthCurve`][torcharc.ArcLengthCurve]).
         """
         return torch.tensor([0.0, 1.0], dtype=self.dtype, device=self.device)
 
@@ -70,7 +73,8 @@ class Curve(nn.Module):
         """Return ``[P(t), P'(t), ..., P^(order)(t)]``, each of shape ``(*batch, N, D)``.
 
         ``t`` arrives validated and clamped, either of shape ``(N,)`` (shared) or
-        ``(*batch, N)`` where ``batch`` is already broadcast with :attr:`batch_shape`.
+        ``(*batch, N)`` where ``batch`` is already broadcast with
+        [`batch_shape`][torcharc.Curve.batch_shape].
         """
         raise NotImplementedError
 
@@ -102,7 +106,7 @@ class Curve(nn.Module):
         Raises:
             TypeError: ``order`` is not an int, or ``t`` is not floating point.
             ValueError: ``order < 0``, ``t`` on another device, or a batch shape of ``t``
-                that does not broadcast against :attr:`batch_shape`.
+                that does not broadcast against [`batch_shape`][torcharc.Curve.batch_shape].
         """
         if isinstance(order, bool) or not isinstance(order, int):
             raise TypeError(f"order must be a non-negative int, got {type(order).__name__}")
@@ -113,7 +117,8 @@ class Curve(nn.Module):
         return [d.squeeze(-2) for d in out] if scalar else out
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
-        """The ``k``-th derivative alone (same ``t`` contract as :meth:`_derivatives`).
+        """The ``k``-th derivative alone (same ``t`` contract as
+        [`_derivatives`][torcharc.Curve._derivatives]).
 
         Arc-length code needs the velocity far more often than anything else; families whose
         derivatives are independent of each other override this to skip the lower orders.

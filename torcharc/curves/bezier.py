@@ -91,7 +91,8 @@ class PiecewiseBezier(ControlPointCurve):
 
     The global parameter maps uniformly onto segments (three.js's convention): segment
     ``k = floor(t·m)`` covers ``[k/m, (k+1)/m]`` with local parameter ``u = t·m - k``, and
-    ``t = 1`` belongs to the last segment. Subclasses implement :meth:`segment_control_points`.
+    ``t = 1`` belongs to the last segment. Subclasses implement
+    [`segment_control_points`][torcharc.PiecewiseBezier.segment_control_points].
     """
 
     def segment_control_points(self) -> Tensor:

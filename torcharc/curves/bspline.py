@@ -1,7 +1,7 @@
 """B-splines and NURBS of any degree, on any knot vector, with derivatives of any order.
 
 Evaluation follows *The NURBS Book* (Piegl & Tiller): the knot span of every query is found
-with :func:`torch.searchsorted` on the (detached) knots, the ``p + 1`` non-zero basis
+with `torch.searchsorted` on the (detached) knots, the ``p + 1`` non-zero basis
 functions and their derivatives come from algorithm A2.3 (``DersBasisFuns``), vectorised over
 all queries at once, and the ``p + 1`` control points of each query are gathered and
 contracted. Rational curves (NURBS) are evaluated in homogeneous coordinates and

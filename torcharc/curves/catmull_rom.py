@@ -89,8 +89,8 @@ class CatmullRom(PiecewiseBezier):
 
     Shape:
         - ``points``: ``(*batch, n, D)``.
-        - :meth:`segment_control_points`: ``(*batch, m, 4, D)`` with ``m = n - 1`` (open) or
-          ``m = n`` (closed).
+        - [`segment_control_points`][torcharc.CatmullRom.segment_control_points]:
+          ``(*batch, m, 4, D)`` with ``m = n - 1`` (open) or ``m = n`` (closed).
 
     Example:
         >>> pts = torch.tensor([[0., 0.], [1., 1.], [2., 0.], [3., 1.]])

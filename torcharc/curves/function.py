@@ -17,7 +17,7 @@ def forward_mode_derivatives(fn: Callable[[Tensor], Tensor], t: Tensor,
                              order: int) -> list[Tensor]:
     """``[P(t), P'(t), ..., P^(order)(t)]`` of an elementwise map by nested forward-mode AD.
 
-    Each level is one :func:`torch.func.jvp` with tangent ``ones_like(t)``: since ``P(t_i)``
+    Each level is one `torch.func.jvp` with tangent ``ones_like(t)``: since ``P(t_i)``
     depends on ``t_i`` only, the Jacobian-vector product is the derivative at every sample at
     once. Level ``k`` differentiates the tuple of level ``k - 1``, so ``order`` levels give all
     derivatives in one nested pass. Tensors that ``fn`` closes over (parameters included)
@@ -66,16 +66,17 @@ class FunctionCurve(Curve):
     ``fn`` receives ``t`` of shape ``(N,)`` (shared by the batch) or ``(*batch, N)`` and must
     return ``(*batch, N, D)``, each point depending only on its own ``t`` (elementwise).
     Velocity, acceleration and higher derivatives are exact (to rounding), computed by nested
-    :func:`torch.func.jvp` on the whole batch at once. ``fn`` may close over tensors and
+    `torch.func.jvp` on the whole batch at once. ``fn`` may close over tensors and
     ``nn.Parameter`` s: gradients reach them through positions and derivatives alike. If
     ``fn`` is an ``nn.Module`` it is registered as the submodule ``fn``, so its parameters
     are the curve's (``.to()``, optimisers and ``state_dict`` see them); tensors a plain
     function closes over are not moved or cast by ``.to()``.
 
     ``fn`` is called once at construction on a probe ``t = linspace(0, 1, 3)`` to infer
-    :attr:`dim`, :attr:`dtype` and :attr:`device` (when not given) and to check its output
-    shape. ``fn`` must be written with torch operations (no NumPy, no ``.item()``) so that it
-    can be differentiated.
+    [`dim`][torcharc.FunctionCurve.dim], [`dtype`][torcharc.FunctionCurve.dtype] and
+    [`device`][torcharc.FunctionCurve.device] (when not given) and to check its output shape. ``fn``
+    must be written with torch operations (no NumPy, no ``.item()``) so that it can be
+    differentiated.
 
     Args:
         fn: callable ``t -> P(t)`` as above.

@@ -47,7 +47,8 @@ class Hermite(PiecewiseBezier):
 
     Shape:
         - ``points``, ``tangents``: ``(*batch, n, D)``.
-        - :meth:`segment_control_points`: ``(*batch, n - 1, 4, D)``.
+        - [`segment_control_points`][torcharc.Hermite.segment_control_points]:
+          ``(*batch, n - 1, 4, D)``.
 
     Example:
         >>> pts = torch.tensor([[0., 0.], [1., 1.], [2., 0.]])

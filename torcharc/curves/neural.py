@@ -24,14 +24,14 @@ class MLPCurve(Curve):
     ``fourier_features = F > 0``, ``sin(πkt), cos(πkt)`` for ``k = 1..F``. Every curve of the
     batch has its own weights, shaped ``(*batch, in, out)`` and applied with batched matrix
     products, so the whole batch is evaluated at once. Derivatives are exact, by
-    forward-mode autodiff (:func:`~torcharc.curves.function.forward_mode_derivatives`), and
+    forward-mode autodiff (`forward_mode_derivatives`), and
     gradients reach every parameter through positions and derivatives alike.
 
     **Initialisation.** ``p0 = 0`` and ``v = e_1`` (the unit vector of the first axis); the
     hidden layers use ``nn.Linear``'s default ``U(±1/√fan_in)``, and the output layer the same
     scaled by ``0.1`` with zero bias. Each curve therefore starts as the unit segment from the
     origin along the first axis plus a small smooth random bend (``|g| ≲ 0.1``), with speed
-    close to 1 and no cusp — a good starting point for fitting. Use :func:`torch.manual_seed`
+    close to 1 and no cusp — a good starting point for fitting. Use `torch.manual_seed`
     for reproducible initial curves.
 
     Args:

@@ -16,9 +16,10 @@ class Polyline(PiecewiseBezier):
 
     Segment ``k`` is ``P(t) = (1 - u)·P_k + u·P_{k+1}`` with ``u = t·m - k``: global ``t``
     maps uniformly onto the ``m`` segments whatever their lengths, so the velocity
-    ``m·(P_{k+1} - P_k)`` jumps at every joint, and :attr:`breakpoints` sit at the joints
-    ``k/m`` (arc-length code never integrates across them). A closed polyline adds the
-    segment from the last point back to the first (``m = n``).
+    ``m·(P_{k+1} - P_k)`` jumps at every joint, and
+    [`breakpoints`][torcharc.PiecewiseBezier.breakpoints] sit at the joints ``k/m`` (arc-length code
+    never integrates across them). A closed polyline adds the segment from the last point back to
+    the first (``m = n``).
 
     Args:
         points: ``(*batch, n, D)`` with ``n >= 2``.
@@ -31,8 +32,8 @@ class Polyline(PiecewiseBezier):
 
     Shape:
         - ``points``: ``(*batch, n, D)``.
-        - :meth:`segment_control_points`: ``(*batch, m, 2, D)`` with ``m = n - 1`` (open) or
-          ``m = n`` (closed).
+        - [`segment_control_points`][torcharc.Polyline.segment_control_points]:
+          ``(*batch, m, 2, D)`` with ``m = n - 1`` (open) or ``m = n`` (closed).
 
     Example:
         >>> curve = Polyline(torch.tensor([[0., 0.], [1., 0.], [1., 2.]]))

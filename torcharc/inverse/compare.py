@@ -26,7 +26,7 @@ def compare_inversions(curve, n: int = 1001, methods=("table", "ode"), **options
     adaptive quadrature at rounding-level tolerance.
 
     Args:
-        curve: a :class:`~torcharc.Curve`.
+        curve: a [`Curve`][torcharc.Curve].
         n: number of targets ``u = k/(n-1)``.
         methods: names (or config objects) to compare; per-method options may be passed as
             ``options[name] = {...}``.

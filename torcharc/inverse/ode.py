@@ -1,6 +1,6 @@
 """Inversion by solving ``dt/ds = 1 / ‖P'(t)‖`` directly with torchdiffeq.
 
-Two layouts (see :class:`torcharc.methods.ODE`):
+Two layouts (see [`torcharc.methods.ODE`][torcharc.methods.ODE]):
 
 - ``"per_query"``: target ``q`` of curve ``b`` lies in piece ``j`` (found from the pieces'
   lengths, themselves an ODE solve); its own state runs ``dt/dτ = (s_q - S_j) / ‖P'(t)‖``

@@ -94,10 +94,11 @@ def _write(path: Path, fmt: str, header: dict, arrays: dict[str, np.ndarray]) ->
 
 def save_animation(animation: Animation, path: str | os.PathLike, *,
                    format: str | None = None) -> Path:
-    """Write an :class:`Animation` to ``.npz`` or ``.json`` (schema ``torcharc.animation``).
+    """Write an [`Animation`][torcharc.Animation] to ``.npz`` or ``.json`` (schema
+    ``torcharc.animation``).
 
     Args:
-        animation: the frames, e.g. from :func:`torcharc.animate`.
+        animation: the frames, e.g. from [`torcharc.animate`][torcharc.animate].
         path: output file; parent folders are created.
         format: ``"npz"`` or ``"json"`` (default: from the extension).
 
@@ -105,7 +106,7 @@ def save_animation(animation: Animation, path: str | os.PathLike, *,
         the path written.
 
     Raises:
-        TypeError: ``animation`` is not an :class:`Animation`.
+        TypeError: ``animation`` is not an [`Animation`][torcharc.Animation].
         ValueError: an unknown format or extension, metadata that is not JSON-serialisable.
     """
     if not isinstance(animation, Animation):
@@ -167,7 +168,8 @@ def _read(path: Path, fmt: str, schema: str) -> tuple[dict, dict[str, np.ndarray
 
 
 def load_animation(path: str | os.PathLike, *, format: str | None = None) -> Animation:
-    """Read an animation written by :func:`save_animation` (any schema version up to 1).
+    """Read an animation written by [`save_animation`][torcharc.save_animation] (any schema version
+    up to 1).
 
     Arrays come back as tensors of the dtype recorded in the header.
 
@@ -176,7 +178,7 @@ def load_animation(path: str | os.PathLike, *, format: str | None = None) -> Ani
         format: ``"npz"`` or ``"json"`` (default: from the extension).
 
     Returns:
-        the :class:`Animation` (with its markers and metadata).
+        the [`Animation`][torcharc.Animation] (with its markers and metadata).
 
     Raises:
         FileNotFoundError: no such file.
@@ -292,7 +294,7 @@ def save_samples(path: str | os.PathLike, points: Tensor, t: Tensor, s: Tensor |
 
 
 def load_samples(path: str | os.PathLike, *, format: str | None = None) -> dict[str, Tensor]:
-    """Read samples written by :func:`save_samples` (npz or json).
+    """Read samples written by [`save_samples`][torcharc.save_samples] (npz or json).
 
     Returns:
         dict with ``points``, ``t`` and (if saved) ``s`` tensors, plus ``metadata``.

@@ -1,8 +1,8 @@
 """Data keyed by distance along a path, and markers with batched crossing queries.
 
-:class:`DistanceKeyed` interpolates values given at distances ``s_k`` (a roll angle, a
-width, a colour, any tensor) at any distance; :class:`Markers` answers which markers a
-follower passed between two frames, for a whole batch of followers and frames at once.
+[`DistanceKeyed`][torcharc.DistanceKeyed] interpolates values given at distances ``s_k`` (a roll
+angle, a width, a colour, any tensor) at any distance; [`Markers`][torcharc.Markers] answers which
+markers a follower passed between two frames, for a whole batch of followers and frames at once.
 Both accept a ``period`` (the length ``L`` of a closed curve), after which they repeat.
 """
 

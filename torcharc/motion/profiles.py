@@ -1,15 +1,19 @@
 """Speed profiles and timelines: animation time ``τ`` to distance ``s`` along a path.
 
-A :class:`SpeedProfile` is a batched, differentiable map ``τ -> s(τ)`` on ``[0, T]`` with
+A [`SpeedProfile`][torcharc.SpeedProfile] is a batched, differentiable map ``τ -> s(τ)`` on
+``[0, T]`` with
 its derivative ``ds/dτ`` (the speed). Every curve of a batch may have its own parameters:
 pass them as tensors of shape ``(*batch,)`` (or ``(*batch, K)`` for keyed profiles). A
-:class:`Timeline` adds the playback clock: frames at an ``fps`` and a loop mode
+[`Timeline`][torcharc.Timeline] adds the playback clock: frames at an ``fps`` and a loop mode
 (``"once"``, ``"loop"``, ``"ping-pong"``). Distances then go through any inversion method
-(``s -> t``) and the curve (``t -> P``); :func:`torcharc.animate` does all of that in one call.
+(``s -> t``) and the curve (``t -> P``); [`torcharc.animate`][torcharc.animate] does all of that in
+one call.
 
-Profiles that need to know how far to go (:class:`ConstantSpeed`, :class:`FixedDuration`,
-:class:`Ease`, :class:`Trapezoid`) take ``length``; left as ``None`` it is filled with the
-curve length by :meth:`SpeedProfile.bind` (which :func:`torcharc.animate` calls).
+Profiles that need to know how far to go ([`ConstantSpeed`][torcharc.ConstantSpeed],
+[`FixedDuration`][torcharc.FixedDuration], [`Ease`][torcharc.Ease],
+[`Trapezoid`][torcharc.Trapezoid]) take ``length``; left as ``None`` it is filled with the curve
+length by [`SpeedProfile.bind`][torcharc.SpeedProfile.bind] (which
+[`torcharc.animate`][torcharc.animate] calls).
 """
 
 from __future__ import annotations
@@ -50,7 +54,7 @@ def _tensors(**values) -> tuple[dict[str, Tensor], set[str]]:
 
     Tensors keep their dtype and device; Python numbers and sequences become float64 on the
     CPU and are reported as *weak* (their dtype follows the tensors they meet, see
-    :meth:`SpeedProfile._harmonize`). ``None`` values are skipped.
+    `_harmonize`). ``None`` values are skipped.
     """
     out, weak = {}, set()
     for name, value in values.items():
@@ -96,7 +100,7 @@ def _search(knots: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
     """Interval index ``k`` with ``knots[k] <= x < knots[k+1]`` (clamped to ``[0, K-2]``).
 
     ``knots`` is ``(K,)`` or ``(*kb, K)``, ``x`` is ``(*xb, N)``; returns the index and the
-    knots expanded to the common batch shape (for :func:`_gather`).
+    knots expanded to the common batch shape (for `_gather`).
     """
     k = knots.shape[-1]
     if knots.ndim == 1:
@@ -144,14 +148,16 @@ def wrap_distance(s: Tensor, length: Tensor, closed: bool) -> Tensor:
 class SpeedProfile:
     """Abstract base of speed profiles: a batched map ``τ -> s`` on ``[0, T]``.
 
-    A subclass implements :meth:`_distance` and :meth:`_speed` for ``τ`` already clamped to
-    ``[0, T]`` and the property :attr:`duration`. Before ``τ = 0`` the follower waits at
-    ``s(0)``, after ``T`` at ``s(T)`` (speed 0 outside ``[0, T]``).
+    A subclass implements `_distance` and `_speed` for ``τ`` already clamped to
+    ``[0, T]`` and the property [`duration`][torcharc.SpeedProfile.duration]. Before ``τ = 0`` the
+    follower waits at ``s(0)``, after ``T`` at ``s(T)`` (speed 0 outside ``[0, T]``).
 
     Shape:
         - ``tau``: ``(N,)`` shared, ``(*batch, N)``, or a scalar.
-        - :meth:`distance`, :meth:`speed`: ``(*batch, N)`` (``(*batch,)`` for a scalar).
-        - :attr:`duration`, :attr:`total_distance`: ``(*batch,)``.
+        - [`distance`][torcharc.SpeedProfile.distance], [`speed`][torcharc.SpeedProfile.speed]:
+          ``(*batch, N)`` (``(*batch,)`` for a scalar).
+        - [`duration`][torcharc.SpeedProfile.duration],
+          [`total_distance`][torcharc.SpeedProfile.total_distance]: ``(*batch,)``.
     """
 
     _fields: tuple[str, ...] = ()
@@ -192,8 +198,8 @@ class SpeedProfile:
         """Cast every parameter to the promoted dtype and the device of the tensor ones.
 
         Parameters given as Python numbers are *weak*: they stay float64 on the CPU until a
-        tensor parameter (or :meth:`to`, or the times a profile is evaluated at) fixes the
-        dtype and device, like Python scalars in torch's own type promotion.
+        tensor parameter (or [`to`][torcharc.SpeedProfile.to], or the times a profile is evaluated
+        at) fixes the dtype and device, like Python scalars in torch's own type promotion.
         """
         strong = self._strong()
         if not strong:
@@ -239,7 +245,7 @@ class SpeedProfile:
         return out
 
     def _post_to(self) -> None:
-        """Hook to recompute derived tensors after :meth:`to`."""
+        """Hook to recompute derived tensors after [`to`][torcharc.SpeedProfile.to]."""
 
     def bind(self, length) -> SpeedProfile:
         """Return the profile with its ``length`` set, if it needs one and has none.
@@ -310,7 +316,8 @@ class SpeedProfile:
 
 
 class _LengthProfile(SpeedProfile):
-    """A profile that covers a given distance ``length`` (filled in by :meth:`bind`)."""
+    """A profile that covers a given distance ``length`` (filled in by
+    [`bind`][torcharc.SpeedProfile.bind])."""
 
     needs_length = True
     length: Tensor | None
@@ -839,17 +846,19 @@ class Timeline:
     """A playback clock around a profile: frames at ``fps`` and a loop mode.
 
     - ``"once"``: play ``[0, T]`` and hold the end.
-    - ``"loop"``: restart at ``τ mod T`` (period ``T``); :meth:`unwrapped_distance` keeps
-      counting laps, ``k·s(T) + s(τ mod T)``, for marker crossings.
+    - ``"loop"``: restart at ``τ mod T`` (period ``T``);
+      [`unwrapped_distance`][torcharc.Timeline.unwrapped_distance] keeps counting laps,
+      ``k·s(T) + s(τ mod T)``, for marker crossings.
     - ``"ping-pong"``: forward then backward, period ``2T``; the speed changes sign.
 
     Args:
-        profile: the :class:`SpeedProfile` to play.
+        profile: the [`SpeedProfile`][torcharc.SpeedProfile] to play.
         mode: one of ``"once"``, ``"loop"``, ``"ping-pong"``.
         fps: frames per second, ``> 0``.
 
     Raises:
-        TypeError: ``profile`` not a :class:`SpeedProfile`, a non-string mode, non-real fps.
+        TypeError: ``profile`` not a [`SpeedProfile`][torcharc.SpeedProfile], a non-string mode,
+            non-real fps.
         ValueError: an unknown mode, ``fps <= 0``.
 
     Shape:
@@ -882,7 +891,8 @@ class Timeline:
         return frames + 1 if self.mode == "once" else max(frames, 1)
 
     def frame_times(self, num_frames: int | None = None) -> Tensor:
-        """Times ``τ_k = k / fps`` of ``num_frames`` frames (default :meth:`frame_count`)."""
+        """Times ``τ_k = k / fps`` of ``num_frames`` frames (default
+        [`frame_count`][torcharc.Timeline.frame_count])."""
         n = self.frame_count() if num_frames is None else check_positive_int("num_frames",
                                                                               num_frames)
         p = self.profile
@@ -919,7 +929,8 @@ class Timeline:
 
     def unwrapped_distance(self, tau) -> Tensor:
         """Distance counting completed loops, ``laps·s(T) + s(local τ)`` (``"loop"`` mode);
-        equal to :meth:`distance` otherwise. Feed it to marker crossing queries."""
+        equal to [`distance`][torcharc.Timeline.distance] otherwise. Feed it to marker crossing
+        queries."""
         local, laps, _, p = self._cycle(tau)
         s = p.distance(local)
         if self.mode != "loop":
