@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import torch
 
+from .. import _interp1d as interp1d
 from .._validation import as_float_tensor, check_choice, check_finite
 
 Tensor = torch.Tensor
@@ -132,39 +133,14 @@ class DistanceKeyed:
         if self.period is not None:
             s = torch.remainder(s, self.period[..., None])
         d, v = self._keys()
-        batch = torch.broadcast_shapes(d.shape[:-1], v.shape[:-2], s.shape[:-1])
-        d = d.expand(*batch, d.shape[-1]).contiguous()
-        v = v.expand(*batch, *v.shape[-2:])
-        s = s.expand(*batch, s.shape[-1])
-        k = d.shape[-1]
-
-        def at(index: Tensor) -> Tensor:                              # (*batch, N, C)
-            index = index.clamp(0, k - 1)
-            return v.gather(-2, index[..., None].expand(*index.shape, v.shape[-1]))
-
-        def knot(index: Tensor) -> Tensor:
-            return d.gather(-1, index.clamp(0, k - 1))
-
-        right = torch.searchsorted(d.detach(), s.detach().contiguous(), right=True)
-        if self.interpolation == "step" or k == 1:
-            out = at(right - 1)
+        if self.interpolation == "step" or d.shape[-1] == 1:
+            out = interp1d.step(d, v, s)
+        elif self.interpolation == "linear":
+            out = interp1d.linear(d, v, s)
         else:
-            i = (right - 1).clamp(0, k - 2)
-            d0, d1 = knot(i), knot(i + 1)
-            x = ((s - d0) / (d1 - d0)).clamp(0.0, 1.0)[..., None]
-            v0, v1 = at(i), at(i + 1)
-            if self.interpolation == "linear":
-                out = v0 + x * (v1 - v0)
-            else:
-                h = (d1 - d0)[..., None]
-                m0 = (v1 - at(i - 1)) / (d1 - knot(i - 1))[..., None]
-                m1 = (at(i + 2) - v0) / (knot(i + 2) - d0)[..., None]
-                # One-sided slopes at the open ends (index clamped onto the interval itself).
-                m0 = torch.where((i == 0)[..., None], (v1 - v0) / h, m0)
-                m1 = torch.where((i == k - 2)[..., None], (v1 - v0) / h, m1)
-                x2, x3 = x * x, x * x * x
-                out = ((2 * x3 - 3 * x2 + 1) * v0 + (x3 - 2 * x2 + x) * h * m0
-                       + (-2 * x3 + 3 * x2) * v1 + (x3 - x2) * h * m1)
+            out = interp1d.hermite(d, v, interp1d.central_slopes(d, v), s)
+        batch = torch.broadcast_shapes(d.shape[:-1], v.shape[:-2], s.shape[:-1])
+        out = out.expand(*batch, *out.shape[-2:])
         out = out.reshape(*out.shape[:-1], *self.value_shape)
         return out.select(out.ndim - 1 - len(self.value_shape), 0) if scalar else out
 

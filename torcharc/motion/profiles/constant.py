@@ -1,0 +1,81 @@
+"""Constant-speed profiles: a given speed, or the speed that fits a given duration."""
+
+from __future__ import annotations
+
+import torch
+
+from .base import LengthProfile, check_positive
+
+Tensor = torch.Tensor
+
+__all__ = ["ConstantSpeed", "FixedDuration"]
+
+
+class ConstantSpeed(LengthProfile):
+    """Constant speed ``v``: ``s(τ) = v·τ`` until ``length`` is covered at ``T = length / v``.
+
+    Args:
+        speed: ``v > 0``, a number or ``(*batch,)`` tensor (the buffer ``v``).
+        length: distance to cover, ``(*batch,)``; ``None`` to bind the curve length later.
+
+    Raises:
+        TypeError: non-floating tensors.
+        ValueError: NaN/Inf values, ``speed <= 0``, ``length < 0``.
+
+    Shape:
+        - ``speed``, ``length``: ``(*batch,)`` or numbers; ``T``: their broadcast.
+
+    Example:
+        >>> ConstantSpeed(2.0, length=10.0).duration
+        tensor(5.)
+    """
+
+    def __init__(self, speed, length=None) -> None:
+        super().__init__()
+        self._register(v=("speed", speed), length=("length", length))
+        check_positive("speed", self.v)
+        if self.length is not None:
+            self._check_length()
+
+    @property
+    def duration(self) -> Tensor:
+        return torch.broadcast_tensors(self._require_length() / self.v, self.v)[0]
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        return self.v[..., None] * tau
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        return self.v[..., None] * torch.ones_like(tau)
+
+
+class FixedDuration(LengthProfile):
+    """Constant speed chosen to cover ``length`` in ``duration``: ``s(τ) = length·τ / T``.
+
+    Args:
+        duration: ``T > 0``, a number or ``(*batch,)`` tensor (the buffer ``T``).
+        length: distance to cover; ``None`` to bind the curve length later.
+
+    Raises:
+        TypeError: non-floating tensors.
+        ValueError: NaN/Inf values, ``duration <= 0``, ``length < 0``.
+
+    Shape:
+        - ``duration``, ``length``: ``(*batch,)`` or numbers.
+    """
+
+    def __init__(self, duration, length=None) -> None:
+        super().__init__()
+        self._register(T=("duration", duration), length=("length", length))
+        check_positive("duration", self.T)
+        if self.length is not None:
+            self._check_length()
+
+    @property
+    def duration(self) -> Tensor:
+        return torch.broadcast_tensors(self.T, self._require_length())[0]
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        return (self._require_length() / self.T)[..., None] * tau
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        return (self._require_length() / self.T)[..., None] * torch.ones_like(tau)
