@@ -3,6 +3,12 @@ site_description: Arc-length reparametrisation of parametric curves in PyTorch.
 docs_dir: docs
 site_dir: site
 strict: true
+# Python files beside the pages (the figure script, the build hook) are not part of the site.
+exclude_docs: |
+  *.py
+hooks:
+  - docs/hooks/mathjax.py
+  - docs/hooks/bases.py
 
 nav:
   - Home: index.md
@@ -11,10 +17,22 @@ nav:
   - How it works (arc length): how-it-works.md
   - Motion and animation: motion.md
   - Learning with torcharc: learning.md
-  - API reference: api.md
+  - API reference:
+      - api/index.md
+      - Curves: api/curves.md
+      - Arc length: api/arc-length.md
+      - Inversion: api/inversion.md
+      - Reparametrisation: api/reparametrisation.md
+      - Motion: api/motion.md
+      - Geometry: api/geometry.md
+      - Diagnostics: api/diagnostics.md
+      - Losses: api/losses.md
+      - Methods: api/methods.md
 
 theme:
   name: material
+  # System fonts: the site loads nothing from the network.
+  font: false
   features:
     - content.code.copy
     - navigation.sections
@@ -70,7 +88,7 @@ plugins:
               # document several parameters at once.
               warn_missing_types: false
               warn_unknown_params: false
-            docstring_section_style: table
+            docstring_section_style: list
             members_order: source
             show_root_heading: true
             show_root_toc_entry: false
@@ -82,6 +100,8 @@ plugins:
             heading_level: 2
             filters: ["!^_[^_]", "^_derivatives$"]
 
-# Maths is rendered in the browser; the site builds without a network.
+# Maths is rendered in the browser by MathJax, which the build copies into the site from a
+# Python package (docs/hooks/mathjax.py): the site needs no network to build or to read.
 extra_javascript:
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+  - javascripts/mathjax.js
+  - assets/mathjax/tex-chtml.js

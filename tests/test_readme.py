@@ -131,15 +131,16 @@ def test_documentation_examples_run(page):
 
 def test_mkdocs_nav_lists_every_page():
     config = (ROOT / "mkdocs.yml").read_text()
-    pages = sorted(p.name for p in (ROOT / "docs").glob("*.md"))
-    listed = sorted(re.findall(r"^\s+- [^:]+: (\S+\.md)\s*$", config, re.M))
+    docs = ROOT / "docs"
+    pages = sorted(p.relative_to(docs).as_posix() for p in docs.rglob("*.md"))
+    listed = sorted(re.findall(r"^\s+- (?:[^:\n]+: )?(\S+\.md)\s*$", config, re.M))
     assert listed == pages
 
 
 def test_every_referenced_image_exists():
     """Images linked from the README and the docs pages are committed where the links say."""
     image = re.compile(r"!\[[^\]]*\]\((?P<path>[^)\s]+)\)", re.S)
-    pages = [README, *sorted((ROOT / "docs").glob("*.md"))]
+    pages = [README, *sorted((ROOT / "docs").rglob("*.md"))]
     found = 0
     for page in pages:
         for match in image.finditer(page.read_text()):

@@ -73,8 +73,7 @@ class FunctionCurve(Curve):
     function closes over are not moved or cast by ``.to()``.
 
     ``fn`` is called once at construction on a probe ``t = linspace(0, 1, 3)`` to infer
-    [`dim`][torcharc.FunctionCurve.dim], [`dtype`][torcharc.FunctionCurve.dtype] and
-    [`device`][torcharc.FunctionCurve.device] (when not given) and to check its output shape. ``fn``
+    `dim`, `dtype` and `device` (when not given) and to check its output shape. ``fn``
     must be written with torch operations (no NumPy, no ``.item()``) so that it can be
     differentiated.
 

@@ -17,7 +17,7 @@ class Polyline(PiecewiseBezier):
     Segment ``k`` is ``P(t) = (1 - u)·P_k + u·P_{k+1}`` with ``u = t·m - k``: global ``t``
     maps uniformly onto the ``m`` segments whatever their lengths, so the velocity
     ``m·(P_{k+1} - P_k)`` jumps at every joint, and
-    [`breakpoints`][torcharc.PiecewiseBezier.breakpoints] sit at the joints ``k/m`` (arc-length code
+    [`breakpoints`][torcharc.Curve.breakpoints] sit at the joints ``k/m`` (arc-length code
     never integrates across them). A closed polyline adds the segment from the last point back to
     the first (``m = n``).
 
