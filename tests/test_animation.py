@@ -21,12 +21,10 @@ from torcharc import (
     PiecewiseLinearSpeed,
     Trapezoid,
     animate,
-    apparent_speed,
-    frame_speeds,
-    quaternion_to_matrix,
     random_camera_paths,
-    surge_ratio,
 )
+from torcharc.diagnostics import apparent_speed, frame_speeds, surge_ratio
+from torcharc.geometry import quaternion_to_matrix
 
 F64 = torch.float64
 
@@ -264,7 +262,7 @@ def test_animation_on_cuda_matches_cpu():
     torch.testing.assert_close(gpu.positions.cpu(), cpu.positions, atol=1e-9, rtol=0)
     torch.testing.assert_close(gpu.orientations.cpu(), cpu.orientations, atol=1e-9, rtol=0)
     table = ArcLengthTable(curve, size=128)          # curve is on the GPU now (Module.to)
-    hit = torcharc.closest_point(curve, gpu.positions[:, ::3], table=table)
+    hit = torcharc.geometry.closest_point(curve, gpu.positions[:, ::3], table=table)
     assert hit.distance.max() < 1e-7
 
 

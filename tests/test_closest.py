@@ -7,7 +7,8 @@ import math
 import pytest
 import torch
 
-from torcharc import ArcLengthTable, CatmullRom, Circle, Helix, closest_point
+from torcharc import ArcLengthTable, CatmullRom, Circle, Helix
+from torcharc.geometry import closest_point
 
 F64 = torch.float64
 

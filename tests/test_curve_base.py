@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+import torcharc
 from torcharc import (
     Arc,
     Bezier,
@@ -28,6 +29,44 @@ def _randn(g, *shape, dtype):
 
 def _rand(g, *shape, dtype):
     return torch.rand(shape, generator=g, dtype=F64).to(dtype)
+
+
+class _Closed(torch.nn.Module):
+    """``P(t) = c0 + c1 t + c2 t² + c3 sin 3t`` for a FunctionCurve of stored coefficients."""
+
+    def __init__(self, coef, learnable=False):
+        super().__init__()
+        if learnable:
+            self.coef = torch.nn.Parameter(coef)
+        else:
+            self.register_buffer("coef", coef)
+
+    def forward(self, t):
+        basis = torch.stack([torch.ones_like(t), t, t * t, torch.sin(3 * t)], -1)
+        return basis @ self.coef
+
+
+def _function_curve(coef, learnable=False):
+    return torcharc.FunctionCurve(_Closed(coef, learnable), batch_shape=coef.shape[:-2])
+
+
+_MLP = {"dim": 3, "hidden": 8, "layers": 2, "fourier_features": 1}
+
+
+def _mlp_tensors(g, batch, dtype):
+    torch.manual_seed(int(torch.randint(0, 2**31, (1,), generator=g)))
+    curve = torcharc.MLPCurve(batch_shape=batch, dtype=dtype, **_MLP)
+    return tuple(p.detach() for p in curve.parameters())
+
+
+def _mlp_curve(*params, learnable=True):
+    """An MLPCurve (always learnable) carrying the given parameters."""
+    batch = params[0].shape[:-1] if params[0].ndim else ()
+    curve = torcharc.MLPCurve(batch_shape=batch, dtype=params[0].dtype, **_MLP)
+    with torch.no_grad():
+        for mine, given in zip(curve.parameters(), params, strict=True):
+            mine.copy_(given)
+    return curve
 
 
 # name: (tensors(g, batch, dtype) -> tuple, build(*tensors, learnable) -> Curve)
@@ -51,6 +90,18 @@ FAMILIES = {
     "helix": (lambda g, b, dt: (_rand(g, *b, dtype=dt) + 0.5, _randn(g, *b, dtype=dt),
                                 _rand(g, *b, dtype=dt) + 1),
               lambda r, p, n, learnable=False: Helix(r, p, n, learnable=learnable)),
+    "bspline": (lambda g, b, dt: (_randn(g, *b, 6, 3, dtype=dt),),
+                lambda p, learnable=False: torcharc.BSpline(p, learnable=learnable)),
+    "nurbs": (lambda g, b, dt: (_randn(g, *b, 5, 3, dtype=dt), _rand(g, *b, 5, dtype=dt) + 0.5),
+              lambda p, w, learnable=False: torcharc.BSpline(p, degree=2, weights=w,
+                                                             learnable=learnable)),
+    "function": (lambda g, b, dt: (_randn(g, *b, 4, 3, dtype=dt),), _function_curve),
+    "mlp": (_mlp_tensors, _mlp_curve),
+    # Newton inverts exactly and differentiates by the implicit function, so the
+    # reparametrised curve's derivatives are exact too (a table's are its interpolant's).
+    "arc_length_curve": (lambda g, b, dt: (_randn(g, *b, 4, 3, dtype=dt),),
+                         lambda p, learnable=False: torcharc.reparametrize(
+                             Bezier(p, learnable=learnable), method="newton")),
 }
 
 
@@ -173,6 +224,8 @@ def test_dtype_and_device_are_kept(family, dtype, device):
 
 @pytest.mark.parametrize("learnable", [False, True])
 def test_to_float64_moves_the_stored_tensors(family, learnable):
+    if family[1] is _mlp_curve and not learnable:
+        pytest.skip("an MLPCurve's weights are always parameters")
     curve, _ = make(family, (2,), torch.float32, learnable=learnable)
     stored = list(curve.parameters() if learnable else curve.buffers())
     assert stored and all(x.dtype == torch.float32 for x in stored)
@@ -266,8 +319,17 @@ def test_order_validation():
 
 
 def test_abstract_curve_needs_a_family():
-    with pytest.raises(NotImplementedError):
-        Curve()(0.5)
+    with pytest.raises(TypeError, match="abstract"):
+        Curve()
+    with pytest.raises(TypeError, match="abstract"):
+        torcharc.PiecewiseBezier()
+
+    class Incomplete(Curve):            # a family that forgot _derivatives
+        batch_shape = torch.Size()
+        dim, dtype, device = 2, torch.float64, torch.device("cpu")
+
+    with pytest.raises(TypeError, match="_derivatives"):
+        Incomplete()
 
 
 def test_device_mismatch_between_inputs():

@@ -9,12 +9,9 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from torcharc import (
-    Bezier,
-    CatmullRom,
-    Circle,
+from torcharc import Bezier, CatmullRom, Circle, Helix
+from torcharc.geometry import (
     Frame,
-    Helix,
     curvature,
     frenet_frame,
     look_along,

@@ -202,7 +202,7 @@ def test_compare_inversions_per_curve():
     other = torch.from_numpy(rng.normal(size=(8, 2)))
     c = torcharc.Bezier(torch.stack([c7.control_points, other]))
     refs = [reference(names[0]), reference_for_curve(torcharc.Bezier(other))]
-    out = torcharc.compare_inversions(c, n=201, methods=("table", "ode", "newton"))
+    out = torcharc.diagnostics.compare_inversions(c, n=201, methods=("table", "ode", "newton"))
     assert set(out) == {"t", "spacing_error", "divergence"}
     u = np.linspace(0, 1, 201)
     for m in ("table", "ode", "newton"):

@@ -2,11 +2,17 @@
 
 Curves are ``torch.nn.Module`` s; arc length, its inverse and constant-speed sampling work
 on batches of curves, on any device, with gradients.
+
+The core is here at the top level: the curve families, ``arc_length``, ``ArcLengthTable``,
+``invert``, ``reparametrize``, ``sample_constant_speed`` and the main motion types. Each
+other name has one home: ``torcharc.geometry`` (tangents, curvature, frames, closest points,
+rotations), ``torcharc.diagnostics`` (speed measurements, method comparisons),
+``torcharc.methods`` (method configs), ``torcharc.losses`` and ``torcharc.motion``.
 """
 
 __version__ = "0.1.0"
 
-from . import losses, methods, motion
+from . import diagnostics, geometry, losses, methods, motion
 from .arclength import ArcLengthTable, arc_length
 from .curves import (
     Arc,
@@ -24,45 +30,26 @@ from .curves import (
     PiecewiseBezier,
     Polyline,
 )
-from .inverse import compare_inversions, invert
+from .inverse import invert
 from .motion import (
     Animation,
     Checkpoints,
-    ClosestPoint,
     ConstantSpeed,
     DistanceKeyed,
     Ease,
     FixedDuration,
-    Frame,
-    FrenetFrame,
     Markers,
     PiecewiseLinearSpeed,
-    SpeedComparison,
     SpeedFunction,
     SpeedProfile,
     Timeline,
     Trapezoid,
     animate,
-    apparent_speed,
-    closest_point,
-    compare_speeds,
-    curvature,
-    frame_speeds,
-    frenet_frame,
     load_animation,
     load_samples,
-    look_along,
-    matrix_to_quaternion,
-    quaternion_continuity,
-    quaternion_to_matrix,
     random_camera_paths,
-    rotation_minimizing_frame,
     save_animation,
     save_samples,
-    surge_ratio,
-    torsion,
-    unit_tangent,
-    up_frame,
 )
 from .reparam import ArcLengthCurve, ConstantSpeedSamples, reparametrize, sample_constant_speed
 
@@ -72,7 +59,6 @@ __all__ = [
     "ArcLengthTable",
     "ConstantSpeedSamples",
     "arc_length",
-    "compare_inversions",
     "invert",
     "losses",
     "methods",
@@ -93,41 +79,24 @@ __all__ = [
     "Polyline",
     "Animation",
     "Checkpoints",
-    "ClosestPoint",
     "ConstantSpeed",
     "DistanceKeyed",
     "Ease",
     "FixedDuration",
-    "Frame",
-    "FrenetFrame",
     "Markers",
     "PiecewiseLinearSpeed",
-    "SpeedComparison",
     "SpeedFunction",
     "SpeedProfile",
     "Timeline",
     "Trapezoid",
     "animate",
-    "apparent_speed",
-    "compare_speeds",
-    "closest_point",
-    "curvature",
-    "frame_speeds",
-    "frenet_frame",
     "load_animation",
     "load_samples",
-    "look_along",
-    "matrix_to_quaternion",
-    "quaternion_continuity",
-    "quaternion_to_matrix",
     "random_camera_paths",
-    "rotation_minimizing_frame",
     "save_animation",
     "save_samples",
-    "surge_ratio",
-    "torsion",
-    "unit_tangent",
-    "up_frame",
+    "diagnostics",
+    "geometry",
     "motion",
     "__version__",
 ]

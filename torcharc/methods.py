@@ -19,7 +19,7 @@ from typing import ClassVar
 
 import torch
 
-from ._odeint import ADAPTIVE, ODEOptions
+from ._odeint import ADAPTIVE, BACKENDS, MAX_STEPS, ODEOptions
 from ._queries import expand_shared
 from ._validation import check_choice, check_positive_int
 from .arclength.ode import ode_arc_length
@@ -27,15 +27,11 @@ from .arclength.pieces import piece_edges
 from .arclength.quadrature import adaptive_intervals
 from .arclength.table import INTERPOLATIONS, MODES, ArcLengthTable
 from .inverse.newton import newton_invert
-from .inverse.ode import ode_invert_per_query, ode_invert_shared, piece_lengths
+from .inverse.ode import GRIDS, ode_invert
 from .inverse.targets import distances, zero_length
 
 Tensor = torch.Tensor
 
-# With grid="auto", shared targets use one state per curve only when they are this many or
-# more: below it a state per target costs little and avoids the dense interpolant's ~1e-8.
-SHARED_GRID_MIN_TARGETS = 64
-GRIDS = ("auto", "shared", "per_query")
 FIXED_STEP_SOLVERS = ("euler", "midpoint", "rk4", "explicit_adams", "implicit_adams",
                       "fixed_adams", "heun3")
 
@@ -85,21 +81,19 @@ class Method(abc.ABC):
         return None
 
     def total_length(self, curve, table=None) -> Tensor:
-        """``L`` ``(*batch,)`` as this method's inversion measures it."""
-        table = self.table_for(curve, table)
+        """``L`` ``(*batch,)`` as this method's inversion measures it; ``table`` is what
+        [`table_for`][torcharc.methods.Method.table_for] returned."""
         return table.length if table is not None else self.arc_length(curve)
 
     def _table_config(self) -> Table | None:
         return None
 
 
-def _options_for_table(config: Method) -> list[str]:
-    """The table options of ``config`` that differ from their defaults (they configure a
-    table to build, so they conflict with a prebuilt ``table=``)."""
-    table = config._table_config()
-    if table is None:
-        return []
-    return [f.name for f in dataclasses.fields(table) if getattr(table, f.name) != f.default]
+def _checked_table(table, curve) -> ArcLengthTable:
+    if not isinstance(table, ArcLengthTable):
+        raise TypeError(f"table must be an ArcLengthTable, got {type(table).__name__}")
+    table.check_for(curve)
+    return table
 
 
 @dataclass(frozen=True)
@@ -171,14 +165,7 @@ class Table(Method):
     def table_for(self, curve, table=None) -> ArcLengthTable:
         if table is None:
             return self._table_config().build(curve)
-        if not isinstance(table, ArcLengthTable):
-            raise TypeError(f"table must be an ArcLengthTable, got {type(table).__name__}")
-        conflicting = _options_for_table(self)
-        if conflicting:
-            raise ValueError(f"option(s) {conflicting} configure a table to build, but a "
-                             f"prebuilt table= was given; drop one of them")
-        table.check_for(curve)
-        return table
+        return _checked_table(table, curve)
 
     def arc_length(self, curve, t=None, *, table=None) -> Tensor:
         table = self.table_for(curve, table)
@@ -198,23 +185,48 @@ class Table(Method):
 
 @dataclass(frozen=True)
 class ODE(Method):
-    """Solve with torchdiffeq: ``ds/dt = ‖P'(t)‖`` for lengths, ``dt/ds = 1/‖P'(t)‖`` to invert.
+    """Solve ODEs: ``ds/dt = ‖P'(t)‖`` for lengths, ``dt/ds = 1/‖P'(t)‖`` to invert.
+
+    Gradients of an inversion come from the implicit-function theorem
+    (``∂t/∂s = 1/‖P'(t)‖``, ``∂t/∂θ = -(∂s/∂θ)/‖P'(t)‖`` with ``s(t; θ)`` from the
+    differentiable quadrature), attached after a solve that keeps no graph, on every
+    backend: exact at joints and kinks, memory of one quadrature (``adjoint`` does not
+    change them).
 
     Attributes:
-        solver: a torchdiffeq method name; default ``"dopri8"`` (float64) or ``"dopri5"``
-            (float32, whose state is carried in float64). Adaptive solvers use the L∞ error
-            norm and end each solve exactly on its last point.
-        rtol: relative tolerance (default 1e-11 float64, 1e-7 float32).
+        backend: ``"torcharc"``: a batched Dormand–Prince 5(4) in which every state element
+            (a piece of a curve, or a target) has its own step size, error test and step
+            budget, so a batch costs its hardest curve's step count, not the union of every
+            curve's hard spots; lengths get the quadrature's gradient, no graph is kept.
+            ``"torchdiffeq"``: one ``torchdiffeq.odeint`` call, one step size for the whole
+            state, any torchdiffeq solver; length gradients through the solver (memory
+            grows with steps and state) or its adjoint. ``None`` (default): ``"torchdiffeq"``
+            if ``solver`` (other than ``"dopri5"``), ``solver_options`` or ``adjoint`` is
+            given, else ``"torcharc"``.
+        solver: ``"dopri5"`` (``"torcharc"``), or a torchdiffeq method name, default
+            ``"dopri8"`` (float64) or ``"dopri5"`` (float32, whose state is carried in
+            float64). torchdiffeq's adaptive solvers use the L∞ error norm and end each
+            solve exactly on its last point.
+        rtol: relative tolerance (default float64 1e-10 ``"torcharc"``, 1e-11
+            ``"torchdiffeq"``; float32 1e-7).
         atol: absolute tolerance (default ``rtol / 100``).
-        adjoint: backpropagate with the adjoint method (``torchdiffeq.odeint_adjoint``).
-        solver_options: extra options passed to the solver (e.g. ``{"step_size": 1e-3}``).
+        adjoint: ``"torchdiffeq"`` lengths: backpropagate with ``torchdiffeq.odeint_adjoint``
+            (memory O(1) in the steps; use it for lengths of large batches with many
+            queries, where plain backprop through the solver takes gigabytes).
+        solver_options: extra torchdiffeq solver options (e.g. ``{"step_size": 1e-3}``).
+        max_steps: step budget of each solve, rejected steps included (per state element
+            for ``"torcharc"``, per call for ``"torchdiffeq"``); a solve that reaches it, or
+            whose step size underflows, raises ``StepBudgetError`` (a ``RuntimeError``
+            naming the curve and piece) instead of running on.
         grid: inversion only. ``"per_query"`` gives every target its own state, integrated
-            from the start of its piece in a pseudo-time ``τ ∈ [0, 1]`` (state size
-            ``B·N``; never crosses a joint or cusp). ``"shared"`` solves one state per curve
-            along the sorted union of shared targets (state size ``B``, the cheapest, but it
-            steps across joints; targets between steps come from the solver's dense
-            interpolant, ~1e-8 relative). ``"auto"`` picks ``"shared"`` for more than 64
-            1-D targets on curves of one smooth piece, else ``"per_query"``.
+            from an end of its piece in a pseudo-time ``w ∈ [0, 1]`` with ``s ∝ w²`` (state
+            size ``B·N``; never crosses a joint or cusp). ``"shared"``: with ``"torcharc"``,
+            two solves per smooth piece (from each end to its middle), every target, shared
+            ``(N,)`` or per curve, read from their dense output (state ``2·B·P``, whatever
+            ``N``); with ``"torchdiffeq"`` one state per curve along the sorted shared
+            targets (steps across joints; dense output ~1e-8 relative). ``"auto"`` picks
+            ``"shared"`` for more than 64 targets (``"torchdiffeq"``: shared ones, on curves
+            of one smooth piece), else ``"per_query"``.
         speed_floor: inversion only. ``dt/ds = 1 / max(‖P'‖, speed_floor · v̄)`` with ``v̄``
             the piece's mean speed, which keeps the right-hand side finite at cusps and
             zero-length pieces.
@@ -228,6 +240,8 @@ class ODE(Method):
     solver_options: dict = field(default_factory=dict)
     grid: str = "auto"
     speed_floor: float = 1e-8
+    backend: str | None = None
+    max_steps: int = MAX_STEPS
 
     def _validate(self) -> None:
         if self.solver is not None:
@@ -241,47 +255,32 @@ class ODE(Method):
                             f"{type(self.solver_options).__name__}")
         check_choice("grid", self.grid, GRIDS)
         _positive_number("speed_floor", self.speed_floor, optional=False)
+        if self.backend is not None:
+            check_choice("backend", self.backend, BACKENDS)
+        check_positive_int("max_steps", self.max_steps)
+        self.ode_options()                  # checks that the options fit the backend
 
     def ode_options(self) -> ODEOptions:
         return ODEOptions(self.solver, self.rtol, self.atol, self.adjoint,
-                          dict(self.solver_options))
+                          dict(self.solver_options), self.backend, self.max_steps)
 
     def arc_length(self, curve, t=None, *, table=None) -> Tensor:
         self.table_for(curve, table)
-        inversion_only = [f.name for f in dataclasses.fields(self)
-                          if f.name in ("grid", "speed_floor") and getattr(self, f.name) != f.default]
+        inversion_only = [f.name for f in dataclasses.fields(self) if f.name in
+                          ("grid", "speed_floor") and getattr(self, f.name) != f.default]
         if inversion_only:
             raise ValueError(f"option(s) {inversion_only} apply to inversion only, not to "
                              f"arc_length")
         return ode_arc_length(curve, piece_edges(curve), t, self.ode_options())
 
     def total_length(self, curve, table=None) -> Tensor:
-        self.table_for(curve, table)
-        return piece_lengths(curve, piece_edges(curve), self).sum(-1)
+        # Lengths that size or drive an ODE inversion (point counts, profiles) come from the
+        # quadrature, exact to rounding and differentiable; the solves measure their own.
+        return Quadrature().arc_length(curve)
 
     def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
         self.table_for(curve, table)
-        edges = piece_edges(curve)
-        lengths = piece_lengths(curve, edges, self)                 # (*batch, P)
-        L = lengths.sum(-1, keepdim=True)
-        grid = self.grid
-        if grid == "auto":
-            many = x.shape[-1] > SHARED_GRID_MIN_TARGETS
-            grid = "shared" if shared and many and edges.shape[-1] == 2 else "per_query"
-        if grid == "shared" and not shared:
-            raise ValueError(f"grid='shared' needs targets of shape (N,) shared by the batch; "
-                             f"got shape {tuple(x.shape)}; use grid='per_query'")
-        xs = expand_shared(x, curve)
-        loop = wrap and curve.closed
-        target = distances(xs, L, normalized, loop)
-        if grid == "shared" and not loop:
-            t = ode_invert_shared(curve, x.clamp(0.0, 1.0) if normalized else x.clamp_min(0.0),
-                                  L.squeeze(-1), normalized, self)
-        else:
-            t = ode_invert_per_query(curve, target, edges, lengths, self)
-        t = torch.where(target >= L, torch.ones_like(t), t)
-        t = torch.where(target <= 0, torch.zeros_like(t), t)
-        return zero_length(t, xs, L, normalized)
+        return ode_invert(curve, x, shared, normalized, wrap, self)
 
 
 @dataclass(frozen=True)
@@ -321,13 +320,7 @@ class Newton(Method):
     def table_for(self, curve, table=None) -> ArcLengthTable:
         if table is None:
             return self.table.build(curve)
-        if not isinstance(table, ArcLengthTable):
-            raise TypeError(f"table must be an ArcLengthTable, got {type(table).__name__}")
-        if self.table != _NEWTON_TABLE_DEFAULT:
-            raise ValueError("Newton(table=...) configures a table to build, but a prebuilt "
-                             "table= was given; drop one of them")
-        table.check_for(curve)
-        return table
+        return _checked_table(table, curve)
 
     def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
         table = self.table_for(curve, table)
@@ -338,8 +331,6 @@ class Newton(Method):
         return zero_length(t, x, L, normalized)
 
 
-_NEWTON_TABLE_DEFAULT = Table(size=None, tol=1e-6)
-
 NAMES: dict[str, type[Method]] = {"quadrature": Quadrature, "table": Table, "ode": ODE,
                                   "newton": Newton}
 """The registry: each method's short name and its config class."""
@@ -348,11 +339,14 @@ LENGTH_METHODS = ("quadrature", "ode", "table")
 INVERSION_METHODS = ("table", "ode", "newton")
 
 
-def resolve(method, allowed: tuple[str, ...], options: dict) -> Method:
+def resolve(method, allowed: tuple[str, ...], options: dict, table=None) -> Method:
     """Turn ``method`` (a name or a config object) plus keyword ``options`` into a config.
 
+    ``table`` is the caller's prebuilt table, if any: options that configure a table to
+    build (``size=``, ``tol=``…) conflict with it.
+
     Raises:
-        ValueError: an unknown name, or a bad option value.
+        ValueError: an unknown name, a bad option value, table options next to ``table``.
         TypeError: a config of a method not in ``allowed``, or an unknown option.
     """
     if isinstance(method, str):
@@ -372,4 +366,10 @@ def resolve(method, allowed: tuple[str, ...], options: dict) -> Method:
             raise TypeError(f"unknown option(s) {unknown} for method {config.name!r}; valid "
                             f"options are {sorted(names)}")
         config = dataclasses.replace(config, **options)
+        if table is not None and config.uses_table:
+            table_fields = {f.name for f in dataclasses.fields(Table)}
+            conflicting = sorted(set(options) & table_fields)
+            if conflicting:
+                raise ValueError(f"option(s) {conflicting} configure a table to build, but a "
+                                 f"prebuilt table= was given; drop one of them")
     return config

@@ -24,7 +24,8 @@ from pathlib import Path
 import torch
 
 from .curves.base import Curve
-from .motion.animation import Animation, compare_speeds
+from .diagnostics.speeds import compare_speeds
+from .motion.animation import Animation
 
 Tensor = torch.Tensor
 
@@ -142,7 +143,8 @@ def plot_speeds(curve: Curve, num_frames: int = 200, *, duration: float = 1.0,
     """Apparent speed over time of a constant-``t`` and a constant-speed animation.
 
     Both cover the curve in ``duration`` seconds; speeds are arc length per frame interval
-    over its time step ([`torcharc.apparent_speed`][torcharc.apparent_speed]), the constant speed is
+    over its time step
+    ([`apparent_speed`][torcharc.diagnostics.apparent_speed]), the constant speed is
     ``L / duration``.
 
     Args:

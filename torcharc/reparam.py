@@ -83,7 +83,15 @@ class ArcLengthCurve(Curve):
         return u
 
     def parameter_at(self, u: Tensor) -> Tensor:
-        """The base curve's ``t`` at fractions ``u``, ``(*batch, N)``."""
+        """The base curve's ``t`` at fractions ``u`` ``(N,)`` or ``(*extra, *batch, N)``."""
+        extra = u.ndim - 1 - len(self.batch_shape)
+        if u.ndim > 1 and extra > 0:
+            # Parameters batched wider than the curve: fold the extra dimensions into N.
+            lead, rest = u.shape[:extra], u.shape[extra:]
+            folded = u.movedim(tuple(range(extra)), tuple(range(-extra - 1, -1)))
+            t = self.parameter_at(folded.reshape(*rest[:-1], -1))
+            t = t.reshape(*rest[:-1], *lead, rest[-1])
+            return t.movedim(tuple(range(-extra - 1, -1)), tuple(range(extra)))
         return invert(self.base, u, method=self.config, normalized=True, table=self.table)
 
     def at_distance(self, s) -> Tensor:
@@ -194,7 +202,7 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
         step = as_float_tensor("spacing", spacing, dtype=curve.dtype, device=curve.device)
         if not bool((step > 0).all()) or not bool(torch.isfinite(step).all()):
             raise ValueError(f"spacing must be positive and finite, got {spacing!r}")
-        config = M.resolve(method, M.INVERSION_METHODS, options)
+        config = M.resolve(method, M.INVERSION_METHODS, options, table)
         table = config.table_for(curve, table)
         L = config.total_length(curve, table)
         step = step.expand(curve.batch_shape) if step.ndim else step

@@ -37,7 +37,7 @@ def arc_length(curve, t=None, *, method="quadrature", table=None, **options) -> 
     from .. import methods as M
 
     check_curve(curve)
-    config = M.resolve(method, M.LENGTH_METHODS, options)
+    config = M.resolve(method, M.LENGTH_METHODS, options, table)
     if t is not None:
         t, shared, scalar = queries("t", t, curve)
         if is_empty(curve, t):

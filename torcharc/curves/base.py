@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import abc
+
 import torch
 from torch import nn
 
@@ -11,19 +13,21 @@ from .._validation import as_float_tensor, broadcast_batch, check_device
 Tensor = torch.Tensor
 
 
-class Curve(nn.Module):
+class Curve(nn.Module, metaclass=abc.ABCMeta):
     """Abstract base of every curve: a batch of maps ``t -> P(t)`` from ``[0, 1]`` to ``R^D``.
 
     A family implements [`_derivatives`][torcharc.Curve._derivatives] (position and its exact
     ``t``-derivatives) and the properties [`batch_shape`][torcharc.Curve.batch_shape],
-    [`dim`][torcharc.Curve.dim], [`dtype`][torcharc.Curve.dtype] and
-    [`device`][torcharc.Curve.device]; everything else — speed, arc length, inversion, sampling — is
-    built on that by torcharc.
+    [`dim`][torcharc.Curve.dim], `dtype` and `device`; everything else — speed, arc length,
+    inversion, sampling — is built on that by torcharc.
 
     **Parameter convention.** ``t`` is clamped to ``[0, 1]``: a value outside is evaluated at
     the nearest end (as ``t`` creeps past 1 by rounding in animation loops, an error would
     be a trap, and a check would cost a device sync on every call). Derivatives are taken
     with respect to this global ``t``.
+
+    It is abstract: instantiating ``Curve`` (or a subclass missing one of those) raises
+    TypeError.
 
     Shape:
         - ``t``: ``(N,)`` shared by every curve of the batch, or ``(*batch, N)`` (any shape
@@ -34,22 +38,26 @@ class Curve(nn.Module):
 
     # ------------------------------------------------------------------ what a family supplies
     @property
+    @abc.abstractmethod
     def batch_shape(self) -> torch.Size:
         """Batch shape of the curves held by this module (``()`` for a single curve)."""
-        raise NotImplementedError
+        ...
 
     @property
+    @abc.abstractmethod
     def dim(self) -> int:
         """Dimension ``D`` of the space the curve lives in."""
-        raise NotImplementedError
+        ...
 
     @property
+    @abc.abstractmethod
     def dtype(self) -> torch.dtype:
-        raise NotImplementedError
+        ...
 
     @property
+    @abc.abstractmethod
     def device(self) -> torch.device:
-        raise NotImplementedError
+        ...
 
     @property
     def closed(self) -> bool:
@@ -69,6 +77,7 @@ class Curve(nn.Module):
         """
         return torch.tensor([0.0, 1.0], dtype=self.dtype, device=self.device)
 
+    @abc.abstractmethod
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
         """Return ``[P(t), P'(t), ..., P^(order)(t)]``, each of shape ``(*batch, N, D)``.
 
@@ -76,7 +85,7 @@ class Curve(nn.Module):
         ``(*batch, N)`` where ``batch`` is already broadcast with
         [`batch_shape`][torcharc.Curve.batch_shape].
         """
-        raise NotImplementedError
+        ...
 
     # ------------------------------------------------------------------ what every curve gets
     def _prepare_t(self, t) -> tuple[Tensor, bool]:

@@ -6,6 +6,8 @@ polylines) converts its data to Bezier control points per segment and is evaluat
 
 from __future__ import annotations
 
+import abc
+
 import torch
 
 from .._math import (
@@ -95,13 +97,14 @@ class PiecewiseBezier(ControlPointCurve):
     [`segment_control_points`][torcharc.PiecewiseBezier.segment_control_points].
     """
 
+    @abc.abstractmethod
     def segment_control_points(self) -> Tensor:
         """Bezier control points of every segment, shape ``(*batch, m, degree + 1, D)``."""
-        raise NotImplementedError
 
     @property
+    @abc.abstractmethod
     def num_segments(self) -> int:
-        raise NotImplementedError
+        """Number of segments ``m``."""
 
     @property
     def breakpoints(self) -> Tensor:

@@ -138,7 +138,7 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
         tol: step tolerance in ``t`` (default ``16·eps`` of the dtype).
 
     Returns:
-        [`ClosestPoint`][torcharc.ClosestPoint] ``(point, t, s, distance)``.
+        [`ClosestPoint`][torcharc.geometry.ClosestPoint] ``(point, t, s, distance)``.
 
     Raises:
         TypeError: ``curve`` not a Curve, non-floating points, non-int ``samples``,

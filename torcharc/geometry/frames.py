@@ -2,8 +2,7 @@
 
 Orientations are returned as orthonormal frames ``(tangent, normal, binormal)`` with
 ``binormal = tangent × normal`` (right-handed), as rotation matrices whose columns are
-those three vectors, or as unit quaternions ``(x, y, z, w)`` (scalar last, the glTF,
-three.js, Unity and SciPy order) made continuous along the frames (no sign flips).
+those three vectors, or as unit quaternions (see ``torcharc.geometry.rotations``).
 
 The rotation-minimising frame (RMF) is computed by the double-reflection method of Wang,
 Jüttler, Zheng and Liu, "Computation of rotation minimizing frames", ACM TOG 27(1), 2008:
@@ -24,6 +23,7 @@ from .._math import safe_norm
 from .._validation import as_float_tensor, check_finite, check_positive_int
 from ..arclength.pieces import piece_grid
 from ..curves.base import Curve
+from .rotations import matrix_to_quaternion, quaternion_continuity
 
 Tensor = torch.Tensor
 
@@ -33,9 +33,6 @@ __all__ = [
     "curvature",
     "frenet_frame",
     "look_along",
-    "matrix_to_quaternion",
-    "quaternion_continuity",
-    "quaternion_to_matrix",
     "rotation_minimizing_frame",
     "torsion",
     "unit_tangent",
@@ -130,17 +127,17 @@ class Frame(NamedTuple):
         return torch.stack([self.tangent, self.normal, self.binormal], dim=-1)
 
     def quaternion(self) -> Tensor:
-        """Unit quaternions ``(x, y, z, w)`` of [`matrix`][torcharc.Frame.matrix], continuous along
-        ``N``."""
+        """Unit quaternions ``(x, y, z, w)`` of
+        [`matrix`][torcharc.geometry.Frame.matrix], continuous along ``N``."""
         return quaternion_continuity(matrix_to_quaternion(self.matrix()))
 
     def camera_matrix(self) -> Tensor:
         """A camera looking along the tangent with ``normal`` as up (see
-        [`look_along`][torcharc.look_along])."""
+        [`look_along`][torcharc.geometry.look_along])."""
         return look_along(self.tangent, self.normal)
 
     def camera_quaternion(self) -> Tensor:
-        """Quaternions ``(x, y, z, w)`` of [`camera_matrix`][torcharc.Frame.camera_matrix],
+        """Quaternions ``(x, y, z, w)`` of [`camera_matrix`][torcharc.geometry.Frame.camera_matrix],
         continuous along ``N``."""
         return quaternion_continuity(matrix_to_quaternion(self.camera_matrix()))
 
@@ -173,7 +170,7 @@ class FrenetFrame(NamedTuple):
     defined: Tensor
 
     def frame(self) -> Frame:
-        """The [`Frame`][torcharc.Frame] ``(tangent, normal, binormal)``."""
+        """The [`Frame`][torcharc.geometry.Frame] ``(tangent, normal, binormal)``."""
         return Frame(self.tangent, self.normal, self.binormal)
 
 
@@ -262,14 +259,15 @@ def frenet_frame(curve: Curve, t) -> FrenetFrame:
 
     ``T = P'/‖P'‖``, ``N`` = the unit component of ``P''`` orthogonal to ``T`` (towards the
     centre of curvature), ``B = T × N``. ``N`` flips where the curvature passes through 0;
-    for camera paths prefer [`rotation_minimizing_frame`][torcharc.rotation_minimizing_frame].
+    for camera paths prefer
+    [`rotation_minimizing_frame`][torcharc.geometry.rotation_minimizing_frame].
 
     Args:
         curve: a 3-D [`Curve`][torcharc.Curve].
         t: curve parameters, ``(N,)``, ``(*batch, N)`` or a scalar.
 
     Returns:
-        [`FrenetFrame`][torcharc.FrenetFrame] (``defined`` marks where ``κ > 0``).
+        [`FrenetFrame`][torcharc.geometry.FrenetFrame] (``defined`` marks where ``κ > 0``).
 
     Raises:
         TypeError: ``curve`` is not a Curve.
@@ -305,7 +303,7 @@ def up_frame(curve: Curve, t, up=(0.0, 0.0, 1.0), *, roll=None) -> Frame:
         roll: optional extra turn about the tangent in radians, ``(*batch, N)`` or scalar.
 
     Returns:
-        [`Frame`][torcharc.Frame] with fields of shape ``(*batch, N, 3)``.
+        [`Frame`][torcharc.geometry.Frame] with fields of shape ``(*batch, N, 3)``.
 
     Raises:
         TypeError: ``curve`` is not a Curve.
@@ -399,7 +397,7 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
             over the whole curve).
 
     Returns:
-        [`Frame`][torcharc.Frame] with fields of shape ``(*batch, N, 3)``.
+        [`Frame`][torcharc.geometry.Frame] with fields of shape ``(*batch, N, 3)``.
 
     Raises:
         TypeError: ``curve`` is not a Curve, non-int ``samples``.
@@ -474,89 +472,6 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
     return frame
 
 
-# ---------------------------------------------------------------------------- rotations
-def matrix_to_quaternion(matrix: Tensor) -> Tensor:
-    """Unit quaternions ``(x, y, z, w)`` of rotation matrices (Shepperd's method).
-
-    The largest of ``|w|, |x|, |y|, |z|`` is computed from the diagonal and the others from
-    the off-diagonal sums, so the result is accurate for every rotation.
-
-    Args:
-        matrix: ``(..., 3, 3)`` rotation matrices.
-
-    Returns:
-        ``(..., 4)`` unit quaternions, scalar last.
-
-    Raises:
-        ValueError: a last two dimensions that are not ``(3, 3)``.
-    """
-    if matrix.ndim < 2 or matrix.shape[-2:] != (3, 3):
-        raise ValueError(f"matrix must have shape (..., 3, 3), got {tuple(matrix.shape)}")
-    m = matrix
-    r00, r01, r02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
-    r10, r11, r12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
-    r20, r21, r22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
-    diag = torch.stack([1 + r00 + r11 + r22, 1 + r00 - r11 - r22,
-                        1 - r00 + r11 - r22, 1 - r00 - r11 + r22], dim=-1)
-    root = torch.sqrt(diag.clamp(min=torch.finfo(m.dtype).tiny))       # 2|w|, 2|x|, 2|y|, 2|z|
-    a, b, c, d = root.unbind(-1)
-    # Each row is (x, y, z, w) scaled by 4·(its largest component), for one choice of it.
-    cand = torch.stack([
-        torch.stack([r21 - r12, r02 - r20, r10 - r01, a * a], dim=-1) / (2 * a)[..., None],
-        torch.stack([b * b, r01 + r10, r02 + r20, r21 - r12], dim=-1) / (2 * b)[..., None],
-        torch.stack([r01 + r10, c * c, r12 + r21, r02 - r20], dim=-1) / (2 * c)[..., None],
-        torch.stack([r02 + r20, r12 + r21, d * d, r10 - r01], dim=-1) / (2 * d)[..., None],
-    ], dim=-2)                                                          # (..., 4, 4)
-    best = diag.detach().argmax(-1)
-    q = cand.gather(-2, best[..., None, None].expand(*best.shape, 1, 4))[..., 0, :]
-    return q / safe_norm(q)[..., None]
-
-
-def quaternion_to_matrix(quaternion: Tensor) -> Tensor:
-    """Rotation matrices of quaternions ``(x, y, z, w)`` (normalised first).
-
-    Args:
-        quaternion: ``(..., 4)``, scalar last.
-
-    Returns:
-        ``(..., 3, 3)`` rotation matrices.
-
-    Raises:
-        ValueError: a last dimension that is not 4.
-    """
-    if quaternion.ndim < 1 or quaternion.shape[-1] != 4:
-        raise ValueError(f"quaternion must have shape (..., 4) (x, y, z, w), got "
-                         f"{tuple(quaternion.shape)}")
-    x, y, z, w = (quaternion / safe_norm(quaternion)[..., None]).unbind(-1)
-    rows = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ]
-    return torch.stack([torch.stack(r, dim=-1) for r in rows], dim=-2)
-
-
-def quaternion_continuity(quaternion: Tensor, dim: int = -2) -> Tensor:
-    """Flip signs so that consecutive quaternions along ``dim`` have a non-negative dot product.
-
-    ``q`` and ``-q`` are the same rotation; interpolating between neighbours of opposite sign
-    takes the long way round. The sign of each quaternion is the running product of the signs
-    of the neighbour dot products (a cumulative product, no loop).
-
-    Args:
-        quaternion: ``(..., N, 4)`` (``dim`` indexes the sequence).
-        dim: the sequence dimension (default ``-2``).
-
-    Returns:
-        quaternions of the same shape, each equal to ``±`` the input.
-    """
-    q = quaternion.movedim(dim, -2)
-    dots = (q[..., 1:, :] * q[..., :-1, :]).sum(-1).detach()
-    signs = torch.where(dots < 0, -1.0, 1.0).to(q.dtype)
-    signs = torch.cat([torch.ones_like(signs[..., :1]), signs], dim=-1).cumprod(-1)
-    return (q * signs[..., None]).movedim(-2, dim)
-
-
 def look_along(forward: Tensor, up) -> Tensor:
     """Camera rotation looking along ``forward`` with ``up`` as the top of the image.
 
@@ -583,9 +498,4 @@ def look_along(forward: Tensor, up) -> Tensor:
     u = _perpendicular(f, up)
     right = torch.linalg.cross(f, u)
     return torch.stack([right, u, -f], dim=-1)
-
-
-def angle_between(a: Tensor, b: Tensor) -> Tensor:
-    """Angle in radians between vectors ``a`` and ``b`` (``(..., D)`` -> ``(...)``)."""
-    return torch.atan2(_cross_norm(a, b), _dot(a, b))
 

@@ -45,7 +45,7 @@ def invert(curve, s, *, method="table", normalized: bool = False, table=None,
             (``size=``, ``tol=``…) next to a prebuilt ``table``.
     """
     check_curve(curve)
-    config = M.resolve(method, M.INVERSION_METHODS, options)
+    config = M.resolve(method, M.INVERSION_METHODS, options, table)
     x, shared, scalar = queries("u" if normalized else "s", s, curve)
     if is_empty(curve, x):
         config.table_for(curve, table)          # options are still checked

@@ -1,20 +1,11 @@
-"""Motion along curves: speed profiles, frames, distance-keyed data, closest points, animation.
+"""Motion along curves: speed profiles, distance-keyed data, batched animation and export.
 
-Everything here is re-exported at the top level (``torcharc.animate``,
-``torcharc.ConstantSpeed``, ...).
+The main types are re-exported at the top level (``torcharc.animate``,
+``torcharc.ConstantSpeed``, ...). Frames and closest points live in ``torcharc.geometry``,
+speed measurements in ``torcharc.diagnostics``.
 """
 
-from .animation import (
-    Animation,
-    SpeedComparison,
-    animate,
-    apparent_speed,
-    compare_speeds,
-    frame_speeds,
-    random_camera_paths,
-    surge_ratio,
-)
-from .closest import ClosestPoint, closest_point
+from .animation import Animation, animate, random_camera_paths
 from .export import (
     ANIMATION_SCHEMA,
     SAMPLES_SCHEMA,
@@ -23,20 +14,6 @@ from .export import (
     load_samples,
     save_animation,
     save_samples,
-)
-from .frames import (
-    Frame,
-    FrenetFrame,
-    curvature,
-    frenet_frame,
-    look_along,
-    matrix_to_quaternion,
-    quaternion_continuity,
-    quaternion_to_matrix,
-    rotation_minimizing_frame,
-    torsion,
-    unit_tangent,
-    up_frame,
 )
 from .keyed import DistanceKeyed, Markers
 from .profiles import (
@@ -60,40 +37,21 @@ __all__ = [
     "SCHEMA_VERSION",
     "Animation",
     "Checkpoints",
-    "ClosestPoint",
     "ConstantSpeed",
     "DistanceKeyed",
     "Ease",
     "FixedDuration",
-    "Frame",
-    "FrenetFrame",
     "Markers",
     "PiecewiseLinearSpeed",
-    "SpeedComparison",
     "SpeedFunction",
     "SpeedProfile",
     "Timeline",
     "Trapezoid",
     "animate",
-    "apparent_speed",
-    "compare_speeds",
-    "closest_point",
-    "curvature",
-    "frame_speeds",
-    "frenet_frame",
     "load_animation",
     "load_samples",
-    "look_along",
-    "matrix_to_quaternion",
-    "quaternion_continuity",
-    "quaternion_to_matrix",
     "random_camera_paths",
-    "rotation_minimizing_frame",
     "save_animation",
     "save_samples",
-    "surge_ratio",
-    "torsion",
-    "unit_tangent",
-    "up_frame",
     "wrap_distance",
 ]

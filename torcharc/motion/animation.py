@@ -5,34 +5,24 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
 
 import torch
 
 from .. import methods as M
 from .._math import safe_norm
 from .._validation import as_float_tensor, check_choice, check_positive_int
-from ..arclength.api import arc_length
 from ..arclength.table import ArcLengthTable
 from ..curves.base import Curve
 from ..curves.catmull_rom import CatmullRom
+from ..geometry.frames import Frame, frenet_frame, rotation_minimizing_frame, up_frame
+from ..geometry.rotations import matrix_to_quaternion, quaternion_continuity, quaternion_to_matrix
 from ..inverse.api import invert
-from .frames import (
-    Frame,
-    frenet_frame,
-    matrix_to_quaternion,
-    quaternion_continuity,
-    quaternion_to_matrix,
-    rotation_minimizing_frame,
-    up_frame,
-)
 from .keyed import DistanceKeyed, Markers
 from .profiles import SpeedProfile, Timeline, wrap_distance
 
 Tensor = torch.Tensor
 
-__all__ = ["Animation", "SpeedComparison", "animate", "apparent_speed", "compare_speeds",
-           "frame_speeds", "random_camera_paths", "surge_ratio"]
+__all__ = ["Animation", "animate", "random_camera_paths"]
 
 FRAMES = ("rmf", "frenet", "up", "none")
 ORIENTATIONS = ("frame", "camera")
@@ -309,11 +299,11 @@ def animate(curve: Curve, profile: SpeedProfile, *, fps: float = 30.0,
                         f"{type(profile).__name__}")
     frame = check_choice("frame", frame, FRAMES)
     orientation = check_choice("orientation", orientation, ORIENTATIONS)
-    config = M.resolve(method, M.INVERSION_METHODS, dict(options))
+    config = M.resolve(method, M.INVERSION_METHODS, dict(options), table)
     table = config.table_for(curve, table)
     length = config.total_length(curve, table)
 
-    profile = profile.to(dtype=curve.dtype, device=curve.device).bind(length)
+    profile = profile.bind(length)          # in the curve's dtype and device; never in place
     batch = tuple(curve.batch_shape)
     try:
         joint = torch.broadcast_shapes(tuple(profile.batch_shape), batch)
@@ -367,111 +357,6 @@ def animate(curve: Curve, profile: SpeedProfile, *, fps: float = 30.0,
         closed=closed, frame=frame, orientation=orientation, markers=markers,
         metadata=dict(metadata or {}),
     )
-
-
-def frame_speeds(positions: Tensor, fps: float) -> Tensor:
-    """Apparent speed between consecutive frames, ``‖P_{k+1} - P_k‖ · fps``.
-
-    What a viewer sees: a constant-speed animation gives a flat line (up to the chord/arc
-    difference), a constant-``t`` one surges where the parametrisation is uneven.
-
-    Args:
-        positions: ``(*batch, F, D)``.
-        fps: frames per second.
-
-    Returns:
-        ``(*batch, F - 1)`` speeds.
-    """
-    return safe_norm(torch.diff(positions, dim=-2)) * float(fps)
-
-
-def apparent_speed(curve: Curve, t: Tensor, tau: Tensor) -> Tensor:
-    """Speed a viewer sees: arc length between consecutive frames over their time step.
-
-    ``|s(t_{k+1}) - s(t_k)| / (τ_{k+1} - τ_k)`` with ``s`` measured by adaptive quadrature
-    ([`torcharc.arc_length`][torcharc.arc_length]), independently of how the frames were made: a
-    constant-speed animation gives a flat line, a constant-``t`` one surges where the
-    parametrisation is uneven. Unlike chords between frames
-    ([`frame_speeds`][torcharc.frame_speeds]) it is exact in tight turns.
-
-    Args:
-        curve: the animated curve.
-        t: frame parameters ``(*batch, F)``.
-        tau: frame times ``(F,)``.
-
-    Returns:
-        ``(*batch, F - 1)`` mean speeds of the frame intervals.
-    """
-    s = arc_length(curve, t)
-    return torch.diff(s, dim=-1).abs() / torch.diff(tau.to(s.dtype), dim=-1)
-
-
-def surge_ratio(speeds: Tensor) -> Tensor:
-    """Max over min of speeds along the last dimension (``inf`` if the minimum is 0).
-
-    Shape:
-        - ``speeds``: ``(*batch, N)``; returns ``(*batch,)``.
-    """
-    hi, lo = speeds.amax(-1), speeds.amin(-1)
-    return torch.where(lo > 0, hi / torch.where(lo > 0, lo, torch.ones_like(lo)),
-                       torch.full_like(hi, math.inf))
-
-
-class SpeedComparison(NamedTuple):
-    """Apparent speeds of the same motion stepped at constant ``t`` and at constant speed.
-
-    Attributes:
-        tau: frame times ``(F,)`` over ``[0, duration]``.
-        t_constant_t, t_constant_speed: frame parameters ``(*batch, F)``.
-        constant_t, constant_speed: apparent speeds ``(*batch, F - 1)`` per frame interval
-            (see [`apparent_speed`][torcharc.apparent_speed]).
-        surge_constant_t, surge_constant_speed: their max/min ratios ``(*batch,)``.
-        method: the inversion method that produced the constant-speed frames.
-    """
-
-    tau: Tensor
-    t_constant_t: Tensor
-    t_constant_speed: Tensor
-    constant_t: Tensor
-    constant_speed: Tensor
-    surge_constant_t: Tensor
-    surge_constant_speed: Tensor
-    method: str
-
-
-def compare_speeds(curve: Curve, num_frames: int = 100, *, duration: float = 1.0,
-                   method="table", table: ArcLengthTable | None = None,
-                   **options) -> SpeedComparison:
-    """The lurch and its cure in numbers: constant ``t`` against constant speed.
-
-    Both animations take ``duration`` seconds over ``num_frames`` frames from ``P(0)`` to
-    ``P(1)``: one steps ``t`` uniformly, the other ``u = s/L`` (inverted with ``method``).
-    Their apparent speeds are measured the same way, by quadrature between frames.
-
-    Args:
-        curve: any [`Curve`][torcharc.Curve].
-        num_frames: frames per animation, ``>= 2``.
-        duration: seconds.
-        method, table, **options: as [`torcharc.invert`][torcharc.invert].
-
-    Returns:
-        [`SpeedComparison`][torcharc.SpeedComparison].
-
-    Raises:
-        ValueError: ``num_frames < 2`` or ``duration <= 0``.
-    """
-    num_frames = check_positive_int("num_frames", num_frames, minimum=2)
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be a finite number > 0, got {duration!r}")
-    like = {"dtype": curve.dtype, "device": curve.device}
-    u = torch.linspace(0.0, 1.0, num_frames, **like)
-    tau = u * float(duration)
-    config = M.resolve(method, M.INVERSION_METHODS, dict(options))
-    t_s = invert(curve, u, method=config, normalized=True, table=table)
-    t_t = u.expand_as(t_s)
-    v_t, v_s = apparent_speed(curve, t_t, tau), apparent_speed(curve, t_s, tau)
-    name = method if isinstance(method, str) else type(method).__name__.lower()
-    return SpeedComparison(tau, t_t, t_s, v_t, v_s, surge_ratio(v_t), surge_ratio(v_s), name)
 
 
 def random_camera_paths(num_paths: int, num_waypoints: int = 6, *, dim: int = 3,

@@ -1,0 +1,145 @@
+"""Regression tests of the seams between entry points: methods, tables and piece grids."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+import torcharc
+from torcharc import methods
+from torcharc.geometry import closest_point, rotation_minimizing_frame
+
+F64 = torch.float64
+
+
+def _batched_breakpoints_curve():
+    ctrl = torch.randn(2, 5, 3, generator=torch.Generator().manual_seed(0), dtype=F64)
+    curve = torcharc.reparametrize(torcharc.CatmullRom(ctrl))
+    assert curve.breakpoints.shape == (2, 5)              # per-curve breakpoints
+    return curve, ctrl
+
+
+def test_motion_on_curves_with_batched_breakpoints_matches_each_curve_alone():
+    curve, ctrl = _batched_breakpoints_curve()
+    t = torch.linspace(0.0, 1.0, 9, dtype=F64)
+    frames = rotation_minimizing_frame(curve, t)
+    queries = torch.randn(2, 4, 3, generator=torch.Generator().manual_seed(1), dtype=F64)
+    closest = closest_point(curve, queries)
+    anim = torcharc.animate(curve, torcharc.Ease(1.0), fps=8)
+    assert frames.normal.shape == (2, 9, 3) and closest.t.shape == (2, 4)
+    assert anim.positions.shape == (2, 9, 3)
+    for i in range(2):
+        alone = torcharc.reparametrize(torcharc.CatmullRom(ctrl[i]))
+        torch.testing.assert_close(rotation_minimizing_frame(alone, t).normal, frames.normal[i])
+        torch.testing.assert_close(closest_point(alone, queries[i]).point, closest.point[i])
+        torch.testing.assert_close(torcharc.animate(alone, torcharc.Ease(1.0), fps=8).positions,
+                                   anim.positions[i])
+
+
+def test_piece_grid_keeps_every_edge_and_the_batch():
+    edges = torch.tensor([[0.0, 0.25, 1.0], [0.0, 0.5, 1.0]], dtype=F64)
+    grid = torcharc.arclength.pieces.piece_grid(edges, 4)
+    assert grid.shape == (2, 9)
+    torch.testing.assert_close(grid[:, ::4], edges)
+    assert bool((grid.diff(dim=-1) > 0).all())
+
+
+# ------------------------------------------------------------------ options that do not apply
+def _bezier(dtype=F64, batch=()):
+    ctrl = torch.tensor([[0.0, 0.0], [1.0, 2.0], [3.0, -1.0], [4.0, 0.5]], dtype=dtype)
+    return torcharc.Bezier(ctrl.expand(*batch, 4, 2).clone())
+
+
+def test_a_config_validates_its_fields_when_made():
+    with pytest.raises(ValueError, match=r"unknown grid 'bogus'; valid choices are "
+                                         r"\['auto', 'shared', 'per_query'\]"):
+        methods.ODE(grid="bogus")
+    with pytest.raises(ValueError, match="rtol must be a positive finite number"):
+        methods.ODE(rtol=-1.0)
+    with pytest.raises(ValueError, match="unknown solver"):
+        methods.ODE(solver="dopri9")
+    with pytest.raises(ValueError, match="unknown mode"):
+        methods.Table(mode="chords")
+    with pytest.raises(ValueError, match="tol applies to mode='integrated' only"):
+        methods.Table(mode="chord", tol=1e-3)
+    with pytest.raises(TypeError, match="size must be an int"):
+        methods.Table(size=2.5)
+    with pytest.raises(ValueError, match="nodes must be"):
+        methods.Quadrature(nodes=0)
+    with pytest.raises(TypeError, match="table must be a methods.Table"):
+        methods.Newton(table="big")
+    assert methods.Newton(table={"size": 16}).table == methods.Table(size=16)
+
+
+def test_options_that_do_not_apply_are_errors():
+    curve = _bezier()
+    s = torch.tensor([0.5, 1.0], dtype=F64)
+    table = torcharc.ArcLengthTable(curve)
+    with pytest.raises(ValueError, match="unknown grid"):
+        torcharc.arc_length(curve, method="ode", grid="bogus")
+    with pytest.raises(ValueError, match=r"option\(s\) \['grid'\] apply to inversion only"):
+        torcharc.arc_length(curve, method="ode", grid="shared")
+    with pytest.raises(ValueError, match="method 'ode' does not use one"):
+        torcharc.invert(curve, s, method="ode", table=table)
+    with pytest.raises(ValueError, match="method 'quadrature' does not use one"):
+        torcharc.arc_length(curve, table=table)
+    with pytest.raises(ValueError, match=r"option\(s\) \['size'\] configure a table to build"):
+        torcharc.invert(curve, s, table=table, size=3)
+    with pytest.raises(ValueError, match=r"configure a table to build"):
+        torcharc.sample_constant_speed(curve, 5, table=table, tol=1e-6)
+    with pytest.raises(TypeError, match=r"unknown option\(s\) \['iterations'\] for method "
+                                        r"'table'"):
+        torcharc.invert(curve, s, iterations=3)
+    with pytest.raises(TypeError, match="does not invert arc length"):
+        methods.Quadrature().invert(curve, s, shared=True, normalized=False, wrap=False)
+
+
+# ------------------------------------------------------------------ a table knows its curve
+def test_a_table_of_another_curve_is_refused():
+    line = torcharc.Bezier(torch.tensor([[0.0, 0.0], [10.0, 0.0]], dtype=F64))
+    other = torcharc.ArcLengthTable(_bezier())
+    u = torch.linspace(0, 1, 5, dtype=F64)
+    with pytest.raises(ValueError, match="table= was built for another curve"):
+        torcharc.sample_constant_speed(line, 5, table=other)
+    # Its own table gives the evenly spaced points.
+    points, _ = torcharc.sample_constant_speed(line, 5, table=torcharc.ArcLengthTable(line))
+    torch.testing.assert_close(points[:, 0], 10 * u)
+    for method in ("table", "newton"):
+        with pytest.raises(ValueError, match="built for another curve"):
+            torcharc.invert(line, u, normalized=True, method=method, table=other)
+    with pytest.raises(ValueError, match="built for another curve"):
+        torcharc.arc_length(line, method="table", table=other)
+
+
+def test_a_table_follows_its_curve_batch_dtype_and_device():
+    batched = _bezier(batch=(3,))
+    with pytest.raises(ValueError, match="built for another curve"):
+        torcharc.invert(batched, [0.5], table=torcharc.ArcLengthTable(_bezier()))
+    curve = _bezier()
+    table = torcharc.ArcLengthTable(curve)
+    curve.to(torch.float32)                               # the table was left in float64
+    with pytest.raises(ValueError, match=r"table= has dtype torch.float64 but its curve now "
+                                         r"has torch.float32"):
+        torcharc.invert(curve, torch.tensor([0.5]), table=table)
+    table.to(torch.float32)                               # moved with it: accepted again
+    assert torcharc.invert(curve, torch.tensor([0.5]), table=table).dtype == torch.float32
+
+
+def test_an_arc_length_curve_moves_its_table_and_length():
+    q = torcharc.reparametrize(_bezier())
+    names = dict(q.named_buffers())
+    assert "table.s" in names and "length" in names
+    q = q.to(torch.float32)
+    assert q.table.t.dtype == q.table.s.dtype == q.length.dtype == torch.float32
+    u = torch.linspace(0, 1, 5)
+    out = q(u)
+    assert out.dtype == torch.float32
+    torch.testing.assert_close(out.double(), torcharc.reparametrize(_bezier())(u.double()),
+                               rtol=1e-6, atol=1e-6)
+    assert "table.t" in q.state_dict()
+
+
+def test_an_ode_arc_length_curve_has_no_table():
+    q = torcharc.reparametrize(_bezier(), method="ode")
+    assert q.table is None and q.length.shape == ()
+    torch.testing.assert_close(q.length, torcharc.arc_length(_bezier()))
