@@ -88,6 +88,8 @@ plugins:
               # document several parameters at once.
               warn_missing_types: false
               warn_unknown_params: false
+            # One item per entry, "name (type, default) – description": an entry naming several
+            # parameters reads as it is written (a table would give it one type and default).
             docstring_section_style: list
             members_order: source
             show_root_heading: true

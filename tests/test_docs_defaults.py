@@ -1,0 +1,122 @@
+"""Defaults and figures that the documentation quotes are those of the code.
+
+Each check finds the sentence that quotes a default by a regular expression around it,
+reads the figure the page gives, and compares it with the value read from the code, so a
+default changed in the code fails here until the page says the same.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import re
+from pathlib import Path
+
+import pytest
+import torch
+
+import torcharc
+from torcharc.arclength import quadrature
+from torcharc.arclength.table import default_table_tol
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+WORDS = {"one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "six": 6, "eight": 8}
+
+
+def number(text: str) -> float:
+    """A figure as the pages write it: ``10^{-10}``, ``2 \\cdot 10^{-7}``, ``1e-6``, ``16 384``,
+    ``two``."""
+    text = text.strip().strip("$`").strip()
+    if text.lower() in WORDS:
+        return WORDS[text.lower()]
+    latex = re.fullmatch(r"(?:([\d.]+)\s*\\cdot\s*)?10\^\{?(-?\d+)\}?", text)
+    if latex:
+        return float(latex[1] or 1) * 10.0 ** int(latex[2])
+    return float(text.replace(" ", ""))
+
+
+def quoted(page: str, pattern: str) -> list[float]:
+    """Every figure that ``pattern``'s group ``x`` captures on ``docs/<page>``."""
+    text = (DOCS / page).read_text()
+    found = [number(m["x"]) for m in re.finditer(pattern, text)]
+    assert found, f"docs/{page} no longer has the sentence {pattern!r}: update this test"
+    return found
+
+
+def default(function, name: str):
+    return inspect.signature(function).parameters[name].default
+
+
+def _starting_intervals_per_piece() -> float:
+    """Intervals per piece of a table whose tolerance is met from the start (no refinement)."""
+    spline = torcharc.BezierSpline(torch.tensor([[0.0, 0.0], [1.0, 1.0], [2.0, 1.0], [3.0, 0.0],
+                                                 [4.0, -1.0], [5.0, -1.0], [6.0, 0.0]],
+                                                dtype=torch.float64))
+    pieces = spline.breakpoints.numel() - 1
+    return torcharc.ArcLengthTable(spline, tol=0.5).size / pieces
+
+
+FIG = r"(?P<x>\$[^$]+\$|[\d.e+-]+|\w+)"      # a figure: $...$, 1e-6, 16, two
+
+CHECKS = [
+    # The table's tolerance, float64 and float32 (Hermite interpolation).
+    ("how-it-works.md", r"With `tol` \(default " + FIG + " in float64",
+     lambda: default_table_tol(torch.float64)),
+    ("how-it-works.md", r"With `tol` \(default \$[^$]+\$ in float64, " + FIG + " in float32",
+     lambda: default_table_tol(torch.float32)),
+    ("how-it-works.md", r"\| spacing " + FIG + r" \(float64\)",
+     lambda: default_table_tol(torch.float64)),
+    ("how-it-works.md", r"\| spacing \$[^$]+\$ \(float64\), " + FIG + r" \(float32\)",
+     lambda: default_table_tol(torch.float32)),
+    ("how-it-works.md", r"starts from " + FIG + " intervals per piece",
+     lambda: _starting_intervals_per_piece()),
+    # The quadrature's tolerance, nodes and limits.
+    ("how-it-works.md", r"default `tol` " + FIG + " in float64",
+     lambda: quadrature.default_tol(torch.float64)),
+    ("how-it-works.md", r"default `tol` \$[^$]+\$ in float64, " + FIG + " in float32",
+     lambda: quadrature.default_tol(torch.float32)),
+    ("how-it-works.md", r"`tol` \$= (?P<x>[^$]+)\$ \(float64\)",
+     lambda: quadrature.default_tol(torch.float64)),
+    ("how-it-works.md", r"\(default \$n = (?P<x>\d+)\$\)", lambda: quadrature.DEFAULT_NODES),
+    ("how-it-works.md", r"after at most (?P<x>\d+) rounds", lambda: quadrature.MAX_ROUNDS),
+    ("how-it-works.md", r"reaching `max_intervals` \((?P<x>[\d ]+) per curve\)",
+     lambda: default(quadrature.adaptive_intervals, "max_intervals")),
+    ("how-it-works.md", r"`max_size`, (?P<x>[\d ]+) intervals",
+     lambda: default(torcharc.ArcLengthTable, "max_size")),
+    # Newton: its table and its iterations.
+    ("how-it-works.md", r"A table \(by default `tol=(?P<x>[^`]+)`\)",
+     lambda: torcharc.methods.Newton().table.tol),
+    ("how-it-works.md", r"batched iterations \(default (?P<x>\d+)\)",
+     lambda: torcharc.methods.Newton().iterations),
+    ("how-it-works.md", r"rounding level in float64 after " + FIG + ", the default",
+     lambda: torcharc.methods.Newton().iterations),
+    ("how-it-works.md", r"in each of " + FIG + " iterations",
+     lambda: torcharc.methods.Newton().iterations),
+    ("how-it-works.md", r"a coarse table, then (?P<x>\d+) iterations",
+     lambda: torcharc.methods.Newton().iterations),
+    # Closest point: the search's sampling and candidates.
+    ("motion.md", r"sampling the curve \((?P<x>\d+) steps per piece\)",
+     lambda: default(torcharc.geometry.closest_point, "samples")),
+    ("motion.md", r"the (?P<x>\d+) nearest chords",
+     lambda: default(torcharc.geometry.closest_point, "candidates")),
+]
+
+
+@pytest.mark.parametrize("page, pattern, value", CHECKS,
+                         ids=[f"{c[0]}:{c[1][:40]}" for c in CHECKS])
+def test_documented_default_matches_the_code(page, pattern, value):
+    expected = value()
+    for figure in quoted(page, pattern):
+        assert math.isclose(figure, expected, rel_tol=1e-12), (
+            f"docs/{page} quotes {figure:g} where the code's default is {expected:g} "
+            f"({pattern!r})")
+
+
+def test_number_reads_the_pages_notation():
+    assert number("$10^{-10}$") == 1e-10
+    assert number(r"$2 \cdot 10^{-7}$") == pytest.approx(2e-7)
+    assert number("1e-6") == 1e-6
+    assert number("16 384") == 16384
+    assert number("two") == 2
+    with pytest.raises(ValueError, match="could not convert"):
+        number("about")
