@@ -1,7 +1,22 @@
-"""One place where torcharc calls torchdiffeq, so every ODE gets the same options."""
+"""Where torcharc solves ODEs: its own batched solver, and the one torchdiffeq call site.
+
+Two backends (see [ODE][torcharc.methods.ODE]):
+
+- ``"torcharc"``: [integrate][torcharc._odeint.integrate], an explicit Dormand–Prince 5(4)
+  pair whose every state element has its own pseudo-time, step size, error test and step
+  budget. The ODEs torcharc solves are independent scalar problems stacked in one tensor
+  (one per piece of a curve, or per target), so nothing couples them: an element that needs
+  small steps takes them alone, the others finish and wait. The cost of a batch is its
+  largest step count times one evaluation of the whole state, not the product of every
+  curve's difficulties.
+- ``"torchdiffeq"``: [solve][torcharc._odeint.solve], one ``torchdiffeq.odeint`` (or
+  ``odeint_adjoint``) call with a single step size for the whole state, every torchdiffeq
+  solver available.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import torch
@@ -11,6 +26,25 @@ Tensor = torch.Tensor
 
 
 ADAPTIVE = ("dopri8", "dopri5", "bosh3", "fehlberg2", "adaptive_heun", "tsit5")
+BACKENDS = ("torcharc", "torchdiffeq")
+#: The solvers of the ``"torcharc"`` backend.
+OWN_SOLVERS = ("dopri5",)
+#: Default step budget per solve (per state element for ``"torcharc"``, per call for
+#: ``"torchdiffeq"``). Smooth pieces take 10-60 steps at the default tolerances; a start on a
+#: cusp adds about 20.
+MAX_STEPS = 2000
+
+
+class StepBudgetError(RuntimeError):
+    """An ODE solve ran out of its step budget (or its step size underflowed).
+
+    Attributes:
+        index: the first failing state element, an index into the state's shape.
+    """
+
+    def __init__(self, message: str, index: tuple[int, ...] = ()) -> None:
+        super().__init__(message)
+        self.index = index
 
 
 def linf_norm(x: Tensor) -> Tensor:
@@ -27,13 +61,18 @@ class ODEOptions:
     """How the ODE methods solve.
 
     Attributes:
-        solver: a torchdiffeq method name (``"dopri8"``, ``"dopri5"``, ``"bosh3"``, ``"rk4"``…);
-            ``None`` picks ``"dopri8"`` for float64 and ``"dopri5"`` for float32.
-        rtol, atol: tolerances passed to ``torchdiffeq.odeint`` (states are scaled to O(1),
-            so both act relatively). ``None`` picks a default for the dtype.
-        adjoint: use ``torchdiffeq.odeint_adjoint`` (memory O(1) in the number of steps)
-            instead of backpropagating through the solver's operations.
-        options: extra solver options (e.g. ``{"step_size": 1e-3}`` for fixed-step solvers).
+        solver: ``None`` picks the backend's default: ``"dopri5"`` for ``"torcharc"``;
+            ``"dopri8"`` (float64) or ``"dopri5"`` (float32) for ``"torchdiffeq"``, which
+            takes any torchdiffeq method name (``"rk4"``, ``"bosh3"``…).
+        rtol, atol: tolerances (states are scaled to O(1), so both act relatively).
+            ``None`` picks a default for the dtype and backend.
+        adjoint: ``"torchdiffeq"`` only: use ``torchdiffeq.odeint_adjoint`` (memory O(1) in
+            the number of steps) instead of backpropagating through the solver's operations.
+        options: extra torchdiffeq solver options (e.g. ``{"step_size": 1e-3}``).
+        backend: ``"torcharc"`` or ``"torchdiffeq"``; ``None`` picks ``"torchdiffeq"``
+            when a torchdiffeq-only choice is made (another ``solver``, ``options`` or
+            ``adjoint``), else ``"torcharc"``.
+        max_steps: step budget of each solve (attempted steps, rejected ones included).
     """
 
     solver: str | None = None
@@ -41,29 +80,71 @@ class ODEOptions:
     atol: float | None = None
     adjoint: bool = False
     options: dict = field(default_factory=dict)
+    backend: str | None = None
+    max_steps: int = MAX_STEPS
+
+    def __post_init__(self) -> None:
+        if self.backend is not None and self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {list(BACKENDS)} or None, got "
+                             f"{self.backend!r}")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
+            raise TypeError(f"max_steps must be an int, got {type(self.max_steps).__name__}")
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.resolved_backend == "torcharc":
+            if self.solver is not None and self.solver not in OWN_SOLVERS:
+                raise ValueError(f"solver {self.solver!r} is not available with "
+                                 f"backend='torcharc' (it has {list(OWN_SOLVERS)}); use "
+                                 f"backend='torchdiffeq' for torchdiffeq's solvers")
+            if self.options or self.adjoint:
+                what = "solver_options" if self.options else "adjoint=True"
+                raise ValueError(f"{what} applies to backend='torchdiffeq' only, got "
+                                 f"backend='torcharc'")
+
+    @property
+    def resolved_backend(self) -> str:
+        """The backend that runs: as given, else ``"torchdiffeq"`` for torchdiffeq-only
+        choices and ``"torcharc"`` otherwise."""
+        if self.backend is not None:
+            return self.backend
+        if self.options or self.adjoint or (self.solver is not None
+                                            and self.solver not in OWN_SOLVERS):
+            return "torchdiffeq"
+        return "torcharc"
 
     def solver_for(self, dtype: torch.dtype) -> str:
-        """The solver: as given, else ``"dopri8"`` in float64 (high order pays at tight
-        tolerances) and ``"dopri5"`` in float32."""
+        """The solver: as given, else ``"dopri5"`` for ``"torcharc"``; for
+        ``"torchdiffeq"`` ``"dopri8"`` in float64 (high order pays at tight tolerances) and
+        ``"dopri5"`` in float32."""
         if self.solver is not None:
             return self.solver
+        if self.resolved_backend == "torcharc":
+            return "dopri5"
         return "dopri8" if dtype == torch.float64 else "dopri5"
 
     def tolerances(self, dtype: torch.dtype) -> tuple[float, float]:
         # float32 curves are integrated in a float64 state, so a tolerance below float32's
         # 1e-6 pays: at 1e-7 dopri5 meets the 1e-5 spacing target with its dense output
         # too, and takes fewer rejected steps than at 1e-6.
-        rtol = self.rtol if self.rtol is not None else (1e-11 if dtype == torch.float64 else 1e-7)
+        if self.rtol is not None:
+            rtol = self.rtol
+        elif dtype != torch.float64:
+            rtol = 1e-7
+        else:
+            rtol = 1e-10 if self.resolved_backend == "torcharc" else 1e-11
         atol = self.atol if self.atol is not None else rtol * 1e-2
         return rtol, atol
 
 
 def solve(func, y0: Tensor, grid: Tensor, opts: ODEOptions, adjoint_params=()) -> Tensor:
-    """Integrate ``dy/dτ = func(τ, y)`` and return ``y`` at ``grid``, shape ``(len(grid), *y0)``.
+    """Integrate ``dy/dτ = func(τ, y)`` with torchdiffeq; ``y`` at ``grid``, ``(len(grid), *y0)``.
 
     Tolerances and solver follow ``y0``'s dtype; a float32 state is carried in float64
     (hundreds of steps of float32 rounding would otherwise add up to more than the
     tolerance) while the curve still evaluates in its own dtype.
+
+    Raises:
+        StepBudgetError: an adaptive solver took ``opts.max_steps`` steps.
     """
     rtol, atol = opts.tolerances(y0.dtype)
     solver = opts.solver_for(y0.dtype)
@@ -73,14 +154,201 @@ def solve(func, y0: Tensor, grid: Tensor, opts: ODEOptions, adjoint_params=()) -
     options = dict(opts.options)
     if solver in ADAPTIVE:
         options.setdefault("norm", linf_norm)
+        options.setdefault("max_num_steps", opts.max_steps)
         # Land exactly on the end of the interval. Left free, the solver may step past it
         # into a region where the curve is clamped (its speed frozen at t = 1) and return the
         # end value by dense interpolation across that kink, far less accurate than a step.
         options.setdefault("step_t", grid[-1:])
-    if opts.adjoint:
-        out = torchdiffeq.odeint_adjoint(func, y0, grid, rtol=rtol, atol=atol, method=solver,
-                                         options=options, adjoint_params=tuple(adjoint_params))
-    else:
-        out = torchdiffeq.odeint(func, y0, grid, rtol=rtol, atol=atol, method=solver,
-                                 options=options)
+    try:
+        if opts.adjoint:
+            out = torchdiffeq.odeint_adjoint(func, y0, grid, rtol=rtol, atol=atol,
+                                             method=solver, options=options,
+                                             adjoint_params=tuple(adjoint_params))
+        else:
+            out = torchdiffeq.odeint(func, y0, grid, rtol=rtol, atol=atol, method=solver,
+                                     options=options)
+    except AssertionError as err:
+        if "max_num_steps" not in str(err):
+            raise
+        raise StepBudgetError(
+            f"the torchdiffeq solve ({solver}, rtol={rtol:g}) did not finish within "
+            f"max_steps={opts.max_steps} steps; raise max_steps, loosen rtol, or use "
+            f"backend='torcharc' (a step size per curve) or method='newton'") from None
     return out.to(dtype)
+
+
+# ------------------------------------------------------------------ the batched solver
+# Dormand–Prince 5(4) (Shampine's coefficients, as in torchdiffeq), FSAL.
+_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
+_A = (
+    (),
+    (1 / 5,),
+    (3 / 40, 9 / 40),
+    (44 / 45, -56 / 15, 32 / 9),
+    (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+    (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+    (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
+)
+_E = (35 / 384 - 1951 / 21600, 0.0, 500 / 1113 - 22642 / 50085, 125 / 192 - 451 / 720,
+      -2187 / 6784 + 12231 / 42400, 11 / 84 - 649 / 6300, -1 / 60)
+# y at the step's midpoint, for the quartic dense output.
+_MID = (6025192743 / 30085553152 / 2, 0.0, 51252292925 / 65400821598 / 2,
+        -2691868925 / 45128329728 / 2, 187940372067 / 1594534317056 / 2,
+        -1776094331 / 19743644256 / 2, 11237099 / 235043384 / 2)
+_SAFETY, _GROW, _SHRINK = 0.9, 10.0, 0.2
+
+
+def _combine(y: Tensor, h: Tensor, coef: tuple[float, ...], k: list[Tensor]) -> Tensor:
+    acc = None
+    for c, ki in zip(coef, k, strict=False):
+        if c != 0.0:
+            acc = c * ki if acc is None else acc + c * ki
+    return y if acc is None else y + h * acc
+
+
+@dataclass
+class DenseSolution:
+    """The end values of [integrate][torcharc._odeint.integrate] and, if asked for, its dense
+    output: a quartic per attempted step of every element (rejected steps are empty).
+
+    Shape:
+        - ``y1``: the state's shape ``(*S,)``.
+        - ``lo``, ``hi``, ``coef``: ``(*S, I)`` and ``(5, *S, I)`` over ``I`` iterations.
+        - ``steps``: ``(*S,)``, attempted steps per element.
+    """
+
+    y1: Tensor
+    steps: Tensor
+    lo: Tensor | None = None
+    hi: Tensor | None = None
+    coef: Tensor | None = None
+    dtype: torch.dtype = torch.float64
+
+    def __call__(self, tau: Tensor, index: Tensor) -> Tensor:
+        """The solution at pseudo-times ``tau`` in ``[0, 1]`` of elements ``index``.
+
+        ``tau`` and ``index`` have the same shape ``(*batch, N)``, where the state is
+        ``(*batch, K)`` and ``index`` selects along its last axis.
+        """
+        if self.lo is None:
+            raise ValueError("this solution was computed without dense=True")
+        iters = self.lo.shape[-1]
+        k = self.hi.shape[-2]
+        flat_hi = self.hi.reshape(-1, iters)                      # (M, I), rows sorted
+        rows = (torch.arange(flat_hi.shape[0] // k, device=tau.device)
+                .reshape(*self.hi.shape[:-2], 1) * k + index).reshape(-1)
+        tq = tau.reshape(-1).to(flat_hi.dtype)
+        # One sorted key per (element, iteration): element e's ends lie in [e, e + 1/2]. The
+        # first iteration whose end reaches tau is an accepted step containing it (a
+        # rejected one has lo = hi, the end of the element's previous step). Rounding of the
+        # key can pick a neighbouring step for a tau within ~1e-11 of its end, whose
+        # polynomial is just as accurate there.
+        base = torch.arange(flat_hi.shape[0], dtype=flat_hi.dtype, device=tau.device)
+        keys = (base.unsqueeze(-1) + 0.5 * flat_hi).reshape(-1)
+        found = torch.searchsorted(keys, rows.to(keys.dtype) + 0.5 * tq)
+        it = (found - rows * iters).clamp(0, iters - 1)
+        pos = rows * iters + it
+        lo = self.lo.reshape(-1).index_select(0, pos)
+        hi = self.hi.reshape(-1).index_select(0, pos)
+        c = self.coef.reshape(5, -1).index_select(1, pos)
+        width = hi - lo
+        x = torch.where(width > 0, (tq - lo) / torch.where(width > 0, width, 1.0), 0.0)
+        out = c[4]
+        for j in (3, 2, 1, 0):
+            out = out * x + c[j]
+        return out.reshape(tau.shape).to(self.dtype)
+
+
+def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOptions, *,
+              dense: bool = False, label: Callable[[tuple[int, ...]], str] | None = None
+              ) -> DenseSolution:
+    """Solve ``dy/dτ = func(τ, y)`` from ``τ = 0`` to ``1`` for every element of ``y0`` at once.
+
+    Each element has its own ``τ``, step size and error test
+    ``|err| ≤ atol + rtol·max(|y|, |y_new|)``: ``func`` receives ``τ`` of the state's shape and
+    must treat elements independently. Runs without autograd; the callers attach gradients
+    by the implicit-function theorem. A float32 state is carried in float64.
+
+    Args:
+        func: the right-hand side, ``(τ, y) -> dy/dτ``, all of the state's shape.
+        y0: the initial state ``(*S,)``.
+        opts: tolerances and ``max_steps`` (attempted steps per element).
+        dense: keep every step's quartic interpolant (``DenseSolution.__call__``).
+        label: names a failing element for the error message (from its index).
+
+    Returns:
+        A [DenseSolution][torcharc._odeint.DenseSolution]; ``y1`` is in ``y0``'s dtype.
+
+    Raises:
+        StepBudgetError: an element used ``max_steps`` steps, or its step no longer moved
+            ``τ`` (the right-hand side is not resolvable there), or it became non-finite.
+    """
+    rtol, atol = opts.tolerances(y0.dtype)
+    dtype = y0.dtype
+    with torch.no_grad():
+        y = y0.detach().to(torch.float64)
+        tau = torch.zeros_like(y)
+        one = torch.ones_like(y)
+        h = torch.full_like(y, 1e-2)
+        steps = torch.zeros(y.shape, dtype=torch.int64, device=y.device)
+        f0 = func(tau, y).to(torch.float64)
+        done = torch.zeros(y.shape, dtype=torch.bool, device=y.device)
+        los, his, coefs = [], [], []
+        while True:
+            active = ~done
+            if not bool(active.any()):
+                break
+            last = h >= 1 - tau
+            h = torch.where(active, torch.where(last, 1 - tau, h), 0.0)
+            k = [f0]
+            for i in range(1, 7):
+                yi = _combine(y, h, _A[i], k)
+                k.append(func(tau + _C[i] * h, yi).to(torch.float64))
+            y_new = _combine(y, h, _A[6], k)                  # 5th order (row 6 = weights)
+            err = h * sum(e * ki for e, ki in zip(_E, k, strict=True) if e != 0.0)
+            scale = atol + rtol * torch.maximum(y.abs(), y_new.abs())
+            ratio = (err.abs() / scale).nan_to_num(nan=torch.inf)
+            finite = torch.isfinite(y_new)
+            accept = active & (ratio <= 1) & finite
+            tau_new = torch.where(last, one, tau + h)
+            if dense:
+                y_mid = _combine(y, h, _MID, k)
+                e0, d = y, h * f0
+                a = 2 * h * (k[6] - f0) - 8 * (y_new + y) + 16 * y_mid
+                b = h * (5 * f0 - 3 * k[6]) + 18 * y + 14 * y_new - 32 * y_mid
+                c = h * (k[6] - 4 * f0) - 11 * y - 5 * y_new + 16 * y_mid
+                los.append(tau)
+                his.append(torch.where(accept, tau_new, tau))
+                coefs.append(torch.stack([e0, d, c, b, a]))
+            tau = torch.where(accept, tau_new, tau)
+            y = torch.where(accept, y_new, y)
+            f0 = torch.where(accept, k[6], f0)
+            steps = steps + active
+            done = done | (accept & last)
+            factor = torch.where(ratio > 0, _SAFETY * ratio.pow(-0.2), _GROW)
+            factor = factor.nan_to_num(nan=_SHRINK).clamp(_SHRINK, _GROW)
+            factor = torch.where(accept, factor, factor.clamp_max(1.0))
+            h = torch.where(finite, h * factor, h * _SHRINK)
+            stuck = active & ~done & ((tau + h == tau) | (steps >= opts.max_steps))
+            if bool(stuck.any()):
+                _fail(stuck, steps, tau, opts, rtol, label)
+    if not dense:
+        return DenseSolution(y.to(dtype), steps)
+    lo = torch.stack(los, -1)
+    hi = torch.stack(his, -1)
+    coef = torch.stack(coefs, -1)
+    return DenseSolution(y.to(dtype), steps, lo, hi, coef, dtype)
+
+
+def _fail(stuck: Tensor, steps: Tensor, tau: Tensor, opts: ODEOptions, rtol: float,
+          label) -> None:
+    idx = tuple(int(i) for i in torch.nonzero(stuck)[0])
+    where = label(idx) if label is not None else f"state element {idx}"
+    count = int(stuck.sum())
+    reason = (f"used its step budget max_steps={opts.max_steps}"
+              if int(steps[idx]) >= opts.max_steps
+              else "could not make progress (its step size underflowed)")
+    raise StepBudgetError(
+        f"the ODE solve for {where} {reason} at pseudo-time {float(tau[idx]):.3g} of 1 "
+        f"({count} element(s) failed); raise max_steps, loosen rtol (now {rtol:g}), or use "
+        f"method='newton' or method='table'", idx)

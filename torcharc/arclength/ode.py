@@ -1,10 +1,16 @@
-"""Arc length by integrating ``ds/dt = ‖P'(t)‖`` with torchdiffeq.
+"""Arc length by integrating ``ds/dt = ‖P'(t)‖`` as an ODE.
 
 Every piece ``[a_j, b_j]`` of every curve is integrated at once, in its own pseudo-time
 ``σ ∈ [0, 1]`` (``t = a_j + σ (b_j - a_j)``), so the solver never steps across a joint or a
 cusp. Queries ``s(t_q)`` get states of their own, integrated from the start of their piece.
 States are divided by a rough size estimate so the tolerances act relatively for curves
 of any scale.
+
+With the ``"torcharc"`` backend every state element (piece or query) has its own step size
+and the solve runs without autograd: the gradient is attached afterwards from the
+differentiable adaptive Gauss–Legendre quadrature (the derivative of the exact length, at
+the memory of one quadrature). With ``"torchdiffeq"`` it flows through the solver (plain
+backprop, memory growing with the steps) or its adjoint (``adjoint=True``).
 """
 
 from __future__ import annotations
@@ -13,7 +19,8 @@ import torch
 from torch import nn
 
 from .._math import safe_norm
-from .._odeint import ODEOptions, solve
+from .._odeint import ODEOptions, integrate, solve
+from .quadrature import adaptive_intervals
 
 Tensor = torch.Tensor
 
@@ -54,17 +61,32 @@ def curve_tensors(curve) -> tuple[Tensor, ...]:
     return tuple(found)
 
 
-def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions) -> Tensor:
+def _label(pieces: int):
+    def label(idx: tuple[int, ...]) -> str:
+        which = f"curve {idx[:-1]}" if idx[:-1] else "the curve"
+        k = idx[-1]
+        return f"{which}, piece {k}" if k < pieces else f"{which}, query {k - pieces}"
+    return label
+
+
+def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions,
+                        pieces: int | None = None) -> Tensor:
     """``∫_{start}^{start+width} ‖P'‖ dt`` per segment by one ODE solve, ``(*batch, M)``.
 
+    With ``"torcharc"`` the values carry no gradient (see
+    [ode_arc_length][torcharc.arclength.ode.ode_arc_length]). With ``"torchdiffeq"``
     ``start`` carries no gradient; the gradient with respect to ``width`` (the queries' ``t``)
-    is attached outside the solve as ``∂/∂width = ‖P'(start + width)‖``, so the adjoint solve
-    needs only the curve's own tensors.
+    is attached outside the solve as ``∂/∂width = ‖P'(start + width)‖``, so the adjoint
+    solve needs only the curve's own tensors. ``pieces``: how many of the segments are
+    whole pieces (for error messages).
     """
     start = start.detach()
     scale = _scale(curve, start, width.detach())
     func = _SpeedAlongSegments(curve, start, width.detach(), scale)
     y0 = torch.zeros_like(start)
+    if opts.resolved_backend == "torcharc":
+        label = _label(start.shape[-1] if pieces is None else pieces)
+        return integrate(func, y0, opts, label=label).y1 * scale
     grid = torch.tensor([0.0, 1.0], dtype=start.dtype, device=start.device)
     y1 = solve(func, y0, grid, opts, adjoint_params=curve_tensors(curve))[-1] * scale
     if width.requires_grad and torch.is_grad_enabled():
@@ -74,17 +96,46 @@ def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions) -
     return y1
 
 
+def _needs_grad(curve, edges: Tensor, t: Tensor | None) -> bool:
+    if not torch.is_grad_enabled():
+        return False
+    if t is not None and t.requires_grad:
+        return True
+    return bool(curve.velocity(edges[..., :1].detach()).requires_grad)
+
+
+def ode_piece_lengths(curve, edges: Tensor, opts: ODEOptions) -> Tensor:
+    """The lengths of the curve's pieces ``(*batch, P)`` by one ODE solve."""
+    lo, hi = edges[..., :-1], edges[..., 1:]
+    y = ode_segment_lengths(curve, lo, hi - lo, opts)
+    if opts.resolved_backend == "torcharc" and _needs_grad(curve, edges, None):
+        quad = adaptive_intervals(curve, edges)
+        q = quad.s_at(curve, hi) - quad.s_at(curve, lo)
+        y = y + (q - q.detach())
+    return y
+
+
 def ode_arc_length(curve, edges: Tensor, t: Tensor | None, opts: ODEOptions):
     """Total length ``(*batch,)`` (``t=None``) or ``s(t)`` ``(*batch, N)`` by ODE."""
     lo, hi = edges[..., :-1], edges[..., 1:]
     pieces = lo.shape[-1]
+    grad = opts.resolved_backend == "torcharc" and _needs_grad(curve, edges, t)
     if t is None:
-        return ode_segment_lengths(curve, lo, hi - lo, opts).sum(-1)
-    j = torch.searchsorted(edges[..., 1:-1].contiguous(), t.detach().contiguous(), right=True)
-    a = torch.gather(lo, -1, j)
-    start = torch.cat([lo, a], -1)
-    width = torch.cat([hi - lo, t - a], -1)
-    y = ode_segment_lengths(curve, start, width, opts)
-    piece_len, partial = y[..., :pieces], y[..., pieces:]
-    piece_start = torch.cumsum(piece_len, -1) - piece_len
-    return torch.gather(piece_start, -1, j) + partial
+        out = ode_segment_lengths(curve, lo, hi - lo, opts).sum(-1)
+    else:
+        j = torch.searchsorted(edges[..., 1:-1].contiguous(), t.detach().contiguous(),
+                               right=True)
+        a = torch.gather(lo, -1, j)
+        start = torch.cat([lo, a], -1)
+        width = torch.cat([hi - lo, t - a], -1)
+        y = ode_segment_lengths(curve, start, width, opts, pieces)
+        piece_len, partial = y[..., :pieces], y[..., pieces:]
+        piece_start = torch.cumsum(piece_len, -1) - piece_len
+        out = torch.gather(piece_start, -1, j) + partial
+    if grad:
+        # The solve ran without autograd: attach the derivative of the exact s(t; θ) (and
+        # ∂s/∂t = ‖P'(t)‖) from the differentiable quadrature, values unchanged.
+        quad = adaptive_intervals(curve, edges)
+        q = quad.length.sum(-1) if t is None else quad.s_at(curve, t)
+        out = out + (q - q.detach())
+    return out

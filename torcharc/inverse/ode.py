@@ -1,15 +1,27 @@
-"""Inversion by solving ``dt/ds = 1 / ‖P'(t)‖`` directly with torchdiffeq.
+"""Inversion by solving ``dt/ds = 1 / ‖P'(t)‖`` as an ODE (see [ODE][torcharc.methods.ODE]).
 
-Two layouts (see [`torcharc.methods.ODE`][torcharc.methods.ODE]):
+The solve runs on detached values; gradients are attached afterwards by the
+implicit-function theorem, ``∂t/∂s = 1/‖P'(t)‖`` and ``∂t/∂θ = -(∂s(t; θ)/∂θ)/‖P'(t)‖``,
+with ``s(t; θ)`` from the differentiable adaptive Gauss–Legendre quadrature. So the gradient
+is that of the exact inverse whatever the solver did (no error from stepping across a joint
+or a kink, no memory for the solver's steps), and costs one quadrature of the curve.
 
-- ``"per_query"``: target ``q`` of curve ``b`` lies in piece ``j`` (found from the pieces'
-  lengths, themselves an ODE solve); its own state runs ``dt/dτ = (s_q - S_j) / ‖P'(t)‖``
-  from ``t = a_j`` over pseudo-time ``τ ∈ [0, 1]``. Any per-curve targets, never crossing a
-  joint or cusp (solved in ``w = √τ``, which makes a start on a cusp regular); state and
-  work ``O(B·N)`` per step, step count set by the hardest target.
-- ``"shared"``: targets shared by the batch are sorted and one state per curve runs
-  ``dt/ds = 1/‖P'(t)‖`` through all of them; state ``O(B)``, output by the solver's dense
-  interpolation, but steps cross piece edges (the controller shrinks steps there).
+Layouts with the ``"torcharc"`` backend (a step size per state element):
+
+- ``"shared"``: every smooth piece ``[a_j, b_j]`` of every curve is solved twice, from each
+  end towards its middle in arc length (half length ``H_j``), in the time ``w ∈ [0, 1]``
+  with ``s = H_j w²``: ``dx/dw = 2 w H_j / (‖P'(t)‖ (b_j - a_j))``, ``t = a_j + x (b_j - a_j)``
+  (or ``b_j - …``). A piece edge may be a cusp (``‖P'‖ ~ |t - a|``, ``t - a ~ √s``), which
+  ``w`` makes regular, and the solver never steps across a joint. Every target, shared
+  ``(N,)`` or per curve ``(*batch, N)``, is read from the dense output of its half: state
+  ``2·B·P`` elements, whatever ``N``.
+- ``"per_query"``: each target gets its own state, solved the same way from the nearer end
+  of its piece (state ``B·N``; no interpolation).
+
+With the ``"torchdiffeq"`` backend (one step size for the whole state): ``"per_query"`` as
+above but from the slower end of the piece; ``"shared"`` (shared targets only) solves one
+state per curve along the sorted targets and reads them from torchdiffeq's dense output,
+stepping across joints.
 """
 
 from __future__ import annotations
@@ -18,18 +30,50 @@ import torch
 from torch import nn
 
 from .._math import safe_norm
-from .._odeint import solve
-from ..arclength.ode import curve_tensors, ode_segment_lengths
+from .._odeint import integrate, solve
+from .._queries import expand_shared
+from ..arclength.ode import ode_piece_lengths
+from ..arclength.pieces import piece_edges
+from ..arclength.quadrature import adaptive_intervals
+from .implicit import attach_implicit_gradient
+from .targets import distances, zero_length
 
 Tensor = torch.Tensor
+
+GRIDS = ("auto", "shared", "per_query")
+#: With grid="auto", targets use the shared layout from this many on: below it a state per
+#: target costs little and needs no dense interpolant.
+SHARED_GRID_MIN_TARGETS = 64
+
+
+class _HalfRate(nn.Module):
+    """``dx/dw = 2 w H / (max(‖P'(t)‖, floor) · width)`` with ``t = start + sign · x · width``.
+
+    Every argument has the state's shape ``(*batch, K)``: each element is an independent
+    solve from ``start`` over an arc length ``H`` in the time ``w = √(s / H)``.
+    """
+
+    def __init__(self, curve, start: Tensor, sign: Tensor, width: Tensor, dist: Tensor,
+                 floor: Tensor) -> None:
+        super().__init__()
+        self.curve, self.start, self.sign, self.width = curve, start, sign, width
+        positive = width > 0
+        # 2 H / width, 0 on zero-width pieces (t stays at their start).
+        self.gain = torch.where(positive, 2 * dist / torch.where(positive, width, 1.0), 0.0)
+        self.floor = floor
+
+    def param(self, x: Tensor) -> Tensor:
+        return self.start + self.sign * x.clamp(0.0, 1.0) * self.width
+
+    def forward(self, w: Tensor, x: Tensor) -> Tensor:
+        v = safe_norm(self.curve.velocity(self.param(x).to(self.curve.dtype))).to(x.dtype)
+        return w * self.gain / torch.maximum(v, self.floor)
 
 
 class _InverseSpeed(nn.Module):
     """``dt/dτ = Δ / max(‖P'(t)‖, floor)``, or in ``w = √τ``: ``dt/dw = 2w Δ / max(‖P'‖, floor)``.
 
-    The ``w`` form is used per query, where every solve starts on a piece edge, which may be a
-    cusp: there ``t - a ~ √τ`` has an infinite slope in ``τ`` but is linear in ``w``, so the
-    solver meets no singularity (and away from cusps the substitution costs nothing).
+    The torchdiffeq layouts' right-hand side (one state per target, or per curve).
     """
 
     def __init__(self, curve, delta: Tensor, floor: Tensor, sqrt_time: bool = False) -> None:
@@ -45,80 +89,177 @@ class _InverseSpeed(nn.Module):
         return 2 * tau * rate if self.sqrt_time else rate
 
 
-def _attach(t: Tensor, x: Tensor, slope: Tensor) -> Tensor:
-    """Add the gradient ``∂t/∂x = slope`` (values unchanged) for an input kept out of the solve."""
-    if x.requires_grad and torch.is_grad_enabled():
-        return t + (x - x.detach()) * slope
-    return t
-
-
-def _speed(curve, t: Tensor, floor: Tensor) -> Tensor:
-    with torch.no_grad():
-        return torch.maximum(safe_norm(curve.velocity(t)), floor)
+def _label(curve, pieces: int | None):
+    """Name a failing state element ``(*batch, k)`` by its curve (and piece)."""
+    def label(idx: tuple[int, ...]) -> str:
+        which = f"curve {idx[:-1]}" if idx[:-1] else "the curve"
+        if pieces is None:
+            return f"{which}, target {idx[-1]}"
+        return f"{which}, piece {idx[-1] % pieces}"
+    return label
 
 
 def piece_lengths(curve, edges: Tensor, config) -> Tensor:
+    """The lengths of the pieces ``(*batch, P)`` by one ODE solve."""
+    return ode_piece_lengths(curve, edges, config.ode_options())
+
+
+def _choose_grid(config, opts, count: int, shared: bool, pieces: int) -> str:
+    grid = config.grid
+    if grid not in GRIDS:
+        raise ValueError(f"unknown grid {grid!r}; valid choices are {list(GRIDS)}")
+    own = opts.resolved_backend == "torcharc"
+    if grid == "auto":
+        many = count > SHARED_GRID_MIN_TARGETS
+        if own:
+            return "shared" if many else "per_query"
+        return "shared" if shared and many and pieces == 1 else "per_query"
+    if grid == "shared" and not own and not shared:
+        raise ValueError("grid='shared' with backend='torchdiffeq' needs targets of shape (N,) "
+                         "shared by the batch; use grid='per_query' or backend='torcharc'")
+    return grid
+
+
+def _needs_grad(curve, edges: Tensor, x: Tensor) -> bool:
+    if not torch.is_grad_enabled():
+        return False
+    if x.requires_grad:
+        return True
+    return bool(curve.velocity(edges[..., :1]).requires_grad)
+
+
+def ode_invert(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool, config) -> Tensor:
+    """``t(s)`` (or ``t(u)`` with ``normalized``) by ODE, gradients by the implicit function.
+
+    Args:
+        curve: the curve.
+        x: targets, ``(N,)`` when ``shared`` else ``(*batch, N)``; distances or fractions.
+        shared: whether ``x`` is shared by the batch.
+        normalized: ``x`` are fractions ``u`` of each curve's length.
+        wrap: closed curves take distances modulo their length.
+        config: an [ODE][torcharc.methods.ODE] configuration.
+
+    Returns:
+        ``t`` ``(*batch, N)``.
+
+    Raises:
+        ValueError: an unknown ``grid``; ``grid="shared"`` with per-curve targets on the
+            torchdiffeq backend.
+        StepBudgetError: a solve used up ``max_steps`` (a ``RuntimeError``).
+    """
+    opts = config.ode_options()
+    edges = piece_edges(curve)
+    grid = _choose_grid(config, opts, x.shape[-1], shared, edges.shape[-1] - 1)
+    grad = _needs_grad(curve, edges, x)
+    xs = expand_shared(x, curve)
+    with torch.no_grad():
+        lengths = piece_lengths(curve, edges, config)                   # (*batch, P)
+        L = lengths.sum(-1, keepdim=True)
+        target = distances(xs.detach(), L, normalized, wrap and curve.closed)
+        if opts.resolved_backend == "torcharc":
+            t = _own_invert(curve, target, edges, lengths, config, dense=grid == "shared")
+        elif grid == "shared" and not (wrap and curve.closed):
+            x_d = x.detach()
+            t = _torchdiffeq_shared(curve, x_d.clamp(0.0, 1.0) if normalized
+                                    else x_d.clamp_min(0.0), L.squeeze(-1), normalized, config)
+        else:
+            t = _torchdiffeq_per_query(curve, target, edges, lengths, config)
+        t = torch.where(target >= L, torch.ones_like(t), t)
+        t = torch.where(target <= 0, torch.zeros_like(t), t)
+    if grad:
+        quad = adaptive_intervals(curve, edges)
+        L_q = quad.length.sum(-1, keepdim=True)
+        floor = (config.speed_floor * L_q.detach()).clamp_min(torch.finfo(t.dtype).tiny)
+        target = distances(xs, L_q, normalized, wrap and curve.closed)
+        t = attach_implicit_gradient(curve, t, target, lambda z: quad.s_at(curve, z), floor)
+    return zero_length(t, xs.detach(), L, normalized)
+
+
+def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, config,
+                dense: bool) -> Tensor:
+    """The torcharc backend: solves from the piece ends (``dense``: two per piece, targets
+    from the dense output; else one per target from the nearer end)."""
     lo, hi = edges[..., :-1], edges[..., 1:]
-    return ode_segment_lengths(curve, lo, hi - lo, config.ode_options())
+    pieces = lo.shape[-1]
+    start_s = torch.cumsum(lengths, -1) - lengths
+    j = torch.searchsorted(start_s[..., 1:].contiguous(), target.contiguous(), right=True)
+    width = hi - lo
+    tiny = torch.finfo(target.dtype).tiny
+    floor = (config.speed_floor * lengths / width.clamp_min(tiny)).clamp_min(tiny)
+    half = lengths / 2
+    ahead = target - torch.gather(start_s, -1, j)
+    behind = torch.gather(start_s + lengths, -1, j) - target
+    forward = ahead <= torch.gather(half, -1, j)
+    opts = config.ode_options()
+    if dense:
+        one = torch.ones_like(lo)
+        func = _HalfRate(curve, torch.cat([lo, hi], -1), torch.cat([one, -one], -1),
+                         torch.cat([width, width], -1), torch.cat([half, half], -1),
+                         torch.cat([floor, floor], -1))
+        sol = integrate(func, torch.zeros_like(func.start), opts, dense=True,
+                        label=_label(curve, pieces))
+        h = torch.gather(half, -1, j)
+        dist = torch.where(forward, ahead, behind).clamp_min(0.0)
+        w = torch.where(h > 0, (dist / torch.where(h > 0, h, 1.0)).clamp(0.0, 1.0).sqrt(), 0.0)
+        x = sol(w, torch.where(forward, j, j + pieces))
+    else:
+        dist = torch.where(forward, ahead, behind).clamp_min(0.0)
+        start = torch.where(forward, torch.gather(lo, -1, j), torch.gather(hi, -1, j))
+        sign = torch.where(forward, 1.0, -1.0).to(target.dtype)
+        func = _HalfRate(curve, start, sign, torch.gather(width, -1, j), dist,
+                         torch.gather(floor, -1, j))
+        x = integrate(func, torch.zeros_like(target), opts, label=_label(curve, None)).y1
+    a, b = torch.gather(lo, -1, j), torch.gather(hi, -1, j)
+    wj = b - a
+    t = torch.where(forward, a + x.clamp(0.0, 1.0) * wj, b - x.clamp(0.0, 1.0) * wj)
+    return torch.minimum(torch.maximum(t, a), b)
 
 
-def ode_invert_per_query(curve, s: Tensor, edges: Tensor, lengths: Tensor, config) -> Tensor:
-    """``t(s)`` for absolute targets ``(*batch, N)``; ``lengths``: the pieces, ``(*batch, P)``."""
+def _torchdiffeq_per_query(curve, s: Tensor, edges: Tensor, lengths: Tensor,
+                           config) -> Tensor:
+    """torchdiffeq, one state per target ``(*batch, N)`` from the slower end of its piece."""
     lo, hi = edges[..., :-1], edges[..., 1:]
     start_s = torch.cumsum(lengths, -1) - lengths
-    j = torch.searchsorted(start_s[..., 1:].detach().contiguous(), s.detach().contiguous(),
-                           right=True)
+    j = torch.searchsorted(start_s[..., 1:].contiguous(), s.contiguous(), right=True)
     a = torch.gather(lo, -1, j)
     b = torch.gather(hi, -1, j)
     width = (hi - lo).clamp_min(torch.finfo(s.dtype).tiny)
-    mean_speed = (lengths / width).detach()
+    mean_speed = lengths / width
     floor = (config.speed_floor * torch.gather(mean_speed, -1, j)).clamp_min(
         torch.finfo(s.dtype).tiny)
     # Start each solve from the slower end of its piece: a cusp there is made regular by the
     # w = √τ time, while a cusp at the far end would make the solution's slope blow up.
-    with torch.no_grad():
-        inside_hi = torch.maximum(torch.nextafter(torch.nextafter(hi, lo), lo), lo)
-        v_ends = safe_norm(curve.velocity(torch.cat([lo, inside_hi], -1)))
-        pieces = lo.shape[-1]
-        backward = torch.gather(v_ends[..., pieces:] < v_ends[..., :pieces], -1, j)
+    inside_hi = torch.maximum(torch.nextafter(torch.nextafter(hi, lo), lo), lo)
+    v_ends = safe_norm(curve.velocity(torch.cat([lo, inside_hi], -1)))
+    pieces = lo.shape[-1]
+    backward = torch.gather(v_ends[..., pieces:] < v_ends[..., :pieces], -1, j)
     start = torch.where(backward, b, a)
     delta = s - torch.where(backward, torch.gather(start_s + lengths, -1, j),
                             torch.gather(start_s, -1, j))
-    # Δ carries the gradients of the targets and of the pieces' lengths; it stays out of the
-    # solve (an adjoint solve would otherwise re-run the length solve inside every step of
-    # its backward pass) and is attached by the implicit relation ∂t/∂Δ = 1/‖P'(t)‖.
-    func = _InverseSpeed(curve, delta.detach(), floor, sqrt_time=True)
+    func = _InverseSpeed(curve, delta, floor, sqrt_time=True)
     grid = torch.tensor([0.0, 1.0], dtype=s.dtype, device=s.device)
-    t = solve(func, start, grid, config.ode_options(), adjoint_params=curve_tensors(curve))[-1]
-    t = torch.minimum(torch.maximum(t, a), b)
-    return _attach(t, delta, 1 / _speed(curve, t, floor))
+    t = solve(func, start, grid, config.ode_options())[-1]
+    return torch.minimum(torch.maximum(t, a), b)
 
 
-def ode_invert_shared(curve, s: Tensor, L: Tensor, normalized: bool, config) -> Tensor:
-    """``t`` for 1-D targets ``(N,)`` shared by the batch: one state per curve.
+def _torchdiffeq_shared(curve, s: Tensor, L: Tensor, normalized: bool, config) -> Tensor:
+    """torchdiffeq, 1-D targets ``(N,)`` shared by the batch: one state per curve.
 
     ``s`` are absolute distances (``dt/ds = 1/‖P'‖``) or, with ``normalized``, fractions
     ``u`` (``dt/du = L/‖P'‖``); ``L`` is ``(*batch,)``.
     """
-    grid, inverse = torch.unique(s.detach(), sorted=True, return_inverse=True)
+    grid, inverse = torch.unique(s, sorted=True, return_inverse=True)
     zero = torch.zeros(1, dtype=s.dtype, device=s.device)
-    has_zero = bool(grid[0] == 0)
-    if not has_zero:
+    if not bool(grid[0] == 0):
         grid = torch.cat([zero, grid])
         inverse = inverse + 1
     batch = curve.batch_shape
-    floor = (config.speed_floor * L.detach()).clamp_min(torch.finfo(s.dtype).tiny)
+    floor = (config.speed_floor * L).clamp_min(torch.finfo(s.dtype).tiny)
     rate = L if normalized else torch.ones(batch, dtype=s.dtype, device=s.device)
-    func = _InverseSpeed(curve, rate.detach(), floor)
+    func = _InverseSpeed(curve, rate, floor)
     t0 = torch.zeros(batch, dtype=s.dtype, device=s.device)
     # Targets between steps come from the solver's dense interpolant (dopri8's: ~1e-8 of L);
     # solver_options={"step_t": targets} lands on each of them, at a cost of N steps or more.
-    path = solve(func, t0, grid, config.ode_options(), adjoint_params=curve_tensors(curve))
+    path = solve(func, t0, grid, config.ode_options())
     t = path.movedim(0, -1).index_select(-1, inverse)            # (*batch, N)
-    # Gradients of the targets and of L by the implicit relation s(t) = rate·x:
-    # ∂t/∂x = rate/‖P'(t)‖ and ∂t/∂rate = x/‖P'(t)‖.
-    if torch.is_grad_enabled() and (s.requires_grad or rate.requires_grad):
-        v = _speed(curve, t, floor.unsqueeze(-1))
-        t = _attach(t, s, rate.detach().unsqueeze(-1) / v)
-        t = _attach(t, rate.unsqueeze(-1), s.detach() / v)
     return t.clamp(0.0, 1.0)
