@@ -1,6 +1,6 @@
 """The README's promises: its quick example runs, and CI runs exactly its two commands.
 
-The Python examples of the documentation pages run here too.
+The documentation pages' code blocks run in test_docs_code.py.
 """
 
 from __future__ import annotations
@@ -122,13 +122,6 @@ def test_ci_rejects_unknown_arguments():
 
 
 # ----------------------------------------------------------------------------- docs
-@pytest.mark.parametrize("page", ["getting-started.md", "conventions.md"])
-def test_documentation_examples_run(page):
-    blocks = _blocks((ROOT / "docs" / page).read_text(), "python")
-    assert blocks, f"docs/{page} has no python example"
-    _exec_blocks(blocks, f"docs/{page}")
-
-
 def test_mkdocs_nav_lists_every_page():
     config = (ROOT / "mkdocs.yml").read_text()
     docs = ROOT / "docs"

@@ -1,0 +1,128 @@
+"""The documentation as a reader gets it: no Sphinx markup, nothing from the network.
+
+The docstrings are checked in the source (fast); the built site is checked after one
+``mkdocs build --strict`` into a scratch folder (skipped where the docs extra is missing).
+"""
+
+from __future__ import annotations
+
+import ast
+import html
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "torcharc"
+
+#: A Sphinx role, ``:meth:`x```; the docs use markdown cross-references ``[x][torcharc.x]``.
+SPHINX_ROLE = re.compile(r":(?:py:)?(?:meth|class|func|attr|mod|data|exc|obj|const|ref):`")
+
+
+def _docstrings(path: Path):
+    tree = ast.parse(path.read_text(), filename=str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            doc = ast.get_docstring(node, clean=False)
+            if doc:
+                yield getattr(node, "name", path.stem), doc
+
+
+def test_docstrings_have_no_sphinx_roles():
+    found = [f"{path.relative_to(ROOT)}: {name}: {m.group(0)}"
+             for path in sorted(PACKAGE.rglob("*.py"))
+             for name, doc in _docstrings(path)
+             for m in SPHINX_ROLE.finditer(doc)]
+    assert not found, "Sphinx roles in docstrings (write [name][torcharc.name]):\n" + "\n".join(
+        found)
+
+
+def test_sphinx_role_pattern():
+    assert SPHINX_ROLE.search("see :meth:`t_of_s`") and SPHINX_ROLE.search(":py:class:`Curve`")
+    assert not SPHINX_ROLE.search("see [`t_of_s`][torcharc.ArcLengthTable.t_of_s]")
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings")
+    out = tmp_path_factory.mktemp("site")
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet",
+                           "--site-dir", str(out)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600, env={**os.environ, "NO_MKDOCS_2_WARNING": "1"})
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out
+
+
+def _pages(site: Path) -> dict[str, str]:
+    return {p.relative_to(site).as_posix(): p.read_text() for p in site.rglob("*.html")}
+
+
+def _text(page: str) -> str:
+    """The page's visible text, roughly: tags and scripts removed, entities decoded."""
+    page = re.sub(r"<(script|style)\b.*?</\1>", " ", page, flags=re.S)
+    return html.unescape(re.sub(r"<[^>]+>", "", page))
+
+
+def test_site_has_one_page_per_api_concept(site):
+    pages = _pages(site)
+    for concept in ("curves", "arc-length", "inversion", "reparametrisation", "motion",
+                    "geometry", "diagnostics", "losses", "methods"):
+        assert f"api/{concept}/index.html" in pages, concept
+    methods = pages["api/methods/index.html"]
+    for config in ("Quadrature", "Table", "ODE", "Newton"):
+        assert f'id="torcharc.methods.{config}"' in methods, config
+    geometry = pages["api/geometry/index.html"]
+    for name in ("rotation_minimizing_frame", "closest_point", "Frame", "quaternion_to_matrix"):
+        assert f'id="torcharc.geometry.{name}"' in geometry, name
+
+
+def test_rendered_pages_have_no_sphinx_roles(site):
+    found = {name: SPHINX_ROLE.findall(_text(page)) for name, page in _pages(site).items()}
+    found = {name: roles for name, roles in found.items() if roles}
+    assert not found, found
+
+
+#: A tag that makes the browser fetch from another host.
+REMOTE = re.compile(r"<(?:script|link|img|iframe)\b[^>]*\b(?:src|href)=\"(?:https?:)?//", re.I)
+
+
+def test_remote_pattern():
+    assert REMOTE.search('<script src="https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js">')
+    assert REMOTE.search('<link rel="stylesheet" href="//fonts.googleapis.com/css?family=Roboto">')
+    assert not REMOTE.search('<script src="../assets/mathjax/tex-chtml.js">')
+    assert not REMOTE.search('<a href="https://pytorch.org">PyTorch</a>')    # a link, not a load
+
+
+def test_site_loads_nothing_from_the_network(site):
+    for name, page in _pages(site).items():
+        assert not REMOTE.search(page), f"{name}: {REMOTE.search(page).group(0)}"
+    css = "".join(p.read_text(errors="replace") for p in site.rglob("*.css"))
+    assert not re.search(r"@import\s+url\([\"']?https?:", css)
+
+
+def test_maths_renderer_ships_with_the_site(site):
+    page = _pages(site)["how-it-works/index.html"]
+    scripts = re.findall(r'<script src="([^"]+)"', page)
+    config = next(i for i, s in enumerate(scripts) if s.endswith("javascripts/mathjax.js"))
+    bundle = next(i for i, s in enumerate(scripts) if s.endswith("assets/mathjax/tex-chtml.js"))
+    assert config < bundle                      # the settings are read when MathJax starts
+    assert 'class="arithmatex"' in page
+    mathjax = site / "assets" / "mathjax"
+    assert (mathjax / "tex-chtml.js").stat().st_size > 100_000
+    assert list((mathjax / "output" / "chtml" / "fonts" / "woff-v2").glob("*.woff"))
+
+
+def test_class_bases_name_only_public_classes(site):
+    bases = re.compile(r'<p class="doc doc-class-bases">(.*?)</p>', re.S)
+    for name, page in _pages(site).items():
+        for match in bases.finditer(page):
+            shown = re.findall(r">([^<>]+)</(?:a|span)>", match.group(1))
+            assert shown and not any(b.startswith("_") for b in shown), (name, shown)
+    curves = _pages(site)["api/curves/index.html"]
+    helix = curves[curves.index('id="torcharc.Helix"'):]
+    assert re.search(r"Bases: <code><a [^>]*>Curve</a>", helix)      # not _AnalyticCurve
