@@ -149,3 +149,81 @@ def test_marker_errors():
         Markers(torch.zeros(0))
     with pytest.raises(ValueError, match="must be finite"):
         Markers([float("inf")])
+
+
+# ---------------------------------------------------------------------------- shared 1-D helper
+def _keys(rng, k: int, channels: int = 1):
+    x = np.sort(rng.uniform(-3.0, 5.0, size=k))
+    y = rng.normal(size=(k, channels))
+    return x, y
+
+
+def test_interp1d_linear_matches_numpy_interp_batched():
+    from torcharc import _interp1d as interp1d
+
+    rng = np.random.default_rng(3)
+    keys = [_keys(rng, 7, 2) for _ in range(3)]
+    x = torch.tensor(np.stack([k[0] for k in keys]))                  # (3, 7)
+    y = torch.tensor(np.stack([k[1] for k in keys]))                  # (3, 7, 2)
+    q = np.linspace(-5.0, 7.0, 121)                                    # beyond both ends
+    out = interp1d.linear(x, y, torch.tensor(q))                       # (3, 121, 2)
+    assert out.shape == (3, 121, 2)
+    for b in range(3):
+        for c in range(2):
+            ref = np.interp(q, keys[b][0], keys[b][1][:, c])
+            np.testing.assert_allclose(out[b, :, c].numpy(), ref, atol=1e-14)
+    shared = interp1d.linear(x[0], y[0], torch.tensor(q))              # (121, 2), 1-D knots
+    np.testing.assert_allclose(shared[:, 1].numpy(), np.interp(q, keys[0][0], keys[0][1][:, 1]),
+                               atol=1e-14)
+
+
+def test_interp1d_step_and_integral_against_numpy_and_scipy():
+    from scipy.integrate import quad
+
+    from torcharc import _interp1d as interp1d
+
+    rng = np.random.default_rng(5)
+    x, y = _keys(rng, 6)
+    q = np.concatenate([np.linspace(-4.0, 6.0, 57), x])               # the knots themselves too
+    step = interp1d.step(torch.tensor(x), torch.tensor(y), torch.tensor(q))[:, 0].numpy()
+    ref = y[np.clip(np.searchsorted(x, q, side="right") - 1, 0, len(x) - 1), 0]
+    np.testing.assert_array_equal(step, ref)
+    area = interp1d.linear_integral(torch.tensor(x), torch.tensor(y), torch.tensor(q))[:, 0]
+    f = lambda t: np.interp(t, x, y[:, 0])                             # noqa: E731
+    expected = [quad(f, x[0], min(max(t, x[0]), x[-1]), points=x[1:-1], limit=200)[0] for t in q]
+    np.testing.assert_allclose(area.numpy(), expected, atol=1e-12)
+
+
+def test_interp1d_hermite_matches_scipy():
+    from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
+
+    from torcharc import _interp1d as interp1d
+
+    rng = np.random.default_rng(7)
+    x, y = _keys(rng, 9)
+    xt, yt = torch.tensor(x), torch.tensor(y)
+    q = np.linspace(x[0], x[-1], 301)
+    qt = torch.tensor(q)
+    m = interp1d.pchip_slopes(xt, yt)
+    ref = PchipInterpolator(x, y[:, 0])
+    np.testing.assert_allclose(interp1d.hermite(xt, yt, m, qt)[:, 0].numpy(), ref(q), atol=1e-12)
+    np.testing.assert_allclose(interp1d.hermite(xt, yt, m, qt, derivative=True)[:, 0].numpy(),
+                               ref(q, 1), atol=1e-10)
+    cr = interp1d.central_slopes(xt, yt)[:, 0].numpy()
+    prev, nxt = np.r_[0, np.arange(8)], np.r_[np.arange(1, 9), 8]
+    np.testing.assert_allclose(cr, (y[nxt, 0] - y[prev, 0]) / (x[nxt] - x[prev]), atol=1e-14)
+    spline = CubicHermiteSpline(x, y[:, 0], cr)
+    out = interp1d.hermite(xt, yt, torch.tensor(cr)[:, None], qt)[:, 0].numpy()
+    np.testing.assert_allclose(out, spline(q), atol=1e-12)
+
+
+def test_interp1d_promotes_dtypes_and_is_differentiable():
+    from torcharc import _interp1d as interp1d
+
+    x = torch.tensor([0.0, 1.0, 3.0])                                   # float32 knots
+    y = torch.tensor([[0.0], [2.0], [1.0]], dtype=F64, requires_grad=True)
+    q = torch.tensor([0.5, 2.0], dtype=F64, requires_grad=True)
+    assert interp1d.linear(x, y, q).dtype == F64
+    assert torch.autograd.gradcheck(
+        lambda y, q: interp1d.hermite(x.double(), y, interp1d.pchip_slopes(x.double(), y), q),
+        (y, q))

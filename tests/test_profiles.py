@@ -347,3 +347,198 @@ def test_float32_and_dtype_follow_parameters():
     assert p64.distance(torch.tensor([1.0], dtype=F64)).dtype == F64
     mixed = ConstantSpeed(1.0, length=torch.tensor(2.0, dtype=F64))
     assert mixed.dtype == F64
+
+
+# ---------------------------------------------------------------------------- modules
+def _profiles(dtype=F64) -> dict:
+    """One profile of each kind, built from tensors of ``dtype``."""
+    t = lambda *x: torch.tensor(x if len(x) > 1 else x[0], dtype=dtype)  # noqa: E731
+    rates = t(1.0, 2.0)
+    return {
+        "constant": ConstantSpeed(t(2.0, 4.0), length=t(10.0)),
+        "fixed": FixedDuration(t(4.0), length=t(8.0, 2.0)),
+        "ease": Ease(t(3.0), t(7.0), kind="sine", ease="in"),
+        "trapezoid": Trapezoid(t(10.0), a_max=t(1.0), v_max=t(2.0)),
+        "speed-keys": PiecewiseLinearSpeed(t(0.0, 1.0, 2.5), t(0.0, 3.0, 1.0)),
+        "checkpoints": Checkpoints(t(0.0, 4.0, 12.0), t(0.0, 10.0, 40.0), ends="rest"),
+        "function": SpeedFunction(lambda tau: rates[:, None] * (1.0 + tau), t(2.0),
+                                  rtol=1e-6),
+    }
+
+
+def test_speed_profile_is_an_abstract_module():
+    from torcharc import SpeedProfile
+    from torcharc.motion.profiles.base import LengthProfile
+
+    with pytest.raises(TypeError, match="abstract"):
+        SpeedProfile()
+    with pytest.raises(TypeError, match="abstract"):
+        LengthProfile()
+
+    class NoSpeed(SpeedProfile):
+        duration = torch.tensor(1.0)
+
+        def _distance(self, tau):
+            return tau
+
+    with pytest.raises(TypeError, match="abstract.*_speed"):
+        NoSpeed()
+    assert all(isinstance(p, torch.nn.Module) for p in _profiles().values())
+
+
+@pytest.mark.parametrize("name", list(_profiles()))
+def test_to_float32_moves_buffers_and_results_keep_the_dtype(name):
+    p = _profiles()[name]
+    tau64 = torch.tensor([0.5, 1.5, 2.0], dtype=F64)
+    before = p.distance(tau64)
+    assert p.to(torch.float32) is p                          # torch's in-place .to()
+    assert p.dtype == torch.float32 and not p.dtype_free
+    assert {b.dtype for b in p.buffers()} == {torch.float32}
+    for tau in ([0.5, 1.5, 2.0], torch.tensor([0.5, 1.5, 2.0]), 1.5):
+        assert p.distance(tau).dtype == torch.float32
+        assert p.speed(tau).dtype == torch.float32
+        assert p(tau).dtype == torch.float32
+    assert p.duration.dtype == torch.float32
+    assert Timeline(p, fps=10).frame_times(4).dtype == torch.float32
+    torch.testing.assert_close(p.distance(tau64.float()), before.float(), rtol=1e-5, atol=1e-5)
+    # a float64 tau promotes the result, as torch's own type promotion would
+    assert p.distance(tau64).dtype == F64
+    assert p.double().dtype == F64 and p.distance([1.0]).dtype == F64
+
+
+@pytest.mark.parametrize("name", list(_profiles()))
+def test_state_dict_round_trips(name):
+    source = _profiles()[name]
+    state = source.state_dict()
+    assert set(state) == {n for n, b in source.named_buffers()}
+    target = _profiles()[name]
+    with torch.no_grad():                                   # a different profile of the kind
+        next(target.buffers()).mul_(1.5)
+    tau = torch.tensor([0.3, 1.0, 2.2], dtype=F64)
+    assert not torch.allclose(target.distance(tau), source.distance(tau))
+    target.load_state_dict(state)
+    torch.testing.assert_close(target.distance(tau), source.distance(tau))
+    torch.testing.assert_close(target.speed(tau), source.speed(tau))
+    assert set(ConstantSpeed(2.0).state_dict()) == {"v"}     # no length yet: no entry
+
+
+def test_numbers_stay_exact_until_a_dtype_is_chosen():
+    p = ConstantSpeed(0.1, length=1.0)
+    assert p.dtype_free and p.dtype == torch.get_default_dtype()
+    tau = torch.tensor([1.0, 3.0], dtype=F64)
+    assert torch.equal(p.distance(tau), torch.tensor(0.1, dtype=F64) * tau)     # exact 0.1
+    assert p.distance(tau.float()).dtype == torch.float32
+    assert p.distance([1.0]).dtype == torch.get_default_dtype()
+    assert p.dtype_free                                      # evaluation leaves it as it is
+    exact = ConstantSpeed(0.1, length=1.0).double()
+    assert float(exact.v) == 0.1 and exact.distance([1.0]).dtype == F64
+    assert ConstantSpeed(0.1).float().dtype == torch.float32
+    moved = ConstantSpeed(0.1).to("cpu")                     # a device alone: the default dtype
+    assert moved.dtype == torch.get_default_dtype() and not moved.dtype_free
+    mixed = ConstantSpeed(0.1, length=torch.tensor(2.0, dtype=torch.float32))
+    assert mixed.v.dtype == torch.float32 and not mixed.dtype_free
+
+
+def test_bind_returns_a_new_profile_and_leaves_self_alone():
+    p = FixedDuration(4.0)
+    bound = p.bind(torch.tensor([8.0, 2.0], dtype=F64))
+    assert bound is not p and p.length is None and p.dtype_free
+    assert bound.length.dtype == F64 and bound.T.dtype == F64
+    keys = Checkpoints(torch.tensor([0.0, 2.0]), torch.tensor([0.0, 1.0]))   # float32
+    cast = keys.bind(torch.tensor(5.0, dtype=F64))
+    assert cast.dtype == F64 and keys.dtype == torch.float32
+    assert keys.bind(5.0) is keys
+    with pytest.raises(TypeError, match="length must be a floating-point tensor"):
+        FixedDuration(1.0).bind(torch.tensor(3))
+
+
+def test_animate_leaves_the_profile_as_it_is():
+    from torcharc import CatmullRom, animate
+
+    curve = CatmullRom(torch.tensor([[0.0, 0.0], [1.0, 2.0], [3.0, 0.0]], dtype=F64))
+    profile = Ease(2.0)
+    anim = animate(curve, profile, fps=5, size=64)
+    assert profile.length is None and profile.dtype_free
+    assert anim.s.dtype == F64
+    keys = Checkpoints(torch.tensor([0.0, 2.0]), torch.tensor([0.0, 1.0]))
+    animate(curve, keys, fps=5, size=64)
+    assert keys.dtype == torch.float32
+
+
+def test_gradients_flow_through_to():
+    v = torch.tensor(2.0, dtype=F64, requires_grad=True)
+    p = ConstantSpeed(v, length=10.0).to(torch.float32)
+    p.distance(torch.tensor([1.5])).sum().backward()
+    assert math.isclose(float(v.grad), 1.5, rel_tol=1e-6)
+
+
+def test_repr_names_the_kind():
+    assert "Ease(kind='smoothstep', ease='in-out', length=None)" == repr(Ease(1.0))
+    assert "batch_shape=(2,)" in repr(_profiles()["constant"])
+
+
+# ---------------------------------------------------------------------------- ODE config
+@pytest.mark.parametrize("dtype", [F64, torch.float32])
+def test_speed_function_closed_form_through_the_ode_method(dtype):
+    from torcharc import methods
+
+    tau = torch.tensor([0.0, 0.25, 1.0, 1.7, 3.0], dtype=dtype)
+    exact = lambda x: x + 0.5 * x * x                                  # noqa: E731  v = 1 + τ
+    default = SpeedFunction(lambda t: 1.0 + t, torch.tensor(3.0, dtype=dtype))
+    tol = 1e-10 if dtype == F64 else 1e-6
+    torch.testing.assert_close(default.distance(tau), exact(tau), rtol=tol, atol=tol)
+    config = SpeedFunction(lambda t: 1.0 + t, 3.0, method=methods.ODE(solver="dopri5",
+                                                                     rtol=1e-9, atol=1e-12))
+    assert config.method.solver == "dopri5"
+    torch.testing.assert_close(config.distance(tau), exact(tau), rtol=tol, atol=tol)
+    assert config.distance(tau).dtype == dtype
+    fixed = SpeedFunction(lambda t: 1.0 + t, 3.0, solver="rk4",
+                          solver_options={"step_size": 0.25})     # exact on its steps
+    on_steps = torch.tensor([0.25, 1.0, 1.75, 3.0], dtype=dtype)
+    torch.testing.assert_close(fixed.distance(on_steps), exact(on_steps), rtol=tol, atol=tol)
+
+
+def test_speed_function_adjoint_with_a_module():
+    class Rate(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.a = torch.nn.Parameter(torch.tensor(1.5, dtype=F64))
+
+        def forward(self, tau):
+            return self.a * (1.0 + tau)
+
+    rate = Rate()
+    p = SpeedFunction(rate, 2.0, adjoint=True, rtol=1e-10, atol=1e-12)
+    s = p.distance(torch.tensor([2.0], dtype=F64))              # a (τ + τ²/2) = 4a
+    assert math.isclose(float(s.detach()), 6.0, rel_tol=1e-9)
+    s.sum().backward()
+    assert math.isclose(float(rate.a.grad), 4.0, rel_tol=1e-6)
+    assert list(p.state_dict()) == ["T"]                        # fn is not a submodule
+
+
+def test_speed_function_options_that_do_not_apply():
+    from torcharc import methods
+
+    fn = lambda t: 1.0 + t                                          # noqa: E731
+    with pytest.raises(ValueError, match=r"method='dopri5' is a torchdiffeq solver.*solver="):
+        SpeedFunction(fn, 1.0, method="dopri5")
+    with pytest.raises(ValueError, match=r"\['grid'\] of method 'ode' apply to inversion only"):
+        SpeedFunction(fn, 1.0, grid="shared")
+    with pytest.raises(ValueError, match=r"speed_floor.*inversion only"):
+        SpeedFunction(fn, 1.0, method=methods.ODE(speed_floor=1e-3))
+    with pytest.raises(TypeError, match=r"unknown option\(s\) \['tol'\]"):
+        SpeedFunction(fn, 1.0, tol=1e-3)
+    with pytest.raises(ValueError, match="rtol must be a positive finite number"):
+        SpeedFunction(fn, 1.0, rtol=-1.0)
+    with pytest.raises(ValueError, match="unknown solver 'magic'"):
+        SpeedFunction(fn, 1.0, solver="magic")
+    with pytest.raises(TypeError, match="method must be one of \\['ode'\\]"):
+        SpeedFunction(fn, 1.0, method=methods.Table())
+    with pytest.raises(ValueError, match="unknown method 'table'"):
+        SpeedFunction(fn, 1.0, method="table")
+    with pytest.raises(ValueError, match=r"\['rtol'\] do not apply with antiderivative="):
+        SpeedFunction(fn, 1.0, antiderivative=lambda t: t + 0.5 * t * t, rtol=1e-9)
+    with pytest.raises(ValueError, match=r"\['method'\] do not apply with antiderivative="):
+        SpeedFunction(fn, 1.0, antiderivative=lambda t: t, method=methods.ODE())
+    with pytest.raises(ValueError, match="adjoint=True needs fn to be an nn.Module"):
+        SpeedFunction(fn, 1.0, adjoint=True)
