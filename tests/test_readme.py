@@ -20,6 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 CI = ROOT / ".ci" / "run"
 
+CPU_TORCH_COMMAND = "pip install torch --index-url https://download.pytorch.org/whl/cpu"
 INSTALL_COMMAND = 'pip install -e ".[dev]" && python -m torcharc demo'
 TEST_COMMAND = "python -m pytest"
 
@@ -54,15 +55,16 @@ def test_readme_quick_example_runs():
     assert factor > 1.0
 
 
-def test_readme_quick_start_has_exactly_the_two_commands():
+def test_readme_quick_start_has_the_cpu_torch_then_the_two_commands():
     quick = _section(README.read_text(), "Quick start")
     commands = [b.strip() for b in _blocks(quick, "bash")]
-    assert commands == [INSTALL_COMMAND, TEST_COMMAND]
-    assert len(FENCE.findall(quick)) == 2, "the Quick start must hold only the two commands"
-    # Each block follows the marker that .ci/run reads it by.
+    # PyTorch's CPU-only wheel index (as its install selector shows it) before the install.
+    assert commands == [CPU_TORCH_COMMAND, INSTALL_COMMAND, TEST_COMMAND]
+    assert len(FENCE.findall(quick)) == 3, "the Quick start must hold only these commands"
+    # Each of the two follows the marker that .ci/run reads it by.
     for marker, command in [("install-command", INSTALL_COMMAND), ("test-command", TEST_COMMAND)]:
         assert re.search(rf"<!-- {marker} -->\n```bash\n{re.escape(command)}\n```", quick)
-    assert "pip install torch==2.13.0" in quick
+    assert "torch==2.13.0" not in README.read_text()          # CI's pin is CI's own
 
 
 # ----------------------------------------------------------------------------- .ci/run
