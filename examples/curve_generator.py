@@ -215,6 +215,11 @@ def plot(path: Path, model, problems, history, show: int = 6) -> None:
     plt.close(fig)
 
 
+#: ``--quick``: a tiny run of the same code path, in seconds, for tests and a first look;
+#: options given explicitly still override it.
+QUICK = {"train_size": 64, "test_size": 16, "batch": 16, "steps": 12}
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -231,6 +236,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--device", default="auto", help="'auto', 'cpu', 'cuda', ...")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--quick", action="store_true",
+                   help="a tiny run in seconds: " + " ".join(
+                       f"--{k.replace('_', '-')} {v}" for k, v in QUICK.items()))
+    if p.parse_known_args(argv)[0].quick:
+        p.set_defaults(**QUICK)
     return p.parse_args(argv)
 
 

@@ -74,6 +74,11 @@ def flat_parameters(model: torch.nn.Module) -> torch.Tensor:
     return torch.cat([p.detach().reshape(-1).cpu() for p in model.parameters()])
 
 
+#: ``--quick``: a tiny run of the same code path, in seconds, for tests and a first look;
+#: options given explicitly still override it.
+QUICK = {"train_size": 64, "test_size": 16, "batch": 16, "steps": 30}
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -87,6 +92,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--device", default="auto", help="'auto', 'cpu' (gloo) or 'cuda' (nccl)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--quick", action="store_true",
+                   help="a tiny run in seconds: " + " ".join(
+                       f"--{k.replace('_', '-')} {v}" for k, v in QUICK.items()))
+    if p.parse_known_args(argv)[0].quick:
+        p.set_defaults(**QUICK)
     return p.parse_args(argv)
 
 

@@ -2,7 +2,7 @@
 
 Objects move at constant speed along unknown smooth paths and are seen, with noise, at
 random times ``τ ∈ [0, 1]``. Each path is modelled by a B-spline (one batch of curves, fitted
-together) and the first one also by an :class:`~torcharc.MLPCurve`. A constant-speed object
+together) and the first one also by a ``torcharc.MLPCurve``. A constant-speed object
 is at ``Q(τ) = P(t(τ·L))``, the model reparametrised by arc length, so the loss compares
 ``Q(τ_k)`` with the observations; the inversion ``t(u)`` is torcharc's table lookup, and the
 gradients flow through it into the control points.
@@ -166,6 +166,11 @@ def plot(path: Path, truth, tau, y, spline, spline_start, mlp, show: int) -> Non
     plt.close(fig)
 
 
+#: ``--quick``: a tiny run of the same code path, in seconds, for tests and a first look;
+#: options given explicitly still override it.
+QUICK = {"curves": 3, "observations": 12, "control_points": 6, "steps": 12}
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -184,6 +189,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--device", default="auto", help="'auto', 'cpu', 'cuda', 'cuda:1', ...")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.add_argument("--quick", action="store_true",
+                   help="a tiny run in seconds: " + " ".join(
+                       f"--{k.replace('_', '-')} {v}" for k, v in QUICK.items()))
+    if p.parse_known_args(argv)[0].quick:
+        p.set_defaults(**QUICK)
     return p.parse_args(argv)
 
 

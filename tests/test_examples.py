@@ -1,4 +1,4 @@
-"""Every example runs end to end at a tiny size through its ``main()`` and learns something."""
+"""Every example runs end to end in its ``--quick`` mode through ``main()`` and learns."""
 
 from __future__ import annotations
 
@@ -28,10 +28,8 @@ def _is_png(path: Path) -> bool:
     return path.is_file() and path.read_bytes()[:8] == PNG_SIGNATURE
 
 
-FIT = ["--curves", "3", "--observations", "12", "--control-points", "6", "--steps", "12",
-       "--no-progress"]
-GENERATOR = ["--train-size", "64", "--test-size", "16", "--batch", "16", "--steps", "12",
-             "--no-progress"]
+FIT = ["--quick", "--no-progress"]
+GENERATOR = ["--quick", "--no-progress"]
 
 
 def test_fit_trajectories(tmp_path, capsys):
@@ -42,6 +40,16 @@ def test_fit_trajectories(tmp_path, capsys):
     assert result["spline_rms_error"] > 0 and _is_png(out)
     printed = capsys.readouterr().out
     assert "RMS error to the true motion" in printed and str(out) in printed
+
+
+@pytest.mark.parametrize("name", ["fit_trajectories", "curve_generator", "ddp_train"])
+def test_quick_mode_is_small_and_explicit_options_override_it(name):
+    module = load(name)
+    full, quick = module.parse_args([]), module.parse_args(["--quick"])
+    assert module.QUICK and all(getattr(quick, k) == v for k, v in module.QUICK.items())
+    assert all(getattr(quick, k) < getattr(full, k) for k in module.QUICK)
+    assert module.parse_args(["--quick", "--steps", "3"]).steps == 3
+    assert module.parse_args(["--steps", "3", "--quick"]).steps == 3
 
 
 def test_fit_trajectories_without_figure(tmp_path, monkeypatch):
@@ -85,7 +93,7 @@ def test_generated_problems_block_the_straight_line():
 def test_ddp_example_runs_as_one_process(tmp_path, monkeypatch):
     for var in ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT"):
         monkeypatch.delenv(var, raising=False)
-    args = [*GENERATOR, "--steps", "30", "--device", "cpu", "--output", str(tmp_path)]
+    args = ["--quick", "--no-progress", "--device", "cpu", "--output", str(tmp_path)]
     result = load("ddp_train").main(args)
     assert result["world_size"] == 1 and result["loss_final"] < result["loss_start"]
     assert (tmp_path / "pathnet.pt").is_file() and (tmp_path / "parameters_rank0.pt").is_file()
