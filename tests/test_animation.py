@@ -280,3 +280,114 @@ def test_docs_motion_examples_run(tmp_path, monkeypatch):
         exec(compile(block, "docs/motion.md", "exec"), namespace)
     assert namespace["positions"].shape == namespace["anim"].positions.shape
     assert (tmp_path / "cameras.npz").is_file()
+
+
+# ---------------------------------------------------------------------------- batch indexing
+PER_CURVE = ("t", "s", "s_unwrapped", "speed", "positions", "tangents", "normals",
+             "binormals", "orientations", "length")
+
+
+@pytest.fixture(scope="module")
+def grid_anim():
+    """Six 3-D paths as a (2, 3) batch, with per-curve markers and periods."""
+    curve = CatmullRom(paths(6, closed=True).points.reshape(2, 3, -1, 3), closed=True)
+    markers = Markers(torch.rand(2, 3, 2, dtype=F64, generator=torch.Generator().manual_seed(1)),
+                      ["a", "b"], period=torch.full((2, 3), 50.0, dtype=F64))
+    return animate(curve, Ease(1.0), fps=6, mode="loop", markers=markers,
+                   metadata={"scene": 1})
+
+
+@pytest.mark.parametrize("index", [1, (0, 2), slice(1, 3), (slice(None), [2, 0]),
+                                   (Ellipsis, 1), torch.tensor([True, False]), None])
+def test_indexing_selects_curves_of_every_field(grid_anim, index):
+    part = grid_anim[index]
+    key = index if isinstance(index, tuple) else (index,)
+    assert part.batch_shape == grid_anim.length[key].shape
+    for name in PER_CURVE:
+        full = getattr(grid_anim, name)
+        trailing = full.ndim - grid_anim.length.ndim
+        assert torch.equal(getattr(part, name), full[(*key, *(slice(None),) * trailing)]), name
+    assert part.tau is grid_anim.tau and part.metadata == {"scene": 1}
+    assert (part.fps, part.mode, part.closed) == (grid_anim.fps, "loop", True)
+    d = grid_anim.markers.distances[(*key, slice(None))]
+    assert torch.equal(part.markers.distances, d) and part.markers.names == ["a", "b"]
+    assert part.markers.period.shape == part.batch_shape
+
+
+def test_indexing_a_curve_matches_animating_it_alone(grid_anim):
+    one = grid_anim[1, 2]
+    assert one.positions.shape == (grid_anim.num_frames, 3) and one.length.shape == ()
+    alone = animate(CatmullRom(paths(6, closed=True).points[5], closed=True), Ease(1.0), fps=6,
+                    mode="loop")
+    torch.testing.assert_close(one.positions, alone.positions, rtol=1e-9, atol=1e-9)
+
+
+def test_indexing_errors(grid_anim):
+    with pytest.raises(IndexError, match=r"does not fit an animation of batch shape \(2, 3\)"):
+        grid_anim[0, 1, 2]                           # the third index would address frames
+    with pytest.raises(IndexError, match="does not fit"):
+        grid_anim[5]
+    with pytest.raises(IndexError, match=r"batch shape \(\)"):
+        grid_anim[0, 0][0]
+
+
+def test_concat_inverts_slicing(grid_anim):
+    for dim, parts in ((0, [grid_anim[:1], grid_anim[1:]]),
+                       (1, [grid_anim[:, :1], grid_anim[:, 1:]]),
+                       (-1, [grid_anim[:, i:i + 1] for i in range(3)])):
+        joined = torcharc.Animation.concat(parts, dim=dim)
+        for name in PER_CURVE + ("tau",):
+            assert torch.equal(getattr(joined, name), getattr(grid_anim, name)), (dim, name)
+        assert torch.equal(joined.markers.distances, grid_anim.markers.distances)
+        assert torch.equal(joined.markers.period, grid_anim.markers.period)
+    assert torcharc.Animation.concat([grid_anim]).positions is not None
+
+
+def test_concat_of_separate_animations_matches_one_batch():
+    curves = paths(4)
+    whole = animate(curves, ConstantSpeed(3.0), fps=4, num_frames=9)
+    parts = [animate(CatmullRom(curves.points[i:i + 2]), ConstantSpeed(3.0), fps=4, num_frames=9)
+             for i in (0, 2)]
+    joined = torcharc.Animation.concat(parts)
+    assert joined.batch_shape == (4,) and joined.markers is None
+    for name in PER_CURVE:
+        torch.testing.assert_close(getattr(joined, name), getattr(whole, name), rtol=1e-8,
+                                   atol=1e-8)
+
+
+def test_shared_markers_stay_shared():
+    curves = paths(2)
+    markers = Markers(torch.tensor([1.0, 2.0], dtype=F64), ["x", "y"])
+    anim = animate(curves, Ease(1.0), fps=4, markers=markers)
+    joined = torcharc.Animation.concat([anim[:1], anim[1:]])
+    assert torch.equal(joined.markers.distances, markers.distances)
+    assert joined.events() == anim.events()
+
+
+def test_concat_errors(grid_anim):
+    a = grid_anim[:1]
+    concat = torcharc.Animation.concat
+    with pytest.raises(ValueError, match="at least one animation"):
+        concat([])
+    with pytest.raises(TypeError, match=r"animations\[1\] must be an Animation, got dict"):
+        concat([a, {}])
+    with pytest.raises(TypeError, match="dim must be an int, got float"):
+        concat([a, a], dim=0.0)
+    with pytest.raises(ValueError, match=r"dim must be a batch dimension in \[-2, 2\)"):
+        concat([a, a], dim=2)                      # would join frames
+    other_fps = animate(CatmullRom(paths(3, closed=True).points, closed=True), Ease(1.0),
+                        fps=5, mode="loop")
+    with pytest.raises(ValueError, match=r"animations\[1\] has fps 5.0, animations\[0\] has 6.0"):
+        concat([grid_anim[0], other_fps])
+    with pytest.raises(ValueError, match="metadata"):
+        concat([a, type(a)(**{**a.__dict__, "metadata": {"scene": 2}})])
+    with pytest.raises(ValueError, match="other frame times tau"):
+        concat([a, type(a)(**{**a.__dict__, "tau": a.tau + 1.0})])
+    with pytest.raises(ValueError, match=r"batch shape \(1, 2\), which differs from \(1, 3\)"):
+        concat([a, grid_anim[:1, :2]])
+    with pytest.raises(ValueError, match="no markers or markers with the same names"):
+        concat([a, type(a)(**{**a.__dict__, "markers": None})])
+    with pytest.raises(ValueError, match=r"differ in which of \['normals', 'binormals'\]"):
+        concat([a, type(a)(**{**a.__dict__, "normals": None, "binormals": None})])
+    with pytest.raises(ValueError, match="dtype torch.float32"):
+        concat([a, type(a)(**{**a.__dict__, "positions": a.positions.float()})])

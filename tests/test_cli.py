@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import math
 import os
 import re
 import subprocess
@@ -16,7 +15,8 @@ import torch
 from scipy.integrate import quad
 
 import torcharc
-from torcharc.cli import DEMO_WAYPOINTS, main, segment_lengths
+from torcharc import cli
+from torcharc.cli import DEMO_WAYPOINTS, main
 
 ROW = re.compile(
     r"^\s*(?P<k>\d+)\s+(?P<a>\([^)]*\))\s+(?P<b>\([^)]*\))\s+(?P<chord>[\d.]+)\s+"
@@ -152,27 +152,47 @@ def test_demo_counts_frames_per_segment(demo, reference, frames):
         assert at_s[0] < at_t[0] / 3
 
 
-def test_demo_intervals_option(reference):
-    _, rows, _, _ = _run_demo("--intervals", "4")
-    ref_lengths, _ = reference
-    np.testing.assert_allclose([float(r["length"]) for r in rows], ref_lengths, atol=1e-3)
+def test_demo_lengths_come_from_the_library(demo):
+    # The pieces' lengths are torcharc.arc_length at the breakpoints, differenced: the
+    # command line has no quadrature of its own.
+    _, rows, total, _ = demo
+    curve = torcharc.CatmullRom(torch.tensor(DEMO_WAYPOINTS, dtype=torch.float64), alpha=0.0)
+    lengths = torcharc.arc_length(curve, curve.breakpoints).diff(dim=-1)
+    assert [r["length"] for r in rows] == [f"{float(x):.4f}" for x in lengths]
+    assert total["length"] == f"{float(lengths.sum()):.4f}"
+    assert not hasattr(cli, "segment_lengths")
 
 
-@pytest.mark.parametrize("intervals", ["0", "-3"])
-def test_demo_rejects_bad_intervals(capsys, intervals):
-    assert main(["demo", "--intervals", intervals]) == 2
-    assert f"--intervals must be >= 1, got {intervals}" in capsys.readouterr().err
+def test_demo_has_no_quadrature_option(capsys):
+    assert main(["demo", "--intervals", "4"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("torcharc: unrecognized arguments: --intervals 4")
+    assert err.count("\n") == 1
 
 
-@pytest.mark.parametrize("frames", ["1", "0"])
+@pytest.mark.parametrize("frames", ["1", "0", "-3"])
 def test_demo_rejects_bad_frames(capsys, frames):
     assert main(["demo", "--frames", frames]) == 2
-    assert f"--frames must be >= 2, got {frames}" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err == (f"torcharc demo: argument --frames: must be >= 2, got {frames} "
+                   f"(see torcharc demo --help)\n")
 
 
-def test_demo_rejects_non_integer_intervals(capsys):
-    assert main(["demo", "--intervals", "1.5"]) == 2
-    assert "invalid int value" in capsys.readouterr().err
+def test_demo_rejects_non_integer_frames(capsys):
+    assert main(["demo", "--frames", "1.5"]) == 2
+    assert "argument --frames: expected an integer, got '1.5'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_default_tolerance_is_the_librarys(dtype):
+    # No tolerance of the command line's own: --tol is unset by default and its help
+    # quotes the table's default for each dtype.
+    from torcharc.arclength.table import default_table_tol
+
+    args = cli.build_parser().parse_args(["sample", "x.npy", "--dtype", dtype])
+    assert args.tol is None and cli._method_options(args) == {}
+    text = cli.build_parser()._subparsers._group_actions[0].choices["sample"].format_help()
+    assert f"{default_table_tol(getattr(torch, dtype)):g} for {dtype}" in " ".join(text.split())
 
 
 def test_python_dash_m_runs_the_demo():
@@ -189,12 +209,19 @@ def test_help_exits_zero(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
     assert "usage: torcharc" in out and "demo" in out
+    assert cli.EXIT_STATUS in out
+
+
+def test_exit_status_constants_match_their_documentation():
+    assert (cli.OK, cli.DATA_ERROR, cli.USAGE_ERROR) == (0, 1, 2)
+    for code in (0, 1, 2):
+        assert f"\n  {code}  " in cli.EXIT_STATUS
 
 
 def test_demo_help_exits_zero(capsys):
     assert main(["demo", "--help"]) == 0
     out = capsys.readouterr().out
-    assert "--intervals" in out and "--frames" in out
+    assert "--frames" in out and "--gif-frames" in out and "--intervals" not in out
 
 
 def test_version(capsys):
@@ -203,57 +230,18 @@ def test_version(capsys):
 
 
 def test_unknown_command_fails(capsys):
-    assert main(["no-such-command"]) != 0
-    assert "invalid choice" in capsys.readouterr().err
+    assert main(["no-such-command"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("torcharc: argument COMMAND: invalid choice: 'no-such-command'")
+    assert err.count("\n") == 1
 
 
 def test_unknown_option_fails(capsys):
-    assert main(["demo", "--no-such-option"]) != 0
-    assert "unrecognized arguments" in capsys.readouterr().err
+    assert main(["demo", "--no-such-option"]) == 2
+    err = capsys.readouterr().err
+    assert "unrecognized arguments: --no-such-option" in err and err.count("\n") == 1
 
 
 def test_no_command_prints_help_and_fails(capsys):
     assert main([]) == 2
     assert "usage: torcharc" in capsys.readouterr().err
-
-
-# ----------------------------------------------------------------------- segment_lengths
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_segment_lengths_of_arcs_match_closed_form(dtype):
-    radius = torch.tensor([1.0, 2.5, 0.5], dtype=dtype)
-    sweep = torch.tensor([math.pi, -1.0, 2 * math.pi], dtype=dtype)
-    arcs = torcharc.Arc(radius=radius, sweep=sweep)
-    lengths = segment_lengths(arcs, 8)
-    assert lengths.shape == (3, 1) and lengths.dtype == dtype
-    tol = 1e-5 if dtype == torch.float32 else 1e-12
-    torch.testing.assert_close(lengths[:, 0], radius * sweep.abs(), rtol=tol, atol=tol)
-
-
-def test_segment_lengths_of_a_polyline_are_its_edge_lengths():
-    # Degree-1 Bezier splines: straight pieces at constant speed, lengths |P_{k+1} - P_k|,
-    # meeting at corners where the speed jumps (and one piece of length 0).
-    pts = torch.tensor([[[0.0, 0.0], [3.0, 4.0], [3.0, 5.0], [-1.0, 5.0]],
-                        [[1.0, 1.0], [1.0, 1.0], [2.0, 2.0], [2.0, 0.0]]], dtype=torch.float64)
-    curve = torcharc.BezierSpline(pts, degree=1)
-    lengths = segment_lengths(curve, 1)
-    expected = torch.tensor([[5.0, 1.0, 4.0], [0.0, math.sqrt(2.0), 2.0]], dtype=torch.float64)
-    torch.testing.assert_close(lengths, expected, rtol=1e-12, atol=1e-12)
-
-
-def test_segment_lengths_are_exact_for_quadratic_speed():
-    # A straight cubic with monotone progress has a quadratic speed, which Gauss-Legendre
-    # integrates exactly: the length is the distance between the ends.
-    ctrl = torch.tensor([[0.0, 0.0], [0.1, 0.2], [0.5, 1.0], [2.0, 4.0]], dtype=torch.float64)
-    lengths = segment_lengths(torcharc.Bezier(ctrl), 1)
-    torch.testing.assert_close(lengths, torch.tensor([math.hypot(2.0, 4.0)],
-                                                     dtype=torch.float64))
-
-
-def test_segment_lengths_errors():
-    curve = torcharc.Bezier(torch.tensor([[0.0, 0.0], [1.0, 0.0]]))
-    with pytest.raises(TypeError, match="intervals must be an int, got float"):
-        segment_lengths(curve, 8.0)
-    with pytest.raises(TypeError, match="intervals must be an int, got bool"):
-        segment_lengths(curve, True)
-    with pytest.raises(ValueError, match="intervals must be >= 1, got 0"):
-        segment_lengths(curve, 0)

@@ -138,3 +138,117 @@ def test_samples_round_trip_and_csv(tmp_path):
     assert float(row["t"]) == float(t[1, 2]) and float(row["z"]) == float(points[1, 2, 2])
     with pytest.raises(ValueError, match="must agree"):
         save_samples(tmp_path / "x.npz", points, t[:, :3])
+
+
+def test_csv_writer_is_what_save_samples_writes(tmp_path):
+    import io
+
+    from torcharc.motion.export import write_samples_csv
+
+    points = torch.randn(2, 3, 4, 5, dtype=torch.float32)            # batch (2, 3), D = 5
+    t = torch.rand(2, 3, 4, dtype=torch.float32)
+    stream = io.StringIO(newline="")
+    write_samples_csv(stream, points, t)
+    path = save_samples(tmp_path / "p.csv", points, t)
+    assert path.read_bytes().decode() == stream.getvalue()
+    rows = list(csv.reader(io.StringIO(stream.getvalue())))
+    assert rows[0] == ["curve", "index", "t", "x0", "x1", "x2", "x3", "x4"]
+    assert len(rows) == 1 + 6 * 4
+    assert rows[-1][:2] == ["5", "3"]
+    assert float(rows[-1][-1]) == float(points[1, 2, 3, 4])          # exact round trip
+    with pytest.raises(ValueError, match="must agree"):
+        write_samples_csv(stream, points, t[..., :2])
+
+
+# ---------------------------------------------------------------------------- control points
+def test_load_control_points_formats(tmp_path):
+    from torcharc.motion.export import load_control_points
+
+    pts = np.arange(12.0).reshape(2, 3, 2)
+    np.save(tmp_path / "p.npy", pts.astype(np.int32))
+    (tmp_path / "p.csv").write_text("Curve,x,y\n7,0,1\n7,2,3\n7,4,5\n3,6,7\n3,8,9\n3,10,11\n")
+    (tmp_path / "p.json").write_text(json.dumps({"points": pts.tolist(), "curve": "polyline",
+                                                 "closed": False, "alpha": 1, "degree": 2}))
+    for ext in ("npy", "csv", "json"):
+        data, options = load_control_points(tmp_path / f"p.{ext}")
+        assert data.dtype == np.float64
+        np.testing.assert_array_equal(data, pts)
+    assert options == {"curve": "polyline", "closed": False, "alpha": 1, "degree": 2}
+
+
+@pytest.mark.parametrize("name, content, error, match", [
+    ("missing.npy", None, FileNotFoundError, "missing.npy: no such file"),
+    ("e.json", "", ValueError, "e.json: the file is empty"),
+    ("h.csv", "x,y\n1,2,3\n", ValueError, r"line 2 has 3 columns, expected 2 \(one per name"),
+    ("i.csv", "curve,x\nnan,1\nnan,2\n", ValueError, "curve ids must be integers, got nan"),
+    ("c.json", '{"points": [[0, 0], [1, 1]], "closed": 0}', ValueError,
+     '"closed" must be true or false, got 0'),
+    ("k.json", '{"pts": [[0, 0], [1, 1]]}', ValueError,
+     r"unknown keys \['pts'\]; the valid keys are \['alpha', 'closed', 'curve', 'degree', "
+     r"'points'\]"),
+    ("n.json", '[[0, 0], [1, null]]', ValueError, "nested lists of numbers"),
+    ("big.json", '[[0, 0], [1, 1e999]]', ValueError, "1 values are NaN or infinite"),
+    ("x.txt", "0,0\n", ValueError, r"unknown extension '\.txt'"),
+])
+def test_load_control_points_errors_name_the_file(tmp_path, name, content, error, match):
+    from torcharc.motion.export import load_control_points
+
+    if content is not None:
+        (tmp_path / name).write_text(content)
+    with pytest.raises(error, match=match) as info:
+        load_control_points(tmp_path / name)
+    assert str(info.value).startswith(f"{tmp_path / name}: ")
+
+
+def test_load_control_points_rejects_a_folder(tmp_path):
+    from torcharc.motion.export import load_control_points
+
+    (tmp_path / "d.npy").mkdir()
+    with pytest.raises(IsADirectoryError, match="d.npy: is a directory"):
+        load_control_points(tmp_path / "d.npy")
+
+
+# ---------------------------------------------------------------------------- staged outputs
+def _tree(folder):
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+def test_staged_outputs_rename_all_at_the_end(tmp_path, animation):
+    from torcharc.motion.export import staged_outputs
+
+    (tmp_path / "b.npz").write_text("old")
+    with staged_outputs(tmp_path / "new" / "a.json", tmp_path / "b.npz") as (a, b):
+        assert a.parent == tmp_path / "new" and a.suffix == ".json" and a.exists()
+        save_animation(animation, a)
+        save_animation(animation, b)
+        assert not (tmp_path / "new" / "a.json").exists()
+        assert (tmp_path / "b.npz").read_text() == "old"        # untouched until the end
+    assert _tree(tmp_path) == ["b.npz", "new", "new/a.json"]
+    assert torch.equal(load_animation(tmp_path / "b.npz").positions, animation.positions)
+
+
+def test_staged_outputs_leave_nothing_when_the_block_fails(tmp_path):
+    from torcharc.motion.export import staged_outputs
+
+    (tmp_path / "keep.txt").write_text("old")
+    with pytest.raises(RuntimeError, match="boom"), \
+            staged_outputs(tmp_path / "x" / "y" / "a.npz", tmp_path / "keep.txt") as paths:
+        for p in paths:
+            p.write_text("partial")
+        raise RuntimeError("boom")
+    assert _tree(tmp_path) == ["keep.txt"] and (tmp_path / "keep.txt").read_text() == "old"
+
+
+def test_staged_outputs_fail_before_the_work(tmp_path):
+    from torcharc.motion.export import staged_outputs
+
+    (tmp_path / "file").write_text("")
+    (tmp_path / "folder").mkdir()
+    ran = []
+    with pytest.raises(NotADirectoryError, match="file is not a folder"):
+        with staged_outputs(tmp_path / "ok.npz", tmp_path / "file" / "a.gif"):
+            ran.append(1)
+    with pytest.raises(IsADirectoryError, match="folder: is a directory"):
+        with staged_outputs(tmp_path / "ok.npz", tmp_path / "folder"):
+            ran.append(1)
+    assert not ran and _tree(tmp_path) == ["file", "folder"]

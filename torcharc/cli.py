@@ -1,158 +1,259 @@
-"""The ``torcharc`` command line tool (also ``python -m torcharc``).
+"""The ``torcharc`` command line tool (also ``python -m torcharc``): a thin client of the library.
 
-Each subcommand is one `_Command` in `_COMMANDS`: a name, a one-line help, a
-function that adds its arguments to its parser and a function that runs it and returns the
-exit status. Adding a subcommand is adding one entry.
+Each command parses its arguments, rejects options that do not apply, calls the library and
+formats the result. Every failure is one line on standard error, ``torcharc COMMAND: WHAT:
+problem``, where ``WHAT`` is a file or an option, with the exit status of [`EXIT_STATUS`].
+Outputs are all or nothing: each is written under a temporary name beside it and renamed
+once every output of the run is complete.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
-import json
+import contextlib
+import math
 import sys
 import textwrap
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from . import __version__
-from .arclength import ArcLengthTable, arc_length
+from .arclength import arc_length
+from .arclength.table import default_table_tol
 from .curves import BezierSpline, BSpline, CatmullRom, Curve, Polyline
 from .curves.bezier import Bezier
+from .diagnostics import compare_speeds
 from .motion import animation as _anim
 from .motion import export as _export
 from .motion import profiles as _profiles
 from .reparam import sample_constant_speed
 
-Tensor = torch.Tensor
+OK, DATA_ERROR, USAGE_ERROR = 0, 1, 2
+EXIT_STATUS = """exit status:
+  0  success
+  1  a file cannot be used: an input that is missing, unreadable or invalid, or an
+     output that cannot be written (no output of the run is left behind)
+  2  the command line is wrong: an unknown or invalid option, an option that does not
+     apply, or a request for results larger than --max-gib (or than the memory)
+every error is one line on standard error: torcharc COMMAND: FILE or OPTION: problem"""
 
 # The demo's waypoints: two close together on the left, one far to the right. With uniform
 # parameter spacing each of the two segments gets half of t although the first is short.
 DEMO_WAYPOINTS: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.5, 0.2), (10.0, 0.0))
+# Seconds of motion for the duration and ease profiles when --duration is not given.
+DEFAULT_DURATION = 5.0
+# Memory of one GIF frame while it is held for writing: an RGB image of about 400 x 400
+# pixels, the size of the previews at their default resolution.
+GIF_FRAME_BYTES = 400 * 400 * 3
+# Values held per frame by the demo's two motions: parameters, points and speeds of each and
+# the quadrature between frames that measures the speeds.
+DEMO_VALUES_PER_FRAME = 16
+FAMILIES: dict[str, type[Curve]] = {"catmull-rom": CatmullRom, "polyline": Polyline,
+                                    "bezier": Bezier, "bezier-spline": BezierSpline,
+                                    "bspline": BSpline}
+# The curve options a JSON input may set, and the families each one applies to.
+APPLIES = {"curve": tuple(FAMILIES), "alpha": ("catmull-rom",),
+           "closed": ("catmull-rom", "polyline", "bspline"), "degree": ("bezier-spline", "bspline")}
+
+INPUT_FORMATS = """\
+input formats (control points of one curve, or of a batch of curves with equal counts):
+  .npy   a real array of shape (n, D) for one curve or (B, n, D) for B curves
+  .csv   one point per row, comma-separated numbers, optional header row naming every
+         column; a column named "curve" (integer ids) splits the rows into curves
+  .json  [[x, y], ...] or [[[x, y], ...], ...], or an object
+         {"points": ..., "curve": "catmull-rom", "alpha": 0.5, "closed": false,
+          "degree": 3} whose options are defaults for the command-line flags
+curve families (--curve): catmull-rom (through the points, default), polyline,
+  bezier (one curve of degree n-1), bezier-spline (segments of --degree), bspline;
+  --alpha applies to catmull-rom, --closed to catmull-rom, polyline and bspline, --degree
+  to bezier-spline and bspline"""
 
 
-@dataclass(frozen=True)
-class _Command:
-    name: str
-    help: str
-    configure: Callable[[argparse.ArgumentParser], None]
-    run: Callable[[argparse.Namespace], int]
+class UsageError(Exception):
+    """The command line is wrong (exit status 2); the message starts with the option."""
+
+
+class DataError(Exception):
+    """A file cannot be used (exit status 1); the message starts with the file."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        self.exit(USAGE_ERROR, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _number(low: float, *, integer: bool = False, strict: bool = True) -> Callable:
+    """An argparse type: a finite number above ``low`` (``>= low`` unless ``strict``)."""
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected {'an integer' if integer else 'a number'}, got {text!r}") from None
+        if not math.isfinite(value) or value < low or (strict and value == low):
+            raise argparse.ArgumentTypeError(f"must be {'>' if strict else '>='} {low:g}, got "
+                                             f"{text}")
+        return value
+    return parse
+
+
+def _vector(text: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(map(math.isfinite, values)):
+        raise argparse.ArgumentTypeError(f"expected three numbers like 0,0,1, got {text!r}")
+    return values
+
+
+def _applies(args: argparse.Namespace, rules: Sequence[tuple[str, bool, str]]) -> None:
+    """Reject every option given on the command line whose rule says it does not apply."""
+    for name, applies, where in rules:
+        if getattr(args, name) is not None and not applies:
+            raise UsageError(f"--{name.replace('_', '-')} applies only {where}")
+
+
+def _check_size(args, option: str, values: float, itemsize: int = 8, extra: float = 0) -> None:
+    """Fail fast when the results of a request (``values`` numbers and ``extra`` bytes)
+    would take more than ``--max-gib``."""
+    need = values * itemsize + extra
+    if need > args.max_gib * 2**30:
+        raise UsageError(f"{option}: this request needs about {need / 2**30:.3g} GiB for its "
+                         f"results, more than --max-gib {args.max_gib:g}")
+
+
+def _check_extension(path: Path, allowed: tuple[str, ...]) -> None:
+    if path.suffix.lower() not in allowed:
+        raise UsageError(f"{path}: unknown output extension {path.suffix!r}; use "
+                         + (f"{', '.join(allowed[:-1])} or " if len(allowed) > 1 else "")
+                         + allowed[-1])
+
+
+# ---------------------------------------------------------------------------- input files
+def _load(path: Path) -> tuple[np.ndarray, dict]:
+    try:
+        return _export.load_control_points(path)
+    except (OSError, ValueError) as err:
+        raise DataError(err) from None
+
+
+@contextlib.contextmanager
+def _outputs(*paths: Path):
+    """All-or-nothing outputs ([`staged_outputs`][torcharc.motion.export.staged_outputs])."""
+    try:
+        with _export.staged_outputs(*paths) as temps:
+            yield temps
+    except OSError as err:
+        named = str(err).startswith(tuple(f"{p}: " for p in paths))
+        raise DataError(err if named else f"{', '.join(map(str, paths))}: cannot write: "
+                                          f"{err.strerror or err}") from None
+
+
+def _curve_of(args: argparse.Namespace, points: np.ndarray, options: dict) -> Curve:
+    """The curve family of ``--curve`` or the file, with the options of both (flags win)."""
+    given = {k: (getattr(args, k), f"--{k}") for k in APPLIES if getattr(args, k) is not None}
+    settings = {k: (v, f'{args.input}: "{k}"') for k, v in options.items()} | given
+    family = settings.get("curve", ("catmull-rom",))[0]
+    if family not in FAMILIES:
+        raise DataError(f'{args.input}: "curve" must be one of {list(FAMILIES)}, got {family!r}')
+    for key, (_, source) in settings.items():
+        if family not in APPLIES[key]:
+            error = UsageError if source.startswith("--") else DataError
+            raise error(f"{source} applies only to {', '.join(APPLIES[key])} curves, not "
+                        f"{family}")
+    dtype = torch.float32 if args.dtype == "float32" else torch.float64
+    try:
+        return FAMILIES[family](torch.as_tensor(points, dtype=dtype),
+                                **{k: v for k, (v, _) in settings.items() if k != "curve"})
+    except (TypeError, ValueError) as err:     # blame a flag if the library names it first
+        flag = next((f"--{k}" for k in given if str(err).startswith(k)), None)
+        raise (UsageError(f"{flag}: {err}") if flag else DataError(f"{args.input}: {err}")) \
+            from None
+
+
+def _add_common(parser: argparse.ArgumentParser, curves: bool = True) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    if curves:
+        parser.add_argument("input", type=Path, help="control points: .npy, .csv or .json")
+        parser.add_argument("--curve", choices=tuple(FAMILIES), default=None,
+                            help="curve family (default: the file's, else catmull-rom)")
+        parser.add_argument("--alpha", type=float, default=None,
+                            help="Catmull-Rom knot exponent: 0 uniform, 0.5 centripetal "
+                                 "(default)")
+        parser.add_argument("--closed", action=argparse.BooleanOptionalAction, default=None,
+                            help="join the last point back to the first (default: open)")
+        parser.add_argument("--degree", type=_number(1, integer=True, strict=False),
+                            default=None, help="degree of bezier-spline / bspline segments "
+                                               "(default 3)")
+        parser.add_argument("--dtype", choices=("float64", "float32"), default="float64",
+                            help="floating-point precision (default %(default)s)")
+    parser.add_argument("--method", choices=("table", "newton", "ode"), default="table",
+                        help="arc-length inversion method (default %(default)s)")
+    parser.add_argument("--tol", type=_number(0), default=None,
+                        help=f"target relative spacing error of the arc-length table, "
+                             f"--method table only (default: the library's, "
+                             f"{default_table_tol(torch.float64):g} for float64, "
+                             f"{default_table_tol(torch.float32):g} for float32)")
+    parser.add_argument("--max-gib", type=_number(0), default=1.0, metavar="G",
+                        help="largest results to build in memory, in GiB (default %(default)s)")
+
+
+def _method_options(args: argparse.Namespace) -> dict:
+    _applies(args, [("tol", args.method == "table", "with --method table")])
+    return {} if args.tol is None else {"tol": args.tol}
 
 
 # ---------------------------------------------------------------------------------- demo
-def segment_lengths(curve: Curve, intervals: int = 256) -> Tensor:
-    """Length of every piece of ``curve``, integrating its speed by composite Gauss-Legendre.
-
-    Each piece between consecutive [`Curve.breakpoints`][torcharc.Curve.breakpoints] is split into
-    ``intervals`` equal sub-intervals with a 4-point Gauss-Legendre rule on each (error ``O(h^8)``
-    for a smooth speed). No node falls on a breakpoint, so pieces that meet with a corner, where the
-    speed jumps, are measured correctly. (The arc-length module of torcharc is the general
-    tool; this is the demo's self-contained, float64-friendly reference.)
-
-    Args:
-        curve: any curve.
-        intervals: sub-intervals per piece, ``>= 1``.
-
-    Returns:
-        the length of each piece.
-
-    Raises:
-        TypeError: ``intervals`` is not an int.
-        ValueError: ``intervals`` is smaller than 1.
-
-    Shape:
-        - returns: ``(*batch, K)`` for ``K`` pieces (``K + 1`` breakpoints).
-    """
-    if isinstance(intervals, bool) or not isinstance(intervals, int):
-        raise TypeError(f"intervals must be an int, got {type(intervals).__name__}")
-    if intervals < 1:
-        raise ValueError(f"intervals must be >= 1, got {intervals}")
-    knots = curve.breakpoints
-    like = {"dtype": knots.dtype, "device": knots.device}
-    nodes, weights = (torch.tensor(x, **like) for x in np.polynomial.legendre.leggauss(4))
-    a = knots[:-1, None] + torch.diff(knots)[:, None] * (
-        torch.arange(intervals, **like) / intervals)                         # (K, M) left ends
-    h = (torch.diff(knots) / intervals)[:, None, None]                        # (K, 1, 1)
-    grid = a[..., None] + h * (nodes + 1.0) / 2.0                             # (K, M, 4)
-    speed = curve.speed(grid.reshape(-1)).unflatten(-1, grid.shape)          # (*batch, K, M, 4)
-    return (speed * (weights * h / 2.0)).sum((-1, -2))
-
-
-def _frames_per_segment(t: Tensor, knots: Tensor) -> list[int]:
-    """How many of the parameters ``t`` ``(F,)`` fall on each piece (a joint: the later)."""
-    index = torch.bucketize(t, knots[1:-1], right=True)
-    return torch.bincount(index, minlength=len(knots) - 1).tolist()
-
-
 def _fmt_point(point: Sequence[float]) -> str:
     return "(" + ", ".join(f"{x:g}" for x in point) + ")"
 
 
 def _configure_demo(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--intervals", type=int, default=256, metavar="M",
-        help="quadrature sub-intervals per segment for the lengths (default %(default)s)")
-    parser.add_argument(
-        "--frames", type=int, default=100, metavar="F",
+        "--frames", type=_number(2, integer=True, strict=False), default=100, metavar="F",
         help="frames of the example animation, counted per segment (default %(default)s)")
     parser.add_argument(
-        "--out", type=Path, default=Path("torcharc-demo"), metavar="DIR",
+        "--out", type=Path, default=None, metavar="DIR",
         help="folder for the pictures: sampling.png (constant t beside constant speed), "
-             "speed.png (speed over time) and glide.gif (default %(default)s)")
+             "speed.png (speed over time) and glide.gif (default torcharc-demo)")
     parser.add_argument("--no-images", action="store_true",
                         help="print the numbers only, write no pictures")
-    parser.add_argument("--method", choices=("table", "newton", "ode"), default="table",
-                        help="inversion method of the constant-speed motion (default "
-                             "%(default)s)")
-    parser.add_argument("--gif-frames", type=int, default=40, metavar="N",
-                        help="frames of glide.gif (default %(default)s)")
+    parser.add_argument("--gif-frames", type=_number(2, integer=True, strict=False),
+                        default=None, metavar="N", help="frames of glide.gif (default 40)")
+    _add_common(parser, curves=False)
 
 
-def _run_demo(args: argparse.Namespace) -> int:
-    if args.intervals < 1:
-        print(f"torcharc demo: --intervals must be >= 1, got {args.intervals}",
-              file=sys.stderr)
-        return 2
-    if args.frames < 2:
-        print(f"torcharc demo: --frames must be >= 2, got {args.frames}", file=sys.stderr)
-        return 2
-    if args.gif_frames < 2:
-        print(f"torcharc demo: --gif-frames must be >= 2, got {args.gif_frames}",
-              file=sys.stderr)
-        return 2
-    waypoints = torch.tensor(DEMO_WAYPOINTS, dtype=torch.float64)
-    curve = CatmullRom(waypoints, alpha=0.0)
-
+def _run_demo(args: argparse.Namespace) -> None:
+    _applies(args, [(name, not args.no_images, "when pictures are written (no --no-images)")
+                    for name in ("out", "gif_frames")])
+    opts = _method_options(args)
+    gif_frames = args.gif_frames or 40
+    _check_size(args, "--frames", DEMO_VALUES_PER_FRAME * args.frames)
+    _check_size(args, "--gif-frames", 0, extra=gif_frames * GIF_FRAME_BYTES)
+    curve = CatmullRom(torch.tensor(DEMO_WAYPOINTS, dtype=torch.float64), alpha=0.0)
     knots = curve.breakpoints                                    # (m + 1,)
     ends = curve(knots)                                          # (m + 1, 2)
-    # Lengths by dense quadrature of the speed in float64; torcharc.arc_length, the
-    # arc-length module, will replace this.
-    lengths = segment_lengths(curve, args.intervals)             # (m,)
-    total = lengths.sum()
-    t_share = torch.diff(knots)
+    lengths = arc_length(curve, knots).diff(dim=-1)              # (m,)
+    total, t_share = lengths.sum(), knots.diff(dim=-1)
     s_share = lengths / total
-
-    # Speed at constant t, on a fine uniform grid of the parameter.
-    t = torch.linspace(0.0, 1.0, 10_001, dtype=torch.float64)
+    t = torch.linspace(0.0, 1.0, 10_001, dtype=torch.float64)   # speed at constant t
     speed = curve.speed(t)
     i_min, i_max = int(speed.argmin()), int(speed.argmax())
     v_min, v_max = float(speed[i_min]), float(speed[i_max])
-    ratio = v_max / v_min if v_min > 0 else float("inf")
-
-    # Frames of an animation that fall on each segment: stepping t, and moving at constant
-    # speed (frames equally spaced in arc length). A joint counts for the later segment.
-    t_const_t = torch.linspace(0.0, 1.0, args.frames, dtype=torch.float64)
-    t_const_s = sample_constant_speed(curve, args.frames).t
-
-    points = ", ".join(_fmt_point(p) for p in DEMO_WAYPOINTS)
-    print(f"torcharc demo: uniform Catmull-Rom spline (alpha = 0) through {points}")
-    print()
-    starts = [_fmt_point(p) for p in ends[:-1].tolist()]
-    stops = [_fmt_point(p) for p in ends[1:].tolist()]
+    # Frames of an animation on each segment, stepping t and at constant speed (equal steps
+    # of arc length); a frame on a joint counts for the later segment.
+    counts = [torch.bincount(torch.bucketize(x, knots[1:-1], right=True),
+                             minlength=len(lengths)).tolist()
+              for x in (torch.linspace(0.0, 1.0, args.frames, dtype=torch.float64),
+                        sample_constant_speed(curve, args.frames, method=args.method,
+                                              **opts).t)]
+    print(f"torcharc demo: uniform Catmull-Rom spline (alpha = 0) through "
+          f"{', '.join(map(_fmt_point, DEMO_WAYPOINTS))}\n")
+    starts, stops = ([_fmt_point(p) for p in x.tolist()] for x in (ends[:-1], ends[1:]))
     w = max(len(x) for x in starts + stops) + 2
     chords = torch.linalg.vector_norm(torch.diff(ends, dim=-2), dim=-1)
     print(f"{'segment':>7}  {'from':<{w}}{'to':<{w}}{'chord':>8}{'length':>9}  "
@@ -162,285 +263,76 @@ def _run_demo(args: argparse.Namespace) -> int:
               f"{float(lengths[k]):>9.4f}  {float(t_share[k]):>10.4f}  "
               f"{float(s_share[k]):>15.4f}")
     print(f"{'total':>7}  {'':<{2 * w + 8}}{float(total):>9.4f}  {float(t_share.sum()):>10.4f}  "
-          f"{float(s_share.sum()):>15.4f}")
-    print()
+          f"{float(s_share.sum()):>15.4f}\n")
     print(f"speed |dP/dt| at constant t: min {v_min:.4g} at t = {float(t[i_min]):.4f}, "
-          f"max {v_max:.4g} at t = {float(t[i_max]):.4f}, max/min = {ratio:.4g}")
+          f"max {v_max:.4g} at t = {float(t[i_max]):.4f}, max/min = "
+          f"{v_max / v_min if v_min > 0 else math.inf:.4g}")
     print(f"frames of a {args.frames}-frame animation per segment: at constant t "
-          f"{', '.join(map(str, _frames_per_segment(t_const_t, knots)))}; at constant speed "
-          f"{', '.join(map(str, _frames_per_segment(t_const_s, knots)))}")
+          f"{', '.join(map(str, counts[0]))}; at constant speed {', '.join(map(str, counts[1]))}")
     k = int(torch.argmin(s_share / t_share))
     print(textwrap.fill(
         f"Stepping t at a constant rate spends {float(t_share[k]):.0%} of the animation on "
         f"segment {k + 1}, {float(s_share[k]):.1%} of the path, then surges. Moving at "
         f"constant arc length (u = s/L) gives each segment its share of the length instead, "
         f"at the constant speed L = {float(total):.4g}.", width=88))
-    return _demo_motion(curve, args)
-
-
-def _demo_motion(curve: Curve, args: argparse.Namespace) -> int:
-    """The demo's second part: the surge ratio of both motions and the pictures."""
-    table = None if args.method == "ode" else ArcLengthTable(curve)
-    comparison = _anim.compare_speeds(curve, args.frames, method=args.method, table=table)
-    print()
-    print(f"surge ratio (max/min speed over {args.frames} frames, speeds measured by "
+    comparison = compare_speeds(curve, args.frames, method=args.method, **opts)
+    print(f"\nsurge ratio (max/min speed over {args.frames} frames, speeds measured by "
           f"quadrature between frames): at constant t {float(comparison.surge_constant_t):.4g}, "
           f"at constant speed {float(comparison.surge_constant_speed):.6f} "
           f"(method {comparison.method!r})")
     if args.no_images:
-        return 0
-    try:
-        from . import plot
-    except ImportError as err:                          # pragma: no cover - env dependent
-        print(f"torcharc demo: no pictures: {err}", file=sys.stderr)
-        return 1
-    out = args.out
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        written = [out / "sampling.png", out / "speed.png", out / "glide.gif"]
-        plot.plot_sampling(curve, 21, method=args.method, table=table).savefig(
-            written[0], dpi=100)
-        plot.plot_speeds(curve, args.frames, method=args.method, table=table).savefig(
-            written[1], dpi=100)
-        plot.save_glide_gif(curve, written[2], num_frames=args.gif_frames, method=args.method,
-                            table=table, dpi=60, progress=True)
-    except OSError as err:
-        print(f"torcharc demo: error: cannot write to {str(out)!r}: {err}", file=sys.stderr)
-        return 1
-    print("pictures: " + ", ".join(str(p) for p in written))
-    return 0
-
-
-# ---------------------------------------------------------------------------- input files
-INPUT_FORMATS = """\
-input formats (control points of one curve, or of a batch of curves with equal counts):
-  .npy   a float array of shape (n, D) for one curve or (B, n, D) for B curves
-  .csv   one point per row, comma-separated numbers, optional header row; a column
-         named "curve" (integer ids) splits the rows into curves of equal length
-  .json  [[x, y], ...] or [[[x, y], ...], ...], or an object
-         {"points": ..., "curve": "catmull-rom", "alpha": 0.5, "closed": false,
-          "degree": 3} whose options are defaults for the command-line flags
-curve families (--curve): catmull-rom (through the points, default), polyline,
-  bezier (one curve of degree n-1), bezier-spline (segments of --degree), bspline"""
-
-CURVE_FAMILIES = ("catmull-rom", "polyline", "bezier", "bezier-spline", "bspline")
-
-
-class InputError(Exception):
-    """A problem with an input file; the message names the file."""
-
-
-def _csv_points(path: Path) -> np.ndarray:
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
-    if not rows:
-        raise InputError(f"{path}: the file is empty")
-    header = None
-    try:
-        [float(c) for c in rows[0]]
-    except ValueError:
-        header, rows = [c.strip().lower() for c in rows[0]], rows[1:]
-    if not rows:
-        raise InputError(f"{path}: a header but no points")
-    width = len(rows[0])
-    values = []
-    for i, row in enumerate(rows, start=2 if header else 1):
-        if len(row) != width:
-            raise InputError(f"{path}: line {i} has {len(row)} columns, expected {width}")
-        try:
-            values.append([float(c) for c in row])
-        except ValueError:
-            raise InputError(f"{path}: line {i} holds a value that is not a number: "
-                             f"{row}") from None
-    data = np.asarray(values, dtype=np.float64)
-    if header and "curve" in header:
-        col = header.index("curve")
-        ids = data[:, col]
-        data = np.delete(data, col, axis=1)
-        groups = [data[ids == k] for k in dict.fromkeys(ids.tolist())]
-        sizes = {len(g) for g in groups}
-        if len(sizes) != 1:
-            raise InputError(f"{path}: every curve needs the same number of points, got "
-                             f"{sorted(sizes)}")
-        return np.stack(groups)
-    return data
-
-
-def load_control_points(path: Path) -> tuple[np.ndarray, dict]:
-    """Control points ``(n, D)`` or ``(B, n, D)`` from NPY, CSV or JSON, and file options.
-
-    Raises:
-        InputError: a missing or unreadable file, an unknown extension, non-numeric or
-            non-finite values, a wrong shape; the message names the file.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    ext = path.suffix.lower()
-    options: dict = {}
-    try:
-        if ext == ".npy":
-            data = np.load(path, allow_pickle=False)
-        elif ext == ".csv":
-            data = _csv_points(path)
-        elif ext == ".json":
-            with open(path, encoding="utf-8") as fh:
-                doc = json.load(fh)
-            if isinstance(doc, dict):
-                if "points" not in doc:
-                    raise InputError(f"{path}: a JSON object needs a 'points' entry")
-                options = {k: v for k, v in doc.items() if k != "points"}
-                doc = doc["points"]
-            data = np.asarray(doc, dtype=np.float64)
-        else:
-            raise InputError(f"{path}: unknown extension {ext!r}; use .npy, .csv or .json")
-    except InputError:
-        raise
-    except (OSError, ValueError, TypeError) as err:
-        raise InputError(f"{path}: cannot read it: {err}") from None
-    if not np.issubdtype(data.dtype, np.number):
-        raise InputError(f"{path}: expected numbers, got an array of {data.dtype}")
-    data = data.astype(np.float64)
-    if data.ndim not in (2, 3):
-        raise InputError(f"{path}: expected control points of shape (n, D) or (B, n, D), "
-                         f"got shape {data.shape}")
-    if data.shape[-1] < 1 or data.shape[-2] < 2:
-        raise InputError(f"{path}: need at least 2 points with at least 1 coordinate, got "
-                         f"shape {data.shape}")
-    if not np.isfinite(data).all():
-        raise InputError(f"{path}: {int((~np.isfinite(data)).sum())} values are NaN or "
-                         f"infinite")
-    return data, options
-
-
-def _option(args: argparse.Namespace, options: dict, name: str, default):
-    value = getattr(args, name, None)
-    if value is not None:
-        return value
-    return options.get(name, default)
-
-
-def build_curve(points: np.ndarray, args: argparse.Namespace, options: dict,
-                path: Path) -> Curve:
-    """The curve family chosen by ``--curve`` (or the file) through/with ``points``."""
-    dtype = torch.float32 if getattr(args, "dtype", "float64") == "float32" else torch.float64
-    pts = torch.as_tensor(points, dtype=dtype)
-    family = _option(args, options, "curve", "catmull-rom")
-    if family not in CURVE_FAMILIES:
-        raise InputError(f"{path}: unknown curve family {family!r}; use one of "
-                         f"{list(CURVE_FAMILIES)}")
-    closed = bool(_option(args, options, "closed", False))
-    try:
-        if family == "catmull-rom":
-            return CatmullRom(pts, alpha=float(_option(args, options, "alpha", 0.5)),
-                              closed=closed)
-        if family == "polyline":
-            return Polyline(pts, closed=closed)
-        if family == "bezier":
-            return Bezier(pts)
-        degree = int(_option(args, options, "degree", 3))
-        if family == "bezier-spline":
-            return BezierSpline(pts, degree=degree)
-        return BSpline(pts, degree=degree, closed=closed)
-    except (TypeError, ValueError) as err:
-        raise InputError(f"{path}: {err}") from None
-
-
-def _add_curve_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", type=Path, help="control points: .npy, .csv or .json")
-    parser.add_argument("--curve", choices=CURVE_FAMILIES, default=None,
-                        help="curve family (default: the file's, else catmull-rom)")
-    parser.add_argument("--alpha", type=float, default=None,
-                        help="Catmull-Rom knot exponent: 0 uniform, 0.5 centripetal (default)")
-    parser.add_argument("--closed", action="store_true", default=None,
-                        help="join the last point back to the first")
-    parser.add_argument("--degree", type=int, default=None,
-                        help="degree of bezier-spline / bspline segments (default 3)")
-    parser.add_argument("--method", choices=("table", "newton", "ode"), default="table",
-                        help="arc-length inversion method (default %(default)s)")
-    parser.add_argument("--tol", type=float, default=1e-9,
-                        help="target relative spacing error of the arc-length table, for "
-                             "--method table (default %(default)s)")
-    parser.add_argument("--dtype", choices=("float64", "float32"), default="float64",
-                        help="floating-point precision (default %(default)s)")
-
-
-def _method_options(args: argparse.Namespace) -> dict:
-    if args.method != "table":
-        return {}
-    if not args.tol > 0:
-        raise InputError(f"--tol must be > 0, got {args.tol}")
-    return {"tol": args.tol}
-
-
-def _fail(command: str, err: Exception) -> int:
-    print(f"torcharc {command}: error: {err}", file=sys.stderr)
-    return 1
+        return
+    from . import plot
+    out = args.out or Path("torcharc-demo")
+    written = [out / "sampling.png", out / "speed.png", out / "glide.gif"]
+    kw = {"method": args.method, **opts}
+    with _outputs(*written) as temps:
+        plot.plot_sampling(curve, 21, **kw).savefig(temps[0], dpi=100)
+        plot.plot_speeds(curve, args.frames, **kw).savefig(temps[1], dpi=100)
+        plot.save_glide_gif(curve, temps[2], num_frames=gif_frames, dpi=60, progress=True, **kw)
+    print("pictures: " + ", ".join(map(str, written)))
 
 
 # ---------------------------------------------------------------------------------- sample
 def _configure_sample(parser: argparse.ArgumentParser) -> None:
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    _add_common(parser)
     parser.epilog = INPUT_FORMATS + """
 
 output (by the extension of --output; CSV on standard output without it):
   .npz / .json   schema torcharc.samples v1: points (*batch, n, D), t and s (*batch, n)
   .csv           columns curve, index, t, s, x, y[, z]"""
-    _add_curve_options(parser)
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("-n", "--count", type=int, default=None, metavar="N",
+    group.add_argument("-n", "--count", type=_number(2, integer=True, strict=False),
+                       default=None, metavar="N",
                        help="points per curve, from start to end (default 100)")
-    group.add_argument("--spacing", type=float, default=None, metavar="DS",
+    group.add_argument("--spacing", type=_number(0), default=None, metavar="DS",
                        help="distance between points instead of a count")
     parser.add_argument("-o", "--output", type=Path, default=None,
                         help="output file: .npz, .json or .csv (default: CSV to stdout)")
 
 
-def _run_sample(args: argparse.Namespace) -> int:
-    try:
-        if args.count is not None and args.count < 2:
-            raise InputError(f"--count must be >= 2, got {args.count}")
-        if args.spacing is not None and not args.spacing > 0:
-            raise InputError(f"--spacing must be > 0, got {args.spacing}")
-        if args.output is not None and args.output.suffix.lower() not in (".npz", ".json",
-                                                                           ".csv"):
-            raise InputError(f"{args.output}: unknown output extension "
-                             f"{args.output.suffix!r}; use .npz, .json or .csv")
-        points, options = load_control_points(args.input)
-        curve = build_curve(points, args, options, args.input)
-        opts = _method_options(args)
-        if args.spacing is not None:
-            samples = sample_constant_speed(curve, spacing=args.spacing, method=args.method,
-                                            **opts)
-        else:
-            samples = sample_constant_speed(curve, args.count or 100, method=args.method,
-                                            **opts)
+def _run_sample(args: argparse.Namespace) -> None:
+    if args.output is not None:
+        _check_extension(args.output, (".npz", ".json", ".csv"))
+    opts = _method_options(args)
+    curve = _curve_of(args, *_load(args.input))
+    count = args.count or 100
+    if args.spacing is not None:
+        count = float(arc_length(curve).max()) / args.spacing + 1
+    curves = math.prod(curve.batch_shape)
+    _check_size(args, "--spacing" if args.spacing else "--count",    # points, t and s
+                curves * count * (curve.dim + 2), curve.dtype.itemsize)
+    with _outputs(*[args.output] if args.output else []) as temps:
+        samples = sample_constant_speed(curve, None if args.spacing else count,
+                                        spacing=args.spacing, method=args.method, **opts)
         s = arc_length(curve, samples.t)
-        meta = {"input": str(args.input), "curve": type(curve).__name__,
-                "method": args.method}
-        if args.output is None:
-            _write_csv(sys.stdout, samples.points, samples.t, s)
-        else:
-            _export.save_samples(args.output, samples.points, samples.t, s, metadata=meta)
-            print(f"wrote {samples.points.shape[-2]} points per curve for "
-                  f"{int(np.prod(curve.batch_shape))} curve(s) to {args.output}")
-    except (InputError, OSError, ValueError) as err:
-        return _fail("sample", err)
-    return 0
-
-
-def _write_csv(stream, points: Tensor, t: Tensor, s: Tensor) -> None:
-    dim = points.shape[-1]
-    names = list("xyz"[:dim]) if dim <= 3 else [f"x{i}" for i in range(dim)]
-    writer = csv.writer(stream)
-    writer.writerow(["curve", "index", "t", "s", *names])
-    p = points.detach().reshape(-1, *points.shape[-2:]).double().numpy()
-    tt = t.detach().reshape(-1, t.shape[-1]).double().numpy()
-    ss = s.detach().reshape(-1, s.shape[-1]).double().numpy()
-    for c in range(p.shape[0]):
-        for i in range(p.shape[1]):
-            writer.writerow([c, i, repr(float(tt[c, i])), repr(float(ss[c, i])),
-                             *(repr(float(x)) for x in p[c, i])])
+        if not temps:
+            _export.write_samples_csv(sys.stdout, samples.points, samples.t, s)
+            return
+        meta = {"input": str(args.input), "curve": type(curve).__name__, "method": args.method}
+        _export.save_samples(temps[0], samples.points, samples.t, s, metadata=meta)
+    print(f"wrote {samples.points.shape[-2]} points per curve for {curves} curve(s) to "
+          f"{args.output}")
 
 
 # --------------------------------------------------------------------------------- animate
@@ -448,7 +340,7 @@ PROFILES = ("duration", "constant", "ease", "trapezoid")
 
 
 def _configure_animate(parser: argparse.ArgumentParser) -> None:
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    _add_common(parser)
     parser.epilog = INPUT_FORMATS + """
 
 speed profiles (--profile):
@@ -459,159 +351,129 @@ speed profiles (--profile):
 
 output: .npz or .json, schema torcharc.animation v1 (positions, tangents, normals,
 binormals, orientations as x, y, z, w quaternions, t, s, speed per frame)"""
-    _add_curve_options(parser)
+    positive = _number(0)
     parser.add_argument("-o", "--output", type=Path, required=True,
                         help="output file: .npz or .json")
     parser.add_argument("--profile", choices=PROFILES, default="duration",
                         help="speed profile (default %(default)s)")
-    parser.add_argument("--duration", type=float, default=None, metavar="T",
-                        help="seconds (default 5 for duration and ease)")
-    parser.add_argument("--speed", type=float, default=None, metavar="V",
+    parser.add_argument("--duration", type=positive, default=None, metavar="T",
+                        help=f"seconds (default {DEFAULT_DURATION:g} for duration and ease)")
+    parser.add_argument("--speed", type=positive, default=None, metavar="V",
                         help="speed of the constant profile")
-    parser.add_argument("--kind", choices=_profiles.EASINGS, default="smoothstep",
-                        help="easing curve (default %(default)s)")
-    parser.add_argument("--ease", choices=_profiles.EASE_ENDS, default="in-out",
-                        help="which ends are eased (default %(default)s)")
-    parser.add_argument("--a-max", type=float, default=None, help="trapezoid acceleration")
-    parser.add_argument("--v-max", type=float, default=None, help="trapezoid top speed")
-    parser.add_argument("--fps", type=float, default=30.0, help="frames per second (30)")
-    parser.add_argument("--frames", type=int, default=None, metavar="F",
-                        help="number of frames (default: one playback cycle)")
+    parser.add_argument("--kind", choices=_profiles.EASINGS, default=None,
+                        help="easing curve (default smoothstep)")
+    parser.add_argument("--ease", choices=_profiles.EASE_ENDS, default=None,
+                        help="which ends are eased (default in-out)")
+    parser.add_argument("--a-max", type=positive, default=None, help="trapezoid acceleration")
+    parser.add_argument("--v-max", type=positive, default=None, help="trapezoid top speed")
+    parser.add_argument("--fps", type=positive, default=30.0, help="frames per second (30)")
+    parser.add_argument("--frames", type=_number(1, integer=True, strict=False), default=None,
+                        metavar="F", help="number of frames (default: one playback cycle)")
     parser.add_argument("--mode", choices=_profiles.LOOP_MODES, default="once",
                         help="playback (default %(default)s)")
     parser.add_argument("--frame", choices=_anim.FRAMES, default="rmf",
                         help="orientation frame for 3-D curves (default %(default)s)")
-    parser.add_argument("--orientation", choices=_anim.ORIENTATIONS, default="frame",
-                        help="quaternions of the frame, or of a camera looking along the path")
-    parser.add_argument("--up", type=str, default=None, metavar="X,Y,Z",
+    parser.add_argument("--orientation", choices=_anim.ORIENTATIONS, default=None,
+                        help="quaternions of the frame (default), or of a camera looking "
+                             "along the path")
+    parser.add_argument("--up", type=_vector, default=None, metavar="X,Y,Z",
                         help="up vector, e.g. 0,0,1")
     parser.add_argument("--gif", type=Path, default=None, metavar="PATH",
                         help="also write a preview GIF")
-    parser.add_argument("--chunk", type=int, default=256, metavar="B",
-                        help="curves per batch (a progress bar shows the batches)")
+    parser.add_argument("--chunk", type=_number(1, integer=True, strict=False), default=256,
+                        metavar="B", help="curves per batch (a progress bar shows the batches)")
 
 
-def _profile_from(args: argparse.Namespace):
+def _profile_from(args: argparse.Namespace) -> _profiles.SpeedProfile:
     name = args.profile
-    if name == "constant":
-        if args.speed is None:
-            raise InputError("--profile constant needs --speed")
-        return _profiles.ConstantSpeed(args.speed)
-    if name == "trapezoid":
-        return _profiles.Trapezoid(a_max=args.a_max, v_max=args.v_max, duration=args.duration)
-    duration = 5.0 if args.duration is None else args.duration
-    if name == "ease":
-        return _profiles.Ease(duration, kind=args.kind, ease=args.ease)
-    return _profiles.FixedDuration(duration)
-
-
-def _concat(parts: list) -> _anim.Animation:
-    if len(parts) == 1:
-        return parts[0]
-    first = parts[0]
-    values = {}
-    for f in fields(_anim.Animation):
-        value = getattr(first, f.name)
-        if f.name != "tau" and isinstance(value, Tensor):
-            value = torch.cat([getattr(p, f.name) for p in parts], dim=0)
-        values[f.name] = value
-    return _anim.Animation(**values)
-
-
-def _run_animate(args: argparse.Namespace) -> int:
+    _applies(args, [("speed", name == "constant", "with --profile constant"),
+                    ("duration", name != "constant", "with --profile duration, ease or trapezoid"),
+                    ("kind", name == "ease", "with --profile ease"),
+                    ("ease", name == "ease", "with --profile ease"),
+                    ("a_max", name == "trapezoid", "with --profile trapezoid"),
+                    ("v_max", name == "trapezoid", "with --profile trapezoid")])
+    duration = DEFAULT_DURATION if args.duration is None else args.duration
     try:
-        if args.output.suffix.lower() not in (".npz", ".json"):
-            raise InputError(f"{args.output}: unknown output extension "
-                             f"{args.output.suffix!r}; use .npz or .json")
-        if args.frames is not None and args.frames < 1:
-            raise InputError(f"--frames must be >= 1, got {args.frames}")
-        if args.chunk < 1:
-            raise InputError(f"--chunk must be >= 1, got {args.chunk}")
-        up = None
-        if args.up is not None:
-            try:
-                up = [float(x) for x in args.up.split(",")]
-            except ValueError:
-                raise InputError(f"--up must be three numbers like 0,0,1, got "
-                                 f"{args.up!r}") from None
-        profile = _profile_from(args)
-        opts = _method_options(args)
-        points, options = load_control_points(args.input)
-        batch = points if points.ndim == 3 else points[None]
-        chunks = range(0, batch.shape[0], args.chunk)
+        if name == "constant":
+            if args.speed is None:
+                raise ValueError("needs --speed")
+            return _profiles.ConstantSpeed(args.speed)
+        if name == "trapezoid":
+            return _profiles.Trapezoid(a_max=args.a_max, v_max=args.v_max,
+                                       duration=args.duration)
+        if name == "ease":
+            return _profiles.Ease(duration, **{k: getattr(args, k) for k in ("kind", "ease")
+                                               if getattr(args, k) is not None})
+        return _profiles.FixedDuration(duration)
+    except (TypeError, ValueError) as err:
+        raise UsageError(f"--profile {name}: {err}") from None
+
+
+def _run_animate(args: argparse.Namespace) -> None:
+    _check_extension(args.output, (".npz", ".json"))
+    if args.gif is not None:
+        _check_extension(args.gif, (".gif",))
+    opts = _method_options(args)
+    profile = _profile_from(args)
+    points, options = _load(args.input)
+    batch = points if points.ndim == 3 else points[None]
+    curve = _curve_of(args, batch, options)
+    three_d = curve.dim == 3 and args.frame != "none"
+    _applies(args, [(name, three_d, "to 3-D curves with --frame rmf, frenet or up")
+                    for name in ("up", "orientation")])
+    frames = args.frames
+    if frames is None:       # one playback cycle of the longest curve, the same for all chunks
+        bound = profile.to(dtype=curve.dtype).bind(arc_length(curve))
+        frames = _profiles.Timeline(bound, mode=args.mode, fps=args.fps).frame_count()
+    # Per frame and curve: t, s, s_unwrapped, speed, a quaternion and four D-vectors.
+    _check_size(args, "--frames" if args.frames else "--fps and --duration",
+                frames * len(batch) * (8 + 4 * curve.dim), curve.dtype.itemsize,
+                extra=frames * GIF_FRAME_BYTES * bool(args.gif))
+    with _outputs(args.output, *[args.gif] if args.gif else []) as temps:
+        chunks = range(0, len(batch), args.chunk)
         if len(chunks) > 1:
             from tqdm.auto import tqdm
             chunks = tqdm(chunks, desc="animating", unit="batch", disable=None)
-        parts = []
-        for start in chunks:
-            curve = build_curve(batch[start:start + args.chunk], args, options, args.input)
-            parts.append(_anim.animate(
-                curve, profile, fps=args.fps, num_frames=args.frames, mode=args.mode,
-                method=args.method, frame=args.frame, orientation=args.orientation, up=up,
-                metadata={"input": str(args.input), "curve": type(curve).__name__,
-                          "profile": args.profile, "method": args.method}, **opts))
-        anim = _concat(parts)
-        if points.ndim == 2:
-            anim = _squeeze(anim)
-        _export.save_animation(anim, args.output)
-        print(f"wrote {anim.num_frames} frames of {batch.shape[0]} curve(s) at {args.fps:g} "
-              f"fps to {args.output} (schema {_export.ANIMATION_SCHEMA} "
-              f"v{_export.SCHEMA_VERSION})")
+        meta = {"input": str(args.input), "curve": type(curve).__name__,
+                "profile": args.profile, "method": args.method}
+        given = {k: getattr(args, k) for k in ("orientation", "up") if getattr(args, k)}
+        anim = _anim.Animation.concat([_anim.animate(
+            _curve_of(args, batch[i:i + args.chunk], options), profile, fps=args.fps,
+            num_frames=frames, mode=args.mode, method=args.method, frame=args.frame,
+            metadata=meta, **given, **opts) for i in chunks])
+        anim = anim[0] if points.ndim == 2 else anim
+        _export.save_animation(anim, temps[0])
         if args.gif is not None:
             from . import plot
-            plot.save_animation_gif(anim, args.gif, progress=True)
-            print(f"preview: {args.gif}")
-    except (InputError, OSError, ValueError, TypeError) as err:
-        return _fail("animate", err)
-    return 0
-
-
-def _squeeze(anim: _anim.Animation) -> _anim.Animation:
-    """Drop the batch dimension of a one-curve animation read from an ``(n, D)`` file."""
-    values = {}
-    for f in fields(_anim.Animation):
-        value = getattr(anim, f.name)
-        if f.name != "tau" and isinstance(value, Tensor) and value.ndim >= 1:
-            value = value[0]
-        values[f.name] = value
-    return _anim.Animation(**values)
-
-
-_COMMANDS: tuple[_Command, ...] = (
-    _Command(
-        name="demo",
-        help="show the lurch of constant-t motion on a built-in Catmull-Rom spline",
-        configure=_configure_demo,
-        run=_run_demo,
-    ),
-    _Command(
-        name="sample",
-        help="write points equally spaced in arc length along curves read from a file",
-        configure=_configure_sample,
-        run=_run_sample,
-    ),
-    _Command(
-        name="animate",
-        help="write the frames of a speed profile along curves read from a file",
-        configure=_configure_animate,
-        run=_run_animate,
-    ),
-)
+            plot.save_animation_gif(anim, temps[1], progress=True)
+    print(f"wrote {anim.num_frames} frames of {len(batch)} curve(s) at {args.fps:g} fps to "
+          f"{args.output} (schema {_export.ANIMATION_SCHEMA} v{_export.SCHEMA_VERSION})"
+          + ("" if args.gif is None else f"; preview: {args.gif}"))
 
 
 # ---------------------------------------------------------------------------------- parser
+_COMMANDS: dict[str, tuple[str, Callable, Callable]] = {
+    "demo": ("show the lurch of constant-t motion on a built-in Catmull-Rom spline",
+             _configure_demo, _run_demo),
+    "sample": ("write points equally spaced in arc length along curves read from a file",
+               _configure_sample, _run_sample),
+    "animate": ("write the frames of a speed profile along curves read from a file",
+                _configure_animate, _run_animate),
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``torcharc`` command, one subparser per subcommand."""
-    parser = argparse.ArgumentParser(
-        prog="torcharc",
-        description="Arc-length reparametrisation of parametric curves in PyTorch.",
-    )
+    parser = _Parser(prog="torcharc", epilog=EXIT_STATUS,
+                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                     description="Arc-length reparametrisation of parametric curves in PyTorch.")
     parser.add_argument("--version", action="version", version=f"torcharc {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
-    for command in _COMMANDS:
-        p = sub.add_parser(command.name, help=command.help, description=command.help)
-        command.configure(p)
-        p.set_defaults(run=command.run)
+    for name, (summary, configure, run) in _COMMANDS.items():
+        p = sub.add_parser(name, help=summary, description=summary)
+        configure(p)
+        p.epilog = (p.epilog + "\n\n" if p.epilog else "") + EXIT_STATUS
+        p.set_defaults(run=run)
     return parser
 
 
@@ -619,16 +481,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``torcharc`` command with arguments ``argv`` (default ``sys.argv[1:]``).
 
     Returns:
-        the exit status: 0 on success, 2 for a usage error (unknown command, bad option,
-        no command), as argparse does; ``--help`` and ``--version`` return 0.
+        the exit status: 0 on success (``--help`` and ``--version`` included), 1 for a file
+        that cannot be used, 2 for a wrong command line (see [`EXIT_STATUS`]).
     """
     parser = build_parser()
     try:
         args = parser.parse_args(None if argv is None else list(argv))
     except SystemExit as exit_:           # --help, --version and usage errors
         code = exit_.code
-        return code if isinstance(code, int) else (0 if code is None else 1)
+        return code if isinstance(code, int) else (OK if code is None else USAGE_ERROR)
     if args.command is None:
         parser.print_help(sys.stderr)
-        return 2
-    return int(args.run(args))
+        return USAGE_ERROR
+    try:
+        args.run(args)
+    except (UsageError, DataError) as err:
+        print(f"torcharc {args.command}: {err}", file=sys.stderr)
+        return USAGE_ERROR if isinstance(err, UsageError) else DATA_ERROR
+    except (MemoryError, torch.OutOfMemoryError):
+        print(f"torcharc {args.command}: out of memory; ask for fewer points, frames or curves "
+              f"per --chunk", file=sys.stderr)
+        return USAGE_ERROR
+    return OK

@@ -180,12 +180,12 @@ class Animation:
                                  f"animations[0] has {first.positions.dtype}")
             if a.tau.shape != first.tau.shape or not torch.equal(a.tau, first.tau):
                 raise ValueError(f"animations[{i}] has other frame times tau than animations[0]")
-            shapes = [list(x.batch_shape) for x in (a, first)]
-            if len(shapes[0]) != nb or shapes[0][:dim] + shapes[0][dim + 1:] != (
-                    shapes[1][:dim] + shapes[1][dim + 1:]):
-                raise ValueError(f"animations[{i}] has batch shape {tuple(a.batch_shape)}, which "
-                                 f"differs from {tuple(first.batch_shape)} outside dim {dim}")
-            missing = [n for n in _PER_CURVE if (getattr(a, n) is None) != (getattr(first, n) is None)]
+            other, own = list(a.batch_shape), list(first.batch_shape)
+            if len(other) != nb or other[:dim] + other[dim + 1:] != own[:dim] + own[dim + 1:]:
+                raise ValueError(f"animations[{i}] has batch shape {tuple(other)}, which differs "
+                                 f"from {tuple(own)} outside dim {dim}")
+            missing = [n for n in _PER_CURVE
+                       if (getattr(a, n) is None) != (getattr(first, n) is None)]
             if missing:
                 raise ValueError(f"animations[{i}] and animations[0] differ in which of "
                                  f"{missing} they hold")

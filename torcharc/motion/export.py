@@ -20,10 +20,14 @@ and ``metadata``, and the arrays ``tau (F)``, ``t``, ``s``, ``s_unwrapped``, ``s
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import math
 import os
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 import torch
@@ -36,12 +40,16 @@ Tensor = torch.Tensor
 
 __all__ = [
     "ANIMATION_SCHEMA",
+    "POINTS_OPTIONS",
     "SAMPLES_SCHEMA",
     "SCHEMA_VERSION",
     "load_animation",
+    "load_control_points",
     "load_samples",
     "save_animation",
     "save_samples",
+    "staged_outputs",
+    "write_samples_csv",
 ]
 
 ANIMATION_SCHEMA = "torcharc.animation"
@@ -230,6 +238,46 @@ def _axis_names(dim: int) -> list[str]:
     return list("xyz"[:dim]) if dim <= 3 else [f"x{i}" for i in range(dim)]
 
 
+def _check_samples(points: Tensor, t: Tensor, s: Tensor | None) -> None:
+    if points.ndim < 2 or tuple(t.shape) != tuple(points.shape[:-1]) or (
+            s is not None and tuple(s.shape) != tuple(t.shape)):
+        raise ValueError(f"points (*batch, n, D), t and s (*batch, n) must agree, got "
+                         f"{tuple(points.shape)}, {tuple(t.shape)}, "
+                         f"{None if s is None else tuple(s.shape)}")
+
+
+def write_samples_csv(file: TextIO, points: Tensor, t: Tensor, s: Tensor | None = None) -> None:
+    """Write samples as CSV to an open text stream: what [`save_samples`][torcharc.save_samples]
+    writes to a ``.csv`` file.
+
+    One header row, then one row per sample with the columns ``curve`` (flat batch index),
+    ``index``, ``t``, ``s`` (if given) and ``x, y, z`` (``x0, x1, ...`` beyond three
+    dimensions); numbers are written as Python's ``repr``, which reads back exactly.
+
+    Args:
+        file: a text stream, e.g. ``sys.stdout`` or a file opened with ``newline=""``.
+        points: ``(*batch, n, D)``.
+        t: ``(*batch, n)``.
+        s: optional ``(*batch, n)`` distances.
+
+    Raises:
+        ValueError: shapes that do not match.
+    """
+    _check_samples(points, t, s)
+    b, n, dim = math.prod(points.shape[:-2]), points.shape[-2], points.shape[-1]
+    columns = [_numpy(t).reshape(b, n)]
+    names = ["curve", "index", "t"]
+    if s is not None:
+        columns.append(_numpy(s).reshape(b, n))
+        names.append("s")
+    values = np.concatenate([c[..., None] for c in columns]
+                            + [_numpy(points).reshape(b, n, dim)], axis=-1)
+    writer = csv.writer(file)
+    writer.writerow(names + _axis_names(dim))
+    for c, curve in enumerate(values.astype(np.float64).tolist()):
+        writer.writerows([c, i, *map(repr, row)] for i, row in enumerate(curve))
+
+
 def save_samples(path: str | os.PathLike, points: Tensor, t: Tensor, s: Tensor | None = None,
                  *, format: str | None = None, metadata: dict | None = None) -> Path:
     """Write samples of curves (e.g. constant-speed points) to ``.npz``, ``.json`` or ``.csv``.
@@ -256,35 +304,15 @@ def save_samples(path: str | os.PathLike, points: Tensor, t: Tensor, s: Tensor |
     """
     path = Path(path)
     fmt = _format(path, format, ("npz", "json", "csv"))
-    if points.ndim < 2 or tuple(t.shape) != tuple(points.shape[:-1]) or (
-            s is not None and tuple(s.shape) != tuple(t.shape)):
-        raise ValueError(f"points (*batch, n, D), t and s (*batch, n) must agree, got "
-                         f"{tuple(points.shape)}, {tuple(t.shape)}, "
-                         f"{None if s is None else tuple(s.shape)}")
+    _check_samples(points, t, s)
+    if fmt == "csv":
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            write_samples_csv(fh, points, t, s)
+        return path
     arrays = {"points": _numpy(points), "t": _numpy(t)}
     if s is not None:
         arrays["s"] = _numpy(s)
-    if fmt == "csv":
-        path.parent.mkdir(parents=True, exist_ok=True)
-        n, dim = points.shape[-2], points.shape[-1]
-        flat_p = arrays["points"].reshape(-1, n, dim)
-        flat_t = arrays["t"].reshape(-1, n)
-        flat_s = arrays["s"].reshape(-1, n) if s is not None else None
-        curve_idx = np.repeat(np.arange(flat_t.shape[0]), n)
-        index = np.tile(np.arange(n), flat_t.shape[0])
-        columns = [curve_idx, index, flat_t.reshape(-1)]
-        names = ["curve", "index", "t"]
-        if flat_s is not None:
-            columns.append(flat_s.reshape(-1))
-            names.append("s")
-        columns.extend(flat_p.reshape(-1, dim).T)
-        names.extend(_axis_names(dim))
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(names)
-            for row in zip(*columns, strict=True):
-                writer.writerow([int(row[0]), int(row[1]), *(repr(float(v)) for v in row[2:])])
-        return path
     header = {"schema": SAMPLES_SCHEMA, "version": SCHEMA_VERSION,
               "dtype": _dtype_name(points.dtype), "batch_shape": list(points.shape[:-2]),
               "count": points.shape[-2], "dim": points.shape[-1], "fields": list(arrays),
@@ -312,3 +340,195 @@ def load_samples(path: str | os.PathLike, *, format: str | None = None) -> dict[
     out = {k: torch.as_tensor(np.asarray(v), dtype=dtype) for k, v in arrays.items()}
     out["metadata"] = dict(header.get("metadata") or {})
     return out
+
+
+# ---------------------------------------------------------------------------- control points
+# The options a JSON file of control points may carry next to its "points", with the JSON
+# type each must have.
+POINTS_OPTIONS = {"curve": ("a string", lambda v: isinstance(v, str)),
+                  "alpha": ("a number", lambda v: type(v) in (int, float) and math.isfinite(v)),
+                  "closed": ("true or false", lambda v: type(v) is bool),
+                  "degree": ("an integer", lambda v: type(v) is int)}
+
+
+def _csv_points(path: Path) -> np.ndarray:
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = [(i, r) for i, r in enumerate(csv.reader(fh), start=1) if any(map(str.strip, r))]
+    if not rows:
+        raise ValueError(f"{path}: the file holds no points")
+    header = None
+    try:
+        [float(c) for c in rows[0][1]]
+    except ValueError:
+        header, rows = [c.strip().lower() for c in rows[0][1]], rows[1:]
+    if not rows:
+        raise ValueError(f"{path}: a header but no points")
+    width = len(header or rows[0][1])
+    for line, row in rows:
+        if len(row) != width:
+            raise ValueError(f"{path}: line {line} has {len(row)} columns, expected {width}"
+                             + (" (one per name of the header)" if header else ""))
+        try:
+            [float(c) for c in row]
+        except ValueError:
+            raise ValueError(f"{path}: line {line} holds a value that is not a number: "
+                             f"{row}") from None
+    data = np.array([[float(c) for c in row] for _, row in rows])
+    if not header or "curve" not in header:
+        return data
+    column = header.index("curve")
+    ids = data[:, column]
+    bad = ~(np.isfinite(ids) & (ids == np.round(ids)))
+    if bad.any():
+        raise ValueError(f"{path}: curve ids must be integers, got {ids[bad][0]:g} on line "
+                         f"{rows[int(np.argmax(bad))][0]}")
+    data = np.delete(data, column, axis=1)
+    groups = [data[ids == k] for k in dict.fromkeys(ids.tolist())]
+    sizes = sorted({len(g) for g in groups})
+    if len(sizes) != 1:
+        raise ValueError(f"{path}: every curve needs the same number of points, got {sizes}")
+    return np.stack(groups)
+
+
+def _json_points(path: Path) -> tuple[np.ndarray, dict]:
+    with open(path, encoding="utf-8") as fh:
+        doc = json.load(fh)
+    options = {}
+    if isinstance(doc, dict):
+        valid = sorted({"points", *POINTS_OPTIONS})
+        unknown = sorted(set(doc) - set(valid))
+        if unknown or "points" not in doc:
+            raise ValueError(f"{path}: {f'unknown keys {unknown}' if unknown else 'no points'}"
+                             f"; the valid keys are {valid}")
+        for key, (expected, ok) in POINTS_OPTIONS.items():
+            if key in doc and not ok(doc[key]):
+                raise ValueError(f'{path}: "{key}" must be {expected}, got {json.dumps(doc[key])}')
+        options = {k: v for k, v in doc.items() if k != "points"}
+        doc = doc["points"]
+    data = np.asarray(doc, dtype=object)
+    if not all(type(x) in (int, float) for x in data.flat):
+        raise ValueError(f"{path}: the points must be nested lists of numbers of equal lengths")
+    return data.astype(np.float64), options
+
+
+def load_control_points(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
+    """Control points of one curve or a batch from a ``.npy``, ``.csv`` or ``.json`` file.
+
+    - ``.npy``: a real array ``(n, D)`` or ``(B, n, D)``.
+    - ``.csv``: one point per row, comma-separated numbers, an optional header row naming
+      every column; a column named ``curve`` (integer ids) splits the rows into curves of
+      equal length, in the order their ids first appear.
+    - ``.json``: nested lists ``(n, D)`` or ``(B, n, D)`` of numbers, or an object with
+      ``"points"`` and optional [`POINTS_OPTIONS`][torcharc.motion.export.POINTS_OPTIONS]
+      (``"curve"``, ``"alpha"``, ``"closed"``, ``"degree"``), each of its JSON type.
+
+    Args:
+        path: the file.
+
+    Returns:
+        the points as float64 and the JSON object's options (empty for other files).
+
+    Raises:
+        FileNotFoundError: no such file.
+        IsADirectoryError: ``path`` is a folder.
+        ValueError: an empty or unreadable file, an unknown extension, values that are not
+            finite real numbers, a wrong shape, unknown JSON keys or options of the wrong
+            type; every message starts with the file's name.
+
+    Shape:
+        - returns: ``(n, D)`` or ``(B, n, D)`` with ``n >= 2`` and ``D >= 1``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{path}: is a directory")
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file")
+    ext, options = path.suffix.lower(), {}
+    if ext not in (".npy", ".csv", ".json"):
+        raise ValueError(f"{path}: unknown extension {ext!r}; use .npy, .csv or .json")
+    try:
+        if path.stat().st_size == 0:
+            raise ValueError(f"{path}: the file is empty")
+        if ext == ".npy":
+            data = np.load(path, allow_pickle=False)
+        elif ext == ".csv":
+            data = _csv_points(path)
+        else:
+            data, options = _json_points(path)
+    except (OSError, EOFError, ValueError, TypeError, OverflowError) as err:
+        if str(err).startswith(f"{path}: "):
+            raise
+        raise ValueError(f"{path}: cannot read it: "
+                         f"{getattr(err, 'strerror', None) or err}") from None
+    if data.dtype.kind not in "iuf":
+        raise ValueError(f"{path}: expected real numbers, got an array of {data.dtype}")
+    data = data.astype(np.float64)
+    if data.ndim not in (2, 3) or data.shape[-1] < 1 or data.shape[-2] < 2:
+        raise ValueError(f"{path}: expected control points of shape (n, D) or (B, n, D) with "
+                         f"n >= 2 points, got shape {data.shape}")
+    if not np.isfinite(data).all():
+        raise ValueError(f"{path}: {int((~np.isfinite(data)).sum())} values are NaN or "
+                         f"infinite")
+    return data, options
+
+
+# ---------------------------------------------------------------------------- outputs
+@contextlib.contextmanager
+def staged_outputs(*paths: str | os.PathLike) -> Iterator[list[Path]]:
+    """Write several files all or nothing: temporary names beside ``paths``, renamed at the end.
+
+    On entry each output's folder is created and an empty temporary file is made beside it
+    (same folder and extension), so an unwritable path fails before any work. Write each
+    output to its temporary path inside the block; leaving it normally renames every
+    temporary file onto its output, while an error removes them and the folders made.
+
+    Args:
+        *paths: the outputs.
+
+    Yields:
+        the temporary paths, in the order of ``paths``.
+
+    Raises:
+        IsADirectoryError: an output is an existing folder.
+        OSError: an output that cannot be written or renamed; the message starts with it.
+
+    Example:
+        >>> with staged_outputs("frames.npz", "preview.gif") as (frames, preview):
+        ...     save_animation(anim, frames)
+        ...     torcharc.plot.save_animation_gif(anim, preview)
+    """
+    pending: list[tuple[Path, Path]] = []
+    made: list[Path] = []
+    done = False
+    try:
+        for path in map(Path, paths):
+            if path.is_dir():
+                raise IsADirectoryError(f"{path}: is a directory")
+            temp = path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
+            missing = [p for p in (path.parent, *path.parent.parents) if not p.exists()]
+            base = next(p for p in (path.parent, *path.parent.parents) if p.exists())
+            if not base.is_dir():
+                raise NotADirectoryError(f"{path}: cannot write: {base} is not a folder")
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                made += missing
+                open(temp, "x").close()
+            except OSError as err:
+                raise type(err)(f"{path}: cannot write: {err.strerror or err}") from None
+            pending.append((temp, path))
+        yield [temp for temp, _ in pending]
+        while pending:
+            temp, path = pending[0]
+            try:
+                os.replace(temp, path)
+            except OSError as err:
+                raise type(err)(f"{path}: cannot write: {err.strerror or err}") from None
+            pending.pop(0)
+        done = True
+    finally:
+        if not done:
+            for temp, _ in pending:
+                temp.unlink(missing_ok=True)
+            for folder in made:
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
