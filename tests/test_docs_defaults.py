@@ -37,7 +37,7 @@ def number(text: str) -> float:
 
 def quoted(page: str, pattern: str) -> list[float]:
     """Every figure that ``pattern``'s group ``x`` captures on ``docs/<page>``."""
-    text = (DOCS / page).read_text()
+    text = " ".join((DOCS / page).read_text().split())        # line breaks are spaces
     found = [number(m["x"]) for m in re.finditer(pattern, text)]
     assert found, f"docs/{page} no longer has the sentence {pattern!r}: update this test"
     return found
