@@ -482,7 +482,9 @@ def test_repr_names_the_kind():
 def test_speed_function_closed_form_through_the_ode_method(dtype):
     from torcharc import methods
 
-    tau = torch.tensor([0.0, 0.25, 1.0, 1.7, 3.0], dtype=dtype)
+    # many times: each is the end of a solve, not a point of the dense output between steps
+    tau = torch.cat([torch.tensor([0.0, 0.25, 1.0, 1.7, 3.0], dtype=dtype),
+                     torch.linspace(0.0, 3.0, 201, dtype=dtype)])
     exact = lambda x: x + 0.5 * x * x                                  # noqa: E731  v = 1 + τ
     default = SpeedFunction(lambda t: 1.0 + t, torch.tensor(3.0, dtype=dtype))
     tol = 1e-10 if dtype == F64 else 1e-6
@@ -542,3 +544,20 @@ def test_speed_function_options_that_do_not_apply():
         SpeedFunction(fn, 1.0, antiderivative=lambda t: t, method=methods.ODE())
     with pytest.raises(ValueError, match="adjoint=True needs fn to be an nn.Module"):
         SpeedFunction(fn, 1.0, adjoint=True)
+    with pytest.raises(ValueError, match="backend='torcharc' does not apply to SpeedFunction"):
+        SpeedFunction(fn, 1.0, backend="torcharc")
+
+
+def test_speed_function_step_budget():
+    p = SpeedFunction(lambda t: 1.0 + torch.sin(40.0 * t), torch.tensor(5.0, dtype=F64),
+                      max_steps=5)
+    with pytest.raises(RuntimeError, match="max_steps=5"):
+        p.distance(torch.tensor([4.0], dtype=F64))
+
+
+def test_speed_function_is_accurate_at_every_requested_time():
+    # s = τ + (1 - cos 3τ)/3; the default tolerances hold at each of many times
+    p = SpeedFunction(lambda t: 1.0 + torch.sin(3.0 * t), torch.tensor(6.0, dtype=F64))
+    tau = torch.linspace(0.0, 6.0, 301, dtype=F64)
+    exact = tau + (1.0 - torch.cos(3.0 * tau)) / 3.0
+    assert float((p.distance(tau) - exact).abs().max()) < 1e-9

@@ -26,8 +26,8 @@ class ConstantSpeed(LengthProfile):
         - ``speed``, ``length``: ``(*batch,)`` or numbers; ``T``: their broadcast.
 
     Example:
-        >>> ConstantSpeed(2.0, length=10.0).duration
-        tensor(5.)
+        >>> ConstantSpeed(2.0, length=10.0).distance(torch.tensor([1.0, 6.0]))
+        tensor([ 2., 10.])
     """
 
     def __init__(self, speed, length=None) -> None:

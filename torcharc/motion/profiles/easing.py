@@ -33,8 +33,8 @@ def easing(kind: str, ease: str, x: Tensor) -> tuple[Tensor, Tensor]:
     """Easing ``e(x)`` on ``[0, 1]`` (``e(0) = 0``, ``e(1) = 1``) and its derivative.
 
     Args:
-        kind: one of [`EASINGS`][torcharc.motion.profiles.EASINGS].
-        ease: one of [`EASE_ENDS`][torcharc.motion.profiles.EASE_ENDS].
+        kind: one of ``EASINGS``.
+        ease: one of ``EASE_ENDS``.
         x: points in ``[0, 1]``, any shape.
     """
     if ease == "in-out":

@@ -37,6 +37,11 @@ def _ode_config(method, options: dict) -> methods.ODE:
     if set_here:
         raise ValueError(f"option(s) {set_here} of method 'ode' apply to inversion only, not "
                          f"to integrating a SpeedFunction")
+    if config.backend == "torcharc":
+        raise ValueError("backend='torcharc' does not apply to SpeedFunction: that solver keeps "
+                         "no graph, and the tensors fn depends on are unknown to torcharc, so "
+                         "no gradient could be attached afterwards; use backend='torchdiffeq' "
+                         "(the default here)")
     return config
 
 
@@ -45,9 +50,10 @@ class SpeedFunction(SpeedProfile):
 
     With ``antiderivative=S`` the distance is exact, ``s(τ) = S(τ) - S(0)``; otherwise
     ``ds/dτ = v(τ)`` is solved from ``s(0) = 0`` by the [`ODE`][torcharc.methods.ODE] method
-    (torchdiffeq, adaptive, with the same defaults and error norm as every other ODE in
-    torcharc) at exactly the requested times, gradients flowing through the solver. Speeds
-    should be ``>= 0`` for a monotone path position (negative speeds move the follower back).
+    on its ``"torchdiffeq"`` backend (adaptive, with the defaults, error norm and step budget
+    of torcharc's other torchdiffeq solves) at exactly the requested times, gradients
+    flowing through the solver (or its adjoint) to whatever ``fn`` depends on. Speeds should
+    be ``>= 0`` for a monotone path position (negative speeds move the follower back).
 
     ``fn`` and ``antiderivative`` are held as given, not as submodules: ``.to()`` and
     ``state_dict()`` cover the profile's own tensor (``T``), and ``fn``'s output is cast to
@@ -58,8 +64,9 @@ class SpeedFunction(SpeedProfile):
         duration: ``T > 0``, a number or ``(*batch,)`` tensor (the buffer ``T``).
         antiderivative: optional ``S(τ)`` with the same signature, ``S' = v``.
         method: ``"ode"`` or a [`methods.ODE`][torcharc.methods.ODE] config: solver,
-            tolerances, adjoint and solver options (``grid`` and ``speed_floor`` configure
-            inversion and do not apply).
+            tolerances, adjoint, solver options and ``max_steps`` (``grid`` and
+            ``speed_floor`` configure inversion, and ``backend="torcharc"`` keeps no graph:
+            they do not apply).
         **options: fields of the ODE config given next to ``method="ode"``, e.g.
             ``rtol=1e-10, atol=1e-12`` or ``solver="dopri5"``.
 
@@ -68,8 +75,9 @@ class SpeedFunction(SpeedProfile):
             that is not the ODE method, an option the ODE config does not have.
         ValueError: ``duration <= 0`` or NaN/Inf, an ``fn`` whose output shape does not end
             in the number of times it was given, a bad option value, an inversion-only
-            option, a method or options given with ``antiderivative`` (the distance is then
-            exact), ``adjoint=True`` with an ``fn`` that is not an ``nn.Module``.
+            option, ``backend="torcharc"``, a method or options given with
+            ``antiderivative`` (the distance is then exact), ``adjoint=True`` with an ``fn``
+            that is not an ``nn.Module``.
 
     Shape:
         - ``fn(τ)``: ``(M,)`` to ``(*batch, M)``; ``duration``: ``(*batch,)`` or a number.
@@ -151,19 +159,24 @@ class SpeedFunction(SpeedProfile):
         return values.gather(-1, inverse)
 
     def _integrate(self, grid: Tensor) -> Tensor:
-        """``s`` at the sorted times ``grid`` ``(M,)`` (``grid[0] = 0``), ``(*batch, M)``."""
-        y0 = torch.zeros(self.batch_shape, dtype=grid.dtype, device=grid.device)
-        if grid.shape[0] == 1:
-            return y0[..., None]
+        """``s`` at the sorted times ``grid`` ``(M,)``, ``(*batch, M)``.
+
+        Every time ``τ_j`` has its own state, ``s_j(σ) = ∫_0^{σ τ_j} v``, solved over a
+        pseudo-time ``σ`` from 0 to 1 (``ds_j/dσ = τ_j·v(σ τ_j)``, so ``fn`` sees times of
+        shape ``(M,)`` as always): each answer is the end of a step, not a value read from
+        the solver's dense output between steps (~1e-6 off at the default tolerances).
+        """
         dtype = grid.dtype
+        y0 = torch.zeros((*self.batch_shape, grid.shape[0]), dtype=dtype, device=grid.device)
 
-        def rhs(tau: Tensor, _s: Tensor) -> Tensor:
-            v = self._call(self.fn, "fn", tau.reshape(1).to(dtype))[..., 0]
-            return v.to(tau.dtype).expand(self.batch_shape)
+        def rhs(sigma: Tensor, _s: Tensor) -> Tensor:
+            v = self._call(self.fn, "fn", sigma.to(dtype) * grid)
+            return (grid * v).to(sigma.dtype).expand(y0.shape)
 
-        options = self.method.ode_options()
+        pseudo_time = torch.tensor([0.0, 1.0], dtype=dtype, device=grid.device)
+        options = dataclasses.replace(self.method.ode_options(), backend="torchdiffeq")
         params = tuple(self.fn.parameters()) if options.adjoint else ()
-        return solve(rhs, y0, grid, options, adjoint_params=params).movedim(0, -1)
+        return solve(rhs, y0, pseudo_time, options, adjoint_params=params)[-1]
 
     def _distance(self, tau: Tensor) -> Tensor:
         return self._on_sorted(tau, "distance")
