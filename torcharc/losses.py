@@ -42,7 +42,7 @@ def constant_speed_loss(curve, *, nodes: int = 8, intervals: int = 4,
                         normalized: bool = True) -> Tensor:
     """How far a curve is from moving at constant speed in its own parameter ``t``.
 
-    With ``v(t) = ‖P'(t)‖`` and ``L = ∫_0^1 v(t) dt`` (the mean speed over ``t ∈ [0, 1]``)::
+    With ``v(t) = ‖P'(t)‖`` and ``L = ∫_0^1 v(t) dt`` (the mean speed over ``t ∈ [0, 1]``):
 
         R = ∫_0^1 (v(t) - L)² dt / L²        (normalized=True, default)
         R = ∫_0^1 (v(t) - L)² dt             (normalized=False)
@@ -98,9 +98,9 @@ def length_loss(curve, target=None, *, relative: bool = False, method="quadratur
                 **options) -> Tensor:
     """A length penalty (no ``target``) or a target-length loss.
 
-    With ``L`` the length of each curve::
+    With ``L`` the length of each curve:
 
-        ℓ = L                        (target=None: a penalty, e.g. ``λ·ℓ`` for short paths)
+        ℓ = L                        (target=None: a penalty, e.g. λ·ℓ for short paths)
         ℓ = (L - L*)²                (target L*)
         ℓ = ((L - L*) / L*)²         (target L*, relative=True)
 
@@ -158,7 +158,7 @@ def arc_length_distance(curve_a, curve_b, n: int = 64, *, squared: bool = True,
     """Distance between two batches of curves compared at equal fractions of their lengths.
 
     With ``Q_A(u) = P_A(t_A(u))`` the point where curve ``A`` has covered the fraction ``u``
-    of its length (``s_A(t_A(u)) = u·L_A``), and the same for ``B``::
+    of its length (``s_A(t_A(u)) = u·L_A``), and the same for ``B``:
 
         D²(A, B) = ∫_0^1 ‖Q_A(u) - Q_B(u)‖² du,      D = √D²
 

@@ -51,7 +51,7 @@ class CatmullRom(PiecewiseBezier):
     parameterization of Catmull-Rom curves", 2009: the centripetal curve has no cusp and no
     self-intersection within a segment). Segment ``i`` runs from ``P_i`` to ``P_{i+1}``; with
     ``Δ0, Δ1, Δ2`` the knot intervals of the chords around it, its end derivatives in the local
-    parameter ``u`` are::
+    parameter ``u`` are:
 
         T1 = Δ1·[(P_i - P_{i-1})/Δ0 - (P_{i+1} - P_{i-1})/(Δ0 + Δ1)] + (P_{i+1} - P_i)
         T2 = (P_{i+1} - P_i) - Δ1·[(P_{i+2} - P_i)/(Δ1 + Δ2) - (P_{i+2} - P_{i+1})/Δ2]

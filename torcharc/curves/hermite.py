@@ -29,7 +29,7 @@ class Hermite(PiecewiseBezier):
     ``T_{k+1}`` taken with respect to the **local** segment parameter ``u`` in [0, 1] (the
     usual Hermite convention): its Bezier control points are
     ``P_k, P_k + T_k/3, P_{k+1} - T_{k+1}/3, P_{k+1}``. The global ``t`` maps uniformly onto
-    the segments (``u = t·m - k``), so at the knot ``t = k/m``::
+    the segments (``u = t·m - k``), so at the knot ``t = k/m``:
 
         P(k/m) = P_k,    dP/dt(k/m) = m·T_k.
 

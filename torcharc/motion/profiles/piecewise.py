@@ -61,7 +61,7 @@ class _Keyed(SpeedProfile):
 class PiecewiseLinearSpeed(_Keyed):
     """Speed keys ``(τ_k, v_k)`` joined linearly; distance is their exact integral.
 
-    On ``[τ_k, τ_{k+1}]`` with ``h = τ_{k+1} - τ_k`` and ``x = τ - τ_k``::
+    On ``[τ_k, τ_{k+1}]`` with ``h = τ_{k+1} - τ_k`` and ``x = τ - τ_k``:
 
         s(τ) = S_k + v_k·x + (v_{k+1} - v_k)·x² / (2h),   S_k = Σ_{j<k} h_j (v_j + v_{j+1}) / 2.
 
