@@ -41,6 +41,16 @@ def test_docstrings_have_no_sphinx_roles():
         found)
 
 
+def test_docstrings_have_no_restructuredtext_blocks():
+    """``text::`` and ``.. directive::`` are reStructuredText; markdown shows them as written."""
+    rst = re.compile(r"(?:[^:\s]::[ \t]*$|^\s*\.\. [a-z-]+::)", re.M)
+    found = [f"{path.relative_to(ROOT)}: {name}: {m.group(0).strip()}"
+             for path in sorted(PACKAGE.rglob("*.py"))
+             for name, doc in _docstrings(path)
+             for m in rst.finditer(doc)]
+    assert not found, "\n".join(found)
+
+
 def test_sphinx_role_pattern():
     assert SPHINX_ROLE.search("see :meth:`t_of_s`") and SPHINX_ROLE.search(":py:class:`Curve`")
     assert not SPHINX_ROLE.search("see [`t_of_s`][torcharc.ArcLengthTable.t_of_s]")
