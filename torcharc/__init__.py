@@ -29,6 +29,7 @@ from .curves import (
     MLPCurve,
     PiecewiseBezier,
     Polyline,
+    RationalBezierSpline,
 )
 from .inverse import invert
 from .motion import (
@@ -77,6 +78,7 @@ __all__ = [
     "MLPCurve",
     "PiecewiseBezier",
     "Polyline",
+    "RationalBezierSpline",
     "Animation",
     "Checkpoints",
     "ConstantSpeed",

@@ -9,6 +9,7 @@ from .function import FunctionCurve
 from .hermite import Hermite
 from .neural import MLPCurve
 from .polyline import Polyline
+from .rational import RationalBezierSpline
 
 __all__ = [
     "Arc",
@@ -25,4 +26,5 @@ __all__ = [
     "MLPCurve",
     "PiecewiseBezier",
     "Polyline",
+    "RationalBezierSpline",
 ]

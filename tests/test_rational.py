@@ -1,0 +1,234 @@
+"""RationalBezierSpline against closed forms (circles, ellipses) and autograd derivatives."""
+
+from __future__ import annotations
+
+import math
+
+import mpmath
+import pytest
+import torch
+
+import torcharc
+from torcharc import BezierSpline, RationalBezierSpline
+
+F64 = torch.float64
+C45 = math.sqrt(0.5)
+
+
+def quarter_circle(r: float = 1.0, dtype=F64) -> RationalBezierSpline:
+    pts = torch.tensor([[r, 0.0], [r, r], [0.0, r]], dtype=dtype)
+    return RationalBezierSpline(pts, torch.tensor([1.0, C45, 1.0], dtype=dtype), degree=2)
+
+
+def circle_points(r: float, pieces: int, dtype=F64) -> tuple[torch.Tensor, torch.Tensor]:
+    """A full circle as ``pieces`` rational quadratics, closed form: ``(2·pieces, 2)``."""
+    half = math.pi / pieces
+    angles = torch.arange(2 * pieces, dtype=dtype) * half
+    odd = torch.arange(2 * pieces) % 2 == 1
+    radius = torch.where(odd, torch.tensor(r / math.cos(half), dtype=dtype),
+                         torch.tensor(r, dtype=dtype))
+    pts = torch.stack([radius * torch.cos(angles), radius * torch.sin(angles)], -1)
+    w = torch.where(odd, torch.tensor(math.cos(half), dtype=dtype), torch.tensor(1.0, dtype=dtype))
+    return pts, w
+
+
+def explicit(ctrl: torch.Tensor, w: torch.Tensor, degree: int, t: torch.Tensor) -> torch.Tensor:
+    """``Σ B_i w_i C_i / Σ B_i w_i`` written out segment by segment (open path), ``(N, D)``."""
+    m = (ctrl.shape[0] - 1) // degree
+    seg = (t.detach() * m).floor().clamp(0, m - 1)
+    u = t * m - seg
+    k = seg.long()
+    num = torch.zeros(t.shape[0], ctrl.shape[1], dtype=ctrl.dtype)
+    den = torch.zeros(t.shape[0], dtype=ctrl.dtype)
+    for i in range(degree + 1):
+        b = math.comb(degree, i) * u**i * (1 - u) ** (degree - i)
+        idx = degree * k + i
+        num = num + (b * w[idx])[:, None] * ctrl[idx]
+        den = den + b * w[idx]
+    return num / den[:, None]
+
+
+def autograd_derivatives(f, t: torch.Tensor, order: int) -> list[torch.Tensor]:
+    """Derivatives of ``f(t)`` ``(N, D)`` by reverse-mode autograd (row j depends on t_j)."""
+    t = t.clone().requires_grad_(True)
+    out = [f(t)]
+    for _ in range(order):
+        prev = out[-1]
+        cols = [torch.autograd.grad(prev[:, j].sum(), t, create_graph=True)[0]
+                for j in range(prev.shape[1])]
+        out.append(torch.stack(cols, -1))
+    return [o.detach() for o in out]
+
+
+# ---------------------------------------------------------------------------- closed forms
+@pytest.mark.parametrize("r", [1.0, 2.5])
+def test_quarter_circle(r, dtype, tolerances):
+    curve = quarter_circle(r, dtype)
+    t = torch.linspace(0, 1, 101, dtype=dtype)
+    tol = tolerances[dtype]
+    torch.testing.assert_close(curve(t).norm(dim=-1), torch.full_like(t, r), **tol)
+    want = torch.tensor(math.pi / 2 * r, dtype=dtype)
+    for method in ("quadrature", "table"):
+        torch.testing.assert_close(torcharc.arc_length(curve, method=method), want, **tol)
+    # The ODE solve is as exact as its tolerance (rtol 1e-10 in float64).
+    ode_tol = tol if dtype == torch.float32 else {"rtol": 1e-9, "atol": 0.0}
+    torch.testing.assert_close(torcharc.arc_length(curve, method="ode"), want, **ode_tol)
+    assert curve.num_segments == 1 and not curve.closed
+
+
+def test_quarter_circle_derivatives_closed_form():
+    # On a circle of radius r the speed is r·|dθ/dt|, θ = atan2(y, x) (here by autograd).
+    curve = quarter_circle(2.0)
+    t = torch.linspace(0, 1, 41, dtype=F64)
+    angle = autograd_derivatives(
+        lambda s: torch.atan2(curve(s)[:, 1], curve(s)[:, 0])[:, None], t, 1)[1][:, 0]
+    torch.testing.assert_close(curve.speed(t), 2.0 * angle.abs(), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("pieces", [3, 4, 7])
+def test_full_circle_closed(pieces, dtype, tolerances):
+    r = 1.75
+    pts, w = circle_points(r, pieces, dtype)
+    curve = RationalBezierSpline(pts, w, degree=2, closed=True)
+    assert curve.closed and curve.num_segments == pieces
+    t = torch.linspace(0, 1, 257, dtype=dtype)
+    tol = tolerances[dtype]
+    torch.testing.assert_close(curve(t).norm(dim=-1), torch.full_like(t, r), **tol)
+    torch.testing.assert_close(curve(torch.tensor(1.0, dtype=dtype)), pts[0], **tol)
+    torch.testing.assert_close(torcharc.arc_length(curve),
+                               torch.tensor(2 * math.pi * r, dtype=dtype), **tol)
+    torch.testing.assert_close(curve.breakpoints, torch.linspace(0, 1, pieces + 1, dtype=dtype))
+    # Equal arc-length steps are equal angles: chords between consecutive samples agree (to
+    # the table's default accuracy, 1e-10 of the length in float64).
+    samples = torcharc.sample_constant_speed(curve, 25)
+    chords = (samples.points[1:] - samples.points[:-1]).norm(dim=-1)
+    torch.testing.assert_close(chords, torch.full_like(chords, 2 * r * math.sin(math.pi / 24)),
+                               rtol=0.0, atol=(1e-5 if dtype == torch.float32 else 1e-10) * 2
+                               * math.pi * r)
+    # Distances wrap on a closed curve.
+    s = torch.tensor([0.25 * math.pi * r, 2.25 * math.pi * r], dtype=dtype)
+    t_wrapped = torcharc.invert(curve, s, wrap=True)
+    torch.testing.assert_close(t_wrapped[0], t_wrapped[1], **tol)
+
+
+def test_ellipse_arc_against_elliptic_integral():
+    # An affine image of the quarter circle (same weights) is a quarter ellipse of semi-axes
+    # a, b: its length is the incomplete elliptic integral of the second kind.
+    a, b = 3.0, 1.25
+    pts = torch.tensor([[a, 0.0], [a, b], [0.0, b]], dtype=F64)
+    curve = RationalBezierSpline(pts, torch.tensor([1.0, C45, 1.0], dtype=F64), degree=2)
+    want = float(a * mpmath.ellipe(1 - (b / a) ** 2))          # a·E(e²), quarter perimeter
+    assert abs(float(torcharc.arc_length(curve)) - want) <= 1e-12 * want
+    x, y = curve(torch.linspace(0, 1, 50, dtype=F64)).unbind(-1)
+    torch.testing.assert_close((x / a) ** 2 + (y / b) ** 2, torch.ones(50, dtype=F64))
+
+
+# ---------------------------------------------------------------------------- derivatives
+@pytest.mark.parametrize("degree", [1, 2, 3, 4])
+def test_derivatives_match_autograd(degree):
+    g = torch.Generator().manual_seed(degree)
+    m = 3
+    ctrl = torch.randn(degree * m + 1, 3, generator=g, dtype=F64)
+    w = 0.3 + 2 * torch.rand(degree * m + 1, generator=g, dtype=F64)
+    curve = RationalBezierSpline(ctrl, w, degree=degree)
+    # Interior points of the segments (derivatives jump at the joints).
+    t = (torch.arange(m, dtype=F64)[:, None] + torch.linspace(0.05, 0.95, 7, dtype=F64)) / m
+    t = t.reshape(-1)
+    want = autograd_derivatives(lambda s: explicit(ctrl, w, degree, s), t, 3)
+    got = curve.derivatives(t, 3)
+    for k in range(4):
+        torch.testing.assert_close(got[k], want[k], rtol=1e-10, atol=1e-10)
+    torch.testing.assert_close(curve.velocity(t), want[1], rtol=1e-10, atol=1e-10)
+
+
+def test_unit_weights_equal_bezier_spline():
+    g = torch.Generator().manual_seed(1)
+    ctrl = torch.randn(2, 7, 2, generator=g, dtype=F64)
+    rational = RationalBezierSpline(ctrl, torch.ones(2, 7, dtype=F64), degree=3)
+    plain = BezierSpline(ctrl, degree=3)
+    t = torch.rand(2, 13, generator=g, dtype=F64)
+    for a, b in zip(rational.derivatives(t, 3), plain.derivatives(t, 3), strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(torcharc.arc_length(rational), torcharc.arc_length(plain))
+
+
+def test_scaled_weights_same_curve():
+    g = torch.Generator().manual_seed(2)
+    ctrl = torch.randn(5, 2, generator=g, dtype=F64)
+    w = 0.5 + torch.rand(5, generator=g, dtype=F64)
+    t = torch.linspace(0, 1, 21, dtype=F64)
+    a = RationalBezierSpline(ctrl, w, degree=2)(t)
+    b = RationalBezierSpline(ctrl, 7.0 * w, degree=2)(t)
+    torch.testing.assert_close(a, b, rtol=1e-13, atol=1e-13)
+
+
+# ---------------------------------------------------------------------------- batches
+def test_batch_shapes_and_per_curve_equality(dtype):
+    g = torch.Generator().manual_seed(3)
+    ctrl = torch.randn(2, 3, 7, 2, generator=g, dtype=dtype)
+    w = 0.5 + torch.rand(2, 3, 7, generator=g, dtype=dtype)
+    curve = RationalBezierSpline(ctrl, w, degree=2)
+    assert curve.batch_shape == (2, 3) and curve.dim == 2 and curve.num_segments == 3
+    assert curve.segment_control_points().shape == (2, 3, 3, 3, 2)
+    assert curve.segment_weights().shape == (2, 3, 3, 3)
+    assert curve.homogeneous_segments().shape == (2, 3, 3, 3, 3)
+    shared = torch.linspace(0, 1, 11, dtype=dtype)
+    assert curve(shared).shape == (2, 3, 11, 2)
+    per_curve = torch.rand(2, 3, 5, generator=g, dtype=dtype)
+    assert curve.derivatives(per_curve, 3)[3].shape == (2, 3, 5, 2)
+    assert curve(torch.tensor(0.5, dtype=dtype)).shape == (2, 3, 2)
+    L = torcharc.arc_length(curve)
+    assert L.shape == (2, 3)
+    for i in range(2):
+        for j in range(3):
+            one = RationalBezierSpline(ctrl[i, j], w[i, j], degree=2)
+            torch.testing.assert_close(one(per_curve[i, j]), curve(per_curve)[i, j])
+            torch.testing.assert_close(torcharc.arc_length(one), L[i, j])
+
+
+def test_gradients_reach_points_and_weights():
+    pts, w = circle_points(1.0, 4)
+    curve = RationalBezierSpline(pts, w, degree=2, closed=True, learnable=True)
+    assert isinstance(curve.weights, torch.nn.Parameter)
+    torcharc.arc_length(curve).backward()
+    assert curve.control_points.grad is not None and curve.weights.grad is not None
+    # Scaling the circle scales its length: dL/dC · C = L.
+    L = 2 * math.pi
+    assert abs(float((curve.control_points.grad * pts).sum()) - L) < 1e-9
+    # Scaling all weights leaves the curve unchanged: dL/dw · w = 0.
+    assert abs(float((curve.weights.grad * w).sum())) < 1e-9
+
+
+def test_moves_with_to():
+    curve = quarter_circle(1.0, torch.float32).to(F64)
+    assert curve.dtype == F64 and curve.weights.dtype == F64
+
+
+# ---------------------------------------------------------------------------- errors
+def test_errors():
+    pts = torch.zeros(5, 2, dtype=F64)
+    w = torch.ones(5, dtype=F64)
+    with pytest.raises(ValueError, match=r"weights must be > 0"):
+        RationalBezierSpline(pts, torch.tensor([1.0, 0.0, 1.0, 1.0, 1.0], dtype=F64), degree=2)
+    with pytest.raises(ValueError, match=r"weights must be > 0"):
+        RationalBezierSpline(pts, -w, degree=2)
+    with pytest.raises(ValueError, match=r"weights must be finite"):
+        RationalBezierSpline(pts, torch.tensor([1.0, math.nan, 1, 1, 1], dtype=F64), degree=2)
+    with pytest.raises(ValueError, match=r"weights must have shape \(\*batch, n\) = \(5,\)"):
+        RationalBezierSpline(pts, torch.ones(4, dtype=F64), degree=2)
+    with pytest.raises(TypeError, match=r"weights must be a floating-point tensor"):
+        RationalBezierSpline(pts, torch.ones(5, dtype=torch.int64), degree=2)
+    with pytest.raises(ValueError, match=r"open degree-3 RationalBezierSpline must number "
+                                         r"degree·m \+ 1.*got n = 5"):
+        RationalBezierSpline(pts, w, degree=3)
+    with pytest.raises(ValueError, match=r"closed degree-2 RationalBezierSpline must number "
+                                         r"degree·m .*got n = 5"):
+        RationalBezierSpline(pts, w, degree=2, closed=True)
+    with pytest.raises(ValueError, match=r"needs at least 4 points"):
+        RationalBezierSpline(pts[:2], w[:2], degree=3)
+    with pytest.raises(TypeError, match=r"closed must be a bool"):
+        RationalBezierSpline(pts, w, degree=2, closed=1)
+    with pytest.raises(TypeError, match=r"degree"):
+        RationalBezierSpline(pts, w, degree=2.0)
+    with pytest.raises(ValueError, match=r"control_points must be finite"):
+        RationalBezierSpline(torch.full((3, 2), math.inf, dtype=F64), w[:3], degree=2)
