@@ -368,12 +368,14 @@ def _profiles(dtype=F64) -> dict:
 
 def test_speed_profile_is_an_abstract_module():
     from torcharc import SpeedProfile
-    from torcharc.motion.profiles.base import LengthProfile
+    from torcharc.motion.profiles.base import DurationProfile, LengthProfile
 
     with pytest.raises(TypeError, match="abstract"):
         SpeedProfile()
     with pytest.raises(TypeError, match="abstract"):
         LengthProfile()
+    with pytest.raises(TypeError, match="abstract"):
+        DurationProfile(1.0, None)
 
     class NoSpeed(SpeedProfile):
         duration = torch.tensor(1.0)
@@ -437,6 +439,8 @@ def test_numbers_stay_exact_until_a_dtype_is_chosen():
     assert moved.dtype == torch.get_default_dtype() and not moved.dtype_free
     mixed = ConstantSpeed(0.1, length=torch.tensor(2.0, dtype=torch.float32))
     assert mixed.v.dtype == torch.float32 and not mixed.dtype_free
+    arrays = PiecewiseLinearSpeed(np.array([0.0, 1.0]), np.array([1.0, 3.0]))  # like numbers
+    assert arrays.dtype_free and arrays.distance(torch.tensor([1.0])).dtype == torch.float32
 
 
 def test_bind_returns_a_new_profile_and_leaves_self_alone():

@@ -15,7 +15,7 @@ Profiles that need to know how far to go ([`ConstantSpeed`][torcharc.ConstantSpe
 length by [`SpeedProfile.bind`][torcharc.SpeedProfile.bind] (which
 [`torcharc.animate`][torcharc.animate] calls).
 
-Modules: ``base`` (the abstract profile), ``constant``, ``easing``, ``trapezoid``,
+Modules: ``base`` (the abstract profiles), ``constant``, ``easing``, ``trapezoid``,
 ``piecewise`` (keyed by time), ``function`` (a user speed function) and ``timeline``.
 """
 

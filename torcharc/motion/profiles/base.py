@@ -7,7 +7,6 @@ import copy
 import functools
 from typing import ClassVar
 
-import numpy as np
 import torch
 from torch import nn
 
@@ -15,7 +14,7 @@ from ..._validation import as_float_tensor, check_finite
 
 Tensor = torch.Tensor
 
-__all__ = ["LengthProfile", "SpeedProfile", "check_positive", "prepare"]
+__all__ = ["DurationProfile", "LengthProfile", "SpeedProfile", "check_positive", "prepare"]
 
 
 def check_positive(name: str, value: Tensor, *, allow_zero: bool = False) -> None:
@@ -54,10 +53,11 @@ def prepare(profile: SpeedProfile, tau) -> tuple[SpeedProfile, Tensor, bool]:
 class SpeedProfile(nn.Module, abc.ABC):
     """Abstract base of speed profiles: a batched map ``τ -> s`` on ``[0, T]``.
 
-    A profile is an `nn.Module` whose parameters are buffers, so
+    A profile is a ``torch.nn.Module`` whose parameters are buffers, so
     ``.to()``, ``.double()``, ``state_dict()`` and ``load_state_dict()`` work as for any
     module (and ``.to()`` moves it in place). Parameters given as tensors keep their dtype
-    and device (promoted to a common dtype), and numbers and sequences take them; results
+    and device (promoted to a common dtype), and numbers, sequences and NumPy arrays take
+    them; results
     promote that dtype with the dtype of ``tau``. A profile given only numbers holds them
     exactly (float64) and has no dtype of its own
     ([`dtype_free`][torcharc.SpeedProfile.dtype_free]): it evaluates in the dtype and device
@@ -103,17 +103,17 @@ class SpeedProfile(nn.Module, abc.ABC):
     def _register(self, **params) -> None:
         """Store parameters ``attr=(argument name, value)`` as buffers of one dtype and device.
 
-        ``None`` values register an empty buffer. Tensors and NumPy arrays are promoted to a
-        common dtype with each other and with the buffers already set, and fix the profile's
-        dtype; numbers and sequences take it, or stay float64 on the CPU while the profile is
-        [`dtype_free`][torcharc.SpeedProfile.dtype_free].
+        ``None`` values register an empty buffer. Tensors are promoted to a common dtype with
+        each other and with the buffers already set, and fix the profile's dtype; numbers,
+        sequences and NumPy arrays take it, or are held in float64 on the CPU while the
+        profile is [`dtype_free`][torcharc.SpeedProfile.dtype_free].
 
         Raises:
             TypeError: a value that is not floating point.
             ValueError: NaN/Inf values, tensors on different devices.
         """
         tensors = {attr: as_float_tensor(name, value) for attr, (name, value) in params.items()
-                   if isinstance(value, (Tensor, np.ndarray))}
+                   if isinstance(value, Tensor)}
         present = [] if self.dtype_free else [b for b in self._buffers.values() if b is not None]
         like = [*tensors.values(), *present]
         if like:
@@ -201,7 +201,7 @@ class SpeedProfile(nn.Module, abc.ABC):
         Raises:
             TypeError: a non-floating ``length``.
         """
-        if isinstance(length, (Tensor, np.ndarray)):
+        if isinstance(length, Tensor):
             length = as_float_tensor("length", length)
             if self.dtype_free or (length.dtype, length.device) != (self.dtype, self.device):
                 return self._copy().to(dtype=length.dtype, device=length.device)
@@ -284,3 +284,34 @@ class LengthProfile(SpeedProfile):
         out._register(length=("length", length))
         out._check_length()
         return out
+
+
+class DurationProfile(LengthProfile):
+    """Abstract base of the profiles that cover ``length`` in ``duration`` along a unit curve:
+    ``s(τ) = length · e(τ / T)`` with ``e(0) = 0``, ``e(1) = 1``.
+
+    A subclass gives ``e`` and ``e'`` on ``[0, 1]``.
+    """
+
+    def __init__(self, duration, length) -> None:
+        super().__init__()
+        self._register(T=("duration", duration), length=("length", length))
+        check_positive("duration", self.T)
+        if self.length is not None:
+            self._check_length()
+
+    @abc.abstractmethod
+    def _unit(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """``e(x)`` and ``e'(x)`` for ``x = τ / T`` in ``[0, 1]``."""
+
+    @property
+    def duration(self) -> Tensor:
+        return torch.broadcast_tensors(self.T, self._require_length())[0]
+
+    def _distance(self, tau: Tensor) -> Tensor:
+        e, _ = self._unit(tau / self.T[..., None])
+        return self._require_length()[..., None] * e
+
+    def _speed(self, tau: Tensor) -> Tensor:
+        _, de = self._unit(tau / self.T[..., None])
+        return (self._require_length() / self.T)[..., None] * de

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from .base import LengthProfile, check_positive
+from .base import DurationProfile, LengthProfile, check_positive
 
 Tensor = torch.Tensor
 
@@ -48,7 +48,7 @@ class ConstantSpeed(LengthProfile):
         return self.v[..., None] * torch.ones_like(tau)
 
 
-class FixedDuration(LengthProfile):
+class FixedDuration(DurationProfile):
     """Constant speed chosen to cover ``length`` in ``duration``: ``s(τ) = length·τ / T``.
 
     Args:
@@ -64,18 +64,7 @@ class FixedDuration(LengthProfile):
     """
 
     def __init__(self, duration, length=None) -> None:
-        super().__init__()
-        self._register(T=("duration", duration), length=("length", length))
-        check_positive("duration", self.T)
-        if self.length is not None:
-            self._check_length()
+        super().__init__(duration, length)
 
-    @property
-    def duration(self) -> Tensor:
-        return torch.broadcast_tensors(self.T, self._require_length())[0]
-
-    def _distance(self, tau: Tensor) -> Tensor:
-        return (self._require_length() / self.T)[..., None] * tau
-
-    def _speed(self, tau: Tensor) -> Tensor:
-        return (self._require_length() / self.T)[..., None] * torch.ones_like(tau)
+    def _unit(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        return x, torch.ones_like(x)

@@ -7,7 +7,7 @@ import math
 import torch
 
 from ..._validation import check_choice
-from .base import LengthProfile, check_positive
+from .base import DurationProfile
 
 Tensor = torch.Tensor
 
@@ -52,7 +52,7 @@ def easing(kind: str, ease: str, x: Tensor) -> tuple[Tensor, Tensor]:
     return (e, de) if ease == "in" else (1.0 - e, de)
 
 
-class Ease(LengthProfile):
+class Ease(DurationProfile):
     """Eased motion over ``duration``: ``s(τ) = length · e(τ / T)``.
 
     The in-out easings ``e`` are smoothstep ``3x² - 2x³``, cubic (``4x³`` then
@@ -78,25 +78,13 @@ class Ease(LengthProfile):
 
     def __init__(self, duration, length=None, *, kind: str = "smoothstep",
                  ease: str = "in-out") -> None:
-        super().__init__()
-        self.kind = check_choice("kind", kind, EASINGS)
-        self.ease = check_choice("ease", ease, EASE_ENDS)
-        self._register(T=("duration", duration), length=("length", length))
-        check_positive("duration", self.T)
-        if self.length is not None:
-            self._check_length()
+        kind = check_choice("kind", kind, EASINGS)
+        ease = check_choice("ease", ease, EASE_ENDS)
+        super().__init__(duration, length)
+        self.kind, self.ease = kind, ease
 
-    @property
-    def duration(self) -> Tensor:
-        return torch.broadcast_tensors(self.T, self._require_length())[0]
-
-    def _distance(self, tau: Tensor) -> Tensor:
-        e, _ = easing(self.kind, self.ease, tau / self.T[..., None])
-        return self._require_length()[..., None] * e
-
-    def _speed(self, tau: Tensor) -> Tensor:
-        _, de = easing(self.kind, self.ease, tau / self.T[..., None])
-        return (self._require_length() / self.T)[..., None] * de
+    def _unit(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        return easing(self.kind, self.ease, x)
 
     def extra_repr(self) -> str:
         return f"kind={self.kind!r}, ease={self.ease!r}, {super().extra_repr()}"
