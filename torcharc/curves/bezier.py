@@ -50,9 +50,12 @@ def _bezier_derivative(ctrl: Tensor, u: Tensor, k: int) -> Tensor:
 class Bezier(ControlPointCurve):
     """A single Bezier curve of any degree, ``P(t) = Σ_i B_{i,n-1}(t) C_i``.
 
-    Evaluation uses the Bernstein basis built by the de Casteljau recursion (convex
-    combinations only, hence stable at any degree); derivatives are the Bezier curves of
-    the control points' forward differences, exact to rounding.
+    Derivatives are the Bezier curves of the control points' forward differences, exact to
+    rounding. A curve (or derivative) of degree at most 3 is converted to the power basis
+    and evaluated by Horner's rule or one matrix product with ``[1, u, u², u³]`` (on
+    ``[0, 1]`` the conversion loses at most a few units in the last place); higher degrees
+    use the Bernstein basis built by the de Casteljau recursion (convex combinations only,
+    hence stable at any degree).
 
     Args:
         control_points: ``(*batch, n, D)`` with ``n >= 2`` (degree ``n - 1``).
@@ -92,8 +95,10 @@ class PiecewiseBezier(ControlPointCurve):
     """Base of composite paths made of ``m`` Bezier segments of one degree.
 
     The global parameter maps uniformly onto segments (three.js's convention): segment
-    ``k = floor(t·m)`` covers ``[k/m, (k+1)/m]`` with local parameter ``u = t·m - k``, and
-    ``t = 1`` belongs to the last segment. Subclasses implement
+    ``k`` covers ``[b_k, b_{k+1}]`` with ``b_k = k/m`` (correctly rounded, the
+    [`breakpoints`][torcharc.PiecewiseBezier.breakpoints]) and local parameter
+    ``u = (t - b_k)·m``; a joint ``t = b_k`` belongs to the segment on its right whatever the
+    rounding of ``b_k·m``, and ``t = 1`` to the last segment. Subclasses implement
     [`segment_control_points`][torcharc.PiecewiseBezier.segment_control_points].
     """
 
@@ -108,8 +113,9 @@ class PiecewiseBezier(ControlPointCurve):
 
     @property
     def breakpoints(self) -> Tensor:
-        return torch.linspace(0.0, 1.0, self.num_segments + 1, dtype=self.dtype,
-                              device=self.device)
+        """The joints ``b_k = k/m``, ``k = 0 .. m``, each the correctly rounded quotient."""
+        m = self.num_segments
+        return torch.arange(m + 1, dtype=self.dtype, device=self.device) / m
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
         segments = self.segment_control_points()          # (*cb, m, d+1, D)
@@ -121,10 +127,7 @@ class PiecewiseBezier(ControlPointCurve):
     @staticmethod
     def _segment_derivative(segments: Tensor, t: Tensor, k: int) -> Tensor:
         m, degree = segments.shape[-3], segments.shape[-2] - 1
-        scaled = t * m
-        seg = scaled.detach().floor().clamp_(0, m - 1)
-        u = scaled - seg
-        index = seg.long()
+        index, u = locate_segments(t, m)
         if k > degree:
             shape = torch.broadcast_shapes(segments.shape[:-3], t.shape[:-1])
             return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
@@ -142,6 +145,30 @@ class PiecewiseBezier(ControlPointCurve):
         for i in range(1, degree - k + 1):
             val = val + basis[..., i:i + 1] * gathered[..., i, :]
         return val * c if c != 1.0 else val
+
+
+def locate_segments(t: Tensor, m: int) -> tuple[Tensor, Tensor]:
+    """Segment index and local parameter of ``t`` on ``m`` uniform segments.
+
+    Segment ``k`` holds ``b_k <= t < b_{k+1}`` with ``b_k = k/m`` correctly rounded (the
+    breakpoints), ``t = 1`` the last one. ``floor(t·m)`` alone is off by one where ``t·m``
+    rounds across an integer (``fl(12/47)·47 = 11.999999999999998``), so it is corrected by
+    comparing ``t`` with the joints themselves. The local parameter is
+    ``u = (t - b_k)·m``: the difference is exact, so a joint gives ``u = 0`` exactly and
+    ``u`` carries one rounding (``t·m - k`` would carry an error of ``k`` units in the last
+    place); it is kept on ``[0, 1]`` (``du/dt = m`` for autograd).
+
+    Shape: ``t`` any shape; returns ``index`` (int64) and ``u``, both of that shape.
+    """
+    td = t.detach()
+    seg = (td * m).floor_().clamp_(0, m - 1)
+    # k/m as a correctly rounded division: the very values of `breakpoints`.
+    up = (td >= (seg + 1) / m) & (seg < m - 1)
+    down = td < seg / m
+    seg = seg + up.to(seg.dtype) - down.to(seg.dtype)
+    u = (t - seg / m) * m
+    shift = u.detach().clamp(0.0, 1.0) - u.detach()
+    return seg.long(), u + shift
 
 
 def _horner_per_query(coef: Tensor, index: Tensor, u: Tensor) -> Tensor:

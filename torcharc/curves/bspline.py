@@ -179,11 +179,14 @@ class BSpline(ControlPointCurve):
         lo, hi = k[p], k[num]
         # Last non-empty span: the largest i with knots[i] < knots[num] (t = 1 belongs to it).
         self._last_span = int(torch.searchsorted(k, hi, right=False)) - 1
-        inner = torch.unique(k[(k > lo) & (k < hi)])
-        breaks = torch.cat([lo.reshape(1), inner, hi.reshape(1)])
-        breaks = ((breaks - lo) / (hi - lo)).clamp(0.0, 1.0)
-        breaks[0], breaks[-1] = 0.0, 1.0
+        # Knots mapped to t: the span of a query is searched among these, so a breakpoint
+        # (one of these very values) lands exactly on the span to its right.
+        t_knots = ((k - lo) / (hi - lo)).clamp(0.0, 1.0)
+        t_knots[: p + 1], t_knots[num:] = 0.0, 1.0
+        breaks = torch.unique(t_knots[(k > lo) & (k < hi)])
+        breaks = torch.cat([t_knots[p].reshape(1), breaks, t_knots[num].reshape(1)])
         self.register_buffer("_breakpoints", breaks, persistent=False)
+        self.register_buffer("_t_knots", t_knots.contiguous(), persistent=False)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -227,9 +230,12 @@ class BSpline(ControlPointCurve):
         num = knots.shape[0] - p - 1
         lo, hi = knots[p], knots[num]
         scale = hi - lo
-        u = lo + t * scale
-        span = torch.searchsorted(knots, u.detach().contiguous(), right=True) - 1
+        span = torch.searchsorted(self._t_knots, t.detach().contiguous(), right=True) - 1
         span = span.clamp_(p, self._last_span)
+        u = lo + t * scale
+        # Onto the span's own knot interval (a rounding error at most, du/dt kept).
+        u = u + (torch.minimum(torch.maximum(u.detach(), knots[span]), knots[span + 1])
+                 - u.detach())
         n_basis = min(order, p)
         basis = _basis_function_derivatives(knots, span, u, p, n_basis)   # (K, *S, p+1)
         if n_basis:
