@@ -245,3 +245,17 @@ def test_unknown_option_fails(capsys):
 def test_no_command_prints_help_and_fails(capsys):
     assert main([]) == 2
     assert "usage: torcharc" in capsys.readouterr().err
+
+
+def test_docs_give_the_exit_status_of_the_help():
+    """docs/motion.md's table of exit statuses says what every command's --help says."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "motion.md").read_text()
+    rows = dict(re.findall(r"^\| (\d) \| (.+?) \|$", text, re.M))
+    codes = re.split(r"\n  (\d)  ", cli.EXIT_STATUS.split("\nevery error")[0])[1:]
+    helps = dict(zip(codes[::2], codes[1::2], strict=True))
+    assert sorted(rows) == sorted(helps) == ["0", "1", "2"]
+    for code, meaning in helps.items():
+        assert rows[code].replace("`", "") == " ".join(meaning.split()), code
+    assert "`torcharc COMMAND: FILE or OPTION: problem`" in text

@@ -187,7 +187,7 @@ def test_animate_trapezoid_and_profile_errors(tmp_path, zigzag):
                      "--a-max", "4", "--v-max", "3", "--frames", "6")
     assert code == 0 and load_animation(out).num_frames == 6
     code, _, err = run("animate", tmp_path / "pts.npy", "-o", out, "--profile", "constant")
-    assert code == 2 and "torcharc animate: --profile constant: needs --speed" in err
+    assert code == 2 and "torcharc animate: --profile constant needs --speed" in err
     code, _, err = run("animate", tmp_path / "pts.npy", "-o", out, "--profile", "trapezoid",
                        "--a-max", "1")
     assert code == 2 and "--profile trapezoid: " in err
@@ -317,7 +317,7 @@ STRICT_FILES = {
     "bools.json": "the points must be nested lists of numbers",
     "strings.json": "the points must be nested lists of numbers",
     "ragged.json": "the points must be nested lists of numbers of equal lengths",
-    "bezier_closed.json": '"closed" applies only to catmull-rom, polyline, bspline curves, '
+    "bezier_closed.json": '"closed" applies only to catmull-rom, polyline or bspline curves, '
                           "not bezier",
 }
 
@@ -343,14 +343,14 @@ def test_an_empty_npy_in_a_real_process(tmp_path):
 
 @pytest.mark.parametrize("argv, start", [
     (["sample", "--curve", "bezier", "--closed"],
-     "--closed applies only to catmull-rom, polyline, bspline curves, not bezier"),
+     "--closed applies only to catmull-rom, polyline or bspline curves, not bezier"),
     (["sample", "--curve", "bezier-spline", "--closed"],
-     "--closed applies only to catmull-rom, polyline, bspline curves, not bezier-spline"),
+     "--closed applies only to catmull-rom, polyline or bspline curves, not bezier-spline"),
     (["sample", "--curve", "bezier-spline", "--no-closed"], "--closed applies only"),
     (["sample", "--curve", "bezier", "--alpha", "0.2"],
      "--alpha applies only to catmull-rom curves, not bezier"),
     (["sample", "--curve", "polyline", "--degree", "2"],
-     "--degree applies only to bezier-spline, bspline curves, not polyline"),
+     "--degree applies only to bezier-spline or bspline curves, not polyline"),
     (["sample", "--alpha", "3"], "--alpha: alpha must lie in [0, 1]"),
     (["sample", "--method", "ode", "--tol", "1e-6"], "--tol applies only with --method table"),
     (["sample", "--method", "newton", "--tol", "1e-6"], "--tol applies only with --method table"),
@@ -540,3 +540,14 @@ def test_animate_chunks_share_the_default_frame_count(tmp_path):
     assert whole.num_frames == math.ceil(longest / 10 * 5 - 1e-9) + 1
     assert chunked.num_frames == whole.num_frames
     torch.testing.assert_close(chunked.positions, whole.positions, rtol=1e-7, atol=1e-7)
+
+
+def test_a_reader_that_stops_early_gets_no_traceback(tmp_path, zigzag):
+    # `torcharc sample pts.npy -n 100000 | head -1`
+    proc = subprocess.Popen([sys.executable, "-m", "torcharc", "sample", str(tmp_path / "pts.npy"),
+                             "-n", "100000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout.readline() == "curve,index,t,s,x,y\n"
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 1 and err == ""

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import sys
 import textwrap
 from collections.abc import Callable, Sequence
@@ -126,11 +127,14 @@ def _check_size(args, option: str, values: float, itemsize: int = 8, extra: floa
                          f"results, more than --max-gib {args.max_gib:g}")
 
 
+def _either(names: Sequence[str]) -> str:
+    return " or ".join([", ".join(names[:-1])] * (len(names) > 1) + [names[-1]])
+
+
 def _check_extension(path: Path, allowed: tuple[str, ...]) -> None:
     if path.suffix.lower() not in allowed:
         raise UsageError(f"{path}: unknown output extension {path.suffix!r}; use "
-                         + (f"{', '.join(allowed[:-1])} or " if len(allowed) > 1 else "")
-                         + allowed[-1])
+                         f"{_either(allowed)}")
 
 
 # ---------------------------------------------------------------------------- input files
@@ -163,8 +167,7 @@ def _curve_of(args: argparse.Namespace, points: np.ndarray, options: dict) -> Cu
     for key, (_, source) in settings.items():
         if family not in APPLIES[key]:
             error = UsageError if source.startswith("--") else DataError
-            raise error(f"{source} applies only to {', '.join(APPLIES[key])} curves, not "
-                        f"{family}")
+            raise error(f"{source} applies only to {_either(APPLIES[key])} curves, not {family}")
     dtype = torch.float32 if args.dtype == "float32" else torch.float64
     try:
         return FAMILIES[family](torch.as_tensor(points, dtype=dtype),
@@ -326,17 +329,23 @@ def _run_sample(args: argparse.Namespace) -> None:
         samples = sample_constant_speed(curve, None if args.spacing else count,
                                         spacing=args.spacing, method=args.method, **opts)
         s = arc_length(curve, samples.t)
-        if not temps:
-            _export.write_samples_csv(sys.stdout, samples.points, samples.t, s)
-            return
         meta = {"input": str(args.input), "curve": type(curve).__name__, "method": args.method}
-        _export.save_samples(temps[0], samples.points, samples.t, s, metadata=meta)
+        if temps:
+            _export.save_samples(temps[0], samples.points, samples.t, s, metadata=meta)
+    if not temps:
+        _export.write_samples_csv(sys.stdout, samples.points, samples.t, s)
+        return
     print(f"wrote {samples.points.shape[-2]} points per curve for {curves} curve(s) to "
           f"{args.output}")
 
 
 # --------------------------------------------------------------------------------- animate
-PROFILES = ("duration", "constant", "ease", "trapezoid")
+PROFILES = {"duration": _profiles.FixedDuration, "constant": _profiles.ConstantSpeed,
+            "ease": _profiles.Ease, "trapezoid": _profiles.Trapezoid}
+# The profile options (argument names of the profiles) and the profiles each applies to.
+PROFILE_OPTIONS = {"duration": ("duration", "ease", "trapezoid"), "speed": ("constant",),
+                   "kind": ("ease",), "ease": ("ease",), "a_max": ("trapezoid",),
+                   "v_max": ("trapezoid",)}
 
 
 def _configure_animate(parser: argparse.ArgumentParser) -> None:
@@ -354,7 +363,7 @@ binormals, orientations as x, y, z, w quaternions, t, s, speed per frame)"""
     positive = _number(0)
     parser.add_argument("-o", "--output", type=Path, required=True,
                         help="output file: .npz or .json")
-    parser.add_argument("--profile", choices=PROFILES, default="duration",
+    parser.add_argument("--profile", choices=tuple(PROFILES), default="duration",
                         help="speed profile (default %(default)s)")
     parser.add_argument("--duration", type=positive, default=None, metavar="T",
                         help=f"seconds (default {DEFAULT_DURATION:g} for duration and ease)")
@@ -386,25 +395,15 @@ binormals, orientations as x, y, z, w quaternions, t, s, speed per frame)"""
 
 def _profile_from(args: argparse.Namespace) -> _profiles.SpeedProfile:
     name = args.profile
-    _applies(args, [("speed", name == "constant", "with --profile constant"),
-                    ("duration", name != "constant", "with --profile duration, ease or trapezoid"),
-                    ("kind", name == "ease", "with --profile ease"),
-                    ("ease", name == "ease", "with --profile ease"),
-                    ("a_max", name == "trapezoid", "with --profile trapezoid"),
-                    ("v_max", name == "trapezoid", "with --profile trapezoid")])
-    duration = DEFAULT_DURATION if args.duration is None else args.duration
+    _applies(args, [(k, name in names, f"with --profile {_either(names)}")
+                    for k, names in PROFILE_OPTIONS.items()])
+    options = {k: getattr(args, k) for k in PROFILE_OPTIONS if getattr(args, k) is not None}
+    if name in ("duration", "ease"):
+        options.setdefault("duration", DEFAULT_DURATION)
+    if name == "constant" and args.speed is None:
+        raise UsageError("--profile constant needs --speed")
     try:
-        if name == "constant":
-            if args.speed is None:
-                raise ValueError("needs --speed")
-            return _profiles.ConstantSpeed(args.speed)
-        if name == "trapezoid":
-            return _profiles.Trapezoid(a_max=args.a_max, v_max=args.v_max,
-                                       duration=args.duration)
-        if name == "ease":
-            return _profiles.Ease(duration, **{k: getattr(args, k) for k in ("kind", "ease")
-                                               if getattr(args, k) is not None})
-        return _profiles.FixedDuration(duration)
+        return PROFILES[name](**options)
     except (TypeError, ValueError) as err:
         raise UsageError(f"--profile {name}: {err}") from None
 
@@ -498,6 +497,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, DataError) as err:
         print(f"torcharc {args.command}: {err}", file=sys.stderr)
         return USAGE_ERROR if isinstance(err, UsageError) else DATA_ERROR
+    except BrokenPipeError:               # the reader of stdout stopped early, as `head` does
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return DATA_ERROR
     except (MemoryError, torch.OutOfMemoryError):
         print(f"torcharc {args.command}: out of memory; ask for fewer points, frames or curves "
               f"per --chunk", file=sys.stderr)
