@@ -18,6 +18,7 @@ import torch
 import torcharc
 from torcharc.arclength import quadrature
 from torcharc.arclength.table import default_table_tol
+from torcharc.inverse.ode import SHARED_GRID_MIN_TARGETS
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 WORDS = {"one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "six": 6, "eight": 8}
@@ -45,6 +46,12 @@ def quoted(page: str, pattern: str) -> list[float]:
 
 def default(function, name: str):
     return inspect.signature(function).parameters[name].default
+
+
+def _ode(backend=None):
+    """The solver options of the default ODE config (or of one with ``backend``)."""
+    config = torcharc.methods.ODE() if backend is None else torcharc.methods.ODE(backend=backend)
+    return config.ode_options()
 
 
 def _starting_intervals_per_piece() -> float:
@@ -94,6 +101,23 @@ CHECKS = [
      lambda: torcharc.methods.Newton().iterations),
     ("how-it-works.md", r"a coarse table, then (?P<x>\d+) iterations",
      lambda: torcharc.methods.Newton().iterations),
+    # The ODE method: both backends' tolerances, the speed floor, the layout threshold.
+    ("how-it-works.md", r"Default `rtol` " + FIG + " in float64 and",
+     lambda: _ode().tolerances(torch.float64)[0]),
+    ("how-it-works.md", r"Default `rtol` \$[^$]+\$ in float64 and " + FIG + " in float32",
+     lambda: _ode().tolerances(torch.float32)[0]),
+    ("how-it-works.md", r"`atol` \$= \\mathrm\{rtol\}/(?P<x>\d+)\$",
+     lambda: _ode().tolerances(torch.float64)[0] / _ode().tolerances(torch.float64)[1]),
+    ("how-it-works.md", r"`\"dopri8\"` with `rtol` " + FIG + " in float64",
+     lambda: _ode("torchdiffeq").tolerances(torch.float64)[0]),
+    ("how-it-works.md", r"`\"dopri5\"` with " + FIG + " in float32",
+     lambda: _ode("torchdiffeq").tolerances(torch.float32)[0]),
+    ("how-it-works.md", r"`speed_floor` \(default " + FIG + r"\)",
+     lambda: torcharc.methods.ODE().speed_floor),
+    ("how-it-works.md", r"takes `\"shared\"` for more than (?P<x>\d+) targets",
+     lambda: SHARED_GRID_MIN_TARGETS),
+    ("how-it-works.md", r"`grid=\"shared\"` \(more than (?P<x>\d+) targets by default\)",
+     lambda: SHARED_GRID_MIN_TARGETS),
     # Closest point: the search's sampling and candidates.
     ("motion.md", r"sampling the curve \((?P<x>\d+) steps per piece\)",
      lambda: default(torcharc.geometry.closest_point, "samples")),
@@ -110,6 +134,19 @@ def test_documented_default_matches_the_code(page, pattern, value):
         assert math.isclose(figure, expected, rel_tol=1e-12), (
             f"docs/{page} quotes {figure:g} where the code's default is {expected:g} "
             f"({pattern!r})")
+
+
+@pytest.mark.parametrize("backend, dtype", [(None, torch.float64), ("torchdiffeq", torch.float64),
+                                            ("torchdiffeq", torch.float32)])
+def test_documented_ode_solver_is_the_default(backend, dtype):
+    solver = _ode(backend).solver_for(dtype)
+    text = " ".join((DOCS / "how-it-works.md").read_text().split())
+    if backend is None:          # the default backend and its one solver
+        assert f'**`"{_ode().resolved_backend}"`** (the default)' in text
+        assert f'Dormand–Prince 5(4) pair (`"{solver}"`)' in text
+    else:
+        precision = "float64" if dtype == torch.float64 else "float32"
+        assert re.search(rf'`"{solver}"` with (`rtol` )?\$[^$]+\$ in {precision}', text)
 
 
 def test_number_reads_the_pages_notation():
