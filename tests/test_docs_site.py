@@ -91,6 +91,32 @@ def test_site_has_one_page_per_api_concept(site):
         assert f'id="torcharc.geometry.{name}"' in geometry, name
 
 
+def test_every_public_name_has_a_reference_entry(site):
+    """Each exported name is documented once, under the path users import it from."""
+    import importlib
+    import inspect
+
+    ids: dict[str, int] = {}
+    for page in _pages(site).values():
+        for ident in re.findall(r'<h[1-6] id="(torcharc[\w.]*)"', page):
+            ids[ident] = ids.get(ident, 0) + 1
+    missing, repeated = [], []
+    for namespace in ("torcharc", "torcharc.geometry", "torcharc.diagnostics",
+                      "torcharc.losses", "torcharc.plot", "torcharc.methods"):
+        module = importlib.import_module(namespace)
+        names = getattr(module, "__all__", None) or [
+            n for n, v in vars(module).items() if not n.startswith("_")
+            and getattr(v, "__module__", None) == namespace and inspect.isclass(v)]
+        for name in names:
+            if name.startswith("__") or inspect.ismodule(getattr(module, name)):
+                continue
+            count = ids.get(f"{namespace}.{name}", 0)
+            (missing if count == 0 else repeated if count > 1 else []).append(
+                f"{namespace}.{name}")
+    assert not missing, f"public names without a reference entry: {missing}"
+    assert not repeated, f"public names documented more than once: {repeated}"
+
+
 def test_rendered_pages_have_no_sphinx_roles(site):
     found = {name: SPHINX_ROLE.findall(_text(page)) for name, page in _pages(site).items()}
     found = {name: roles for name, roles in found.items() if roles}
