@@ -18,7 +18,7 @@ from .._math import (
     horner,
     power_coefficients,
 )
-from .._validation import check_positive_int, control_points
+from .._validation import check_bool, check_positive_int, control_points
 from .base import ControlPointCurve
 
 Tensor = torch.Tensor
@@ -216,26 +216,39 @@ class BezierSpline(PiecewiseBezier):
 
     Args:
         control_points: ``(*batch, degree·m + 1, D)``; segment ``k`` uses points
-            ``degree·k .. degree·(k+1)``.
+            ``degree·k .. degree·(k+1)``. A closed path takes ``(*batch, degree·m, D)``:
+            its last segment ends at the first point.
         degree: degree of every segment (default 3, cubic).
+        closed: the path is a loop (``P(1) = P(0)``; distances may wrap).
         learnable: store the control points as an ``nn.Parameter`` (else a buffer).
 
     Raises:
-        TypeError: non-floating control points, non-int degree.
-        ValueError: a point count that is not ``degree·m + 1`` with ``m >= 1``.
+        TypeError: non-floating control points, non-int degree, non-bool ``closed``.
+        ValueError: a point count that is not ``degree·m + 1`` (open) or ``degree·m``
+            (closed) with ``m >= 1``.
+
+    Example:
+        >>> square = BezierSpline(torch.tensor([[0., 0.], [1., 0.], [1., 1.], [0., 1.]]),
+        ...                       degree=1, closed=True)
+        >>> square.num_segments, square(torch.tensor([1.0])).tolist()
+        (4, [[0.0, 0.0]])
     """
 
-    def __init__(self, control_points, degree: int = 3, *, learnable: bool = False) -> None:
+    def __init__(self, control_points, degree: int = 3, *, closed: bool = False,
+                 learnable: bool = False) -> None:
         super().__init__()
-        self._degree = check_positive_int("degree", degree)
-        pts = _checked(control_points, min_points=self._degree + 1,
-                       what=f"(one degree-{self._degree} segment)")
+        self._degree = d = check_positive_int("degree", degree)
+        self._closed = check_bool("closed", closed)
+        # A closed path needs a segment that is more than a point: d >= 2 points, and a
+        # closed polyline (d = 1) needs two.
+        pts = _checked(control_points, min_points=max(d, 2) if closed else d + 1,
+                       what=f"(one {'closed ' if closed else ''}degree-{d} segment)")
         n = pts.shape[-2]
-        if (n - 1) % self._degree:
-            raise ValueError(
-                f"control_points of a degree-{self._degree} BezierSpline must number "
-                f"degree·m + 1 (e.g. {self._degree + 1}, {2 * self._degree + 1}, ...), got n = {n}"
-            )
+        if (n if closed else n - 1) % d:
+            form = (f"degree·m (e.g. {d}, {2 * d}, ...) for a closed path" if closed else
+                    f"degree·m + 1 (e.g. {d + 1}, {2 * d + 1}, ...)")
+            raise ValueError(f"control_points of a degree-{d} BezierSpline must number {form}, "
+                             f"got n = {n}")
         self._store("control_points", pts, learnable)
 
     @property
@@ -243,11 +256,18 @@ class BezierSpline(PiecewiseBezier):
         return self._degree
 
     @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
     def num_segments(self) -> int:
-        return (self.control_points.shape[-2] - 1) // self._degree
+        n = self.control_points.shape[-2]
+        return n // self._degree if self._closed else (n - 1) // self._degree
 
     def segment_control_points(self) -> Tensor:
         pts = self.control_points
+        if self._closed:
+            pts = torch.cat([pts, pts[..., :1, :]], dim=-2)
         d = self._degree
         # Overlapping windows of d+1 points, stride d: (*batch, m, D, d+1) -> (*batch, m, d+1, D)
         return pts.unfold(-2, d + 1, d).transpose(-1, -2)

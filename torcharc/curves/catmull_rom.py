@@ -8,17 +8,11 @@ import numbers
 import torch
 
 from .._math import safe_norm
-from .._validation import control_points
+from .._validation import check_bool, control_points
 from .bezier import PiecewiseBezier
 from .hermite import hermite_to_bezier
 
 Tensor = torch.Tensor
-
-
-def _check_bool(name: str, value) -> bool:
-    if not isinstance(value, bool):
-        raise TypeError(f"{name} must be a bool, got {type(value).__name__}")
-    return value
 
 
 def _knot_intervals(points: Tensor, alpha: float) -> Tensor:
@@ -110,7 +104,7 @@ class CatmullRom(PiecewiseBezier):
                 f"alpha must lie in [0, 1] (0 uniform, 0.5 centripetal, 1 chordal), got {alpha}"
             )
         self._alpha = alpha
-        self._closed = _check_bool("closed", closed)
+        self._closed = check_bool("closed", closed)
         minimum = 3 if self._closed else 2
         pts = control_points("points", points, min_points=minimum,
                              what="(closed spline)" if self._closed else "(one segment)")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from .._validation import as_float_tensor, check_device, control_points
+from .._validation import as_float_tensor, check_bool, check_device, control_points
 from .bezier import PiecewiseBezier
 
 Tensor = torch.Tensor
@@ -33,22 +33,24 @@ class Hermite(PiecewiseBezier):
 
         P(k/m) = P_k,    dP/dt(k/m) = m·T_k.
 
-    Both one-sided derivatives at an interior knot equal ``m·T_k``: the path is C1.
+    Both one-sided derivatives at an interior knot equal ``m·T_k``: the path is C1. A
+    ``closed`` spline has ``m = n`` segments, the last from ``P_{n-1}`` back to ``P_0``.
 
     Args:
         points: ``(*batch, n, D)`` with ``n >= 2``, the points passed through.
         tangents: ``(*batch, n, D)``, same shape, ``dP/du`` at each point.
+        closed: the spline is a loop (``P(1) = P(0)``; distances may wrap).
         learnable: store points and tangents as ``nn.Parameter`` (else buffers).
 
     Raises:
-        TypeError: non-floating points or tangents.
+        TypeError: non-floating points or tangents, a non-bool ``closed``.
         ValueError: wrong ndim, fewer than 2 points, NaN/Inf entries, tangents whose shape
             differs from the points', or tangents on another device.
 
     Shape:
         - ``points``, ``tangents``: ``(*batch, n, D)``.
         - [`segment_control_points`][torcharc.Hermite.segment_control_points]:
-          ``(*batch, n - 1, 4, D)``.
+          ``(*batch, m, 4, D)``.
 
     Example:
         >>> pts = torch.tensor([[0., 0.], [1., 1.], [2., 0.]])
@@ -57,8 +59,10 @@ class Hermite(PiecewiseBezier):
         [[1.0, 1.0]]
     """
 
-    def __init__(self, points, tangents, *, learnable: bool = False) -> None:
+    def __init__(self, points, tangents, *, closed: bool = False,
+                 learnable: bool = False) -> None:
         super().__init__()
+        self._closed = check_bool("closed", closed)
         pts = control_points("points", points, min_points=2, what="(one segment)")
         tan = as_float_tensor("tangents", tangents)
         check_device("tangents", tan, pts.device)
@@ -82,10 +86,18 @@ class Hermite(PiecewiseBezier):
         return 3
 
     @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
     def num_segments(self) -> int:
-        return self.points.shape[-2] - 1
+        n = self.points.shape[-2]
+        return n if self._closed else n - 1
 
     def segment_control_points(self) -> Tensor:
-        """Bezier control points of every segment, shape ``(*batch, n - 1, 4, D)``."""
+        """Bezier control points of every segment, shape ``(*batch, m, 4, D)``."""
         p, v = self.points, self.tangents
+        if self._closed:
+            p = torch.cat([p, p[..., :1, :]], dim=-2)
+            v = torch.cat([v, v[..., :1, :]], dim=-2)
         return hermite_to_bezier(p[..., :-1, :], v[..., :-1, :], p[..., 1:, :], v[..., 1:, :])

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from .._validation import control_points
+from .._validation import check_bool, control_points
 from .bezier import PiecewiseBezier
-from .catmull_rom import _check_bool
 
 Tensor = torch.Tensor
 
@@ -43,7 +42,7 @@ class Polyline(PiecewiseBezier):
 
     def __init__(self, points, closed: bool = False, *, learnable: bool = False) -> None:
         super().__init__()
-        self._closed = _check_bool("closed", closed)
+        self._closed = check_bool("closed", closed)
         pts = control_points("points", points, min_points=2, what="(one segment)")
         self._store("points", pts, learnable)
 

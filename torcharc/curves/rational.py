@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import torch
 
-from .._validation import check_positive_int, control_points
+from .._validation import check_bool, check_positive_int, control_points
 from .base import ControlPointCurve
 from .bezier import PiecewiseBezier
 from .bspline import _checked_weights, _rational_derivatives
-from .catmull_rom import _check_bool
 
 Tensor = torch.Tensor
 
@@ -69,7 +68,7 @@ class RationalBezierSpline(ControlPointCurve):
                  learnable: bool = False) -> None:
         super().__init__()
         self._degree = check_positive_int("degree", degree)
-        self._closed = _check_bool("closed", closed)
+        self._closed = check_bool("closed", closed)
         pts = _checked_points(control_points, self._degree, self._closed)
         w = _checked_weights(weights, pts)
         self._store("control_points", pts, learnable)
