@@ -47,6 +47,13 @@ class StepBudgetError(RuntimeError):
         self.index = index
 
 
+def curve_name(batch_index: tuple[int, ...]) -> str:
+    """``"curve 3"``, ``"curve (1, 2)"`` or ``"the curve"`` (unbatched) for error messages."""
+    if not batch_index:
+        return "the curve"
+    return f"curve {batch_index[0]}" if len(batch_index) == 1 else f"curve {batch_index}"
+
+
 def linf_norm(x: Tensor) -> Tensor:
     """Max norm for step-size control: every curve of a batch meets the tolerance.
 
@@ -128,10 +135,8 @@ class ODEOptions:
         # too, and takes fewer rejected steps than at 1e-6.
         if self.rtol is not None:
             rtol = self.rtol
-        elif dtype != torch.float64:
-            rtol = 1e-7
         else:
-            rtol = 1e-10 if self.resolved_backend == "torcharc" else 1e-11
+            rtol = 1e-11 if dtype == torch.float64 else 1e-7
         atol = self.atol if self.atol is not None else rtol * 1e-2
         return rtol, atol
 

@@ -207,8 +207,7 @@ class ODE(Method):
             ``"dopri8"`` (float64) or ``"dopri5"`` (float32, whose state is carried in
             float64). torchdiffeq's adaptive solvers use the L∞ error norm and end each
             solve exactly on its last point.
-        rtol: relative tolerance (default float64 1e-10 ``"torcharc"``, 1e-11
-            ``"torchdiffeq"``; float32 1e-7).
+        rtol: relative tolerance (default 1e-11 float64, 1e-7 float32).
         atol: absolute tolerance (default ``rtol / 100``).
         adjoint: ``"torchdiffeq"`` lengths: backpropagate with ``torchdiffeq.odeint_adjoint``
             (memory O(1) in the steps; use it for lengths of large batches with many

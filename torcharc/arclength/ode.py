@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from .._math import safe_norm
-from .._odeint import ODEOptions, integrate, solve
+from .._odeint import ODEOptions, curve_name, integrate, solve
 from .quadrature import adaptive_intervals
 
 Tensor = torch.Tensor
@@ -63,7 +63,7 @@ def curve_tensors(curve) -> tuple[Tensor, ...]:
 
 def _label(pieces: int):
     def label(idx: tuple[int, ...]) -> str:
-        which = f"curve {idx[:-1]}" if idx[:-1] else "the curve"
+        which = curve_name(idx[:-1])
         k = idx[-1]
         return f"{which}, piece {k}" if k < pieces else f"{which}, query {k - pieces}"
     return label

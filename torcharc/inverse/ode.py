@@ -30,7 +30,7 @@ import torch
 from torch import nn
 
 from .._math import safe_norm
-from .._odeint import integrate, solve
+from .._odeint import curve_name, integrate, solve
 from .._queries import expand_shared
 from ..arclength.ode import ode_piece_lengths
 from ..arclength.pieces import piece_edges
@@ -92,7 +92,7 @@ class _InverseSpeed(nn.Module):
 def _label(curve, pieces: int | None):
     """Name a failing state element ``(*batch, k)`` by its curve (and piece)."""
     def label(idx: tuple[int, ...]) -> str:
-        which = f"curve {idx[:-1]}" if idx[:-1] else "the curve"
+        which = curve_name(idx[:-1])
         if pieces is None:
             return f"{which}, target {idx[-1]}"
         return f"{which}, piece {idx[-1] % pieces}"

@@ -1,0 +1,291 @@
+"""The ODE methods: bounded solves, a step size per curve, implicit gradients.
+
+References are independent of the ODE code: the adaptive Gauss–Legendre quadrature
+(``arc_length(method="quadrature")``), Newton's inversion, closed forms and mpmath.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+
+import mpmath
+import pytest
+import torch
+
+import torcharc
+from torcharc import methods
+from torcharc._odeint import StepBudgetError, integrate
+
+F64 = torch.float64
+
+
+@contextlib.contextmanager
+def time_limit(seconds: int):
+    """Raise TimeoutError if the block runs longer than ``seconds`` (main thread, POSIX)."""
+    if not hasattr(signal, "SIGALRM"):
+        yield
+        return
+
+    def handler(signum, frame):
+        raise TimeoutError(f"did not finish within {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, handler)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def spacing(curve, t: torch.Tensor, u: torch.Tensor) -> float:
+    """max |s(t(u)) - u L| / L with s and L from the adaptive quadrature."""
+    L = torcharc.arc_length(curve).unsqueeze(-1)
+    s = torcharc.arc_length(curve, t, method="quadrature")
+    return float(((s - u * L).abs() / L).max())
+
+
+def straight_quadratics(m: int = 47, degenerate: int = 12) -> torcharc.BezierSpline:
+    """A straight line of ``m`` unit quadratics; segment ``degenerate`` has its control point
+    on its start point (zero speed at the segment's start)."""
+    points = []
+    for k in range(m):
+        p0 = torch.tensor([float(k), 0.0], dtype=F64)
+        p2 = torch.tensor([k + 1.0, 0.0], dtype=F64)
+        p1 = p0.clone() if k == degenerate else (p0 + p2) / 2
+        points += [p0, p1] + ([p2] if k == m - 1 else [])
+    return torcharc.BezierSpline(torch.stack(points), degree=2)
+
+
+def random_cubics(batch: int) -> torcharc.Bezier:
+    g = torch.Generator().manual_seed(3)
+    return torcharc.Bezier(torch.randn(batch, 4, 3, generator=g, dtype=F64))
+
+
+# ------------------------------------------------------------------ bounded solves
+@pytest.mark.parametrize("grid", ["per_query", "shared"])
+def test_zero_speed_at_a_joint_answers(grid):
+    """The reproduction that never returned: zero speed at the start of segment 12."""
+    curve = straight_quadratics()
+    with time_limit(30):
+        t = torcharc.invert(curve, torch.tensor([12.5 / 47], dtype=F64), normalized=True,
+                            method="ode", grid=grid)
+    assert abs(float(curve(t)[0, 0]) - 12.5) <= 1e-9
+
+
+def test_zero_speed_torchdiffeq_is_bounded():
+    """torchdiffeq's single step size cannot resolve it, but the budget stops it with a clear
+    error instead of a hang."""
+    curve = straight_quadratics()
+    with time_limit(60), pytest.raises(StepBudgetError, match="max_steps=50"):
+        torcharc.invert(curve, torch.tensor([12.5 / 47], dtype=F64), normalized=True,
+                        method="ode", backend="torchdiffeq", grid="per_query", max_steps=50)
+
+
+@pytest.mark.parametrize("call", ["invert", "length"])
+def test_step_budget_names_the_curve(call):
+    curve = random_cubics(3)
+    u = torch.linspace(0, 1, 5, dtype=F64)
+    with pytest.raises(StepBudgetError, match=r"curve \d, piece 0 used its step budget "
+                                              r"max_steps=3 .*; raise max_steps"):
+        if call == "invert":
+            torcharc.invert(curve, u, normalized=True, method="ode", max_steps=3)
+        else:
+            torcharc.arc_length(curve, method="ode", max_steps=3)
+    assert issubclass(StepBudgetError, RuntimeError)
+
+
+def test_step_underflow_is_an_error():
+    """A right-hand side that cannot be resolved past τ = 1/2 stops there, fast."""
+    def func(tau, y):
+        return torch.where(tau < 0.5, torch.ones_like(y), torch.full_like(y, math.nan))
+
+    opts = methods.ODE().ode_options()
+    with time_limit(30), pytest.raises(StepBudgetError, match="could not make progress") as e:
+        integrate(func, torch.zeros(4, dtype=F64), opts)
+    assert e.value.index == (0,)
+
+
+def test_integrate_elements_are_independent():
+    """``dy/dτ = k cos(k τ)``: each element gets ``sin(k)`` to its tolerance, the stiff ones
+    take more steps and the smooth ones no more than alone."""
+    k = torch.tensor([1.0, 2.0, 20.0, 60.0], dtype=F64)
+
+    def func(tau, y):
+        return k[: y.shape[-1]] * torch.cos(k[: y.shape[-1]] * tau)
+
+    opts = methods.ODE(rtol=1e-8, atol=1e-8).ode_options()
+    both = integrate(func, torch.zeros(4, dtype=F64), opts)
+    alone = integrate(func, torch.zeros(2, dtype=F64), opts)
+    torch.testing.assert_close(both.y1, torch.sin(k), rtol=0, atol=1e-6)
+    assert torch.equal(both.steps[:2], alone.steps)
+    assert torch.equal(both.y1[:2], alone.y1)
+    assert int(both.steps[3]) > 4 * int(both.steps[0])
+
+
+def test_dense_output_matches_closed_form():
+    k = torch.tensor([1.0, 3.0, 30.0], dtype=F64)
+    opts = methods.ODE(rtol=1e-11, atol=1e-11).ode_options()
+    sol = integrate(lambda tau, y: k * torch.cos(k * tau), torch.zeros(3, dtype=F64), opts,
+                    dense=True)
+    tau = torch.rand(3, 200, dtype=F64, generator=torch.Generator().manual_seed(0))
+    index = torch.arange(3).unsqueeze(-1).expand(3, 200)
+    got = sol(tau.reshape(-1), index.reshape(-1))
+    want = torch.sin(k.unsqueeze(-1) * tau).reshape(-1)
+    torch.testing.assert_close(got, want, rtol=0, atol=1e-8)
+
+
+# ------------------------------------------------------------------ per-curve step control
+def test_a_curve_alone_and_in_a_batch_agree():
+    """A step size per curve: the same curve gives the same answer alone and beside a hard
+    one (a cusp), to rounding."""
+    easy = torch.tensor([[0.0, 0.0], [1.0, 2.0], [3.0, 2.5], [4.0, 0.0]], dtype=F64)
+    cusp = torch.tensor([[0.0, 0.0], [1.0, 1.0], [0.0, 1.0], [1.0, 0.0]], dtype=F64)
+    u = torch.linspace(0, 1, 101, dtype=F64)
+    alone = torcharc.invert(torcharc.Bezier(easy), u, normalized=True, method="ode")
+    batch = torcharc.invert(torcharc.Bezier(torch.stack([cusp, easy])), u, normalized=True,
+                            method="ode")
+    torch.testing.assert_close(batch[1], alone, rtol=0, atol=1e-14)
+    assert spacing(torcharc.Bezier(torch.stack([cusp, easy])), batch, u) <= 1e-8
+
+
+@pytest.mark.parametrize("targets", ["shared", "per_curve"])
+def test_random_cubics_meet_the_spacing_target(targets):
+    """128 random 3-D cubics, 1001 targets: ≤ 1e-7 of the length (float64 defaults)."""
+    curve = random_cubics(128)
+    u = torch.linspace(0, 1, 1001, dtype=F64)
+    if targets == "per_curve":
+        shift = torch.linspace(0, 0.5, 128, dtype=F64).unsqueeze(-1)
+        u = torch.remainder(u + shift, 1.0)
+    with time_limit(120):
+        t = torcharc.invert(curve, u, normalized=True, method="ode")
+    assert t.shape == (128, 1001)
+    assert spacing(curve, t, u) <= 1e-7
+
+
+@pytest.mark.parametrize("grid", ["per_query", "shared"])
+def test_cusp_against_mpmath(grid):
+    """A cubic with a cusp at t = 1/2: t(s) against mpmath's quadrature and root finder."""
+    ctrl = torch.tensor([[0.0, 0.0], [1.0, 1.0], [0.0, 1.0], [1.0, 0.0]], dtype=F64)
+    curve = torcharc.Bezier(ctrl)
+    p = [[mpmath.mpf(float(v)) for v in row] for row in ctrl]
+
+    def speed(t):
+        d = [3 * ((1 - t) ** 2 * (p[1][i] - p[0][i]) + 2 * (1 - t) * t * (p[2][i] - p[1][i])
+                  + t ** 2 * (p[3][i] - p[2][i])) for i in range(2)]
+        return mpmath.sqrt(d[0] ** 2 + d[1] ** 2)
+
+    def s_of(t):
+        return mpmath.quad(speed, [0, min(t, 0.5), t] if t > 0.5 else [0, t])
+
+    mpmath.mp.dps = 30
+    L = s_of(mpmath.mpf(1))
+    u = torch.tensor([0.05, 0.3, 0.49, 0.5, 0.51, 0.8, 0.999], dtype=F64)
+    t = torcharc.invert(curve, u, normalized=True, method="ode", grid=grid)
+    for ui, ti in zip(u.tolist(), t.tolist(), strict=True):
+        assert abs(float((s_of(mpmath.mpf(ti)) - ui * L) / L)) <= 1e-8
+
+
+def test_float32_keeps_its_dtype():
+    curve = torcharc.Bezier(random_cubics(8).control_points.float())
+    u = torch.linspace(0, 1, 201)
+    t = torcharc.invert(curve, u, normalized=True, method="ode")
+    assert t.dtype == torch.float32
+    ref = torcharc.Bezier(curve.control_points.double())
+    assert spacing(ref, t.double(), u.double()) <= 1e-5
+
+
+# ------------------------------------------------------------------ gradients
+def _spline_gradient(method):
+    c = torch.tensor([[[0.0, 0.0], [1.0, 1.0], [2.0, 1.0], [3.0, 0.0], [3.0, -1.0], [5.0, -1.0],
+                       [6.0, 0.0]]], dtype=F64, requires_grad=True)
+    pts, _ = torcharc.sample_constant_speed(torcharc.BezierSpline(c), 16, method=method)
+    return torch.autograd.grad(pts.square().sum(), c)[0]
+
+
+@pytest.mark.parametrize("config", [
+    methods.ODE(grid="shared"), methods.ODE(grid="per_query"),
+    methods.ODE(grid="shared", backend="torchdiffeq"),
+    methods.ODE(grid="shared", adjoint=True)], ids=["shared", "per_query", "torchdiffeq",
+                                                    "adjoint"])
+def test_gradient_at_a_kink_matches_newton(config):
+    """The spline has a kink at its joint; the shared grid used to step across it and get
+    the gradient 35 % wrong. Implicit gradients are exact whatever the layout."""
+    want = _spline_gradient("newton")
+    got = _spline_gradient(config)
+    assert float((got - want).norm() / want.norm()) <= 1e-7
+
+
+def test_gradient_memory_stays_small():
+    """No graph through the solver: B = 64, N = 64 in float64 keeps a few MB for backward
+    (backprop through torchdiffeq kept 5.7 GB)."""
+    saved = [0]
+
+    def pack(x):
+        saved[0] += x.numel() * x.element_size()
+        return x
+
+    ctrl = torch.randn(64, 4, 2, dtype=F64, generator=torch.Generator().manual_seed(0))
+    ctrl.requires_grad_()
+    u = torch.linspace(0, 1, 64, dtype=F64, requires_grad=True)
+    with torch.autograd.graph.saved_tensors_hooks(pack, lambda x: x):
+        t = torcharc.invert(torcharc.Bezier(ctrl), u, normalized=True, method="ode")
+    g_c, g_u = torch.autograd.grad(t.sum(), [ctrl, u])
+    assert saved[0] < 50e6
+    want = torch.autograd.grad(torcharc.invert(torcharc.Bezier(ctrl), u, normalized=True,
+                                               method="newton").sum(), [ctrl, u])
+    torch.testing.assert_close(g_c, want[0], rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(g_u, want[1], rtol=1e-6, atol=1e-6)
+
+
+def test_length_gradient_matches_quadrature():
+    ctrl = torch.tensor([[0.0, 0.0], [1.0, 2.0], [3.0, -1.0], [4.0, 0.5]], dtype=F64,
+                        requires_grad=True)
+    t = torch.tensor([0.2, 0.7], dtype=F64, requires_grad=True)
+    got = torch.autograd.grad(torcharc.arc_length(torcharc.Bezier(ctrl), t, method="ode").sum(),
+                              [ctrl, t])
+    want = torch.autograd.grad(torcharc.arc_length(torcharc.Bezier(ctrl), t).sum(), [ctrl, t])
+    for a, b in zip(got, want, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-12)
+
+
+def test_length_of_a_circle():
+    L = torcharc.arc_length(torcharc.Circle(torch.tensor([1.0, 2.5], dtype=F64)), method="ode")
+    torch.testing.assert_close(L, 2 * math.pi * torch.tensor([1.0, 2.5], dtype=F64),
+                               rtol=1e-9, atol=0)
+
+
+# ------------------------------------------------------------------ options
+def test_backend_is_chosen_from_the_options():
+    assert methods.ODE().ode_options().resolved_backend == "torcharc"
+    assert methods.ODE(solver="dopri8").ode_options().resolved_backend == "torchdiffeq"
+    assert methods.ODE(adjoint=True).ode_options().resolved_backend == "torchdiffeq"
+    assert methods.ODE(solver="rk4", solver_options={"step_size": 0.1}).ode_options() \
+        .resolved_backend == "torchdiffeq"
+
+
+@pytest.mark.parametrize(("kwargs", "error", "match"), [
+    ({"backend": "scipy"}, ValueError, "backend"),
+    ({"backend": "torcharc", "solver": "rk4"}, ValueError, "not available with backend"),
+    ({"backend": "torcharc", "adjoint": True}, ValueError, "adjoint=True applies to"),
+    ({"backend": "torcharc", "solver_options": {"step_size": 0.1}}, ValueError,
+     "solver_options applies to"),
+    ({"max_steps": 0}, ValueError, "max_steps must be >= 1"),
+    ({"max_steps": 2.5}, TypeError, "max_steps must be an int"),
+])
+def test_bad_options(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        methods.ODE(**kwargs)
+
+
+def test_torchdiffeq_shared_grid_needs_shared_targets():
+    curve = random_cubics(2)
+    u = torch.rand(2, 100, dtype=F64)
+    with pytest.raises(ValueError, match="grid='shared' with backend='torchdiffeq' needs"):
+        torcharc.invert(curve, u, normalized=True, method="ode", grid="shared",
+                        backend="torchdiffeq")
+    # the torcharc backend reads per-curve targets from the same dense output
+    t = torcharc.invert(curve, u, normalized=True, method="ode", grid="shared")
+    assert spacing(curve, t, u) <= 1e-7
