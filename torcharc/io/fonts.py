@@ -1,0 +1,150 @@
+"""Font glyph outlines in: one closed Bezier path per contour, laid out by the advances.
+
+Outlines are read through fontTools (extra ``torcharc[fonts]``): TrueType ``glyf``
+quadratics (implied on-curve points made explicit by fontTools' pen protocol, composite
+glyphs decomposed) and CFF/CFF2 cubics alike.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import IO
+
+import numpy as np
+import torch
+
+from ._batch import CurveData, as_batch
+from ._pieces import assemble, polynomial
+
+__all__ = ["glyph_contours", "read_glyphs"]
+
+
+def _fonttools():
+    try:
+        from fontTools.pens.basePen import BasePen
+        from fontTools.ttLib import TTFont
+    except ImportError as err:              # pragma: no cover - depends on the environment
+        raise ImportError("reading fonts needs fontTools: pip install 'torcharc[fonts]'"
+                          ) from err
+    return BasePen, TTFont
+
+
+def _pen_class(base):
+    class OutlinePen(base):
+        """Collects each contour's exact pieces (font units)."""
+
+        def __init__(self, glyph_set) -> None:
+            super().__init__(glyph_set)
+            self.contours: list[tuple[list[np.ndarray], bool]] = []
+            self._pieces: list[np.ndarray] = []
+            self._start = None
+
+        def _moveTo(self, pt) -> None:
+            self._pieces, self._start = [], pt
+
+        def _lineTo(self, pt) -> None:
+            self._pieces.append(polynomial(self._getCurrentPoint(), pt))
+
+        def _qCurveToOne(self, pt1, pt2) -> None:
+            self._pieces.append(polynomial(self._getCurrentPoint(), pt1, pt2))
+
+        def _curveToOne(self, pt1, pt2, pt3) -> None:
+            self._pieces.append(polynomial(self._getCurrentPoint(), pt1, pt2, pt3))
+
+        def _closePath(self) -> None:
+            current = self._getCurrentPoint()
+            if current is not None and tuple(current) != tuple(self._start):
+                self._pieces.append(polynomial(current, self._start))
+            self.contours.append((self._pieces, True))
+            self._pieces = []
+
+        def _endPath(self) -> None:
+            self.contours.append((self._pieces, False))
+            self._pieces = []
+
+    return OutlinePen
+
+
+def glyph_contours(font, text: str, *, size: float | None = None,
+                   dtype: torch.dtype | None = None,
+                   device: torch.device | str | None = None) -> list[CurveData]:
+    """The contours of a line of text as per-curve data (see
+    [`read_glyphs`][torcharc.io.read_glyphs])."""
+    BasePen, TTFont = _fonttools()
+    if not isinstance(text, str):
+        raise TypeError(f"text must be a string, got {type(text).__name__}")
+    if size is not None:
+        if isinstance(size, bool) or not isinstance(size, (int, float)) or not (
+                np.isfinite(size) and size > 0):
+            raise ValueError(f"size must be a finite number > 0 (the em size), got {size!r}")
+    if isinstance(font, TTFont):
+        tt = font
+    elif isinstance(font, (str, os.PathLike)) or hasattr(font, "read"):
+        tt = TTFont(os.fspath(font) if isinstance(font, (str, os.PathLike)) else font,
+                    lazy=True)
+    else:
+        raise TypeError(f"font must be a path, a binary file object or a fontTools TTFont, got "
+                        f"{type(font).__name__}")
+    glyph_set = tt.getGlyphSet()
+    cmap = tt.getBestCmap() or {}
+    missing = tt.getGlyphOrder()[0]                 # .notdef, drawn for unmapped characters
+    metrics = tt["hmtx"]
+    hhea = tt["hhea"]
+    line_height = hhea.ascent - hhea.descent + hhea.lineGap
+    scale = 1.0 if size is None else float(size) / tt["head"].unitsPerEm
+    pen_class = _pen_class(BasePen)
+
+    out: list[CurveData] = []
+    x = y = 0.0
+    for char in text:
+        if char == "\n":
+            x, y = 0.0, y - line_height
+            continue
+        name = cmap.get(ord(char), missing)
+        pen = pen_class(glyph_set)
+        glyph_set[name].draw(pen)
+        matrix = np.array([[scale, 0.0, scale * x], [0.0, scale, scale * y]])
+        for pieces, closed in pen.contours:
+            data = assemble(pieces, closed, scale=float(tt["head"].unitsPerEm), matrix=matrix,
+                            dtype=dtype, device=device)
+            if data is not None:
+                out.append(data)
+        x += metrics[name][0]
+    return out
+
+
+def read_glyphs(font: str | os.PathLike | IO, text: str, *, size: float | None = None,
+                dtype: torch.dtype | None = None, device: torch.device | str | None = None):
+    """Closed curves of the glyph outlines of a line of text, one per contour.
+
+    Each character's glyph (the font's ``.notdef`` for a character it lacks) is drawn by
+    fontTools and placed by the horizontal advances of the font's ``hmtx`` table, without
+    kerning; ``"\\n"`` starts a new line one ``hhea`` line height (ascent - descent + line
+    gap) lower. Coordinates are font units, ``y`` up, the first baseline at ``y = 0``, or,
+    with ``size``, scaled so that one em measures ``size``. A TrueType contour becomes a
+    closed path of degree 2 (its lines raised exactly; degree 1 if it has only lines), a
+    CFF contour one of degree 3. Zero-length contours (a lone point) are left out.
+
+    Args:
+        font: a ``.ttf``/``.otf`` file path, a binary file object, or a fontTools ``TTFont``.
+        text: the characters to lay out.
+        size: the em size in output units (default: font units).
+        dtype, device: of the curves (default ``torch.get_default_dtype()``, CPU).
+
+    Returns:
+        the closed curves, character by character in the glyphs' contour order (today a
+        list of [`RationalBezierSpline`][torcharc.RationalBezierSpline]).
+
+    Raises:
+        ImportError: fontTools is not installed (``pip install 'torcharc[fonts]'``).
+        TypeError: ``font`` or ``text`` of the wrong kind.
+        ValueError: ``size`` not a finite number ``> 0``.
+
+    Example:
+        >>> import matplotlib
+        >>> path = f"{matplotlib.get_data_path()}/fonts/ttf/DejaVuSans.ttf"
+        >>> contours = torcharc.io.read_glyphs(path, "Bo", size=1.0)
+        >>> len(contours), all(c.closed for c in contours)            # B: 3, o: 2
+        (5, True)
+    """
+    return as_batch(glyph_contours(font, text, size=size, dtype=dtype, device=device))
