@@ -111,7 +111,7 @@ def test_truetype_glyphs_against_the_raw_glyf_table():
     for curve, (offset, segments) in zip(curves, want, strict=True):
         assert curve.degree == (2 if any(len(s) == 3 for s in segments) else 1)
         assert curve.num_segments == len(segments)
-        assert bool(torch.all(curve.weights == 1))
+        assert isinstance(curve, torcharc.BezierSpline)          # polynomial: no weights
         # The contour's first point, moved by the advances so far.
         first = torch.tensor(segments[0][0] + [offset, 0.0], dtype=F64)
         assert any(torch.allclose(first, p, rtol=0, atol=1e-9) for p in curve.control_points)

@@ -154,7 +154,7 @@ def lengths(curves: list[CurveData]) -> list[float]:
         pts = torch.stack([curves[i].control_points for i in index])
         w = torch.stack([curves[i].weights if curves[i].weights is not None
                          else torch.ones(pts.shape[1], dtype=pts.dtype) for i in index])
-        L = torcharc.arc_length(torcharc.RationalBezierSpline(pts, w, degree, closed))
+        L = torcharc.arc_length(torcharc.RationalBezierSpline(pts, w, degree, closed=closed))
         for i, value in zip(index, L.tolist(), strict=True):
             out[i] = value
     return out

@@ -7,12 +7,13 @@ The core is here at the top level: the curve families, ``arc_length``, ``ArcLeng
 ``invert``, ``reparametrize``, ``sample_constant_speed`` and the main motion types. Each
 other name has one home: ``torcharc.geometry`` (tangents, curvature, frames, closest points,
 rotations), ``torcharc.diagnostics`` (speed measurements, method comparisons),
-``torcharc.methods`` (method configs), ``torcharc.losses`` and ``torcharc.motion``.
+``torcharc.methods`` (method configs), ``torcharc.losses``, ``torcharc.motion`` and
+``torcharc.io`` (SVG, font and glTF files).
 """
 
 __version__ = "0.1.0"
 
-from . import diagnostics, geometry, losses, methods, motion
+from . import diagnostics, geometry, io, losses, methods, motion
 from .arclength import ArcLengthTable, arc_length
 from .curves import (
     Arc,
@@ -98,6 +99,7 @@ __all__ = [
     "save_animation",
     "save_samples",
     "diagnostics",
+    "io",
     "geometry",
     "motion",
     "__version__",

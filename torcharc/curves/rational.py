@@ -64,7 +64,9 @@ class RationalBezierSpline(ControlPointCurve):
         True
     """
 
-    def __init__(self, control_points, weights, degree: int = 3, closed: bool = False, *,
+    RAGGED = (("control_points", 2), ("weights", 1))
+
+    def __init__(self, control_points, weights, degree: int = 3, *, closed: bool = False,
                  learnable: bool = False) -> None:
         super().__init__()
         self._degree = check_positive_int("degree", degree)

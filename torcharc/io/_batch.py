@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..curves.bezier import BezierSpline
 from ..curves.rational import RationalBezierSpline
 
 Tensor = torch.Tensor
@@ -38,22 +39,21 @@ class CurveData:
         n = self.control_points.shape[0]
         return n // self.degree if self.closed else (n - 1) // self.degree
 
-    def curve(self) -> RationalBezierSpline:
-        """This path as a [`RationalBezierSpline`][torcharc.RationalBezierSpline] (unit weights
-        when polynomial)."""
-        w = self.weights
-        if w is None:
-            w = self.control_points.new_ones(self.control_points.shape[:-1])
-        return RationalBezierSpline(self.control_points, w, degree=self.degree,
+    def curve(self) -> BezierSpline | RationalBezierSpline:
+        """This path alone: a [`BezierSpline`][torcharc.BezierSpline] when polynomial, else a
+        [`RationalBezierSpline`][torcharc.RationalBezierSpline]."""
+        if self.weights is None:
+            return BezierSpline(self.control_points, self.degree, closed=self.closed)
+        return RationalBezierSpline(self.control_points, self.weights, self.degree,
                                     closed=self.closed)
 
 
-def as_batch(curves: Sequence[CurveData]) -> list[RationalBezierSpline]:
+def as_batch(curves: Sequence[CurveData]) -> list[BezierSpline | RationalBezierSpline]:
     """The curves of a file, from their per-curve data: for now a list of single curves.
 
     Temporary: every reader returns what this function returns, so that it alone changes
     when curves of different segment counts can be held in one ragged batch (then it
-    returns one batch with ``batch_shape == (B,)``). Until then each path is its own
-    [`RationalBezierSpline`][torcharc.RationalBezierSpline], in file order.
+    returns one batch with ``batch_shape == (B,)``). Until then each path is its own curve
+    ([`CurveData.curve`][torcharc.io.CurveData.curve]), in file order.
     """
     return [c.curve() for c in curves]

@@ -133,7 +133,7 @@ def read_glyphs(font: str | os.PathLike | IO, text: str, *, size: float | None =
 
     Returns:
         the closed curves, character by character in the glyphs' contour order (today a
-        list of [`RationalBezierSpline`][torcharc.RationalBezierSpline]).
+        list of [`BezierSpline`][torcharc.BezierSpline], closed).
 
     Raises:
         ImportError: fontTools is not installed (``pip install 'torcharc[fonts]'``).

@@ -106,7 +106,8 @@ def svg_path(d: str, *, dtype: torch.dtype | None = None,
 
     Returns:
         the curves, one per subpath, in order (today a list of
-        [`RationalBezierSpline`][torcharc.RationalBezierSpline]).
+        [`BezierSpline`][torcharc.BezierSpline], or
+        [`RationalBezierSpline`][torcharc.RationalBezierSpline] for subpaths with arcs).
 
     Raises:
         ImportError: svgelements is not installed (``pip install 'torcharc[svg]'``).
@@ -170,7 +171,8 @@ def read_svg(file: str | os.PathLike | IO, *, transform: bool = True,
 
     Returns:
         the curves in document order (today a list of
-        [`RationalBezierSpline`][torcharc.RationalBezierSpline]).
+        [`BezierSpline`][torcharc.BezierSpline], or
+        [`RationalBezierSpline`][torcharc.RationalBezierSpline] for subpaths with arcs).
 
     Raises:
         ImportError: svgelements is not installed (``pip install 'torcharc[svg]'``).
