@@ -24,6 +24,7 @@ nav:
       - Inversion: api/inversion.md
       - Reparametrisation: api/reparametrisation.md
       - Motion: api/motion.md
+      - Files (SVG, fonts, glTF): api/io.md
       - Geometry: api/geometry.md
       - Diagnostics: api/diagnostics.md
       - Losses: api/losses.md
