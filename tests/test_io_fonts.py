@@ -141,6 +141,7 @@ def test_font_object_and_file_object():
     a = glyph_contours(TTFont(DEJAVU), "g", dtype=F64)
     with open(DEJAVU, "rb") as fh:
         b = glyph_contours(fh, "g", dtype=F64)
+        assert not fh.closed
     assert len(a) == len(b) == 2
     for x, y in zip(a, b, strict=True):
         assert torch.equal(x.control_points, y.control_points)

@@ -199,6 +199,17 @@ def test_gradients_reach_points_and_weights():
     assert abs(float((curve.weights.grad * w).sum())) < 1e-9
 
 
+def test_device_and_dtype_preserved(device, dtype):
+    pts, w = circle_points(2.0, 4, dtype)
+    curve = RationalBezierSpline(pts.to(device), w.to(device), degree=2, closed=True)
+    t = torch.linspace(0, 1, 33, dtype=dtype, device=device)
+    out = curve.derivatives(t, 3)
+    assert all(o.device.type == device.type and o.dtype == dtype for o in out)
+    L = torcharc.arc_length(curve)
+    assert L.device.type == device.type and L.dtype == dtype
+    assert abs(float(L) - 4 * math.pi) <= (1e-5 if dtype == torch.float32 else 1e-12) * 4 * math.pi
+
+
 def test_moves_with_to():
     curve = quarter_circle(1.0, torch.float32).to(F64)
     assert curve.dtype == F64 and curve.weights.dtype == F64

@@ -78,21 +78,27 @@ def glyph_contours(font, text: str, *, size: float | None = None,
                 np.isfinite(size) and size > 0):
             raise ValueError(f"size must be a finite number > 0 (the em size), got {size!r}")
     if isinstance(font, TTFont):
-        tt = font
-    elif isinstance(font, (str, os.PathLike)) or hasattr(font, "read"):
-        tt = TTFont(os.fspath(font) if isinstance(font, (str, os.PathLike)) else font,
-                    lazy=True)
-    else:
-        raise TypeError(f"font must be a path, a binary file object or a fontTools TTFont, got "
-                        f"{type(font).__name__}")
+        return _layout(font, text, size, BasePen, dtype, device)
+    if isinstance(font, (str, os.PathLike)):
+        with TTFont(os.fspath(font), lazy=True) as tt:      # closes the file it opened
+            return _layout(tt, text, size, BasePen, dtype, device)
+    if hasattr(font, "read"):                               # the caller's file stays open
+        return _layout(TTFont(font, lazy=True), text, size, BasePen, dtype, device)
+    raise TypeError(f"font must be a path, a binary file object or a fontTools TTFont, got "
+                    f"{type(font).__name__}")
+
+
+def _layout(tt, text: str, size: float | None, base_pen, dtype, device) -> list[CurveData]:
+    """Draw each character's glyph of ``tt`` at its pen position (see ``read_glyphs``)."""
     glyph_set = tt.getGlyphSet()
     cmap = tt.getBestCmap() or {}
     missing = tt.getGlyphOrder()[0]                 # .notdef, drawn for unmapped characters
     metrics = tt["hmtx"]
     hhea = tt["hhea"]
+    upm = float(tt["head"].unitsPerEm)
     line_height = hhea.ascent - hhea.descent + hhea.lineGap
-    scale = 1.0 if size is None else float(size) / tt["head"].unitsPerEm
-    pen_class = _pen_class(BasePen)
+    scale = 1.0 if size is None else float(size) / upm
+    pen_class = _pen_class(base_pen)
 
     out: list[CurveData] = []
     x = y = 0.0
@@ -105,8 +111,8 @@ def glyph_contours(font, text: str, *, size: float | None = None,
         glyph_set[name].draw(pen)
         matrix = np.array([[scale, 0.0, scale * x], [0.0, scale, scale * y]])
         for pieces, closed in pen.contours:
-            data = assemble(pieces, closed, scale=float(tt["head"].unitsPerEm), matrix=matrix,
-                            dtype=dtype, device=device)
+            data = assemble(pieces, closed, scale=upm, matrix=matrix, dtype=dtype,
+                            device=device)
             if data is not None:
                 out.append(data)
         x += metrics[name][0]
