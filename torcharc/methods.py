@@ -26,6 +26,7 @@ from .arclength.ode import ode_arc_length
 from .arclength.pieces import piece_edges
 from .arclength.quadrature import adaptive_intervals
 from .arclength.table import INTERPOLATIONS, MODES, ArcLengthTable
+from .curves.ragged import is_ragged
 from .inverse.newton import newton_invert
 from .inverse.ode import GRIDS, ode_invert
 from .inverse.targets import distances, zero_length
@@ -89,6 +90,28 @@ class Method(abc.ABC):
         return None
 
 
+def _per_bucket_length(method: Method, curve, t: Tensor | None) -> Tensor:
+    """``method.arc_length`` bucket by bucket of a ragged batch."""
+    return curve.map(lambda c, tk: method.arc_length(c, tk), t, shared=t is None,
+                     dim=-1 if t is None else -2)
+
+
+def _per_bucket_inversion(method: Method, curve, x: Tensor, shared: bool, normalized: bool,
+                          wrap: bool, table) -> Tensor:
+    """``method.invert`` bucket by bucket of a ragged batch (each with its part of the
+    ragged table, when the method uses one)."""
+    if table is not None:
+        pairs = zip(table.bucket_curves(), table.parts, strict=True)
+    else:
+        pairs = ((pair, None) for pair in curve.buckets())
+    parts = []
+    for (rows, sub), part in pairs:
+        xk = x if shared else x.index_select(-2, rows)
+        parts.append(method.invert(sub, xk, shared=shared, normalized=normalized, wrap=wrap,
+                                   table=part))
+    return curve.combine(parts, -2)
+
+
 def _checked_table(table, curve) -> ArcLengthTable:
     if not isinstance(table, ArcLengthTable):
         raise TypeError(f"table must be an ArcLengthTable, got {type(table).__name__}")
@@ -118,6 +141,8 @@ class Quadrature(Method):
 
     def arc_length(self, curve, t=None, *, table=None) -> Tensor:
         self.table_for(curve, table)
+        if is_ragged(curve):
+            return _per_bucket_length(self, curve, t)
         iv = adaptive_intervals(curve, piece_edges(curve), tol=self.tol, nodes=self.nodes,
                                 max_intervals=self.max_intervals)
         return iv.length.sum(-1) if t is None else iv.s_at(curve, t)
@@ -270,6 +295,8 @@ class ODE(Method):
         if inversion_only:
             raise ValueError(f"option(s) {inversion_only} apply to inversion only, not to "
                              f"arc_length")
+        if is_ragged(curve):
+            return _per_bucket_length(self, curve, t)
         return ode_arc_length(curve, piece_edges(curve), t, self.ode_options())
 
     def total_length(self, curve, table=None) -> Tensor:
@@ -279,6 +306,8 @@ class ODE(Method):
 
     def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
         self.table_for(curve, table)
+        if is_ragged(curve):
+            return _per_bucket_inversion(self, curve, x, shared, normalized, wrap, None)
         return ode_invert(curve, x, shared, normalized, wrap, self)
 
 
@@ -323,6 +352,8 @@ class Newton(Method):
 
     def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
         table = self.table_for(curve, table)
+        if is_ragged(curve):
+            return _per_bucket_inversion(self, curve, x, shared, normalized, wrap, table)
         x = expand_shared(x, curve)
         L = table.length.unsqueeze(-1)
         t = newton_invert(curve, distances(x, L, normalized, wrap and curve.closed), table,

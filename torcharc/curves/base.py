@@ -164,7 +164,38 @@ class ControlPointCurve(Curve):
 
     The tensor is a learnable ``nn.Parameter`` when ``learnable=True`` and a buffer otherwise;
     either way ``.to(device, dtype)`` moves it and gradients flow to it when it requires them.
+
+    Families that list their per-curve arguments in ``RAGGED`` (``(name, row ndim)`` pairs)
+    also take a list of per-curve tensors of different sizes, or packed rows with offsets
+    ([`from_packed`][torcharc.ControlPointCurve.from_packed]): the call then returns one
+    ragged batch (a `RaggedCurve`) of batch shape ``(B,)``.
     """
+
+    RAGGED: tuple[tuple[str, int], ...] = ()
+
+    def __new__(cls, *args, **kwargs):
+        from .ragged import RaggedCurve
+
+        ragged = RaggedCurve.from_call(cls, args, kwargs) if cls.RAGGED else None
+        return ragged if ragged is not None else super().__new__(cls)
+
+    @classmethod
+    def from_packed(cls, values, offsets, **options):
+        """A ragged batch of ``B`` curves from packed rows and offsets.
+
+        Args:
+            values: every curve's control rows one after another, ``(Σ n_b, D)``.
+            offsets: ``(B + 1,)`` integer tensor, curve ``b`` owning rows
+                ``offsets[b]:offsets[b + 1]``.
+            **options: the family's other arguments, shared by the batch; a further
+                per-curve argument (e.g. Hermite's ``tangents``) as ``(values, offsets)``.
+
+        Returns:
+            a `RaggedCurve` of batch shape ``(B,)``.
+        """
+        from .ragged import RaggedCurve
+
+        return RaggedCurve.from_packed(cls, values, offsets, **options)
 
     def _store(self, name: str, value: Tensor, learnable: bool) -> None:
         if learnable:

@@ -234,6 +234,8 @@ class BezierSpline(PiecewiseBezier):
         (4, [[0.0, 0.0]])
     """
 
+    RAGGED = (("control_points", 2),)
+
     def __init__(self, control_points, degree: int = 3, *, closed: bool = False,
                  learnable: bool = False) -> None:
         super().__init__()

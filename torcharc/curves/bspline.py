@@ -147,6 +147,8 @@ class BSpline(ControlPointCurve):
                 [4., 0.]])
     """
 
+    RAGGED = (("control_points", 2), ("knots", 1), ("weights", 1))
+
     def __init__(self, control_points, degree: int = 3, knots=None, weights=None, *,
                  closed: bool = False, learnable: bool = False) -> None:
         super().__init__()

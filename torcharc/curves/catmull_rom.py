@@ -93,6 +93,8 @@ class CatmullRom(PiecewiseBezier):
         torch.Size([7, 2])
     """
 
+    RAGGED = (("points", 2),)
+
     def __init__(self, points, alpha: float = 0.5, closed: bool = False, *,
                  learnable: bool = False) -> None:
         super().__init__()

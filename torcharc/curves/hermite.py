@@ -59,6 +59,8 @@ class Hermite(PiecewiseBezier):
         [[1.0, 1.0]]
     """
 
+    RAGGED = (("points", 2), ("tangents", 2))
+
     def __init__(self, points, tangents, *, closed: bool = False,
                  learnable: bool = False) -> None:
         super().__init__()

@@ -40,6 +40,8 @@ class Polyline(PiecewiseBezier):
         [[0.5, 0.0], [1.0, 1.0]]
     """
 
+    RAGGED = (("points", 2),)
+
     def __init__(self, points, closed: bool = False, *, learnable: bool = False) -> None:
         super().__init__()
         self._closed = check_bool("closed", closed)
