@@ -123,6 +123,36 @@ def test_ellipse_arc_against_elliptic_integral():
     torch.testing.assert_close((x / a) ** 2 + (y / b) ** 2, torch.ones(50, dtype=F64))
 
 
+def test_geometry_on_a_rational_circle():
+    # Curvature uses the exact first and second derivatives: 1/r on a circle; the closest
+    # point to q is r·q/|q|; the table inverts s -> t so that the angle is s/r.
+    r = 2.0
+    pts, w = circle_points(r, 4)
+    curve = RationalBezierSpline(pts, w, degree=2, closed=True)
+    t = torch.linspace(0, 1, 37, dtype=F64)
+    torch.testing.assert_close(torcharc.geometry.curvature(curve, t), torch.full_like(t, 1 / r))
+    q = torch.tensor([[3.0, 0.1], [-1.0, -4.0]], dtype=F64)
+    found = torcharc.geometry.closest_point(curve, q)
+    torch.testing.assert_close(found.point, r * q / q.norm(dim=-1, keepdim=True))
+    table = torcharc.ArcLengthTable(curve)
+    s = torch.linspace(0, 2 * math.pi * r, 50, dtype=F64)[:-1]
+    p = curve(torcharc.invert(curve, s, table=table))
+    angle = torch.atan2(p[:, 1], p[:, 0]) % (2 * math.pi)
+    torch.testing.assert_close(angle, s / r, rtol=0, atol=1e-9)
+
+
+def test_gradcheck_points_and_weights():
+    g = torch.Generator().manual_seed(5)
+    ctrl = torch.randn(5, 2, generator=g, dtype=F64, requires_grad=True)
+    w = (0.5 + torch.rand(5, generator=g, dtype=F64)).requires_grad_(True)
+    t = torch.linspace(0.03, 0.97, 6, dtype=F64)
+
+    def f(c, weights):
+        return RationalBezierSpline(c, weights, degree=2).derivatives(t, 2)
+
+    assert torch.autograd.gradcheck(f, (ctrl, w))
+
+
 # ---------------------------------------------------------------------------- derivatives
 @pytest.mark.parametrize("degree", [1, 2, 3, 4])
 def test_derivatives_match_autograd(degree):
