@@ -45,3 +45,69 @@ def tol(dtype) -> dict:
 def tolerances() -> dict:
     """The whole tolerance table, keyed by dtype."""
     return TOLERANCES
+
+
+# ---------------------------------------------------------------------------- hypothesis profiles
+# The property suites (test_properties.py, test_glyphs.py) run under PROPERTY_PROFILE:
+# "properties" (default, CI: derandomised, few examples, no shrinking, so a known failure
+# costs one example), "dev" (derandomised, more examples, shrinking: finds minimal failing
+# examples) or "slow" (TORCHARC_SLOW=1 or HYPOTHESIS_PROFILE=slow: random, many examples).
+import os  # noqa: E402
+
+from hypothesis import HealthCheck, Phase, settings  # noqa: E402
+
+_PROPERTY_BASE = dict(deadline=None, print_blob=True,
+                      suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                             HealthCheck.filter_too_much,
+                                             HealthCheck.differing_executors])
+settings.register_profile("properties", derandomize=True, database=None,
+                          phases=(Phase.explicit, Phase.generate), report_multiple_bugs=False,
+                          **_PROPERTY_BASE)
+settings.register_profile("dev", derandomize=True, database=None, **_PROPERTY_BASE)
+settings.register_profile("slow", **_PROPERTY_BASE)
+
+PROPERTY_PROFILE = os.environ.get("HYPOTHESIS_PROFILE") or (
+    "slow" if os.environ.get("TORCHARC_SLOW", "") not in ("", "0") else "properties")
+if os.environ.get("HYPOTHESIS_PROFILE"):
+    settings.load_profile(PROPERTY_PROFILE)
+
+
+# ---------------------------------------------------------------------------- hang guard
+import contextlib  # noqa: E402
+import signal  # noqa: E402
+import threading  # noqa: E402
+
+#: Seconds one call into torcharc may take in the property and glyph suites before it counts
+#: as a hang (``TORCHARC_CALL_TIMEOUT``).
+CALL_TIMEOUT = float(os.environ.get("TORCHARC_CALL_TIMEOUT", "20"))
+
+
+class CallTimeout(Exception):
+    """A call did not return within its time limit."""
+
+
+@contextlib.contextmanager
+def time_limit(what: str, seconds: float | None = None):
+    """Raise `CallTimeout` if the body runs longer than ``seconds`` (default
+    ``CALL_TIMEOUT``), so a call that never returns fails its test instead of blocking.
+
+    Uses ``SIGALRM`` (main thread, Unix); elsewhere the body runs unguarded. Python runs the
+    handler between bytecodes, so a loop of small tensor operations is interrupted; a single
+    long kernel is not.
+    """
+    seconds = CALL_TIMEOUT if seconds is None else seconds
+    usable = hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
+    if not usable or seconds <= 0:
+        yield
+        return
+
+    def expire(signum, frame):
+        raise CallTimeout(f"{what} did not return within {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
