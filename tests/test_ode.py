@@ -75,6 +75,28 @@ def test_zero_speed_at_a_joint_answers(grid):
     assert abs(float(curve(t)[0, 0]) - 12.5) <= 1e-9
 
 
+@pytest.mark.parametrize("grid", ["per_query", "shared"])
+def test_every_piece_starts_at_zero_speed(grid):
+    """A unit square of quadratics with the control point on each side's start (as fonts
+    write lines): side k is ``P_k + (P_{k+1} - P_k) τ²``, so ``t(s) = (k + √(s - k)) / 4``.
+    Every solve starts on a zero of the speed; a too-long first step once jumped to the
+    end of the piece."""
+    corners = torch.tensor([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], dtype=F64)
+    ctrl = torch.cat([corners.repeat_interleave(2, 0), corners[:1]])
+    curve = torcharc.BezierSpline(ctrl, degree=2)
+    s = torch.cat([torch.linspace(0, 4, 1001, dtype=F64),
+                   torch.tensor([1e-12, 1e-8, 1 + 1e-10, 2 - 1e-9, 3 + 1e-6], dtype=F64)])
+    t = torcharc.invert(curve, s, method="ode", grid=grid)
+    k = torch.clamp(torch.floor(s), max=3)
+    want = (k + torch.sqrt(s - k)) / 4
+    # dt/ds is infinite at each corner: compare in s, through the closed form s(t).
+    s_back = 4 * torch.floor(t * 4).clamp(max=3) / 4 + (t * 4 - torch.floor(t * 4).clamp(
+        max=3)) ** 2
+    assert float((s_back - s).abs().max()) <= 1e-9
+    away = (s - k) > 1e-3                            # where t(s) is well conditioned
+    assert float((t - want)[away].abs().max()) <= 1e-9
+
+
 def test_zero_speed_torchdiffeq_is_bounded():
     """torchdiffeq's single step size cannot resolve it, but the budget stops it with a clear
     error instead of a hang."""

@@ -265,8 +265,8 @@ class DenseSolution:
 
 
 def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOptions, *,
-              dense: bool = False, label: Callable[[tuple[int, ...]], str] | None = None
-              ) -> DenseSolution:
+              dense: bool = False, label: Callable[[tuple[int, ...]], str] | None = None,
+              bounds: tuple[float, float] | None = None) -> DenseSolution:
     """Solve ``dy/dτ = func(τ, y)`` from ``τ = 0`` to ``1`` for every element of ``y0`` at once.
 
     Each element has its own ``τ``, step size and error test
@@ -280,6 +280,10 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
         opts: tolerances and ``max_steps`` (attempted steps per element).
         dense: keep every step's quartic interpolant (``DenseSolution.__call__``).
         label: names a failing element for the error message (from its index).
+        bounds: where the solution lies; a step any of whose stages leaves these bounds is
+            rejected. Near a point where the right-hand side is singular (a start on a cusp)
+            a too-long step can overshoot wildly in one stage and, once ``func`` clamps its
+            argument, hide it from the error estimate; this catches it.
 
     Returns:
         A [DenseSolution][torcharc._odeint.DenseSolution]; ``y1`` is in ``y0``'s dtype.
@@ -306,15 +310,18 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
             last = h >= 1 - tau
             h = torch.where(active, torch.where(last, 1 - tau, h), 0.0)
             k = [f0]
+            inside = torch.ones_like(active)
             for i in range(1, 7):
                 yi = _combine(y, h, _A[i], k)
+                if bounds is not None:
+                    inside = inside & (yi >= bounds[0]) & (yi <= bounds[1])
                 k.append(func(tau + _C[i] * h, yi).to(torch.float64))
             y_new = _combine(y, h, _A[6], k)                  # 5th order (row 6 = weights)
             err = h * sum(e * ki for e, ki in zip(_E, k, strict=True) if e != 0.0)
             scale = atol + rtol * torch.maximum(y.abs(), y_new.abs())
             ratio = (err.abs() / scale).nan_to_num(nan=torch.inf)
             finite = torch.isfinite(y_new)
-            accept = active & (ratio <= 1) & finite
+            accept = active & (ratio <= 1) & finite & inside
             tau_new = torch.where(last, one, tau + h)
             if dense:
                 y_mid = _combine(y, h, _MID, k)
@@ -333,6 +340,7 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
             factor = torch.where(ratio > 0, _SAFETY * ratio.pow(-0.2), _GROW)
             factor = factor.nan_to_num(nan=_SHRINK).clamp(_SHRINK, _GROW)
             factor = torch.where(accept, factor, factor.clamp_max(1.0))
+            factor = torch.where(inside, factor, _SHRINK)
             h = torch.where(finite, h * factor, h * _SHRINK)
             stuck = active & ~done & ((tau + h == tau) | (steps >= opts.max_steps))
             if bool(stuck.any()):

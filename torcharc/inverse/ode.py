@@ -197,7 +197,7 @@ def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, config,
                          torch.cat([width, width], -1), torch.cat([half, half], -1),
                          torch.cat([floor, floor], -1))
         sol = integrate(func, torch.zeros_like(func.start), opts, dense=True,
-                        label=_label(curve, pieces))
+                        label=_label(curve, pieces), bounds=(0.0, 1.0))
         h = torch.gather(half, -1, j)
         dist = torch.where(forward, ahead, behind).clamp_min(0.0)
         w = torch.where(h > 0, (dist / torch.where(h > 0, h, 1.0)).clamp(0.0, 1.0).sqrt(), 0.0)
@@ -208,7 +208,8 @@ def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, config,
         sign = torch.where(forward, 1.0, -1.0).to(target.dtype)
         func = _HalfRate(curve, start, sign, torch.gather(width, -1, j), dist,
                          torch.gather(floor, -1, j))
-        x = integrate(func, torch.zeros_like(target), opts, label=_label(curve, None)).y1
+        x = integrate(func, torch.zeros_like(target), opts, label=_label(curve, None),
+                      bounds=(0.0, 1.0)).y1
     a, b = torch.gather(lo, -1, j), torch.gather(hi, -1, j)
     wj = b - a
     t = torch.where(forward, a + x.clamp(0.0, 1.0) * wj, b - x.clamp(0.0, 1.0) * wj)
