@@ -109,7 +109,7 @@ def test_truetype_glyphs_against_the_raw_glyf_table():
         x += font["hmtx"][name][0]
     assert len(curves) == len(want) > 10
     for curve, (offset, segments) in zip(curves, want, strict=True):
-        assert curve.degree == (2 if any(len(s) == 3 for s in segments) else 1)
+        assert curve.degree == 2
         assert curve.num_segments == len(segments)
         assert isinstance(curve, torcharc.BezierSpline)          # polynomial: no weights
         # The contour's first point, moved by the advances so far.
@@ -247,6 +247,6 @@ def test_cff_glyphs(cff_font):
     assert len(curves) == len(want) > 5
     for curve, segments in zip(curves, want, strict=True):
         assert curve.num_segments == len(segments)
-        assert curve.degree == (3 if any(len(s) == 4 for s in segments) else 1)
+        assert curve.degree == 3
         reference = sum(segment_length(s) for s in segments) / upm
         assert abs(curve_length(curve) - reference) <= 1e-9 * reference

@@ -183,7 +183,7 @@ def test_lengths_of_shipped_files_match_svg_lengths():
     # svgelements' own lengths agree too, to the accuracy of its arc centres (which lose
     # about 1e-8 of the radius for arcs near a half turn).
     assert worst_own <= 5e-8
-    assert any(c.degree == 3 for c in curves) and any(c.closed for c in curves)
+    assert {c.degree for c in curves} == {2, 3} and any(c.closed for c in curves)
     if any("octicons" in f for f in FILES):
         assert sum(c.weights is not None for c in curves) > 20     # elliptical arcs
 
@@ -247,13 +247,13 @@ def test_every_command_absolute_and_relative_agrees_with_svgelements():
 
 
 @pytest.mark.parametrize("d, degree, rational, closed, segments", [
-    ("M 0 0 L 10 0 L 10 10 Z", 1, False, True, 3),
-    ("M 0 0 L 10 0 L 10 10 L 0 0 Z", 1, False, True, 3),       # Z at the start: no extra
-    ("M 0 0 L 10 0 L 10 10", 1, False, False, 2),
+    ("M 0 0 L 10 0 L 10 10 Z", 2, False, True, 3),
+    ("M 0 0 L 10 0 L 10 10 L 0 0 Z", 2, False, True, 3),       # Z at the start: no extra
+    ("M 0 0 L 10 0 L 10 10", 2, False, False, 2),
     ("M 0 0 Q 5 5 10 0 L 10 10", 2, False, False, 2),
     ("M 0 0 H 10 A 5 5 0 0 1 0 0 Z", 2, True, True, 3),        # half circle: two pieces
     ("M 0 0 L 10 0 C 10 5 5 5 0 0", 3, False, False, 2),
-    ("M 0 0 L 5 0 L 5 0 L 10 0", 1, False, False, 2),          # a zero-length L is left out
+    ("M 0 0 L 5 0 L 5 0 L 10 0", 2, False, False, 2),          # a zero-length L is left out
 ])
 def test_degree_rational_closed(d, degree, rational, closed, segments):
     (data,) = svg_segments(d, dtype=F64)
@@ -300,9 +300,9 @@ def test_subpaths_and_moves():
     # a lone "M 3 3 Z" has no length.
     assert [(c.closed, c.num_segments) for c in curves] == [(True, 2), (False, 1), (False, 1)]
     torch.testing.assert_close(curves[1].control_points,
-                               torch.tensor([[0.0, 0.0], [0.0, 1.0]], dtype=F64))
+                               torch.tensor([[0.0, 0.0], [0.0, 0.5], [0.0, 1.0]], dtype=F64))
     torch.testing.assert_close(curves[2].control_points,
-                               torch.tensor([[6.0, 6.0], [7.0, 6.0]], dtype=F64))
+                               torch.tensor([[6.0, 6.0], [6.5, 6.0], [7.0, 6.0]], dtype=F64))
     assert svg_segments("") == []
 
 
@@ -372,11 +372,12 @@ def test_read_svg_shapes_and_transforms(tmp_path):
     ref = integrate.quad(lambda t: float(np.hypot(*(M @ [-math.sin(t), math.cos(t)]))),
                          0, 2 * math.pi, epsabs=0, epsrel=1e-13, limit=200)[0]
     assert abs(float(torcharc.arc_length(curves[0])) - ref) <= 1e-10 * ref
-    # The line and the <use> copy: exactly the transformed end points.
-    ends = curves[3].control_points.numpy()
-    np.testing.assert_allclose(ends, (A @ np.array([[0, 0], [3, 4]]).T).T + b, atol=1e-12)
-    ends = curves[7].control_points.numpy()
-    np.testing.assert_allclose(ends, (A @ np.array([[1, 1], [4, 5]]).T).T + b, atol=1e-12)
+    # The line and the <use> copy: exactly the transformed end points (a line is raised to
+    # degree 2: its middle control point is the midpoint).
+    for curve, local_ends in ((curves[3], [[0, 0], [3, 4]]), (curves[7], [[1, 1], [4, 5]])):
+        ends = (A @ np.array(local_ends, dtype=np.float64).T).T + b
+        want = np.stack([ends[0], ends.mean(0), ends[1]])
+        np.testing.assert_allclose(curve.control_points.numpy(), want, rtol=0, atol=1e-12)
     # A file object reads the same.
     with open(file, "rb") as fh:
         again = svg_file_segments(fh, dtype=F64)

@@ -23,8 +23,8 @@ class CurveData:
             point), as [`RationalBezierSpline`][torcharc.RationalBezierSpline] takes them.
         weights: ``(n,)`` positive weights of a rational path (elliptical arcs), or ``None``
             for a polynomial one (every weight 1: lines, quadratics, cubics).
-        degree: the degree of every segment (1 lines only, 2 with quadratics or arcs, 3
-            with cubics; lower-degree pieces are raised exactly).
+        degree: the degree of every segment (2 for lines, quadratics and arcs, 3 with
+            cubics; lower-degree pieces are raised exactly).
         closed: whether the path is closed (SVG ``Z``; every font contour).
     """
 

@@ -77,16 +77,17 @@ def elevate(piece: np.ndarray, degree: int) -> np.ndarray:
     return piece
 
 
-def assemble(pieces: Sequence[np.ndarray], closed: bool, *, scale: float | None = None,
-             matrix: np.ndarray | None = None, dtype: torch.dtype | None = None,
-             device=None) -> CurveData | None:
+def assemble(pieces: Sequence[np.ndarray], closed: bool, *, degree: int = 1,
+             scale: float | None = None, matrix: np.ndarray | None = None,
+             dtype: torch.dtype | None = None, device=None) -> CurveData | None:
     """Join the pieces of one subpath (or contour) into a [`CurveData`][torcharc.io.CurveData].
 
-    Zero-length pieces are dropped; the rest are raised to their highest degree and
-    joined end to start (each piece's weights are scaled so that a joint has one weight).
-    A closed path leaves out its final point, which is its first: its last segment ends at
-    the first control point. ``matrix`` (2 × 3, ``x' = A x + b``) is applied to the control
-    points at the end (rational Bezier curves are affinely invariant with their weights).
+    Zero-length pieces are dropped; the rest are raised to their highest degree (at least
+    ``degree``) and joined end to start (each piece's weights are scaled so that a joint
+    has one weight). A closed path leaves out its final point, which is its first: its
+    last segment ends at the first control point. ``matrix`` (2 × 3, ``x' = A x + b``) is
+    applied to the control points at the end (rational Bezier curves are affinely
+    invariant with their weights).
     Returns ``None`` when nothing of positive length is left.
     """
     if not pieces:
@@ -97,7 +98,7 @@ def assemble(pieces: Sequence[np.ndarray], closed: bool, *, scale: float | None 
     kept = [p for p in pieces if float(np.abs(_cartesian(p) - _cartesian(p)[:1]).max()) > tol]
     if not kept:
         return None
-    degree = max(p.shape[0] - 1 for p in kept)
+    degree = max(degree, *(p.shape[0] - 1 for p in kept))
     rows = [elevate(kept[0], degree)]
     for piece in kept[1:]:
         piece = elevate(piece, degree)

@@ -99,6 +99,7 @@ def _layout(tt, text: str, size: float | None, base_pen, dtype, device) -> list[
     line_height = hhea.ascent - hhea.descent + hhea.lineGap
     scale = 1.0 if size is None else float(size) / upm
     pen_class = _pen_class(base_pen)
+    degree = 2 if "glyf" in tt else 3               # the outline format's own degree
 
     out: list[CurveData] = []
     x = y = 0.0
@@ -111,8 +112,8 @@ def _layout(tt, text: str, size: float | None, base_pen, dtype, device) -> list[
         glyph_set[name].draw(pen)
         matrix = np.array([[scale, 0.0, scale * x], [0.0, scale, scale * y]])
         for pieces, closed in pen.contours:
-            data = assemble(pieces, closed, scale=upm, matrix=matrix, dtype=dtype,
-                            device=device)
+            data = assemble(pieces, closed, degree=degree, scale=upm, matrix=matrix,
+                            dtype=dtype, device=device)
             if data is not None:
                 out.append(data)
         x += metrics[name][0]
@@ -127,9 +128,10 @@ def read_glyphs(font: str | os.PathLike | IO, text: str, *, size: float | None =
     fontTools and placed by the horizontal advances of the font's ``hmtx`` table, without
     kerning; ``"\\n"`` starts a new line one ``hhea`` line height (ascent - descent + line
     gap) lower. Coordinates are font units, ``y`` up, the first baseline at ``y = 0``, or,
-    with ``size``, scaled so that one em measures ``size``. A TrueType contour becomes a
-    closed path of degree 2 (its lines raised exactly; degree 1 if it has only lines), a
-    CFF contour one of degree 3. Zero-length contours (a lone point) are left out.
+    with ``size``, scaled so that one em measures ``size``. Every contour of a TrueType font
+    becomes a closed path of degree 2, of a CFF font one of degree 3 (lines, and a CFF
+    font's quadratics if any, raised exactly), so one font gives one degree. Zero-length
+    contours (a lone point) are left out.
 
     Args:
         font: a ``.ttf``/``.otf`` file path, a binary file object, or a fontTools ``TTFont``.

@@ -88,11 +88,11 @@ def svg_path(d: str, *, dtype: torch.dtype | None = None,
     """Curves of SVG path data, one per subpath, exact.
 
     Each subpath (a moveto and what follows, up to the next moveto) becomes one composite
-    Bezier path of a single degree: degree 1 when it has only lines, 2 when it has
-    quadratics or elliptical arcs (arcs are rational quadratic pieces of at most 90°,
-    exactly the ellipse), 3 when it has cubics (lines, quadratics and arcs are raised
-    exactly). A subpath closed by ``Z`` is a closed curve (its last segment ends at its first
-    point). Zero-length segments and subpaths are left out: they add no length.
+    Bezier path of a single degree: degree 2 when it has only lines, quadratics and
+    elliptical arcs (arcs are rational quadratic pieces of at most 90°, exactly the ellipse;
+    lines are raised exactly), 3 when it has cubics (lines, quadratics and arcs raised
+    exactly). A subpath closed by ``Z`` is a closed curve (its last segment ends at its
+    first point). Zero-length segments and subpaths are left out: they add no length.
 
     Lengths and distances are those of SVG's ``getTotalLength()`` and
     ``getPointAtLength()``: the arc length of the outline in the path's user units, a
@@ -199,7 +199,7 @@ def _subpaths(se, segments, matrix, dtype, device) -> list[CurveData]:
 
     def flush() -> None:
         nonlocal pieces, closed
-        data = assemble(pieces, closed, matrix=matrix, dtype=dtype, device=device)
+        data = assemble(pieces, closed, degree=2, matrix=matrix, dtype=dtype, device=device)
         if data is not None:
             out.append(data)
         pieces, closed = [], False
