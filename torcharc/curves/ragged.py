@@ -83,7 +83,8 @@ class RaggedCurve(Curve):
 
     Made by a family's constructor given per-curve lists (``BezierSpline([c0, c1], degree=2)``,
     ``Hermite([p0, p1], [v0, v1])``) or by ``Family.from_packed(values, offsets, ...)``;
-    every other argument (degree, ``closed``, ``alpha``…) is shared by the batch. It is a
+    every other argument (degree, ``alpha``…) is shared by the batch, and ``closed`` may
+    also be a list of per-curve flags. It is a
     [`Curve`][torcharc.Curve] of batch shape ``(B,)``: arc length, tables, inversion,
     constant-speed sampling, frames and animation work on it as on any batch, with the same
     results as each curve alone.
@@ -120,6 +121,11 @@ class RaggedCurve(Curve):
         # One bucket per distinct combination of sizes: its rows and, per argument, the
         # gather index of its (B_k, n) rectangular block.
         keys = torch.stack(counts, -1).cpu()
+        # Per-curve closed flags (a list) split buckets too: each bucket is open or closed.
+        flags = self._closed_flags(self._options, keys.shape[0])
+        if flags is not None:
+            keys = torch.cat([keys, flags.unsqueeze(-1)], -1)
+        self._bucket_options = []
         distinct, which = torch.unique(keys, dim=0, return_inverse=True)
         self._buckets = len(distinct)
         for k in range(self._buckets):
@@ -130,6 +136,10 @@ class RaggedCurve(Curve):
                 start = getattr(self, f"{name}_offsets")[rows].unsqueeze(-1)
                 index = start + torch.arange(n, device=rows.device)
                 self.register_buffer(f"bucket{k}_{name}", index)
+            options = dict(self._options)
+            if flags is not None:
+                options["closed"] = bool(distinct[k, -1])
+            self._bucket_options.append(options)
         self.register_buffer("_order", torch.cat([getattr(self, f"bucket{k}_rows")
                                                   for k in range(self._buckets)]))
         self.register_buffer("_inverse", torch.argsort(self._order))
@@ -165,6 +175,17 @@ class RaggedCurve(Curve):
         learnable = arguments.pop("learnable", False)
         return cls(family, packed, arguments, learnable)
 
+    @staticmethod
+    def _closed_flags(options: dict, count: int) -> Tensor | None:
+        """Per-curve ``closed`` flags ``(B,)`` when ``closed`` is a list, else None."""
+        closed = options.get("closed")
+        if not isinstance(closed, (list, tuple)):
+            return None
+        if len(closed) != count or not all(isinstance(c, bool) for c in closed):
+            raise ValueError(f"closed must be a bool or a list of {count} bools (one per "
+                             f"curve), got {closed!r}")
+        return torch.tensor(closed, dtype=torch.int64)
+
     @classmethod
     def from_packed(cls, family: type, values, offsets, *, learnable: bool = False,
                     **options) -> RaggedCurve:
@@ -188,7 +209,7 @@ class RaggedCurve(Curve):
             data = {name: getattr(self, name)[getattr(self, f"bucket{k}_{name}")]
                     for name in self._names}
             out.append((getattr(self, f"bucket{k}_rows"),
-                        self.family(**data, **self._options)))
+                        self.family(**data, **self._bucket_options[k])))
         return out
 
     def bucket_rows(self) -> list[Tensor]:
@@ -222,7 +243,10 @@ class RaggedCurve(Curve):
         for name in self._names:
             off = getattr(self, f"{name}_offsets")
             data[name] = getattr(self, name)[int(off[i]):int(off[i + 1])]
-        return self.family(**data, **self._options)
+        options = dict(self._options)
+        if isinstance(options.get("closed"), (list, tuple)):
+            options["closed"] = options["closed"][i]
+        return self.family(**data, **options)
 
     # ------------------------------------------------------------------ the Curve protocol
     @property
@@ -247,7 +271,9 @@ class RaggedCurve(Curve):
 
     @property
     def closed(self) -> bool:
-        return bool(self._options.get("closed", False))
+        """Whether every curve of the batch is closed (``closed`` may be a per-curve list)."""
+        closed = self._options.get("closed", False)
+        return all(closed) if isinstance(closed, (list, tuple)) else bool(closed)
 
     @property
     def num_segments(self) -> Tensor:

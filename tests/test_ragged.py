@@ -1,0 +1,175 @@
+"""Ragged batches: curves of one family with different sizes, in one batch, as if alone."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+import torcharc
+from torcharc.curves.ragged import RaggedCurve
+
+F64 = torch.float64
+SIZES = (3, 5, 3, 8, 1)
+
+
+def _rand(*shape, seed):
+    return torch.randn(*shape, generator=torch.Generator().manual_seed(seed), dtype=F64)
+
+
+# name: build(per-curve list of point counts m) -> (ragged curve, [curve alone])
+def _bezier_spline(sizes, closed=False):
+    data = [_rand(2 * m + (0 if closed else 1), 2, seed=i) for i, m in enumerate(sizes)]
+    return (torcharc.BezierSpline(data, degree=2, closed=closed),
+            [torcharc.BezierSpline(d, degree=2, closed=closed) for d in data])
+
+
+def _catmull_rom(sizes):
+    data = [_rand(m + 2, 3, seed=i) for i, m in enumerate(sizes)]
+    return (torcharc.CatmullRom(data, alpha=0.5),
+            [torcharc.CatmullRom(d, alpha=0.5) for d in data])
+
+
+def _polyline(sizes):
+    data = [_rand(m + 1, 2, seed=i) for i, m in enumerate(sizes)]
+    return torcharc.Polyline(data, closed=True), [torcharc.Polyline(d, closed=True) for d in data]
+
+
+def _hermite(sizes):
+    pts = [_rand(m + 1, 2, seed=i) for i, m in enumerate(sizes)]
+    tan = [_rand(m + 1, 2, seed=100 + i) for i, m in enumerate(sizes)]
+    return (torcharc.Hermite(pts, tan),
+            [torcharc.Hermite(p, v) for p, v in zip(pts, tan, strict=True)])
+
+
+def _bspline(sizes):
+    data = [_rand(m + 3, 2, seed=i) for i, m in enumerate(sizes)]
+    return torcharc.BSpline(data), [torcharc.BSpline(d) for d in data]
+
+
+def _rational(sizes):
+    data = [_rand(2 * m + 1, 2, seed=i) for i, m in enumerate(sizes)]
+    weights = [_rand(2 * m + 1, seed=50 + i).abs() + 0.5 for i, m in enumerate(sizes)]
+    return (torcharc.RationalBezierSpline(data, weights, degree=2),
+            [torcharc.RationalBezierSpline(d, w, degree=2)
+             for d, w in zip(data, weights, strict=True)])
+
+
+FAMILIES = {"bezier_spline": _bezier_spline, "closed_bezier_spline":
+            lambda s: _bezier_spline(s, closed=True), "catmull_rom": _catmull_rom,
+            "polyline": _polyline, "hermite": _hermite, "bspline": _bspline,
+            "rational": _rational}
+
+
+@pytest.fixture(params=list(FAMILIES))
+def ragged(request):
+    return FAMILIES[request.param](SIZES)
+
+
+def test_a_list_of_sizes_is_one_batch_evaluated_as_each_curve_alone(ragged):
+    curve, alone = ragged
+    assert isinstance(curve, RaggedCurve) and curve.batch_shape == (len(SIZES),)
+    t = torch.linspace(0, 1, 17, dtype=F64)
+    per_curve = torch.rand(len(SIZES), 6, dtype=F64, generator=torch.Generator().manual_seed(9))
+    for k, d in enumerate(curve.derivatives(t, 2)):
+        torch.testing.assert_close(d, torch.stack([a.derivatives(t, 2)[k] for a in alone]))
+    for k, d in enumerate(curve.derivatives(per_curve, 2)):
+        rows = [a.derivatives(per_curve[i], 2)[k] for i, a in enumerate(alone)]
+        torch.testing.assert_close(d, torch.stack(rows))
+    assert curve.closed == alone[0].closed
+    torch.testing.assert_close(curve.num_segments,
+                               torch.tensor([a.breakpoints.shape[-1] - 1 for a in alone]))
+
+
+@pytest.mark.parametrize("method", ["quadrature", "table", "ode"])
+def test_lengths_are_each_curve_alone(ragged, method):
+    curve, alone = ragged
+    L = torcharc.arc_length(curve, method=method)
+    assert L.shape == (len(SIZES),)
+    same = torch.stack([torcharc.arc_length(a, method=method) for a in alone])
+    torch.testing.assert_close(L, same, rtol=1e-12, atol=0)
+    exact = torch.stack([torcharc.arc_length(a) for a in alone])
+    torch.testing.assert_close(L, exact, rtol=1e-8, atol=0)
+
+
+@pytest.mark.parametrize("method,tol", [("table", 1e-9), ("newton", 1e-12), ("ode", 1e-7)])
+def test_inversion_is_each_curve_alone_shared_and_per_curve(ragged, method, tol):
+    curve, alone = ragged
+    u = torch.linspace(0, 1, 33, dtype=F64)
+    t = torcharc.invert(curve, u, normalized=True, method=method)
+    assert t.shape == (len(SIZES), 33)
+    L = torch.stack([torcharc.arc_length(a) for a in alone])
+    s = torch.stack([torcharc.arc_length(a, t[i]) for i, a in enumerate(alone)])
+    assert float(((s - u * L[:, None]).abs() / L[:, None]).max()) < tol
+    targets = u * L[:, None] * 0.9                         # per-curve absolute distances
+    t2 = torcharc.invert(curve, targets, method=method)
+    s2 = torch.stack([torcharc.arc_length(a, t2[i]) for i, a in enumerate(alone)])
+    assert float(((s2 - targets).abs() / L[:, None]).max()) < tol
+
+
+def test_constant_speed_samples_table_and_gradients_reach_each_curves_own_points():
+    data = [_rand(2 * m + 1, 2, seed=i).requires_grad_(True) for i, m in enumerate(SIZES)]
+    curve = torcharc.BezierSpline(data, degree=2)
+    table = torcharc.ArcLengthTable(curve)
+    assert table.length.shape == (len(SIZES),) and table.size.shape == (len(SIZES),)
+    points, t = torcharc.sample_constant_speed(curve, 16, table=table)
+    assert points.shape == (len(SIZES), 16, 2)
+    points.square().sum().backward()
+    for i, d in enumerate(data):
+        alone = d.detach().clone().requires_grad_(True)
+        p, _ = torcharc.sample_constant_speed(torcharc.BezierSpline(alone, degree=2), 16,
+                                              method="newton")
+        p.square().sum().backward()
+        torch.testing.assert_close(d.grad, alone.grad, rtol=1e-6, atol=1e-6)
+        torch.testing.assert_close(points[i], p.detach(), rtol=0, atol=1e-8)
+
+
+def test_packed_form_equals_the_list_form():
+    data = [_rand(2 * m + 1, 2, seed=i) for i, m in enumerate(SIZES)]
+    counts = torch.tensor([len(d) for d in data])
+    offsets = torch.cat([torch.zeros(1, dtype=torch.int64), counts.cumsum(0)])
+    packed = torcharc.BezierSpline.from_packed(torch.cat(data), offsets, degree=2)
+    listed = torcharc.BezierSpline(data, degree=2)
+    t = torch.linspace(0, 1, 9, dtype=F64)
+    torch.testing.assert_close(packed(t), listed(t))
+    torch.testing.assert_close(packed.curve(3)(t), torcharc.BezierSpline(data[3], degree=2)(t))
+
+
+def test_per_curve_closed_flags_and_motion_on_a_ragged_batch():
+    data = [_rand(2 * m + (0 if c else 1), 3, seed=i)
+            for i, (m, c) in enumerate(zip(SIZES, (True, False, True, True, False),
+                                           strict=True))]
+    flags = [len(d) % 2 == 0 for d in data]
+    curve = torcharc.BezierSpline(data, degree=2, closed=flags)
+    assert not curve.closed
+    for i, flag in enumerate(flags):
+        assert curve.curve(i).closed == flag
+    anim = torcharc.animate(curve, torcharc.Ease(1.0), fps=4)
+    assert anim.positions.shape == (len(SIZES), 5, 3)
+    frame = torcharc.geometry.rotation_minimizing_frame(curve, torch.linspace(0, 1, 5,
+                                                                              dtype=F64))
+    assert torch.isfinite(frame.normal).all()
+    closest = torcharc.geometry.closest_point(curve, _rand(len(SIZES), 2, 3, seed=7))
+    assert closest.t.shape == (len(SIZES), 2)
+
+
+def test_ragged_errors():
+    with pytest.raises(ValueError, match=r"control_points\[1\] has rows of shape \(3,\), but "
+                                         r"control_points\[0\] has \(2,\)"):
+        torcharc.BezierSpline([torch.zeros(3, 2), torch.zeros(5, 3)], degree=2)
+    with pytest.raises(ValueError, match=r"control_points\[0\] must have 2 dimension"):
+        torcharc.BezierSpline([torch.zeros(2, 3, 2)], degree=2)
+    with pytest.raises(ValueError, match="must number degree·m"):
+        torcharc.BezierSpline([torch.zeros(3, 2), torch.zeros(4, 2)], degree=2)
+    with pytest.raises(ValueError, match=r"offsets of control_points must rise from 0 to"):
+        torcharc.BezierSpline.from_packed(torch.zeros(6, 2), torch.tensor([0, 3, 7]), degree=2)
+    with pytest.raises(TypeError, match="offsets of control_points must be an integer tensor"):
+        torcharc.BezierSpline.from_packed(torch.zeros(6, 2), [0, 3, 6], degree=2)
+    with pytest.raises(ValueError, match=r"closed must be a bool or a list of 2 bools"):
+        torcharc.BezierSpline([torch.zeros(4, 2), torch.zeros(6, 2)], degree=2,
+                              closed=[True])
+    with pytest.raises(TypeError, match="tangents must be a list of per-curve tensors"):
+        torcharc.Hermite([torch.zeros(3, 2), torch.zeros(4, 2)], torch.zeros(3, 2))
+    other = torcharc.BezierSpline([torch.rand(3, 2), torch.rand(5, 2)], degree=2)
+    curve = torcharc.BezierSpline([torch.rand(3, 2), torch.rand(5, 2)], degree=2)
+    with pytest.raises(ValueError, match="built for another curve"):
+        torcharc.invert(curve, [0.5], table=torcharc.ArcLengthTable(other))
