@@ -339,6 +339,8 @@ DOCUMENT = """<svg xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3
     <path d="M 0 0 A 5 3 30 1 1 10 0"/>
     <use xlink:href="#p" transform="translate(1 1)"/>
     <circle cx="0" cy="0" r="1" display="none"/>
+    <path d="M 0 0 L 9 9" style="visibility:hidden"/>
+    <g style="display:none"><rect x="0" y="0" width="1" height="1"/></g>
   </g>
 </svg>
 """
