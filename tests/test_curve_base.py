@@ -95,6 +95,10 @@ FAMILIES = {
     "nurbs": (lambda g, b, dt: (_randn(g, *b, 5, 3, dtype=dt), _rand(g, *b, 5, dtype=dt) + 0.5),
               lambda p, w, learnable=False: torcharc.BSpline(p, degree=2, weights=w,
                                                              learnable=learnable)),
+    "rational_bezier_spline": (
+        lambda g, b, dt: (_randn(g, *b, 5, 3, dtype=dt), _rand(g, *b, 5, dtype=dt) + 0.5),
+        lambda p, w, learnable=False: torcharc.RationalBezierSpline(p, w, degree=2,
+                                                                    learnable=learnable)),
     "function": (lambda g, b, dt: (_randn(g, *b, 4, 3, dtype=dt),), _function_curve),
     "mlp": (_mlp_tensors, _mlp_curve),
     # Newton inverts exactly and differentiates by the implicit function, so the
