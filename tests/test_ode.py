@@ -98,12 +98,17 @@ def test_every_piece_starts_at_zero_speed(grid):
 
 
 def test_zero_speed_torchdiffeq_is_bounded():
-    """torchdiffeq's single step size cannot resolve it, but the budget stops it with a clear
-    error instead of a hang."""
+    """torchdiffeq (one step size for all) answers too, now that every right-hand side stays
+    strictly inside its piece; its budget stops it with a clear error."""
     curve = straight_quadratics()
-    with time_limit(60), pytest.raises(StepBudgetError, match="max_steps=50"):
-        torcharc.invert(curve, torch.tensor([12.5 / 47], dtype=F64), normalized=True,
-                        method="ode", backend="torchdiffeq", grid="per_query", max_steps=50)
+    u = torch.tensor([12.5 / 47], dtype=F64)
+    with time_limit(60):
+        t = torcharc.invert(curve, u, normalized=True, method="ode", backend="torchdiffeq",
+                            grid="per_query")
+    assert abs(float(curve(t)[0, 0]) - 12.5) <= 1e-9
+    with time_limit(60), pytest.raises(StepBudgetError, match="max_steps=5"):
+        torcharc.invert(curve, u, normalized=True, method="ode", backend="torchdiffeq",
+                        grid="per_query", max_steps=5)
 
 
 @pytest.mark.parametrize("call", ["invert", "length"])

@@ -266,7 +266,8 @@ class DenseSolution:
 
 def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOptions, *,
               dense: bool = False, label: Callable[[tuple[int, ...]], str] | None = None,
-              bounds: tuple[float, float] | None = None) -> DenseSolution:
+              bounds: tuple[float, float] | None = None,
+              min_step: Tensor | None = None) -> DenseSolution:
     """Solve ``dy/dτ = func(τ, y)`` from ``τ = 0`` to ``1`` for every element of ``y0`` at once.
 
     Each element has its own ``τ``, step size and error test
@@ -280,10 +281,14 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
         opts: tolerances and ``max_steps`` (attempted steps per element).
         dense: keep every step's quartic interpolant (``DenseSolution.__call__``).
         label: names a failing element for the error message (from its index).
-        bounds: where the solution lies; a step any of whose stages leaves these bounds is
-            rejected. Near a point where the right-hand side is singular (a start on a cusp)
-            a too-long step can overshoot wildly in one stage and, once ``func`` clamps its
-            argument, hide it from the error estimate; this catches it.
+        bounds: where the solution lies; a step any of whose stages leaves these bounds (by
+            more than half their range) is rejected. Near a point where the right-hand side
+            is singular (a start on a cusp) a too-long step can overshoot wildly in one stage
+            and, once ``func`` clamps its argument, hide it from the error estimate.
+        min_step: per element (state shape), a step size at or below which a step is
+            accepted whatever its error estimate: where ``τ`` maps to a curve parameter
+            with the resolution of its float spacing, the right-hand side is a staircase
+            of rounding noise that no smaller step resolves.
 
     Returns:
         A [DenseSolution][torcharc._odeint.DenseSolution]; ``y1`` is in ``y0``'s dtype.
@@ -303,6 +308,9 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
         f0 = func(tau, y).to(torch.float64)
         done = torch.zeros(y.shape, dtype=torch.bool, device=y.device)
         los, his, coefs = [], [], []
+        if bounds is not None:      # half the range of slack: only gross overshoots count
+            lower = bounds[0] - 0.5 * (bounds[1] - bounds[0])
+            upper = bounds[1] + 0.5 * (bounds[1] - bounds[0])
         while True:
             active = ~done
             if not bool(active.any()):
@@ -314,14 +322,19 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
             for i in range(1, 7):
                 yi = _combine(y, h, _A[i], k)
                 if bounds is not None:
-                    inside = inside & (yi >= bounds[0]) & (yi <= bounds[1])
+                    inside = inside & (yi >= lower) & (yi <= upper)
                 k.append(func(tau + _C[i] * h, yi).to(torch.float64))
             y_new = _combine(y, h, _A[6], k)                  # 5th order (row 6 = weights)
             err = h * sum(e * ki for e, ki in zip(_E, k, strict=True) if e != 0.0)
             scale = atol + rtol * torch.maximum(y.abs(), y_new.abs())
             ratio = (err.abs() / scale).nan_to_num(nan=torch.inf)
             finite = torch.isfinite(y_new)
-            accept = active & (ratio <= 1) & finite & inside
+            small_enough = ratio <= 1
+            if min_step is not None:
+                small_enough = small_enough | (h <= min_step)
+            accept = active & small_enough & finite & inside
+            # The last step lands exactly on 1, and so does one that rounds onto it.
+            last = last | (tau + h >= 1)
             tau_new = torch.where(last, one, tau + h)
             if dense:
                 y_mid = _combine(y, h, _MID, k)

@@ -15,6 +15,8 @@ backprop, memory growing with the steps) or its adjoint (``adjoint=True``).
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -25,16 +27,43 @@ from .quadrature import adaptive_intervals
 Tensor = torch.Tensor
 
 
+def resolution_step(a: Tensor, b: Tensor) -> Tensor:
+    """The pseudo-time step (``t = a + σ (b - a)``) below which ``t`` moves by fewer than 16
+    of its floating-point spacings: the finest step an error test can use on ``[a, b]``."""
+    ulp = torch.nextafter(torch.maximum(a.abs(), b.abs()), torch.full_like(a, math.inf))
+    ulp = ulp - torch.maximum(a.abs(), b.abs())
+    width = (b - a).abs()
+    return torch.where(width > 0, 16 * ulp / torch.where(width > 0, width, 1.0), 1.0).to(
+        torch.float64)
+
+
+def strictly_inside(a: Tensor, b: Tensor) -> tuple[Tensor, Tensor]:
+    """The first and last floating-point numbers strictly inside ``[a, b]`` (``a`` for a
+    segment too narrow to have any), in their own dtype.
+
+    A right-hand side evaluated at a breakpoint may see the neighbouring piece (a joint
+    belongs to the piece on its right, and a rounded breakpoint can fall on either side).
+    A speed that jumps at the very end of a step is a discontinuity no step size resolves:
+    the step is rejected until it underflows. Evaluating one unit in the last place inside
+    keeps every solve on its own piece's polynomial.
+    """
+    lo, hi = torch.nextafter(a, b), torch.nextafter(b, a)
+    narrow = lo > hi
+    return torch.where(narrow, a, lo), torch.where(narrow, a, hi)
+
+
 class _SpeedAlongSegments(nn.Module):
-    """``d/dσ y = (b - a) ‖P'(a + σ (b - a))‖ / scale`` for a set of parameter segments."""
+    """``d/dσ y = (b - a) ‖P'(a + σ (b - a))‖ / scale`` for a set of parameter segments,
+    evaluated strictly inside each (see `strictly_inside`)."""
 
     def __init__(self, curve, start: Tensor, width: Tensor, scale: Tensor) -> None:
         super().__init__()
         self.curve = curve
         self.start, self.width, self.scale = start, width, scale
+        self.lo, self.hi = strictly_inside(start, start + width)
 
     def forward(self, sigma: Tensor, y: Tensor) -> Tensor:
-        t = self.start + sigma * self.width
+        t = torch.minimum(torch.maximum(self.start + sigma * self.width, self.lo), self.hi)
         return self.width * safe_norm(self.curve.velocity(t)) / self.scale
 
 
@@ -86,7 +115,8 @@ def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions,
     y0 = torch.zeros_like(start)
     if opts.resolved_backend == "torcharc":
         label = _label(start.shape[-1] if pieces is None else pieces)
-        return integrate(func, y0, opts, label=label).y1 * scale
+        return integrate(func, y0, opts, label=label,
+                         min_step=resolution_step(start, start + width.detach())).y1 * scale
     grid = torch.tensor([0.0, 1.0], dtype=start.dtype, device=start.device)
     y1 = solve(func, y0, grid, opts, adjoint_params=curve_tensors(curve))[-1] * scale
     if width.requires_grad and torch.is_grad_enabled():

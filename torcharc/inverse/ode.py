@@ -32,7 +32,7 @@ from torch import nn
 from .._math import safe_norm
 from .._odeint import curve_name, integrate, solve
 from .._queries import expand_shared
-from ..arclength.ode import ode_piece_lengths
+from ..arclength.ode import ode_piece_lengths, resolution_step, strictly_inside
 from ..arclength.pieces import piece_edges
 from ..arclength.quadrature import adaptive_intervals
 from .implicit import attach_implicit_gradient
@@ -50,20 +50,23 @@ class _HalfRate(nn.Module):
     """``dx/dw = 2 w H / (max(‖P'(t)‖, floor) · width)`` with ``t = start + sign · x · width``.
 
     Every argument has the state's shape ``(*batch, K)``: each element is an independent
-    solve from ``start`` over an arc length ``H`` in the time ``w = √(s / H)``.
+    solve from ``start`` over an arc length ``H`` in the time ``w = √(s / H)``, on the piece
+    ``[a, b]`` (``t`` is kept strictly inside it, on the piece's own polynomial).
     """
 
     def __init__(self, curve, start: Tensor, sign: Tensor, width: Tensor, dist: Tensor,
-                 floor: Tensor) -> None:
+                 floor: Tensor, a: Tensor, b: Tensor) -> None:
         super().__init__()
         self.curve, self.start, self.sign, self.width = curve, start, sign, width
+        self.lo, self.hi = strictly_inside(a, b)
         positive = width > 0
         # 2 H / width, 0 on zero-width pieces (t stays at their start).
         self.gain = torch.where(positive, 2 * dist / torch.where(positive, width, 1.0), 0.0)
         self.floor = floor
 
     def param(self, x: Tensor) -> Tensor:
-        return self.start + self.sign * x.clamp(0.0, 1.0) * self.width
+        t = self.start + self.sign * x.clamp(0.0, 1.0) * self.width
+        return torch.minimum(torch.maximum(t, self.lo), self.hi)
 
     def forward(self, w: Tensor, x: Tensor) -> Tensor:
         v = safe_norm(self.curve.velocity(self.param(x).to(self.curve.dtype))).to(x.dtype)
@@ -195,9 +198,11 @@ def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, config,
         one = torch.ones_like(lo)
         func = _HalfRate(curve, torch.cat([lo, hi], -1), torch.cat([one, -one], -1),
                          torch.cat([width, width], -1), torch.cat([half, half], -1),
-                         torch.cat([floor, floor], -1))
+                         torch.cat([floor, floor], -1), torch.cat([lo, lo], -1),
+                         torch.cat([hi, hi], -1))
         sol = integrate(func, torch.zeros_like(func.start), opts, dense=True,
-                        label=_label(curve, pieces), bounds=(0.0, 1.0))
+                        label=_label(curve, pieces), bounds=(0.0, 1.0),
+                        min_step=resolution_step(func.lo, func.hi))
         h = torch.gather(half, -1, j)
         dist = torch.where(forward, ahead, behind).clamp_min(0.0)
         w = torch.where(h > 0, (dist / torch.where(h > 0, h, 1.0)).clamp(0.0, 1.0).sqrt(), 0.0)
@@ -207,9 +212,10 @@ def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, config,
         start = torch.where(forward, torch.gather(lo, -1, j), torch.gather(hi, -1, j))
         sign = torch.where(forward, 1.0, -1.0).to(target.dtype)
         func = _HalfRate(curve, start, sign, torch.gather(width, -1, j), dist,
-                         torch.gather(floor, -1, j))
+                         torch.gather(floor, -1, j), torch.gather(lo, -1, j),
+                         torch.gather(hi, -1, j))
         x = integrate(func, torch.zeros_like(target), opts, label=_label(curve, None),
-                      bounds=(0.0, 1.0)).y1
+                      bounds=(0.0, 1.0), min_step=resolution_step(func.lo, func.hi)).y1
     a, b = torch.gather(lo, -1, j), torch.gather(hi, -1, j)
     wj = b - a
     t = torch.where(forward, a + x.clamp(0.0, 1.0) * wj, b - x.clamp(0.0, 1.0) * wj)
