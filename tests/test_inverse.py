@@ -274,7 +274,9 @@ def test_dt_ds_is_inverse_speed(method):
     t = torcharc.invert(curve(name), s, method=method)
     (g,) = torch.autograd.grad(t.sum(), s)
     expected = 1.0 / ref.speed(t.detach().numpy())
-    np.testing.assert_allclose(g.numpy(), expected, rtol=1e-7)
+    # The table's slope is exact at its knots; between them it is the slope of an
+    # interpolant accurate to tol = 1e-10 of L, good to ~1e-7.
+    np.testing.assert_allclose(g.numpy(), expected, rtol=2e-7 if method == "table" else 1e-7)
 
 
 @pytest.mark.parametrize("method", INVERSIONS)

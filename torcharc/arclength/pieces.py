@@ -17,6 +17,7 @@ Tensor = torch.Tensor
 SLOW_FRACTION = 0.05
 _SAMPLES = 16
 _NEWTON_STEPS = 12
+_SPLIT_ROUNDS = 3
 
 
 def curve_breakpoints(curve) -> Tensor:
@@ -47,14 +48,28 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
     """Edges of the curve's smooth pieces, ``(*batch, P + 1)``, sorted, from 0 to 1.
 
     Starts from [`Curve.breakpoints`][torcharc.Curve.breakpoints]; with ``split_slow`` each piece
-    whose slowest sampled speed is below ``SLOW_FRACTION`` of its fastest is split at its speed
-    minimum, located by safeguarded Newton on ``d/dt ‖P'‖² / 2 = P'·P'' = 0``. Curves of a batch
+    is split at its interior speed minimum (located by safeguarded Newton on
+    ``d/dt ‖P'‖² / 2 = P'·P'' = 0`` from the slowest local minimum of 16 samples) when that
+    speed is below ``SLOW_FRACTION`` of the piece's fastest sample; the new pieces are searched
+    again (a cubic can have two cusps). Curves of a batch
     that need no split get a zero-width piece instead, so every curve has the same count.
     Edges carry no gradient (they are positions of knots, not values).
     """
     edges = curve_breakpoints(curve).detach()
     if not split_slow or edges.numel() == 0:
         return edges
+    # The pieces of a split are searched again: a cubic can reverse (have a cusp) twice.
+    for _ in range(_SPLIT_ROUNDS):
+        split = _slow_points(curve, edges)
+        if split is None:
+            break
+        edges = torch.sort(torch.cat([edges, split], dim=-1), dim=-1).values
+    return edges
+
+
+def _slow_points(curve, edges: Tensor) -> Tensor | None:
+    """One split point per piece ``(*batch, P)`` (a piece's start where it needs none), or
+    ``None`` if no piece of the batch needs one."""
     lo, hi = edges[..., :-1], edges[..., 1:]
     frac = torch.linspace(0.0, 1.0, _SAMPLES + 2, dtype=edges.dtype, device=edges.device)
     grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
@@ -62,11 +77,11 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
     vel = curve.velocity(grid.reshape(*lead, grid.shape[-2] * grid.shape[-1]))
     speed = vel.norm(dim=-1).reshape(grid.shape)
     vmax = speed.amax(-1)
+    # The slowest interior local minimum of the samples (a speed falling towards the piece's
+    # end is no kink: the piece already ends there).
     interior = speed[..., 1:-1]
-    vmin, i = interior.min(-1)
-    slow = (vmin < SLOW_FRACTION * vmax) & (hi > lo)
-    if not bool(slow.any()):
-        return edges
+    local = (interior <= speed[..., :-2]) & (interior <= speed[..., 2:])
+    vmin, i = torch.where(local, interior, torch.full_like(interior, torch.inf)).min(-1)
     # Bracket the minimum between its neighbouring samples, then Newton with bisection.
     i = i + 1
     a = torch.gather(grid, -1, (i - 1).unsqueeze(-1)).squeeze(-1)
@@ -81,7 +96,14 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
         step = torch.where(dg > 0, g / torch.where(dg > 0, dg, torch.ones_like(dg)),
                            torch.zeros_like(g))
         newton = x - step
-        ok = (dg > 0) & (newton > a) & (newton < b)
+        ok = (dg > 0) & (newton >= a) & (newton <= b)     # converged: newton == a or b
         x = torch.where(ok, newton, 0.5 * (a + b))
-    split = torch.where(slow, x, lo)
-    return torch.sort(torch.cat([edges, split], dim=-1), dim=-1).values
+    # A cusp between two samples shows only after the search (the samples next to it can be
+    # 6 % of the fastest): judge the minimum found. A minimum at the piece's end is no kink.
+    v_x = curve.velocity(x).norm(dim=-1)
+    margin = 1e-9 * (hi - lo)
+    inside = (x - lo > margin) & (hi - x > margin)
+    slow = (torch.minimum(vmin, v_x) < SLOW_FRACTION * vmax) & (hi > lo) & inside
+    if not bool(slow.any()):
+        return None
+    return torch.where(slow, x, lo)

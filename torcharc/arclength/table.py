@@ -19,6 +19,7 @@ positions ``t_k`` and the search for the bracketing interval carry none.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -29,9 +30,10 @@ from .._math import blocks, safe_norm
 from .._queries import check_curve
 from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
 from .brackets import bracket
-from .gauss import interval_lengths
+from .gauss import gauss_legendre, speed_at_intervals
 from .pieces import piece_edges, piece_grid
 from .quadrature import Intervals, adaptive_intervals
+from .quadrature import default_tol as default_quadrature_tol
 from .subdivide import subdivide
 
 Tensor = torch.Tensor
@@ -39,10 +41,16 @@ Tensor = torch.Tensor
 MODES = ("integrated", "chord")
 INTERPOLATIONS = ("hermite", "linear")
 # Gauss–Legendre points per table interval. Refined intervals are short next to the speed's
-# variation, where 6 points (exact for degree 11) integrate to rounding level; the midpoint
-# check only has to resolve errors near the tolerance, for which 4 suffice.
+# variation, where 6 points (exact for degree 11) integrate to rounding level.
 _NODES = 6
-_CHECK_NODES = 4
+# The error control samples the interpolant's error e(x) = s(t̂(x)) - s_0 - x·h at
+# x = j/8, j = 1..7: enough points that no shape of e (symmetric, antisymmetric, or skewed by
+# the slope limiter) hides its peak between them (the largest sample is within 3 % of the
+# peak for the Hermite error x²(1-x)²·(a + b·x + c·x²)).
+_CHECK_POINTS = 7
+# Each interval's estimated error must stay under this fraction of tol·L: the samples may
+# miss the peak by a few per cent, and the knots' s_k carry their own (tiny) error.
+_MARGIN = 0.8
 # n of the n/2n pair of the adaptive quadrature behind s_k: local integrals then take 2n = 8.
 _QUADRATURE_NODES = 4
 _MAX_ROUNDS = 30
@@ -71,20 +79,26 @@ def _cumulative(lengths: Tensor, dtype: torch.dtype) -> Tensor:
     return torch.cat([zero, acc], dim=-1)
 
 
-def _hermite_t_of_s(s0, s1, t0, t1, v0, v1, linear: bool) -> Tensor:
-    """Power-form coefficients ``(c0, c1, c2, c3)`` of ``t(x)``, ``x = (s - s0)/(s1 - s0)``."""
-    dt = t1 - t0
-    h = s1 - s0
-    zero = torch.zeros_like(dt)
-    if linear:
-        return torch.stack([t0, dt, zero, zero], dim=-1)
+def _slope_ratios(h: Tensor, dt: Tensor, v0: Tensor, v1: Tensor) -> tuple[Tensor, Tensor]:
+    """``r = h·m / Δt`` at both ends, ``m = 1 / max(v, secant/3)``: the Fritsch–Carlson-limited
+    slopes of ``t(s)`` relative to the secant (1 for an empty interval)."""
     secant = h / torch.where(dt > 0, dt, torch.ones_like(dt))
-    # r = h·m / Δt with m = 1 / max(v, secant/3): the Fritsch–Carlson-limited slope ratio.
+
     def ratio(v):
         den = torch.maximum(v, secant / 3)
         return torch.where(den > 0, secant / torch.where(den > 0, den, torch.ones_like(den)),
                            torch.ones_like(den))
-    r0, r1 = ratio(v0), ratio(v1)
+
+    return ratio(v0), ratio(v1)
+
+
+def _hermite_t_of_s(s0, s1, t0, t1, v0, v1, linear: bool) -> Tensor:
+    """Power-form coefficients ``(c0, c1, c2, c3)`` of ``t(x)``, ``x = (s - s0)/(s1 - s0)``."""
+    dt = t1 - t0
+    zero = torch.zeros_like(dt)
+    if linear:
+        return torch.stack([t0, dt, zero, zero], dim=-1)
+    r0, r1 = _slope_ratios(s1 - s0, dt, v0, v1)
     return torch.stack([t0, dt * r0, dt * (3 - 2 * r0 - r1), dt * (r0 + r1 - 2)], dim=-1)
 
 
@@ -99,19 +113,68 @@ def _hermite_s_of_t(s0, s1, t0, t1, v0, v1, linear: bool) -> Tensor:
     return torch.stack([s0, a, 3 * h - 2 * a - b, a + b - 2 * h], dim=-1)
 
 
-def _horner(c: Tensor, x: Tensor) -> Tensor:
-    c0, c1, c2, c3 = c.unbind(-1)
-    return c0 + x * (c1 + x * (c2 + x * c3))
-
-
 def _columns(keys: Tensor, coef: Tensor) -> tuple[Tensor, ...]:
     """Lookup columns ``(start, c0, c1/w, c2/w², c3/w³)`` from power-form coefficients in
-    ``y = (key - start)/w`` (``w = 0`` for an empty interval gives a constant)."""
+    ``y = (key - start)/w``.
+
+    An interval so narrow that ``c_k/w^k`` overflows (``w`` below ~1e-13 of the keys' scale
+    in float32) is interpolated linearly, and one whose ``1/w`` overflows (or ``w = 0``)
+    gives the constant ``c0``: every column is finite, and no gradient meets ``0·inf``.
+    """
     w = keys[..., 1:] - keys[..., :-1]
-    inv = torch.where(w > 0, 1 / torch.where(w > 0, w, torch.ones_like(w)), torch.zeros_like(w))
     c0, c1, c2, c3 = coef.unbind(-1)
-    cols = (keys[..., :-1], c0, c1 * inv, c2 * inv * inv, c3 * inv * inv * inv)
+    dt = c1 + c2 + c3                                   # the change over the interval
+
+    def scaled(inv, *cs):
+        out, acc = [], torch.ones_like(inv)
+        for c in cs:
+            acc = acc * inv
+            out.append(c * acc)
+        return out
+
+    with torch.no_grad():
+        wd = w.detach()
+        pos = wd > 0
+        inv = torch.where(pos, 1 / torch.where(pos, wd, torch.ones_like(wd)),
+                          torch.zeros_like(wd))
+        cubic = pos & torch.isfinite(inv)
+        for col in scaled(inv, c1.detach(), c2.detach(), c3.detach()):
+            cubic &= torch.isfinite(col)
+        line = pos & torch.isfinite(inv) & torch.isfinite(dt.detach() * inv) & ~cubic
+    one = torch.ones_like(w)
+    inv3 = torch.where(cubic, 1 / torch.where(cubic, w, one), torch.zeros_like(w))
+    inv1 = torch.where(line, 1 / torch.where(line, w, one), torch.zeros_like(w))
+    a1, a2, a3 = scaled(inv3, c1, c2, c3)
+    cols = (keys[..., :-1], c0, a1 + dt * inv1, a2, a3)
     return tuple(c.contiguous() for c in cols)
+
+
+def _inside(lo: Tensor, hi: Tensor) -> Tensor:
+    """A few units in the last place left of ``hi`` (not below ``lo``): a point on the
+    interval's own piece, where the curve gives the speed at the interval's right end."""
+    inside = hi
+    for _ in range(4):
+        inside = torch.nextafter(inside, lo)
+    return torch.maximum(inside, lo)
+
+
+@functools.lru_cache(maxsize=1)
+def _interpolant_integrals() -> tuple[Tensor, Tensor]:
+    """``(M, g)`` for the integral of the degree-7 interpolant of 8 speed samples.
+
+    The samples sit at ``y = 0``, the 6 Gauss–Legendre nodes and ``y = 1`` of an interval;
+    with ``z = 2y - 1`` and the interpolant ``p(z) = Σ c_k z^k``, ``a = v @ M`` holds
+    ``c_k / (k + 1)``, so ``∫_0^y p = (z·A(z) - g·a) / 2`` with ``A(z) = Σ a_k z^k`` and
+    ``g_k = (-1)^(k+1)``. Float64 (the monomials of ``z`` on ``[-1, 1]`` are well enough
+    conditioned at degree 7 for float64's rounding, far from it for float32's).
+    """
+    x, _ = gauss_legendre(_NODES, torch.float64, torch.device("cpu"))
+    y = torch.cat([x.new_zeros(1), x, x.new_ones(1)])
+    z = 2 * y - 1
+    k = torch.arange(8, dtype=torch.float64)
+    vander = z.unsqueeze(-1) ** k                                   # (8 nodes, 8 powers)
+    M = torch.linalg.inv(vander).T / (k + 1)                        # v @ M -> c_k/(k+1)
+    return M, (-1.0) ** (k + 1)
 
 
 class ArcLengthTable(nn.Module):
@@ -123,11 +186,14 @@ class ArcLengthTable(nn.Module):
             (default: 8 per piece for ``"integrated"``, 200 in all for ``"chord"``, the
             three.js default). With ``tol=None`` and an explicit ``size`` the table has
             exactly that resolution.
-        tol: target relative spacing error ``max |s(t(s)) - s| / L`` of
+        tol: bound on the relative spacing error ``max |s(t(s)) - s| / L`` of
             [`t_of_s`][torcharc.ArcLengthTable.t_of_s]; knots are added (bisecting the worst
-            intervals of each curve) until every curve meets it. Default ``1e-10`` (float64) /
-            ``2e-7`` (float32) when ``size`` is not given (``1e-7`` / ``1e-6`` for
-            ``interpolation="linear"``). Only for ``mode="integrated"``.
+            intervals of each curve) until every interval's error, sampled at 7 points inside
+            it, is below ``0.8·tol·L``. Default ``1e-10`` (float64) / ``2e-7`` (float32) when
+            ``size`` is not given (``1e-7`` / ``1e-6`` for ``interpolation="linear"``). Only
+            for ``mode="integrated"``. In float32 the error has a floor of its own: ``t``
+            itself is resolved to half a unit in the last place, which moves ``s`` by
+            ``½·ulp(t)·‖P'(t)‖`` (about ``3e-8·‖P'‖/L`` of the length near ``t = 1``).
         mode: ``"integrated"`` (Gauss–Legendre ``s_k``) or ``"chord"`` (cumulative chord
             lengths at uniform ``t`` per piece, as game engines; biased low).
         interpolation: ``"hermite"`` (C1 ``t(s)``, default) or ``"linear"``.
@@ -149,6 +215,15 @@ class ArcLengthTable(nn.Module):
         TypeError: ``curve`` is not a Curve.
         ValueError: unknown ``mode``/``interpolation``, ``tol`` with ``mode="chord"``.
     """
+
+    def __new__(cls, curve=None, *args, **kwargs):
+        # A ragged batch gets a table per bucket of equal-size curves (see arclength.ragged).
+        from ..curves.ragged import is_ragged
+        from .ragged import RaggedArcLengthTable
+
+        if cls is ArcLengthTable and is_ragged(curve):
+            cls = RaggedArcLengthTable
+        return super().__new__(cls)
 
     quadrature_lo: Tensor
     quadrature_hi: Tensor
@@ -181,16 +256,22 @@ class ArcLengthTable(nn.Module):
         if size is None:
             size = 8 * pieces if mode == "integrated" else 200
         knots = piece_grid(edges, max(1, math.ceil(size / pieces)))
+        ends = None
         if tol is not None and knots.numel():
-            knots = self._refine(knots, tol, max_size)
+            knots, ends = self._refine(knots, tol, max_size)
         # The knots' s_k come from adaptive quadrature (exact to rounding whatever the table's
-        # size); Newton inversion reuses it for its local integrals.
-        quadrature = (adaptive_intervals(curve, edges, nodes=_QUADRATURE_NODES)
+        # size); Newton inversion reuses it for its local integrals. Its tolerance stays below
+        # the table's (float32's default 1e-6 would use up 2e-7 five times over), but not
+        # below half float32's epsilon, where the rules' difference is rounding noise.
+        quad_tol = default_quadrature_tol(curve.dtype)
+        if tol is not None:
+            quad_tol = max(min(quad_tol, tol / 2), torch.finfo(curve.dtype).eps / 2)
+        quadrature = (adaptive_intervals(curve, edges, tol=quad_tol, nodes=_QUADRATURE_NODES)
                       if mode == "integrated" else None)
         for name in ("lo", "hi", "length"):
             self.register_buffer(f"quadrature_{name}",
                                  None if quadrature is None else getattr(quadrature, name))
-        self._build(knots, quadrature)
+        self._build(knots, quadrature, ends)
 
     @property
     def quadrature(self) -> Intervals | None:
@@ -222,11 +303,6 @@ class ArcLengthTable(nn.Module):
                                  f"move the table with the curve (table.to(...)) or rebuild it")
 
     # ------------------------------------------------------------------ construction
-    def _interval_lengths(self, knots: Tensor) -> Tensor:
-        if self.mode == "chord":
-            return _chord_lengths(self.curve, knots)
-        return interval_lengths(self.curve, knots[..., :-1], knots[..., 1:], _NODES)
-
     def _coefficients(self, t, s, v) -> tuple[Tensor, Tensor]:
         """Per-interval cubics; ``v = (v_start, v_end)``, the speeds inside each interval's ends."""
         linear = self.interpolation == "linear"
@@ -240,30 +316,80 @@ class ArcLengthTable(nn.Module):
         of the piece to its right, so each interval's right end is evaluated a few units in the
         last place to its left, where the curve is still on the interval's own piece.
         """
-        lo, hi = knots[..., :-1], knots[..., 1:]
-        inside = hi
-        for _ in range(4):
-            inside = torch.nextafter(inside, lo)
-        inside = torch.maximum(inside, lo)
+        inside = _inside(knots[..., :-1], knots[..., 1:])
         v = self.curve.speed(torch.cat([knots, inside], -1))
         count = knots.shape[-1]
         return v[..., : count - 1], v[..., count:]
 
-    def _build(self, knots: Tensor, quadrature: Intervals | None) -> None:
-        t = knots.detach()
-        reusable = getattr(self, "_reusable", None)
-        if reusable is not None and reusable[0] is knots and not torch.is_grad_enabled():
-            ends = reusable[2]
+    def _samples(self, lo: Tensor, hi: Tensor) -> Tensor:
+        """Speeds at ``lo``, at the 6 Gauss–Legendre nodes and just inside ``hi`` of every
+        interval: ``(*batch, I, 8)`` from intervals ``(*batch, I)``."""
+        x, _ = gauss_legendre(_NODES, lo.dtype, lo.device)
+        count = lo.shape[-1]
+        rows = lo.numel() // max(1, count)
+        step = blocks(count, rows, (_NODES + 2) * (self.curve.dim + 2) * lo.element_size())
+        parts = []
+        for a, b in zip(lo.split(step, -1), hi.split(step, -1), strict=True):
+            nodes = a.unsqueeze(-1) + (b - a).unsqueeze(-1) * x
+            t = torch.cat([a.unsqueeze(-1), nodes, _inside(a, b).unsqueeze(-1)], -1)
+            parts.append(speed_at_intervals(self.curve, t))
+        return torch.cat(parts, -2) if len(parts) > 1 else parts[0]
+
+    def _errors(self, lo: Tensor, hi: Tensor, v: Tensor) -> tuple[Tensor, Tensor]:
+        """Length ``h`` (6-point Gauss–Legendre) and estimated spacing error of every interval.
+
+        The error of the interpolant ``t̂`` is ``e(x) = s(t̂(x)) - s_0 - x·h``;
+        ``s(t̂) - s_0 = ∫ ‖P'‖`` comes from the degree-7 polynomial through the 8 speed
+        samples (exact to rounding where the 6-point rule is: its error falls as ``Δt^8``,
+        the interpolant's as ``Δt^4``), integrated analytically up to ``t̂(x_j)`` at
+        ``x_j = j/8``. The estimate is ``max_j |e(x_j)|``, and at least the gap between the
+        polynomial's integral and ``h`` (a sign that 8 samples do not resolve the speed).
+        Computed in float64. Shapes: ``lo``, ``hi`` ``(*batch, I)``, ``v`` ``(*batch, I, 8)``.
+        """
+        _, w = gauss_legendre(_NODES, v.dtype, v.device)
+        dt = hi - lo
+        h = torch.matmul(v[..., 1:-1], w) * dt
+        M, g = (c.to(v.device) for c in _interpolant_integrals())
+        v64, dt64, h64 = v.double(), dt.double(), h.double()
+        a = torch.matmul(v64, M)                                          # (*batch, I, 8)
+        x = torch.arange(1, _CHECK_POINTS + 1, dtype=torch.float64,
+                         device=v.device) / (_CHECK_POINTS + 1)
+        if self.interpolation == "linear":
+            y = x.expand(*dt.shape, _CHECK_POINTS)
         else:
+            r0, r1 = _slope_ratios(h64, dt64, v64[..., 0], v64[..., -1])
+            r0, r1 = r0.unsqueeze(-1), r1.unsqueeze(-1)
+            y = x * (r0 + x * ((3 - 2 * r0 - r1) + x * (r0 + r1 - 2)))   # t̂ in local units
+        z = torch.cat([2 * y - 1, torch.ones_like(y[..., :1])], -1)      # ... and y = 1
+        acc = a[..., -1:]
+        for k in range(a.shape[-1] - 2, -1, -1):
+            acc = a[..., k:k + 1] + z * acc
+        s_rel = (z * acc - torch.matmul(a, g).unsqueeze(-1)) / 2          # ∫_0^y p, (.., J+1)
+        s_hat = dt64.unsqueeze(-1) * s_rel
+        e = s_hat[..., :-1] - x * h64.unsqueeze(-1)
+        err = torch.maximum(e.abs().amax(-1), (s_hat[..., -1] - h64).abs())
+        return h, err.to(v.dtype)
+
+    def _build(self, knots: Tensor, quadrature: Intervals | None,
+               ends: tuple[Tensor, Tensor] | None = None) -> None:
+        t = knots.detach()
+        if ends is None or torch.is_grad_enabled():
             ends = self._end_speeds(t)
-        self._reusable = None
         # Speeds at the knots, each seen from the interval to its right (the last from the left).
         speed = torch.cat([ends[0], ends[1][..., -1:]], -1)
         if quadrature is not None:
             s = quadrature.s_at(self.curve, t)
             s = torch.cat([torch.zeros_like(s[..., :1]), s[..., 1:]], -1)
         else:
-            s = _cumulative(self._interval_lengths(t), self.curve.dtype)
+            s = _cumulative(_chord_lengths(self.curve, t), self.curve.dtype)
+        L = s[..., -1:]
+        # t(u) is keyed by u = s/L: its columns are then free of the curve's scale (a float32
+        # curve 1e-20 long interpolates as well as one 1 long). A zero-length curve (answered
+        # by t = u) keys on t.
+        positive = L > 0
+        u = torch.where(positive, s / torch.where(positive, L, torch.ones_like(L)), t)
+        u = torch.cat([torch.zeros_like(u[..., :1]), u[..., 1:-1], torch.ones_like(u[..., :1])],
+                      -1)
         t_coef, s_coef = self._coefficients(t, s, ends)
         # Per-interval columns (start, c0, c1/w, c2/w², c3/w³) with w the interval's width, so a
         # lookup is five small gathers, three for a linear table (each contiguous: faster than
@@ -272,37 +398,38 @@ class ArcLengthTable(nn.Module):
         buffers = {
             "t": t, "s": s, "speed": speed, "length": s[..., -1],
             # (columns, *batch, K - 1): each column t_columns[i] is contiguous.
-            "t_columns": torch.stack(_columns(s, t_coef)[:keep]),
+            "t_columns": torch.stack(_columns(u, t_coef)[:keep]),
             "s_columns": torch.stack(_columns(t, s_coef)[:keep]),
             "s_inner": s[..., 1:-1].detach().contiguous(),
+            "u_inner": u[..., 1:-1].detach().contiguous(),
             "t_inner": t[..., 1:-1].contiguous(),
         }
         for name, value in buffers.items():
             self.register_buffer(name, value)
 
     @torch.no_grad()
-    def _refine(self, knots: Tensor, tol: float, max_size: int) -> Tensor:
-        """Place knots until every interval's midpoint spacing error is ``<= tol·L``.
+    def _refine(self, knots: Tensor, tol: float,
+                max_size: int) -> tuple[Tensor, tuple[Tensor, Tensor]]:
+        """Place knots until every interval's estimated spacing error is ``<= tol·L``.
 
         The first measurement predicts, per interval, how many equal parts bring its error
-        under the budget (the Hermite error falls as ``h^4``); the knots are then laid out
-        in one go, and any interval the prediction missed (near a cusp the error falls only
-        as ``h^2``) is bisected in further rounds.
+        under the budget (the Hermite error falls as ``h^4``, the linear one as ``h^2``); the
+        knots are then laid out in one go, and any interval the prediction missed (near a cusp
+        the Hermite error falls only as ``h^2``) is bisected in further rounds, which measure
+        only the new intervals (each interval's error depends on its own samples alone).
+
+        Returns the knots and the end speeds of their intervals (for the build).
         """
-        curve = self.curve
+        order = 2 if self.interpolation == "linear" else 4
+        lo, hi = knots[..., :-1], knots[..., 1:]
+        v = self._samples(lo, hi)
+        h, err = self._errors(lo, hi, v)
         resized = False
-        self._reusable = None
         for _ in range(_MAX_ROUNDS):
-            lengths = self._interval_lengths(knots)
-            s = _cumulative(lengths, curve.dtype)
-            v = self._end_speeds(knots)
-            err = self._midpoint_error(knots, s, v)
-            budget = tol * s[..., -1:].abs()
-            bad = err > budget
-            k = int(bad.sum(-1).max().item())
-            count = knots.shape[-1] - 1
+            budget = _MARGIN * tol * h.sum(-1, keepdim=True).abs()
+            k = int((err > budget).sum(-1).max().item())
+            count = lo.shape[-1]
             if k == 0:
-                self._reusable = (knots, lengths, v)
                 break
             if count >= max_size:
                 worst = (err / budget.clamp_min(torch.finfo(err.dtype).tiny)).max().item()
@@ -310,22 +437,38 @@ class ArcLengthTable(nn.Module):
                               f"spacing error {worst:.1f}x the tolerance {tol:.1e}; raise "
                               f"max_size or loosen tol", RuntimeWarning, stacklevel=3)
                 break
-            if not resized:
-                knots = subdivide(knots, err, budget, max_size, order=4)
+            if not resized:                     # the intervals are still sorted here
+                knots = subdivide(torch.cat([lo, hi[..., -1:]], -1), err, budget, max_size,
+                                  order=order)
+                lo, hi = knots[..., :-1], knots[..., 1:]
+                v = self._samples(lo, hi)
+                h, err = self._errors(lo, hi, v)
                 resized = True
                 continue
+            # Bisect the k worst intervals of every curve: the first halves take their places,
+            # the second halves go at the end (the intervals are sorted once, when done).
             k = min(k, count, max_size - count)
             _, pick = torch.topk(err, k, dim=-1)
-            mid = 0.5 * (torch.gather(knots, -1, pick) + torch.gather(knots, -1, pick + 1))
-            knots = torch.sort(torch.cat([knots, mid], -1), dim=-1).values
-        return knots
-
-    def _midpoint_error(self, t: Tensor, s: Tensor, v: Tensor) -> Tensor:
-        """``|s(t̂(s_mid)) - s_mid|`` per interval: the interpolant's error where it peaks."""
-        t_coef, _ = self._coefficients(t, s, v)
-        t_hat = _horner(t_coef, torch.full_like(t[..., :-1], 0.5))
-        exact = s[..., :-1] + interval_lengths(self.curve, t[..., :-1], t_hat, _CHECK_NODES)
-        return (exact - 0.5 * (s[..., :-1] + s[..., 1:])).abs()
+            a, b = torch.gather(lo, -1, pick), torch.gather(hi, -1, pick)
+            mid = 0.5 * (a + b)
+            new_lo, new_hi = torch.cat([a, mid], -1), torch.cat([mid, b], -1)
+            new_v = self._samples(new_lo, new_hi)
+            new_h, new_err = self._errors(new_lo, new_hi, new_v)
+            first = slice(0, k)
+            lo = torch.cat([lo, new_lo[..., k:]], -1)
+            hi = torch.cat([hi.scatter(-1, pick, new_hi[..., first]), new_hi[..., k:]], -1)
+            rows = pick.unsqueeze(-1).expand(*pick.shape, v.shape[-1])
+            v = torch.cat([v.scatter(-2, rows, new_v[..., first, :]), new_v[..., k:, :]], -2)
+            h = torch.cat([h.scatter(-1, pick, new_h[..., first]), new_h[..., k:]], -1)
+            err = torch.cat([err.scatter(-1, pick, new_err[..., first]), new_err[..., k:]], -1)
+        # Sort by (lo, hi): a zero-width interval [a, a] comes before [a, b].
+        order_ = torch.argsort(hi, dim=-1, stable=True)
+        order_ = torch.gather(order_, -1, torch.argsort(torch.gather(lo, -1, order_), dim=-1,
+                                                        stable=True))
+        lo, hi = torch.gather(lo, -1, order_), torch.gather(hi, -1, order_)
+        rows = order_.unsqueeze(-1).expand(*order_.shape, v.shape[-1])
+        v = torch.gather(v, -2, rows)
+        return torch.cat([lo, hi[..., -1:]], -1), (v[..., 0], v[..., -1])
 
     # ------------------------------------------------------------------ queries
     @property
@@ -370,7 +513,9 @@ class ArcLengthTable(nn.Module):
 
     def t_in_interval(self, k: Tensor, s: Tensor) -> Tensor:
         """The interpolant ``t(s)`` of interval ``k`` at distances ``s``, both ``(*batch, N)``."""
-        return self._interpolate(k, s, self.t_columns)
+        L = self.length.unsqueeze(-1)
+        return self._interpolate(k, s / torch.where(L > 0, L, torch.ones_like(L)),
+                                 self.t_columns)
 
     @staticmethod
     def _lookup(inner: Tensor, x: Tensor, cols: Tensor, guide: Tensor | None = None,
@@ -396,41 +541,44 @@ class ArcLengthTable(nn.Module):
                 are fractions ``u = s / L`` in ``[0, 1]``.
 
         Returns:
-            ``t`` of shape ``(*batch, N)``; ``t = 0`` at ``s = 0`` and ``t = 1`` at ``s = L``
-            exactly. For a zero-length curve ``t = u`` (every ``t`` is the same point).
+            ``t`` of shape ``(*batch, N)``, finite and non-decreasing in ``s``; ``t = 0`` at
+            ``s = 0`` and ``t = 1`` at ``s = L`` exactly (also when the first or last piece
+            has zero length). For a zero-length curve ``t = u`` (every ``t`` is the same
+            point; ``t = 0`` for distances).
         """
         L = self.length
+        positive = L > 0
         if normalized:
             u, guide = self._queries("u", s, torch.ones_like(L))
-            x = u * L.unsqueeze(-1)
-            scale = L
-            if guide is not None and not bool((L > 0).all()):
-                guide = None                    # u -> s needs every L > 0
+            scale = None
         else:
             x, guide = self._queries("s", s, L)
-            u = scale = None
-        t = self._t_of_distance(x, guide, scale)
-        positive = (L > 0).unsqueeze(-1)
+            inv = 1 / torch.where(positive, L, torch.ones_like(L))
+            u = x * inv.unsqueeze(-1)
+            scale = inv
+            if guide is not None and not bool(positive.all()):
+                guide = None                    # s -> u needs every L > 0
+        t = self._t_of_u(u, guide, scale)
         if not bool(positive.all()):
-            u = x * 0 if u is None else u
-            t = torch.where(positive, t, u)
+            t = torch.where(positive.unsqueeze(-1), t, u if normalized else u * 0)
         return t
 
-    def _t_of_distance(self, x: Tensor, guide: Tensor | None = None,
-                       scale: Tensor | None = None) -> Tensor:
-        """``t`` at validated distances ``x`` ``(*batch, N)`` already clamped to ``[0, L]``.
+    def _t_of_u(self, u: Tensor, guide: Tensor | None = None,
+                scale: Tensor | None = None) -> Tensor:
+        """``t`` at validated fractions ``u`` ``(*batch, N)`` already clamped to ``[0, 1]``.
 
-        ``guide``: shared sorted targets ``(N,)`` with ``x = min(guide · scale, L)`` per row.
+        ``guide``: shared sorted targets ``(N,)`` with ``u = guide · scale`` per row (up to
+        rounding and the clamp).
         """
-        count = x.shape[-1]
-        step = self._block(x)
+        count = u.shape[-1]
+        step = self._block(u)
         if step < count:
-            xs = x.split(step, -1)
-            guides = guide.split(step) if guide is not None else [None] * len(xs)
-            parts = zip(xs, guides, strict=True)
-            return torch.cat([self._t_of_distance(xb, gb, scale) for xb, gb in parts], -1)
-        t = self._lookup(self.s_inner, x, self.t_columns, guide, scale)
-        return t.masked_fill(x >= self.length.unsqueeze(-1), 1.0)
+            us = u.split(step, -1)
+            guides = guide.split(step) if guide is not None else [None] * len(us)
+            parts = zip(us, guides, strict=True)
+            return torch.cat([self._t_of_u(ub, gb, scale) for ub, gb in parts], -1)
+        t = self._lookup(self.u_inner, u, self.t_columns, guide, scale)
+        return t.masked_fill(u >= 1, 1.0).masked_fill(u <= 0, 0.0)
 
     def _block(self, x: Tensor) -> int:
         """Queries per block of a lookup of ``x`` ``(*batch, N)``: a lookup makes about a dozen
@@ -443,7 +591,9 @@ class ArcLengthTable(nn.Module):
     def s_of_t(self, t) -> Tensor:
         """Arc length ``s(t)`` from the table's interpolant, shape ``(*batch, N)``."""
         x, guide = self._queries("t", t, torch.ones_like(self.length))
-        return self._lookup(self.t_inner, x, self.s_columns, guide)
+        s = self._lookup(self.t_inner, x, self.s_columns, guide)
+        L = self.length.unsqueeze(-1).expand_as(s)
+        return torch.where(x >= 1, L, s).masked_fill(x <= 0, 0.0)
 
     def extra_repr(self) -> str:
         return (f"batch_shape={tuple(self.t.shape[:-1])}, size={self.size}, "
