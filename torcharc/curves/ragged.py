@@ -248,6 +248,23 @@ class RaggedCurve(Curve):
             options["closed"] = options["closed"][i]
         return self.family(**data, **options)
 
+    def __len__(self) -> int:
+        """``B``, the number of curves."""
+        return self.batch_shape[0]
+
+    def __getitem__(self, i: int) -> Curve:
+        """Curve ``i`` alone (an int index; see
+        [`curve`][torcharc.curves.ragged.RaggedCurve.curve])."""
+        if isinstance(i, bool) or not isinstance(i, int):
+            raise TypeError(f"a ragged batch is indexed by an int (one curve), got "
+                            f"{type(i).__name__}")
+        return self.curve(i)
+
+    def __iter__(self):
+        """The curves of the batch one by one, each alone (as
+        [`curve`][torcharc.curves.ragged.RaggedCurve.curve] gives them)."""
+        return (self.curve(i) for i in range(len(self)))
+
     # ------------------------------------------------------------------ the Curve protocol
     @property
     def _reference(self) -> Tensor:

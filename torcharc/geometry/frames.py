@@ -453,7 +453,10 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
     # one backward from above) and blend their tiny difference by the position in the
     # interval, so the frame is continuous at the nodes, not only accurate.
     g0, g1 = grid.gather(-1, k), grid.gather(-1, k + 1)
-    frac = ((tq.expand_as(g0) - g0) / (g1 - g0)).clamp(0.0, 1.0)
+    # A zero-width grid interval (a batch's padding pieces at t = 1) holds only its node.
+    width = g1 - g0
+    frac = torch.where(width > 0, (tq.expand_as(g0) - g0) / torch.where(width > 0, width, 1.0),
+                       0.0).clamp(0.0, 1.0)
     below = [pick(v, k) for v in (gx, gt, normals)]
     above = [pick(v, k + 1) for v in (gx, gt, normals)]
     forward = _apply_step(below[2], _reflection_step(below[0], below[1], qx, qt))

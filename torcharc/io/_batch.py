@@ -48,12 +48,45 @@ class CurveData:
                                     closed=self.closed)
 
 
-def as_batch(curves: Sequence[CurveData]) -> list[BezierSpline | RationalBezierSpline]:
-    """The curves of a file, from their per-curve data: for now a list of single curves.
+def _raised(c: CurveData, degree: int, rational: bool) -> tuple[Tensor, Tensor | None]:
+    """``c``'s control points (and weights when ``rational``) raised exactly to ``degree``."""
+    w = c.weights if c.weights is not None else torch.ones_like(c.control_points[:, 0])
+    if c.degree == degree:
+        return c.control_points, (w if rational else None)
+    hom = torch.cat([c.control_points * w[:, None], w[:, None]], -1).double()
+    if c.closed:
+        hom = torch.cat([hom, hom[:1]])
+    pieces = hom.unfold(0, c.degree + 1, c.degree).transpose(-1, -2)    # (m, d+1, D+1)
+    for k in range(c.degree, degree):                                    # one degree a step
+        i = torch.arange(1, k + 1, dtype=hom.dtype, device=hom.device)[:, None] / (k + 1)
+        inner = i * pieces[:, :-1] + (1 - i) * pieces[:, 1:]
+        pieces = torch.cat([pieces[:, :1], inner, pieces[:, -1:]], 1)
+    rows = torch.cat([pieces[:, :-1].reshape(-1, hom.shape[-1]), pieces[-1:, -1]])
+    if c.closed:
+        rows = rows[:-1]
+    rows = rows.to(c.control_points.dtype)
+    weights = rows[:, -1]
+    return rows[:, :-1] / weights[:, None], (weights if rational else None)
 
-    Temporary: every reader returns what this function returns, so that it alone changes
-    when curves of different segment counts can be held in one ragged batch (then it
-    returns one batch with ``batch_shape == (B,)``). Until then each path is its own curve
-    ([`CurveData.curve`][torcharc.io.CurveData.curve]), in file order.
+
+def as_batch(curves: Sequence[CurveData]):
+    """One ragged batch of all the paths of a file (``batch_shape == (B,)``, file order).
+
+    Paths of lower degree are raised exactly to the highest, and when any path is rational
+    (an elliptical arc) all are held as rational paths (weight 1 where polynomial); each
+    path keeps its own ``closed``. Returns a
+    [`BezierSpline`][torcharc.BezierSpline] batch, or a
+    [`RationalBezierSpline`][torcharc.RationalBezierSpline] one, or ``None`` when there
+    is no path.
     """
-    return [c.curve() for c in curves]
+    if not curves:
+        return None
+    degree = max(c.degree for c in curves)
+    rational = any(c.weights is not None for c in curves)
+    raised = [_raised(c, degree, rational) for c in curves]
+    points = [p for p, _ in raised]
+    flags = [c.closed for c in curves]
+    closed = flags[0] if len(set(flags)) == 1 else flags
+    if rational:
+        return RationalBezierSpline(points, [w for _, w in raised], degree, closed=closed)
+    return BezierSpline(points, degree, closed=closed)

@@ -140,8 +140,9 @@ def read_glyphs(font: str | os.PathLike | IO, text: str, *, size: float | None =
         dtype, device: of the curves (default ``torch.get_default_dtype()``, CPU).
 
     Returns:
-        the closed curves, character by character in the glyphs' contour order (today a
-        list of [`BezierSpline`][torcharc.BezierSpline], closed).
+        one ragged batch of closed [`BezierSpline`][torcharc.BezierSpline] curves (see
+        [`as_batch`][torcharc.io.as_batch]), character by character in the glyphs' contour
+        order; ``None`` when the text draws nothing.
 
     Raises:
         ImportError: fontTools is not installed (``pip install 'torcharc[fonts]'``).

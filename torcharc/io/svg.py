@@ -105,9 +105,8 @@ def svg_path(d: str, *, dtype: torch.dtype | None = None,
             ``torch.float64`` for lengths to 1e-12).
 
     Returns:
-        the curves, one per subpath, in order (today a list of
-        [`BezierSpline`][torcharc.BezierSpline], or
-        [`RationalBezierSpline`][torcharc.RationalBezierSpline] for subpaths with arcs).
+        one ragged batch of the curves, one per subpath, in order
+        (see [`as_batch`][torcharc.io.as_batch]), or ``None`` when there is none.
 
     Raises:
         ImportError: svgelements is not installed (``pip install 'torcharc[svg]'``).
@@ -170,9 +169,8 @@ def read_svg(file: str | os.PathLike | IO, *, transform: bool = True,
         dtype, device: of the curves (default ``torch.get_default_dtype()``, CPU).
 
     Returns:
-        the curves in document order (today a list of
-        [`BezierSpline`][torcharc.BezierSpline], or
-        [`RationalBezierSpline`][torcharc.RationalBezierSpline] for subpaths with arcs).
+        one ragged batch of the curves in document order
+        (see [`as_batch`][torcharc.io.as_batch]), or ``None`` when there is none.
 
     Raises:
         ImportError: svgelements is not installed (``pip install 'torcharc[svg]'``).
