@@ -102,7 +102,7 @@ def test_every_public_name_has_a_reference_entry(site):
             ids[ident] = ids.get(ident, 0) + 1
     missing, repeated = [], []
     for namespace in ("torcharc", "torcharc.geometry", "torcharc.diagnostics",
-                      "torcharc.losses", "torcharc.plot", "torcharc.methods"):
+                      "torcharc.losses", "torcharc.plot", "torcharc.methods", "torcharc.io"):
         module = importlib.import_module(namespace)
         names = getattr(module, "__all__", None) or [
             n for n, v in vars(module).items() if not n.startswith("_")

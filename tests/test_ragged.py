@@ -173,3 +173,19 @@ def test_ragged_errors():
     curve = torcharc.BezierSpline([torch.rand(3, 2), torch.rand(5, 2)], degree=2)
     with pytest.raises(ValueError, match="built for another curve"):
         torcharc.invert(curve, [0.5], table=torcharc.ArcLengthTable(other))
+
+
+def test_spacing_on_a_ragged_batch_gives_each_curve_its_own_count_packed():
+    data = [_rand(2 * m + 1, 2, seed=i) for i, m in enumerate(SIZES)]
+    curve = torcharc.BezierSpline(data, degree=2)
+    samples = torcharc.sample_constant_speed(curve, spacing=0.25, method="newton")
+    assert isinstance(samples, torcharc.PackedSamples)
+    L = torcharc.arc_length(curve)
+    counts = torch.floor(L / 0.25).long() + 1
+    torch.testing.assert_close(samples.offsets.diff(), counts)
+    for (points, t), d, n in zip(samples.split(), data, counts.tolist(), strict=True):
+        alone = torcharc.BezierSpline(d, degree=2)
+        assert points.shape == (n, 2)
+        s = torcharc.arc_length(alone, t)
+        torch.testing.assert_close(s, 0.25 * torch.arange(n, dtype=F64), rtol=0, atol=1e-11)
+        torch.testing.assert_close(points, alone(t))

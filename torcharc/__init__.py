@@ -30,6 +30,7 @@ from .curves import (
     MLPCurve,
     PiecewiseBezier,
     Polyline,
+    RaggedCurve,
     RationalBezierSpline,
 )
 from .inverse import invert
@@ -53,13 +54,20 @@ from .motion import (
     save_animation,
     save_samples,
 )
-from .reparam import ArcLengthCurve, ConstantSpeedSamples, reparametrize, sample_constant_speed
+from .reparam import (
+    ArcLengthCurve,
+    ConstantSpeedSamples,
+    PackedSamples,
+    reparametrize,
+    sample_constant_speed,
+)
 
 __all__ = [
     "Arc",
     "ArcLengthCurve",
     "ArcLengthTable",
     "ConstantSpeedSamples",
+    "PackedSamples",
     "arc_length",
     "invert",
     "losses",
@@ -79,6 +87,7 @@ __all__ = [
     "MLPCurve",
     "PiecewiseBezier",
     "Polyline",
+    "RaggedCurve",
     "RationalBezierSpline",
     "Animation",
     "Checkpoints",

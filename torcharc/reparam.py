@@ -13,6 +13,7 @@ from ._queries import check_curve
 from ._validation import as_float_tensor, check_positive_int
 from .arclength.api import arc_length
 from .curves.base import Curve
+from .curves.ragged import is_ragged
 from .inverse.api import invert
 
 Tensor = torch.Tensor
@@ -168,9 +169,31 @@ class ConstantSpeedSamples(NamedTuple):
     t: Tensor
 
 
+class PackedSamples(NamedTuple):
+    """Points equally spaced in arc length, a different count per curve, stored packed.
+
+    What ``sample_constant_speed(ragged_batch, spacing=...)`` returns: curve ``b`` owns rows
+    ``offsets[b]:offsets[b + 1]``.
+
+    Attributes:
+        points: ``(Σ n_b, D)``.
+        t: ``(Σ n_b,)``.
+        offsets: ``(B + 1,)`` int64.
+    """
+
+    points: Tensor
+    t: Tensor
+    offsets: Tensor
+
+    def split(self) -> list[tuple[Tensor, Tensor]]:
+        """``[(points_b, t_b)]``, one pair per curve."""
+        counts = self.offsets.diff().tolist()
+        return list(zip(self.points.split(counts), self.t.split(counts), strict=True))
+
+
 def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
                           method="table", table=None,
-                          **options) -> ConstantSpeedSamples:
+                          **options) -> ConstantSpeedSamples | PackedSamples:
     """Points equally spaced in arc length: what a constant-speed animation shows.
 
     Exactly one of:
@@ -179,17 +202,22 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
     - ``spacing``: a distance (number or ``(*batch,)``); points at ``s = 0, spacing,
       2·spacing, …`` up to the longest curve's end. Each curve gets the same count
       ``floor(max L / spacing) + 1``; points past a shorter curve's end repeat its end
-      point (their ``t`` is 1).
+      point (their ``t`` is 1). A ragged batch (curves of different sizes, see
+      [`ControlPointCurve.from_packed`][torcharc.ControlPointCurve.from_packed]) gets
+      ``floor(L_b / spacing) + 1`` points per curve instead, packed
+      ([`PackedSamples`][torcharc.PackedSamples]).
 
     Args:
         curve: any [`Curve`][torcharc.Curve].
         method, table, **options: as [`invert`][torcharc.invert].
 
     Returns:
-        [`ConstantSpeedSamples`][torcharc.ConstantSpeedSamples] ``(points, t)``.
+        [`ConstantSpeedSamples`][torcharc.ConstantSpeedSamples] ``(points, t)``, or
+        [`PackedSamples`][torcharc.PackedSamples] for ``spacing=`` on a ragged batch.
 
     Raises:
-        ValueError: both or neither of ``n`` and ``spacing``; ``n < 2``; ``spacing <= 0``.
+        ValueError: both or neither of ``n`` and ``spacing``; ``n < 2``; ``spacing <= 0``;
+            a ``spacing`` that would need more than ``MAX_SPACING_POINTS`` points per curve.
     """
     check_curve(curve)
     if (n is None) == (spacing is None):
@@ -210,7 +238,17 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
         k = torch.arange(count, dtype=curve.dtype, device=curve.device)
         s = k * step.unsqueeze(-1) if step.ndim else k * step
         t = invert(curve, s, method=config, table=table)
+        if is_ragged(curve):
+            return _packed(curve(t), t, L, step)
     return ConstantSpeedSamples(curve(t), t)
+
+
+def _packed(points: Tensor, t: Tensor, L: Tensor, step: Tensor) -> PackedSamples:
+    """Keep each curve's ``floor(L_b / step) + 1`` leading samples, packed."""
+    counts = torch.floor(L.detach() / step).to(torch.int64) + 1                     # (B,)
+    keep = torch.arange(t.shape[-1], device=t.device) < counts.unsqueeze(-1)        # (B, N)
+    offsets = torch.cat([counts.new_zeros(1), counts.cumsum(0)])
+    return PackedSamples(points[keep], t[keep], offsets)
 
 
 # The most points a spacing= request may ask for per curve (8e7 float64 targets are ~0.6 GB,

@@ -14,7 +14,7 @@ import re
 import griffe
 
 #: Namespaces whose exported names are documented (see docs/api/).
-PUBLIC = ("", "geometry", "diagnostics", "methods", "motion", "losses", "plot")
+PUBLIC = ("", "geometry", "diagnostics", "methods", "motion", "losses", "plot", "io")
 
 BASES = re.compile(r'(<p class="doc doc-class-bases">\s*Bases: )(?P<items>.*?)(</p>)', re.S)
 ITEM = re.compile(r'<code><autoref identifier="(?P<id>[^"]+)"[^>]*>[^<]*</autoref></code>')

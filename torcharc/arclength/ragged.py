@@ -1,6 +1,6 @@
 """The arc-length table of a ragged batch: one table per bucket of equal-size curves.
 
-Each bucket of a [`RaggedCurve`][torcharc.curves.ragged.RaggedCurve] is a rectangular
+Each bucket of a [`RaggedCurve`][torcharc.RaggedCurve] is a rectangular
 batch; it gets its own [`ArcLengthTable`][torcharc.ArcLengthTable], as wide as that bucket's
 hardest curve needs (never as wide as the whole batch's hardest). Queries are split by
 bucket and the answers put back in the batch's order.

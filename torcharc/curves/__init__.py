@@ -9,6 +9,7 @@ from .function import FunctionCurve
 from .hermite import Hermite
 from .neural import MLPCurve
 from .polyline import Polyline
+from .ragged import RaggedCurve
 from .rational import RationalBezierSpline
 
 __all__ = [
@@ -26,5 +27,6 @@ __all__ = [
     "MLPCurve",
     "PiecewiseBezier",
     "Polyline",
+    "RaggedCurve",
     "RationalBezierSpline",
 ]

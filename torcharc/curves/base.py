@@ -168,7 +168,7 @@ class ControlPointCurve(Curve):
     Families that list their per-curve arguments in ``RAGGED`` (``(name, row ndim)`` pairs)
     also take a list of per-curve tensors of different sizes, or packed rows with offsets
     ([`from_packed`][torcharc.ControlPointCurve.from_packed]): the call then returns one
-    ragged batch (a `RaggedCurve`) of batch shape ``(B,)``.
+    ragged batch (a [`RaggedCurve`][torcharc.RaggedCurve]) of batch shape ``(B,)``.
     """
 
     RAGGED: tuple[tuple[str, int], ...] = ()
@@ -191,7 +191,7 @@ class ControlPointCurve(Curve):
                 per-curve argument (e.g. Hermite's ``tangents``) as ``(values, offsets)``.
 
         Returns:
-            a `RaggedCurve` of batch shape ``(B,)``.
+            a [`RaggedCurve`][torcharc.RaggedCurve] of batch shape ``(B,)``.
         """
         from .ragged import RaggedCurve
 

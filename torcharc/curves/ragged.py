@@ -95,7 +95,7 @@ class RaggedCurve(Curve):
 
     Shape:
         - packed values: ``(Σ n_b, D)`` per curve-point argument.
-        - [`breakpoints`][torcharc.curves.ragged.RaggedCurve.breakpoints]: ``(B, K_max + 1)``,
+        - [`breakpoints`][torcharc.RaggedCurve.breakpoints]: ``(B, K_max + 1)``,
           each row padded with 1.0 after its curve's last breakpoint.
     """
 
@@ -254,7 +254,7 @@ class RaggedCurve(Curve):
 
     def __getitem__(self, i: int) -> Curve:
         """Curve ``i`` alone (an int index; see
-        [`curve`][torcharc.curves.ragged.RaggedCurve.curve])."""
+        [`curve`][torcharc.RaggedCurve.curve])."""
         if isinstance(i, bool) or not isinstance(i, int):
             raise TypeError(f"a ragged batch is indexed by an int (one curve), got "
                             f"{type(i).__name__}")
@@ -262,7 +262,7 @@ class RaggedCurve(Curve):
 
     def __iter__(self):
         """The curves of the batch one by one, each alone (as
-        [`curve`][torcharc.curves.ragged.RaggedCurve.curve] gives them)."""
+        [`curve`][torcharc.RaggedCurve.curve] gives them)."""
         return (self.curve(i) for i in range(len(self)))
 
     # ------------------------------------------------------------------ the Curve protocol
