@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 import torch
 
-from torcharc import CatmullRom, arc_length, load_animation, load_samples, sample_constant_speed
+from torcharc import CatmullRom, arc_length, sample_constant_speed
 from torcharc.cli import main
+from torcharc.io import load_animation, load_samples
 
 PIL = pytest.importorskip("PIL.Image")
 

@@ -48,11 +48,7 @@ from .motion import (
     Timeline,
     Trapezoid,
     animate,
-    load_animation,
-    load_samples,
     random_camera_paths,
-    save_animation,
-    save_samples,
 )
 from .reparam import (
     ArcLengthCurve,
@@ -102,11 +98,7 @@ __all__ = [
     "Timeline",
     "Trapezoid",
     "animate",
-    "load_animation",
-    "load_samples",
     "random_camera_paths",
-    "save_animation",
-    "save_samples",
     "diagnostics",
     "io",
     "geometry",

@@ -27,8 +27,8 @@ from .arclength.table import default_table_tol
 from .curves import BezierSpline, BSpline, CatmullRom, Curve, Polyline
 from .curves.bezier import Bezier
 from .diagnostics import compare_speeds
+from .io import export as _export
 from .motion import animation as _anim
-from .motion import export as _export
 from .motion import profiles as _profiles
 from .reparam import sample_constant_speed
 
@@ -147,7 +147,7 @@ def _load(path: Path) -> tuple[np.ndarray, dict]:
 
 @contextlib.contextmanager
 def _outputs(*paths: Path):
-    """All-or-nothing outputs ([`staged_outputs`][torcharc.motion.export.staged_outputs])."""
+    """All-or-nothing outputs ([`staged_outputs`][torcharc.io.export.staged_outputs])."""
     try:
         with _export.staged_outputs(*paths) as temps:
             yield temps

@@ -1,4 +1,5 @@
-"""Curves in and out of files: SVG paths and documents, font glyphs, glTF animation.
+"""Curves in and out of files: SVG paths and documents, font glyphs, glTF animation, and
+torcharc's own ``.npz``/JSON/CSV formats for animations, samples and control points.
 
 Each format's library is an optional extra imported only when its function is called:
 ``torcharc[svg]`` (svgelements), ``torcharc[fonts]`` (fontTools), ``torcharc[gltf]``
@@ -9,11 +10,33 @@ Each format's library is an optional extra imported only when its function is ca
 """
 
 from ._batch import CurveData, as_batch
+from .export import (
+    ANIMATION_SCHEMA,
+    SAMPLES_SCHEMA,
+    SCHEMA_VERSION,
+    load_animation,
+    load_control_points,
+    load_samples,
+    save_animation,
+    save_samples,
+    staged_outputs,
+    write_samples_csv,
+)
 from .fonts import glyph_contours, read_glyphs
 from .gltf import save_gltf
 from .svg import read_svg, svg_file_segments, svg_path, svg_segments
 
 __all__ = [
+    "ANIMATION_SCHEMA",
+    "SAMPLES_SCHEMA",
+    "SCHEMA_VERSION",
+    "load_animation",
+    "load_control_points",
+    "load_samples",
+    "save_animation",
+    "save_samples",
+    "staged_outputs",
+    "write_samples_csv",
     "CurveData",
     "as_batch",
     "glyph_contours",

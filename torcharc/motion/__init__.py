@@ -1,20 +1,11 @@
-"""Motion along curves: speed profiles, distance-keyed data, batched animation and export.
+"""Motion along curves: speed profiles, distance-keyed data and batched animation.
 
 The main types are re-exported at the top level (``torcharc.animate``,
 ``torcharc.ConstantSpeed``, ...). Frames and closest points live in ``torcharc.geometry``,
-speed measurements in ``torcharc.diagnostics``.
+speed measurements in ``torcharc.diagnostics``, file formats in ``torcharc.io``.
 """
 
 from .animation import Animation, animate, random_camera_paths
-from .export import (
-    ANIMATION_SCHEMA,
-    SAMPLES_SCHEMA,
-    SCHEMA_VERSION,
-    load_animation,
-    load_samples,
-    save_animation,
-    save_samples,
-)
 from .keyed import DistanceKeyed, Markers
 from .profiles import (
     LOOP_MODES,
@@ -31,10 +22,7 @@ from .profiles import (
 )
 
 __all__ = [
-    "ANIMATION_SCHEMA",
     "LOOP_MODES",
-    "SAMPLES_SCHEMA",
-    "SCHEMA_VERSION",
     "Animation",
     "Checkpoints",
     "ConstantSpeed",
@@ -48,10 +36,6 @@ __all__ = [
     "Timeline",
     "Trapezoid",
     "animate",
-    "load_animation",
-    "load_samples",
     "random_camera_paths",
-    "save_animation",
-    "save_samples",
     "wrap_distance",
 ]

@@ -33,8 +33,8 @@ import numpy as np
 import torch
 
 from .._validation import check_choice
-from .animation import Animation
-from .keyed import Markers
+from ..motion.animation import Animation
+from ..motion.keyed import Markers
 
 Tensor = torch.Tensor
 
@@ -176,8 +176,8 @@ def _read(path: Path, fmt: str, schema: str) -> tuple[dict, dict[str, np.ndarray
 
 
 def load_animation(path: str | os.PathLike, *, format: str | None = None) -> Animation:
-    """Read an animation written by [`save_animation`][torcharc.save_animation] (any schema version
-    up to 1).
+    """Read an animation written by [`save_animation`][torcharc.io.save_animation] (any
+    schema version up to 1).
 
     Arrays come back as tensors of the dtype recorded in the header.
 
@@ -247,7 +247,7 @@ def _check_samples(points: Tensor, t: Tensor, s: Tensor | None) -> None:
 
 
 def write_samples_csv(file: TextIO, points: Tensor, t: Tensor, s: Tensor | None = None) -> None:
-    """Write samples as CSV to an open text stream: what [`save_samples`][torcharc.save_samples]
+    """Write samples as CSV to an open text stream: what [`save_samples`][torcharc.io.save_samples]
     writes to a ``.csv`` file.
 
     One header row, then one row per sample with the columns ``curve`` (flat batch index),
@@ -322,7 +322,7 @@ def save_samples(path: str | os.PathLike, points: Tensor, t: Tensor, s: Tensor |
 
 
 def load_samples(path: str | os.PathLike, *, format: str | None = None) -> dict[str, Tensor]:
-    """Read samples written by [`save_samples`][torcharc.save_samples] (npz or json).
+    """Read samples written by [`save_samples`][torcharc.io.save_samples] (npz or json).
 
     Returns:
         dict with ``points``, ``t`` and (if saved) ``s`` tensors, plus ``metadata``.
@@ -419,7 +419,7 @@ def load_control_points(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
       every column; a column named ``curve`` (integer ids) splits the rows into curves of
       equal length, in the order their ids first appear.
     - ``.json``: nested lists ``(n, D)`` or ``(B, n, D)`` of numbers, or an object with
-      ``"points"`` and optional [`POINTS_OPTIONS`][torcharc.motion.export.POINTS_OPTIONS]
+      ``"points"`` and optional [`POINTS_OPTIONS`][torcharc.io.export.POINTS_OPTIONS]
       (``"curve"``, ``"alpha"``, ``"closed"``, ``"degree"``), each of its JSON type.
 
     Args:
