@@ -202,7 +202,7 @@ def test_animate_trapezoid_and_profile_errors(tmp_path, zigzag):
 # ---------------------------------------------------------------------------- bad input
 def _bad_files(tmp_path):
     (tmp_path / "text.csv").write_text("x,y\n0,0\n1,abc\n")
-    (tmp_path / "ragged.csv").write_text("curve,x,y\n0,0,0\n0,1,1\n1,0,0\n")
+    (tmp_path / "ragged.csv").write_text("curve,x,y\n0,0,0\n0,1,1\n1,0,0\n")  # a 1-point curve
     (tmp_path / "columns.csv").write_text("0,0\n1,1,1\n")
     (tmp_path / "empty.csv").write_text("")
     (tmp_path / "blank.csv").write_text("\n , \n")
@@ -216,7 +216,7 @@ def _bad_files(tmp_path):
     (tmp_path / "points.txt").write_text("0 0\n1 1\n")
     return {
         "text.csv": "line 3 holds a value that is not a number",
-        "ragged.csv": "every curve needs the same number of points",
+        "ragged.csv": "expected each curve's control points of shape (n, D) with n >= 2",
         "columns.csv": "line 2 has 3 columns, expected 2",
         "empty.csv": "the file is empty",
         "blank.csv": "the file holds no points",
@@ -552,3 +552,48 @@ def test_a_reader_that_stops_early_gets_no_traceback(tmp_path, zigzag):
     proc.stdout.close()
     err = proc.stderr.read()
     assert proc.wait(timeout=120) == 1 and err == ""
+
+
+# ---------------------------------------------------------------------------- ragged files
+RAGGED_CSV = "curve,x,y\n0,0,0\n0,1,0\n0,2,1\n1,0,0\n1,3,0\n1,3,3\n1,0,3\n1,0,1\n"
+
+
+def test_a_file_of_curves_of_different_sizes_is_one_ragged_batch(tmp_path):
+    (tmp_path / "rag.csv").write_text(RAGGED_CSV)
+    (tmp_path / "rag.json").write_text(json.dumps(
+        {"curve": "polyline", "points": [[[0, 0], [1, 0], [2, 1]],
+                                         [[0, 0], [3, 0], [3, 3], [0, 3], [0, 1]]]}))
+    for source in ("rag.csv", "rag.json"):
+        code, out, err = run("sample", tmp_path / source, "-n", "5", "--curve", "polyline")
+        assert code == 0, err
+        rows = list(csv.DictReader(io.StringIO(out)))
+        assert len(rows) == 10
+        # polyline lengths 1 + √2 and 3 + 3 + 3 + 2: evenly spaced, each its own length
+        for c, length in ((0, 1 + math.sqrt(2)), (1, 11.0)):
+            s = [float(r["s"]) for r in rows if r["curve"] == str(c)]
+            np.testing.assert_allclose(s, np.linspace(0, length, 5), atol=1e-9)
+
+
+def test_spacing_on_a_ragged_file_gives_each_curve_its_count(tmp_path):
+    (tmp_path / "rag.csv").write_text(RAGGED_CSV)
+    code, out, _ = run("sample", tmp_path / "rag.csv", "--spacing", "1.5", "--curve", "polyline")
+    assert code == 0
+    rows = list(csv.DictReader(io.StringIO(out)))
+    counts = [sum(r["curve"] == str(c) for r in rows) for c in (0, 1)]
+    assert counts == [2, 8]                  # floor(L / 1.5) + 1 for L = 2.414 and 11
+    np.testing.assert_allclose([float(r["s"]) for r in rows if r["curve"] == "1"],
+                               1.5 * np.arange(8), atol=1e-9)
+    code, _, err = run("sample", tmp_path / "rag.csv", "--spacing", "1.5", "--curve",
+                       "polyline", "-o", tmp_path / "out.npz")
+    assert code == 2 and "write CSV" in err and not (tmp_path / "out.npz").exists()
+
+
+def test_animate_a_ragged_file_in_chunks(tmp_path):
+    (tmp_path / "rag.csv").write_text(RAGGED_CSV)
+    for name, extra in (("one.npz", ()), ("chunks.npz", ("--chunk", "1"))):
+        code, _, err = run("animate", tmp_path / "rag.csv", "--curve", "polyline", "-o",
+                           tmp_path / name, *extra)
+        assert code == 0, err
+    one, chunks = load_animation(tmp_path / "one.npz"), load_animation(tmp_path / "chunks.npz")
+    assert one.positions.shape[0] == 2
+    torch.testing.assert_close(one.positions, chunks.positions)

@@ -24,7 +24,7 @@ import torch
 from . import __version__
 from .arclength import arc_length
 from .arclength.table import default_table_tol
-from .curves import BezierSpline, BSpline, CatmullRom, Curve, Polyline
+from .curves import BezierSpline, BSpline, CatmullRom, Curve, Polyline, RaggedCurve
 from .curves.bezier import Bezier
 from .diagnostics import compare_speeds
 from .io import export as _export
@@ -170,8 +170,9 @@ def _curve_of(args: argparse.Namespace, points: np.ndarray, options: dict) -> Cu
             raise error(f"{source} applies only to {_either(APPLIES[key])} curves, not {family}")
     dtype = torch.float32 if args.dtype == "float32" else torch.float64
     try:
-        return FAMILIES[family](torch.as_tensor(points, dtype=dtype),
-                                **{k: v for k, (v, _) in settings.items() if k != "curve"})
+        data = ([torch.as_tensor(p, dtype=dtype) for p in points] if isinstance(points, list)
+                else torch.as_tensor(points, dtype=dtype))     # a list: a ragged batch
+        return FAMILIES[family](data, **{k: v for k, (v, _) in settings.items() if k != "curve"})
     except (TypeError, ValueError) as err:     # blame a flag if the library names it first
         flag = next((f"--{k}" for k in given if str(err).startswith(k)), None)
         raise (UsageError(f"{flag}: {err}") if flag else DataError(f"{args.input}: {err}")) \
@@ -325,18 +326,38 @@ def _run_sample(args: argparse.Namespace) -> None:
     curves = math.prod(curve.batch_shape)
     _check_size(args, "--spacing" if args.spacing else "--count",    # points, t and s
                 curves * count * (curve.dim + 2), curve.dtype.itemsize)
+    packed = args.spacing is not None and isinstance(curve, RaggedCurve)
+    if packed and args.output is not None and args.output.suffix.lower() != ".csv":
+        raise UsageError("--spacing on curves of different sizes gives each its own count: "
+                         "write CSV (an --output ending in .csv, or standard output)")
     with _outputs(*[args.output] if args.output else []) as temps:
         samples = sample_constant_speed(curve, None if args.spacing else count,
                                         spacing=args.spacing, method=args.method, **opts)
-        s = arc_length(curve, samples.t)
+        offsets = samples.offsets if packed else None
+        s = _distances(curve, samples.t, offsets)
         meta = {"input": str(args.input), "curve": type(curve).__name__, "method": args.method}
-        if temps:
+        if temps and packed:
+            with open(temps[0], "w", newline="", encoding="utf-8") as fh:
+                _export.write_samples_csv(fh, samples.points, samples.t, s, offsets=offsets)
+        elif temps:
             _export.save_samples(temps[0], samples.points, samples.t, s, metadata=meta)
     if not temps:
-        _export.write_samples_csv(sys.stdout, samples.points, samples.t, s)
+        _export.write_samples_csv(sys.stdout, samples.points, samples.t, s, offsets=offsets)
         return
     print(f"wrote {samples.points.shape[-2]} points per curve for {curves} curve(s) to "
           f"{args.output}")
+
+
+def _distances(curve: Curve, t, offsets):
+    """``s(t)``, for packed ``t`` of a ragged batch too (then ``(Σ n_b,)``)."""
+    if offsets is None:
+        return arc_length(curve, t)
+    counts = offsets.diff()
+    rows = torch.repeat_interleave(torch.arange(len(counts)), counts)
+    index = torch.arange(len(t)) - offsets[:-1][rows]
+    padded = t.new_ones(len(counts), int(counts.max()))
+    padded[rows, index] = t
+    return arc_length(curve, padded)[rows, index]
 
 
 # --------------------------------------------------------------------------------- animate
@@ -415,7 +436,8 @@ def _run_animate(args: argparse.Namespace) -> None:
     opts = _method_options(args)
     profile = _profile_from(args)
     points, options = _load(args.input)
-    batch = points if points.ndim == 3 else points[None]
+    single = not isinstance(points, list) and points.ndim == 2
+    batch = points[None] if single else points          # a list: curves of different sizes
     curve = _curve_of(args, batch, options)
     three_d = curve.dim == 3 and args.frame != "none"
     _applies(args, [(name, three_d, "to 3-D curves with --frame rmf, frenet or up")
@@ -440,7 +462,7 @@ def _run_animate(args: argparse.Namespace) -> None:
             _curve_of(args, batch[i:i + args.chunk], options), profile, fps=args.fps,
             num_frames=frames, mode=args.mode, method=args.method, frame=args.frame,
             metadata=meta, **given, **opts) for i in chunks])
-        anim = anim[0] if points.ndim == 2 else anim
+        anim = anim[0] if single else anim
         _export.save_animation(anim, temps[0])
         if args.gif is not None:
             from . import plot

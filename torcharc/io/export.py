@@ -246,7 +246,8 @@ def _check_samples(points: Tensor, t: Tensor, s: Tensor | None) -> None:
                          f"{None if s is None else tuple(s.shape)}")
 
 
-def write_samples_csv(file: TextIO, points: Tensor, t: Tensor, s: Tensor | None = None) -> None:
+def write_samples_csv(file: TextIO, points: Tensor, t: Tensor, s: Tensor | None = None, *,
+                      offsets: Tensor | None = None) -> None:
     """Write samples as CSV to an open text stream: what [`save_samples`][torcharc.io.save_samples]
     writes to a ``.csv`` file.
 
@@ -256,26 +257,32 @@ def write_samples_csv(file: TextIO, points: Tensor, t: Tensor, s: Tensor | None 
 
     Args:
         file: a text stream, e.g. ``sys.stdout`` or a file opened with ``newline=""``.
-        points: ``(*batch, n, D)``.
-        t: ``(*batch, n)``.
-        s: optional ``(*batch, n)`` distances.
+        points: ``(*batch, n, D)``, or packed ``(Σ n_b, D)`` with ``offsets``.
+        t: ``(*batch, n)`` (packed: ``(Σ n_b,)``).
+        s: optional distances, shaped as ``t``.
+        offsets: ``(B + 1,)`` for packed samples of curves with different counts (as
+            [`PackedSamples`][torcharc.PackedSamples] holds them).
 
     Raises:
         ValueError: shapes that do not match.
     """
-    _check_samples(points, t, s)
-    b, n, dim = math.prod(points.shape[:-2]), points.shape[-2], points.shape[-1]
-    columns = [_numpy(t).reshape(b, n)]
-    names = ["curve", "index", "t"]
-    if s is not None:
-        columns.append(_numpy(s).reshape(b, n))
-        names.append("s")
-    values = np.concatenate([c[..., None] for c in columns]
-                            + [_numpy(points).reshape(b, n, dim)], axis=-1)
+    if offsets is not None:
+        counts = offsets.diff().tolist()
+        rows = [(p, tt, None if s is None else ss) for p, tt, ss in zip(
+            points.split(counts), t.split(counts),
+            s.split(counts) if s is not None else [None] * len(counts), strict=True)]
+    else:
+        _check_samples(points, t, s)
+        b, n, dim = math.prod(points.shape[:-2]), points.shape[-2], points.shape[-1]
+        rows = list(zip(points.reshape(b, n, dim), t.reshape(b, n),
+                        s.reshape(b, n) if s is not None else [None] * b, strict=True))
+    names = ["curve", "index", "t"] + (["s"] if s is not None else [])
     writer = csv.writer(file)
-    writer.writerow(names + _axis_names(dim))
-    for c, curve in enumerate(values.astype(np.float64).tolist()):
-        writer.writerows([c, i, *map(repr, row)] for i, row in enumerate(curve))
+    writer.writerow(names + _axis_names(points.shape[-1]))
+    for c, (p, tt, ss) in enumerate(rows):
+        columns = [_numpy(tt)[:, None]] + ([_numpy(ss)[:, None]] if ss is not None else [])
+        values = np.concatenate(columns + [_numpy(p)], axis=-1).astype(np.float64).tolist()
+        writer.writerows([c, i, *map(repr, row)] for i, row in enumerate(values))
 
 
 def save_samples(path: str | os.PathLike, points: Tensor, t: Tensor, s: Tensor | None = None,
@@ -384,10 +391,8 @@ def _csv_points(path: Path) -> np.ndarray:
                          f"{rows[int(np.argmax(bad))][0]}")
     data = np.delete(data, column, axis=1)
     groups = [data[ids == k] for k in dict.fromkeys(ids.tolist())]
-    sizes = sorted({len(g) for g in groups})
-    if len(sizes) != 1:
-        raise ValueError(f"{path}: every curve needs the same number of points, got {sizes}")
-    return np.stack(groups)
+    # Curves of different sizes stay a list: a ragged batch.
+    return np.stack(groups) if len({len(g) for g in groups}) == 1 else groups
 
 
 def _json_points(path: Path) -> tuple[np.ndarray, dict]:
@@ -405,10 +410,23 @@ def _json_points(path: Path) -> tuple[np.ndarray, dict]:
                 raise ValueError(f'{path}: "{key}" must be {expected}, got {json.dumps(doc[key])}')
         options = {k: v for k, v in doc.items() if k != "points"}
         doc = doc["points"]
+    if _is_ragged_list(doc):                   # curves of different sizes: a ragged batch
+        return [_json_array(path, c) for c in doc], options
+    return _json_array(path, doc), options
+
+
+def _is_ragged_list(doc) -> bool:
+    """A list of curves (lists of points) whose point counts differ."""
+    return (isinstance(doc, list) and len(doc) > 1 and all(
+        isinstance(c, list) and c and all(isinstance(p, list) for p in c) for c in doc)
+        and len({len(c) for c in doc}) > 1)
+
+
+def _json_array(path: Path, doc) -> np.ndarray:
     data = np.asarray(doc, dtype=object)
     if not all(type(x) in (int, float) for x in data.flat):
         raise ValueError(f"{path}: the points must be nested lists of numbers of equal lengths")
-    return data.astype(np.float64), options
+    return data.astype(np.float64)
 
 
 def load_control_points(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
@@ -416,9 +434,10 @@ def load_control_points(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
 
     - ``.npy``: a real array ``(n, D)`` or ``(B, n, D)``.
     - ``.csv``: one point per row, comma-separated numbers, an optional header row naming
-      every column; a column named ``curve`` (integer ids) splits the rows into curves of
-      equal length, in the order their ids first appear.
-    - ``.json``: nested lists ``(n, D)`` or ``(B, n, D)`` of numbers, or an object with
+      every column; a column named ``curve`` (integer ids) splits the rows into curves, in
+      the order their ids first appear.
+    - ``.json``: nested lists ``(n, D)`` or ``(B, n, D)`` of numbers (curves of different
+      sizes: a list of ``(n_b, D)`` lists), or an object with
       ``"points"`` and optional [`POINTS_OPTIONS`][torcharc.io.export.POINTS_OPTIONS]
       (``"curve"``, ``"alpha"``, ``"closed"``, ``"degree"``), each of its JSON type.
 
@@ -426,7 +445,9 @@ def load_control_points(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
         path: the file.
 
     Returns:
-        the points as float64 and the JSON object's options (empty for other files).
+        the points as float64 (a list of ``(n_b, D)`` arrays when the curves of a ``.csv``
+        or ``.json`` file differ in size: a ragged batch) and the JSON object's options
+        (empty for other files).
 
     Raises:
         FileNotFoundError: no such file.
@@ -460,16 +481,24 @@ def load_control_points(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
             raise
         raise ValueError(f"{path}: cannot read it: "
                          f"{getattr(err, 'strerror', None) or err}") from None
+    if isinstance(data, list):
+        return [_checked_points(path, c, ragged=True) for c in data], options
+    return _checked_points(path, data), options
+
+
+def _checked_points(path: Path, data: np.ndarray, ragged: bool = False) -> np.ndarray:
     if data.dtype.kind not in "iuf":
         raise ValueError(f"{path}: expected real numbers, got an array of {data.dtype}")
     data = data.astype(np.float64)
-    if data.ndim not in (2, 3) or data.shape[-1] < 1 or data.shape[-2] < 2:
-        raise ValueError(f"{path}: expected control points of shape (n, D) or (B, n, D) with "
-                         f"n >= 2 points, got shape {data.shape}")
+    dims = (2,) if ragged else (2, 3)
+    if data.ndim not in dims or data.shape[-1] < 1 or data.shape[-2] < 2:
+        what = "each curve's control points of shape (n, D)" if ragged else \
+            "control points of shape (n, D) or (B, n, D)"
+        raise ValueError(f"{path}: expected {what} with n >= 2 points, got shape {data.shape}")
     if not np.isfinite(data).all():
         raise ValueError(f"{path}: {int((~np.isfinite(data)).sum())} values are NaN or "
                          f"infinite")
-    return data, options
+    return data
 
 
 # ---------------------------------------------------------------------------- outputs
