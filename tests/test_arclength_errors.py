@@ -246,8 +246,8 @@ def test_config_object_of_the_wrong_kind():
 
 def test_config_objects_work_like_names():
     c = _curve()
-    a = torcharc.invert(c, [0.5], method=methods.Newton(iterations=4), normalized=True)
-    b = torcharc.invert(c, [0.5], method="newton", iterations=4, normalized=True)
+    a = torcharc.invert(c, [0.5], method=methods.Newton(max_iterations=4), normalized=True)
+    b = torcharc.invert(c, [0.5], method="newton", max_iterations=4, normalized=True)
     assert a.tolist() == b.tolist()
     L = torcharc.arc_length(c, method=methods.Quadrature(tol=1e-10))
     assert abs(float(L) - float(torcharc.arc_length(c))) <= 1e-10 * float(L)

@@ -18,6 +18,7 @@ import torch
 import torcharc
 from torcharc.arclength import quadrature
 from torcharc.arclength.table import default_table_tol
+from torcharc.inverse.newton import default_newton_tol
 from torcharc.inverse.ode import SHARED_GRID_MIN_TARGETS
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
@@ -93,14 +94,12 @@ CHECKS = [
     # Newton: its table and its iterations.
     ("how-it-works.md", r"A table \(by default `tol=(?P<x>[^`]+)`\)",
      lambda: torcharc.methods.Newton().table.tol),
-    ("how-it-works.md", r"batched iterations \(default (?P<x>\d+)\)",
-     lambda: torcharc.methods.Newton().iterations),
-    ("how-it-works.md", r"rounding level in float64 after " + FIG + ", the default",
-     lambda: torcharc.methods.Newton().iterations),
-    ("how-it-works.md", r"in each of " + FIG + " iterations",
-     lambda: torcharc.methods.Newton().iterations),
-    ("how-it-works.md", r"a coarse table, then (?P<x>\d+) iterations",
-     lambda: torcharc.methods.Newton().iterations),
+    ("how-it-works.md", r"at most `max_iterations`, default (?P<x>\d+)",
+     lambda: torcharc.methods.Newton().max_iterations),
+    ("how-it-works.md", r"within `tol`·L \(default " + FIG + " in float64",
+     lambda: default_newton_tol(torch.float64)),
+    ("how-it-works.md", r"in float64, " + FIG + r" in float32\), when the Newton step",
+     lambda: default_newton_tol(torch.float32)),
     # The ODE method: both backends' tolerances, the speed floor, the layout threshold.
     ("how-it-works.md", r"Default `rtol` " + FIG + " in float64 and",
      lambda: _ode().tolerances(torch.float64)[0]),

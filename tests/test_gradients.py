@@ -189,9 +189,9 @@ def test_newton_gradient_is_implicit_not_unrolled():
     """One iteration or five: the same gradient (the iterations carry none)."""
     ctrl = _leaf([[0.0, 0.0], [1.0, 2.0], [3.0, 1.5], [4.0, 0.5]])
     grads = []
-    for iterations in (3, 6):
+    for iterations in (1, 6):
         t = torcharc.invert(torcharc.Bezier(ctrl), U, method="newton", normalized=True,
-                            iterations=iterations)
+                            max_iterations=iterations)
         grads.append(torch.autograd.grad(t.sum(), ctrl)[0])
     torch.testing.assert_close(grads[0], grads[1], rtol=1e-10, atol=1e-12)
 

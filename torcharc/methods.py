@@ -318,17 +318,28 @@ class Newton(Method):
     ``s(t)`` comes from the adaptive quadrature behind the table (the lengths of the
     intervals before ``t`` plus an 8-point Gauss–Legendre integral inside its own, exact to
     rounding); a step that leaves the bracket, or meets zero speed, becomes a bisection step.
+    Each query iterates until it converges and is then frozen; the batch iterates while any
+    query has not (on the columns of those that have not). A query has converged when its
+    residual ``|s(t) - s*|`` is within ``tol·L``, when the Newton step just taken is
+    predicted (from ``½|d‖P'‖/dt|·Δt²``) to have brought it within ``tol·L / 16``, or when
+    its step or bracket is down to a few units in the last place. From the default table's
+    ~1e-6 start that is 2 iterations for almost every query in float64, 3 for the rest
+    (curves with zero speed at the ends of their pieces).
 
     Attributes:
-        iterations: fixed number of batched iterations (quadratic convergence: the default
-            table's ~1e-6 start reaches rounding level in float64 after 2).
+        tol: relative residual ``|s(t) - s*| / L`` to reach (default ``1e-13`` float64,
+            ``1e-7`` float32).
+        max_iterations: bound on the batched iterations; a query still unconverged after it
+            keeps its last iterate, which lies inside its bracket (each step keeps or shrinks
+            it; bisection halves it).
         table: the [`Table`][torcharc.methods.Table] that gives the start and the bracket
             (a dict of its fields is accepted).
     """
 
     name: ClassVar[str] = "newton"
     uses_table: ClassVar[bool] = True
-    iterations: int = 2
+    tol: float | None = None
+    max_iterations: int = 50
     table: Table = field(default_factory=lambda: Table(size=None, tol=1e-6))
 
     def __post_init__(self) -> None:
@@ -337,7 +348,8 @@ class Newton(Method):
         super().__post_init__()
 
     def _validate(self) -> None:
-        check_positive_int("iterations", self.iterations)
+        _positive_number("tol", self.tol)
+        check_positive_int("max_iterations", self.max_iterations)
         if not isinstance(self.table, Table):
             raise TypeError(f"table must be a methods.Table or a dict of its fields, got "
                             f"{type(self.table).__name__}")
@@ -357,7 +369,7 @@ class Newton(Method):
         x = expand_shared(x, curve)
         L = table.length.unsqueeze(-1)
         t = newton_invert(curve, distances(x, L, normalized, wrap and curve.closed), table,
-                          self.iterations)
+                          self.tol, self.max_iterations)
         return zero_length(t, x, L, normalized)
 
 
@@ -397,7 +409,9 @@ def resolve(method, allowed: tuple[str, ...], options: dict, table=None) -> Meth
                             f"options are {sorted(names)}")
         config = dataclasses.replace(config, **options)
         if table is not None and config.uses_table:
-            table_fields = {f.name for f in dataclasses.fields(Table)}
+            # A Table's fields configure the table; a Newton's table=.
+            table_fields = ({f.name for f in dataclasses.fields(Table)}
+                            if isinstance(config, Table) else {"table"})
             conflicting = sorted(set(options) & table_fields)
             if conflicting:
                 raise ValueError(f"option(s) {conflicting} configure a table to build, but a "

@@ -82,6 +82,11 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
     interior = speed[..., 1:-1]
     local = (interior <= speed[..., :-2]) & (interior <= speed[..., 2:])
     vmin, i = torch.where(local, interior, torch.full_like(interior, torch.inf)).min(-1)
+    # Only a minimum sampled below four times the threshold can hide one under it (a cusp
+    # between samples leaves them ~6 % of the fastest): the others need no search.
+    candidate = (vmin < 4 * SLOW_FRACTION * vmax) & (hi > lo)
+    if not bool(candidate.any()):
+        return None
     # Bracket the minimum between its neighbouring samples, then Newton with bisection.
     i = i + 1
     a = torch.gather(grid, -1, (i - 1).unsqueeze(-1)).squeeze(-1)
@@ -103,7 +108,7 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
     v_x = curve.velocity(x).norm(dim=-1)
     margin = 1e-9 * (hi - lo)
     inside = (x - lo > margin) & (hi - x > margin)
-    slow = (torch.minimum(vmin, v_x) < SLOW_FRACTION * vmax) & (hi > lo) & inside
+    slow = (torch.minimum(vmin, v_x) < SLOW_FRACTION * vmax) & candidate & inside
     if not bool(slow.any()):
         return None
     return torch.where(slow, x, lo)

@@ -20,6 +20,7 @@ positions ``t_k`` and the search for the bracketing interval carry none.
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 import warnings
 
@@ -158,23 +159,28 @@ def _inside(lo: Tensor, hi: Tensor) -> Tensor:
     return torch.maximum(inside, lo)
 
 
-@functools.lru_cache(maxsize=1)
-def _interpolant_integrals() -> tuple[Tensor, Tensor]:
-    """``(M, g)`` for the integral of the degree-7 interpolant of 8 speed samples.
+@functools.lru_cache(maxsize=8)
+def _check_maps(dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor, Tensor]:
+    """Linear maps from an interval's 8 speed samples to its error checks.
 
-    The samples sit at ``y = 0``, the 6 Gauss–Legendre nodes and ``y = 1`` of an interval;
-    with ``z = 2y - 1`` and the interpolant ``p(z) = Σ c_k z^k``, ``a = v @ M`` holds
-    ``c_k / (k + 1)``, so ``∫_0^y p = (z·A(z) - g·a) / 2`` with ``A(z) = Σ a_k z^k`` and
-    ``g_k = (-1)^(k+1)``. Float64 (the monomials of ``z`` on ``[-1, 1]`` are well enough
-    conditioned at degree 7 for float64's rounding, far from it for float32's).
+    The samples sit at ``y = 0``, the 6 Gauss–Legendre nodes and ``y = 1`` (``y`` the local
+    parameter); ``p`` is the degree-7 polynomial through them. Returns ``y_j = j/8``
+    (``j = 1..7``), ``S`` ``(8, 8)`` with ``v @ S = (∫_0^{y_j} p, ..., ∫_0^1 p)`` and ``V``
+    ``(8, 7)`` with ``v @ V = p(y_j)``. Built in float64 (in ``z = 2y - 1`` the monomials are
+    well conditioned at degree 7), then cast.
     """
     x, _ = gauss_legendre(_NODES, torch.float64, torch.device("cpu"))
-    y = torch.cat([x.new_zeros(1), x, x.new_ones(1)])
-    z = 2 * y - 1
-    k = torch.arange(8, dtype=torch.float64)
-    vander = z.unsqueeze(-1) ** k                                   # (8 nodes, 8 powers)
-    M = torch.linalg.inv(vander).T / (k + 1)                        # v @ M -> c_k/(k+1)
-    return M, (-1.0) ** (k + 1)
+    nodes = torch.cat([x.new_zeros(1), x, x.new_ones(1)])
+    k = torch.arange(nodes.numel(), dtype=torch.float64)
+    coef = torch.linalg.inv((2 * nodes - 1).unsqueeze(-1) ** k)       # Lagrange, (powers, 8)
+    y = torch.arange(1, _CHECK_POINTS + 1, dtype=torch.float64) / (_CHECK_POINTS + 1)
+    ends = torch.cat([y, y.new_ones(1)])
+    z = (2 * ends - 1).unsqueeze(-1)
+    # ∫_0^y z^k dy = (z^(k+1) - (-1)^(k+1)) / (2(k+1)), z = 2y - 1.
+    integrals = (z ** (k + 1) - (-1.0) ** (k + 1)) / (2 * (k + 1))   # (8 ends, powers)
+    S = (integrals @ coef).T                                          # (8 samples, 8 ends)
+    V = ((2 * y - 1).unsqueeze(-1) ** k @ coef).T                     # (8 samples, 7)
+    return tuple(c.to(dtype=dtype, device=device) for c in (y, S, V))
 
 
 class ArcLengthTable(nn.Module):
@@ -321,53 +327,57 @@ class ArcLengthTable(nn.Module):
         count = knots.shape[-1]
         return v[..., : count - 1], v[..., count:]
 
-    def _samples(self, lo: Tensor, hi: Tensor) -> Tensor:
-        """Speeds at ``lo``, at the 6 Gauss–Legendre nodes and just inside ``hi`` of every
-        interval: ``(*batch, I, 8)`` from intervals ``(*batch, I)``."""
+    def _measure(self, lo: Tensor, hi: Tensor) -> tuple[Tensor, ...]:
+        """Length, estimated spacing error and both end speeds of every interval, each
+        ``(*batch, I)`` from interval ends ``(*batch, I)``.
+
+        The speeds are sampled at ``lo``, at the 6 Gauss–Legendre nodes and just inside
+        ``hi`` (see [`_errors`][torcharc.ArcLengthTable._errors]), in blocks of a few MB
+        along the intervals: the dozen temporaries per block then stay in cache.
+        """
         x, _ = gauss_legendre(_NODES, lo.dtype, lo.device)
         count = lo.shape[-1]
         rows = lo.numel() // max(1, count)
-        step = blocks(count, rows, (_NODES + 2) * (self.curve.dim + 2) * lo.element_size())
+        step = blocks(count, rows, (_NODES + 2) * (self.curve.dim + 6) * 8)
         parts = []
         for a, b in zip(lo.split(step, -1), hi.split(step, -1), strict=True):
             nodes = a.unsqueeze(-1) + (b - a).unsqueeze(-1) * x
             t = torch.cat([a.unsqueeze(-1), nodes, _inside(a, b).unsqueeze(-1)], -1)
-            parts.append(speed_at_intervals(self.curve, t))
-        return torch.cat(parts, -2) if len(parts) > 1 else parts[0]
+            v = speed_at_intervals(self.curve, t)
+            parts.append((*self._errors(a, b, v), v[..., 0], v[..., -1]))
+        if len(parts) == 1:
+            return parts[0]
+        return tuple(torch.cat(p, -1) for p in zip(*parts, strict=True))
 
     def _errors(self, lo: Tensor, hi: Tensor, v: Tensor) -> tuple[Tensor, Tensor]:
         """Length ``h`` (6-point Gauss–Legendre) and estimated spacing error of every interval.
 
-        The error of the interpolant ``t̂`` is ``e(x) = s(t̂(x)) - s_0 - x·h``;
-        ``s(t̂) - s_0 = ∫ ‖P'‖`` comes from the degree-7 polynomial through the 8 speed
-        samples (exact to rounding where the 6-point rule is: its error falls as ``Δt^8``,
-        the interpolant's as ``Δt^4``), integrated analytically up to ``t̂(x_j)`` at
-        ``x_j = j/8``. The estimate is ``max_j |e(x_j)|``, and at least the gap between the
-        polynomial's integral and ``h`` (a sign that 8 samples do not resolve the speed).
-        Computed in float64. Shapes: ``lo``, ``hi`` ``(*batch, I)``, ``v`` ``(*batch, I, 8)``.
+        With ``p`` the degree-7 polynomial through the 8 speed samples (exact to rounding
+        where the 6-point rule is: its error falls as ``Δt^8``, the interpolant's as
+        ``Δt^4``), the points ``y_j = j/8`` (``j = 1..7``) of the interval have
+        ``s_j - s_0 = Δt·∫_0^{y_j} p``; the interpolant maps their fraction
+        ``x_j = (s_j - s_0)/h`` to ``t̂(x_j)``, which misses ``y_j`` by ``δ_j``, a spacing
+        error of ``p(y_j)·δ_j·Δt`` (to first order in ``δ``). The estimate is the largest,
+        and at least the gap between ``Δt·∫_0^1 p`` and ``h`` (a sign that 8 samples do not
+        resolve the speed). Two small matrix products and a few operations per point.
+        Shapes: ``lo``, ``hi`` ``(*batch, I)``, ``v`` ``(*batch, I, 8)``.
         """
+        work = torch.float64 if v.dtype != torch.float64 else v.dtype
         _, w = gauss_legendre(_NODES, v.dtype, v.device)
         dt = hi - lo
         h = torch.matmul(v[..., 1:-1], w) * dt
-        M, g = (c.to(v.device) for c in _interpolant_integrals())
-        v64, dt64, h64 = v.double(), dt.double(), h.double()
-        a = torch.matmul(v64, M)                                          # (*batch, I, 8)
-        x = torch.arange(1, _CHECK_POINTS + 1, dtype=torch.float64,
-                         device=v.device) / (_CHECK_POINTS + 1)
+        y, S, V = _check_maps(work, v.device)
+        vw, dtw, hw = v.to(work), dt.to(work).unsqueeze(-1), h.to(work).unsqueeze(-1)
+        sj = torch.matmul(vw, S) * dtw                                    # (*batch, I, 8)
+        pj = torch.matmul(vw, V)                                          # (*batch, I, 7)
+        x = sj[..., :-1] / torch.where(hw > 0, hw, torch.ones_like(hw))
         if self.interpolation == "linear":
-            y = x.expand(*dt.shape, _CHECK_POINTS)
+            y_hat = x
         else:
-            r0, r1 = _slope_ratios(h64, dt64, v64[..., 0], v64[..., -1])
-            r0, r1 = r0.unsqueeze(-1), r1.unsqueeze(-1)
-            y = x * (r0 + x * ((3 - 2 * r0 - r1) + x * (r0 + r1 - 2)))   # t̂ in local units
-        z = torch.cat([2 * y - 1, torch.ones_like(y[..., :1])], -1)      # ... and y = 1
-        acc = a[..., -1:]
-        for k in range(a.shape[-1] - 2, -1, -1):
-            acc = a[..., k:k + 1] + z * acc
-        s_rel = (z * acc - torch.matmul(a, g).unsqueeze(-1)) / 2          # ∫_0^y p, (.., J+1)
-        s_hat = dt64.unsqueeze(-1) * s_rel
-        e = s_hat[..., :-1] - x * h64.unsqueeze(-1)
-        err = torch.maximum(e.abs().amax(-1), (s_hat[..., -1] - h64).abs())
+            r0, r1 = _slope_ratios(hw, dtw, vw[..., :1], vw[..., -1:])
+            y_hat = x * (r0 + x * ((3 - 2 * r0 - r1) + x * (r0 + r1 - 2)))
+        e = (pj * (y_hat - y)).abs().amax(-1) * dtw.squeeze(-1)
+        err = torch.maximum(e, (sj[..., -1] - hw.squeeze(-1)).abs())
         return h, err.to(v.dtype)
 
     def _build(self, knots: Tensor, quadrature: Intervals | None,
@@ -422,8 +432,7 @@ class ArcLengthTable(nn.Module):
         """
         order = 2 if self.interpolation == "linear" else 4
         lo, hi = knots[..., :-1], knots[..., 1:]
-        v = self._samples(lo, hi)
-        h, err = self._errors(lo, hi, v)
+        h, err, v0, v1 = self._measure(lo, hi)
         resized = False
         for _ in range(_MAX_ROUNDS):
             budget = _MARGIN * tol * h.sum(-1, keepdim=True).abs()
@@ -441,8 +450,7 @@ class ArcLengthTable(nn.Module):
                 knots = subdivide(torch.cat([lo, hi[..., -1:]], -1), err, budget, max_size,
                                   order=order)
                 lo, hi = knots[..., :-1], knots[..., 1:]
-                v = self._samples(lo, hi)
-                h, err = self._errors(lo, hi, v)
+                h, err, v0, v1 = self._measure(lo, hi)
                 resized = True
                 continue
             # Bisect the k worst intervals of every curve: the first halves take their places,
@@ -452,23 +460,17 @@ class ArcLengthTable(nn.Module):
             a, b = torch.gather(lo, -1, pick), torch.gather(hi, -1, pick)
             mid = 0.5 * (a + b)
             new_lo, new_hi = torch.cat([a, mid], -1), torch.cat([mid, b], -1)
-            new_v = self._samples(new_lo, new_hi)
-            new_h, new_err = self._errors(new_lo, new_hi, new_v)
-            first = slice(0, k)
+            new = self._measure(new_lo, new_hi)
             lo = torch.cat([lo, new_lo[..., k:]], -1)
-            hi = torch.cat([hi.scatter(-1, pick, new_hi[..., first]), new_hi[..., k:]], -1)
-            rows = pick.unsqueeze(-1).expand(*pick.shape, v.shape[-1])
-            v = torch.cat([v.scatter(-2, rows, new_v[..., first, :]), new_v[..., k:, :]], -2)
-            h = torch.cat([h.scatter(-1, pick, new_h[..., first]), new_h[..., k:]], -1)
-            err = torch.cat([err.scatter(-1, pick, new_err[..., first]), new_err[..., k:]], -1)
+            hi, h, err, v0, v1 = (
+                torch.cat([old.scatter(-1, pick, part[..., :k]), part[..., k:]], -1)
+                for old, part in zip((hi, h, err, v0, v1), (new_hi, *new), strict=True))
         # Sort by (lo, hi): a zero-width interval [a, a] comes before [a, b].
         order_ = torch.argsort(hi, dim=-1, stable=True)
         order_ = torch.gather(order_, -1, torch.argsort(torch.gather(lo, -1, order_), dim=-1,
                                                         stable=True))
-        lo, hi = torch.gather(lo, -1, order_), torch.gather(hi, -1, order_)
-        rows = order_.unsqueeze(-1).expand(*order_.shape, v.shape[-1])
-        v = torch.gather(v, -2, rows)
-        return torch.cat([lo, hi[..., -1:]], -1), (v[..., 0], v[..., -1])
+        lo, hi, v0, v1 = (torch.gather(x, -1, order_) for x in (lo, hi, v0, v1))
+        return torch.cat([lo, hi[..., -1:]], -1), (v0, v1)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -598,3 +600,9 @@ class ArcLengthTable(nn.Module):
     def extra_repr(self) -> str:
         return (f"batch_shape={tuple(self.t.shape[:-1])}, size={self.size}, "
                 f"mode={self.mode!r}, interpolation={self.interpolation!r}")
+
+
+# `__new__` (which picks the ragged table) would otherwise be the signature that help() and
+# inspect show: the constructor's arguments are those of __init__.
+ArcLengthTable.__signature__ = inspect.signature(ArcLengthTable.__init__).replace(
+    parameters=list(inspect.signature(ArcLengthTable.__init__).parameters.values())[1:])

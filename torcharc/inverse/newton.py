@@ -4,6 +4,11 @@ Start from the table's estimate; bracket the root by the table's knots; each ste
 ``s(t)`` from the adaptive quadrature behind the table (the lengths before ``t``'s interval
 plus a Gauss–Legendre integral inside it, exact to rounding) and ``s'(t) = ‖P'(t)‖``; a
 Newton step that leaves the bracket, or meets zero speed, becomes a bisection step.
+
+Every query iterates until it has converged — its residual is within ``tol·L``, or one more
+Newton step is predicted to bring it there, or its step or bracket is down to rounding —
+and is then frozen; the batch iterates while any query has not, on the columns of queries
+that have not, up to ``max_iterations``.
 """
 
 from __future__ import annotations
@@ -17,27 +22,49 @@ from .implicit import attach_implicit_gradient
 
 Tensor = torch.Tensor
 
+# A Newton step from residual f lands at about ½|v'|(f/v)²: the query is done after it when
+# that is below tol·L / _PREDICTION_MARGIN (no further evaluation).
+_PREDICTION_MARGIN = 16
 
-def newton_invert(curve, s: Tensor, table, iterations: int) -> Tensor:
-    """``t`` with ``s(t) = s`` for absolute targets ``s`` ``(*batch, N)`` in ``[0, L]``."""
+
+def default_newton_tol(dtype: torch.dtype) -> float:
+    """Default relative residual ``|s(t) - s*| / L`` of Newton inversion, per dtype."""
+    return 1e-13 if dtype == torch.float64 else 1e-7
+
+
+def newton_invert(curve, s: Tensor, table, tol: float | None = None,
+                  max_iterations: int = 50) -> Tensor:
+    """``t`` with ``s(t) = s`` for absolute targets ``s`` ``(*batch, N)`` in ``[0, L]``.
+
+    Args:
+        curve: the curve.
+        s: targets ``(*batch, N)``.
+        table: its [`ArcLengthTable`][torcharc.ArcLengthTable] (start, bracket, quadrature).
+        tol: relative residual to reach (default per dtype, see `default_newton_tol`).
+        max_iterations: bound on the iterations; a query still unconverged then keeps its
+            last iterate (inside its bracket, which every step keeps or shrinks).
+    """
+    tol = default_newton_tol(s.dtype) if tol is None else float(tol)
     quadrature = table.quadrature
     if quadrature is None:                      # a chord table: measure the curve properly
         quadrature = adaptive_intervals(curve, piece_edges(curve), nodes=4)
     L = quadrature.length.sum(-1).detach().unsqueeze(-1)
     with torch.no_grad():
         s_d = s.detach()
-        # Each query evaluates 2n + 1 velocities per iteration; large batches go in blocks.
+        # Each query evaluates 2n + 3 curve derivatives per iteration; large batches go in
+        # blocks.
         count = s_d.shape[-1]
         rows = s_d.numel() // max(1, count)
-        step = blocks(count, rows, (2 * quadrature.nodes + 1) * (curve.dim + 2)
+        step = blocks(count, rows, (2 * quadrature.nodes + 3) * (curve.dim + 2)
                       * s_d.element_size())
-        t = torch.cat([_solve(curve, quadrature, table, L, part, iterations)
+        t = torch.cat([_solve(curve, quadrature, table, L, part, tol, max_iterations)
                        for part in s_d.split(step, -1)], -1)
     floor = (1e-8 * L).clamp_min(torch.finfo(t.dtype).tiny)
     return attach_implicit_gradient(curve, t, s, lambda x: quadrature.s_at(curve, x), floor)
 
 
-def _solve(curve, quadrature, table, L: Tensor, s_d: Tensor, iterations: int) -> Tensor:
+def _solve(curve, quadrature, table, L: Tensor, s_d: Tensor, tol: float,
+           max_iterations: int) -> Tensor:
     """The detached Newton–bisection solve for targets ``s_d`` ``(*batch, M)``."""
     knots_t, knots_s = table.t, table.s.detach()
     idx = table.locate(s_d)
@@ -47,19 +74,51 @@ def _solve(curve, quadrature, table, L: Tensor, s_d: Tensor, iterations: int) ->
     s_hi = torch.gather(knots_s, -1, idx + 1)
     # The table's Hermite estimate on the interval just found: the start, ~tol·L from t*.
     t = table.t_in_interval(idx, s_d).clamp(lo, hi)
-    for _ in range(iterations):
-        f = quadrature.s_at(curve, t) - s_d
-        v = safe_norm(curve.velocity(t))
-        lo = torch.where(f < 0, t, lo)
-        hi = torch.where(f > 0, t, hi)
-        step = f / torch.where(v > 0, v, torch.ones_like(v))
-        newton = t - step
-        ok = (v > 0) & (newton >= lo) & (newton <= hi)
-        t = torch.where(ok, newton, 0.5 * (lo + hi))
+    eps = torch.finfo(t.dtype).eps
+    budget = tol * L
     # A target on a knot (to rounding) is that knot: at a cusp, where ‖P'‖ = 0, Newton
-    # would only creep towards it.
-    close = 4 * torch.finfo(t.dtype).eps * L
-    t = torch.where((s_d - s_lo).abs() <= close, torch.gather(knots_t, -1, idx), t)
-    t = torch.where((s_hi - s_d).abs() <= close, torch.gather(knots_t, -1, idx + 1), t)
+    # would only creep towards it. So are the ends.
+    close = 4 * eps * L
+    on_lo, on_hi = (s_d - s_lo).abs() <= close, (s_hi - s_d).abs() <= close
+    done = on_lo | on_hi | (s_d <= 0) | (s_d >= L)
+    for _ in range(max_iterations):
+        # Iterate on the columns where some curve's query has not converged.
+        open_ = ~done
+        while open_.ndim > 1:
+            open_ = open_.any(0)
+        cols = open_.nonzero().squeeze(-1)
+        if cols.numel() == 0:
+            break
+        whole = cols.numel() == t.shape[-1]
+        tc, loc, hic, sc, donec = ((x if whole else x.index_select(-1, cols))
+                                   for x in (t, lo, hi, s_d, done))
+        f = quadrature.s_at(curve, tc) - sc
+        _, d1, d2 = curve.derivatives(tc, 2)
+        v = safe_norm(d1)
+        dv = (d1 * d2).sum(-1).abs() / torch.where(v > 0, v, torch.ones_like(v))
+        fine = f.abs() <= budget
+        loc = torch.where(f < 0, tc, loc)
+        hic = torch.where(f > 0, tc, hic)
+        step = f / torch.where(v > 0, v, torch.ones_like(v))
+        newton = tc - step
+        ok = (v > 0) & (newton >= loc) & (newton <= hic)
+        new_t = torch.where(ok, newton, 0.5 * (loc + hic))
+        # Done after this step: a Newton step predicted to land within the budget, a step
+        # or bracket down to rounding. Done before it: a residual already within the budget.
+        predicted = 0.5 * dv * step * step
+        scale = torch.maximum(tc.abs(), torch.ones_like(tc)) * eps
+        final = ok & (predicted * _PREDICTION_MARGIN <= budget)
+        final |= ((new_t - tc).abs() <= 4 * scale) | (hic - loc <= 4 * scale)
+        new_t = torch.where(fine | donec, tc, new_t)
+        donec = donec | fine | final
+        if whole:
+            t, lo, hi, done = new_t, loc, hic, donec
+        else:
+            t = t.index_copy(-1, cols, new_t)
+            lo = lo.index_copy(-1, cols, loc)
+            hi = hi.index_copy(-1, cols, hic)
+            done = done.index_copy(-1, cols, donec)
+    t = torch.where(on_lo, torch.gather(knots_t, -1, idx), t)
+    t = torch.where(on_hi, torch.gather(knots_t, -1, idx + 1), t)
     t = torch.where(s_d >= L, torch.ones_like(t), t)
     return torch.where(s_d <= 0, torch.zeros_like(t), t)
