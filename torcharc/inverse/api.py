@@ -28,7 +28,7 @@ def invert(curve, s, *, method="table", normalized: bool = False, table=None,
             unchanged).
         wrap: for closed curves, take distances modulo ``L`` (loops); otherwise distances
             are clamped to ``[0, L]``.
-        **options: fields of the method's config (e.g. ``iterations=4``, ``rtol=1e-9``,
+        **options: fields of the method's config (e.g. ``max_iterations=8``, ``rtol=1e-9``,
             ``size=512``).
 
     Returns:

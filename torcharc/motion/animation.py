@@ -276,7 +276,7 @@ def animate(curve: Curve, profile: SpeedProfile, *, fps: float = 30.0,
         markers: [`Markers`][torcharc.Markers] to carry along for
             [`Animation.events`][torcharc.Animation.events] and export.
         metadata: JSON-serialisable dict stored on the result.
-        **options: options of the inversion method (e.g. ``iterations=4``, ``size=512``).
+        **options: options of the inversion method (e.g. ``max_iterations=8``, ``size=512``).
 
     Returns:
         [`Animation`][torcharc.Animation].
