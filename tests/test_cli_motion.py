@@ -597,3 +597,23 @@ def test_animate_a_ragged_file_in_chunks(tmp_path):
     one, chunks = load_animation(tmp_path / "one.npz"), load_animation(tmp_path / "chunks.npz")
     assert one.positions.shape[0] == 2
     torch.testing.assert_close(one.positions, chunks.positions)
+
+
+def test_animate_writes_gltf(tmp_path):
+    pygltflib = pytest.importorskip("pygltflib")
+    (tmp_path / "rag.csv").write_text(RAGGED_CSV)
+    code, out, err = run("animate", tmp_path / "rag.csv", "--curve", "polyline", "--fps", "10",
+                         "-o", tmp_path / "paths.glb")
+    assert code == 0, err
+    assert "glTF 2.0" in out
+    gltf = pygltflib.GLTF2().load(str(tmp_path / "paths.glb"))
+    (animation,) = gltf.animations
+    curves = [n for n in gltf.nodes if n.name and n.name.startswith("curve")]
+    assert len(curves) == 2 and len(animation.channels) >= 2
+    # the same frames as the .npz the command writes for the same options
+    code, _, _ = run("animate", tmp_path / "rag.csv", "--curve", "polyline", "--fps", "10",
+                     "-o", tmp_path / "paths.npz")
+    reference = load_animation(tmp_path / "paths.npz")
+    times = gltf.accessors[animation.samplers[0].input]
+    assert code == 0 and times.count == reference.num_frames
+    assert abs(times.max[0] - float(reference.tau[-1])) < 1e-6

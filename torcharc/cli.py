@@ -380,10 +380,12 @@ speed profiles (--profile):
   trapezoid  accelerate at --a-max to --v-max (or fit --duration), cruise, decelerate
 
 output: .npz or .json, schema torcharc.animation v1 (positions, tangents, normals,
-binormals, orientations as x, y, z, w quaternions, t, s, speed per frame)"""
+binormals, orientations as x, y, z, w quaternions, t, s, speed per frame), or .glb, a
+glTF 2.0 animation (a node per curve, translation and rotation keyframes, the path as a
+line; needs torcharc[gltf])"""
     positive = _number(0)
     parser.add_argument("-o", "--output", type=Path, required=True,
-                        help="output file: .npz or .json")
+                        help="output file: .npz, .json or .glb (glTF)")
     parser.add_argument("--profile", choices=tuple(PROFILES), default="duration",
                         help="speed profile (default %(default)s)")
     parser.add_argument("--duration", type=positive, default=None, metavar="T",
@@ -430,7 +432,7 @@ def _profile_from(args: argparse.Namespace) -> _profiles.SpeedProfile:
 
 
 def _run_animate(args: argparse.Namespace) -> None:
-    _check_extension(args.output, (".npz", ".json"))
+    _check_extension(args.output, (".npz", ".json", ".glb"))
     if args.gif is not None:
         _check_extension(args.gif, (".gif",))
     opts = _method_options(args)
@@ -463,12 +465,18 @@ def _run_animate(args: argparse.Namespace) -> None:
             num_frames=frames, mode=args.mode, method=args.method, frame=args.frame,
             metadata=meta, **given, **opts) for i in chunks])
         anim = anim[0] if single else anim
-        _export.save_animation(anim, temps[0])
+        if args.output.suffix.lower() == ".glb":
+            from .io import save_gltf
+            save_gltf(anim, temps[0])
+        else:
+            _export.save_animation(anim, temps[0])
         if args.gif is not None:
             from . import plot
             plot.save_animation_gif(anim, temps[1], progress=True)
+    kind = ("glTF 2.0" if args.output.suffix.lower() == ".glb" else
+            f"schema {_export.ANIMATION_SCHEMA} v{_export.SCHEMA_VERSION}")
     print(f"wrote {anim.num_frames} frames of {len(batch)} curve(s) at {args.fps:g} fps to "
-          f"{args.output} (schema {_export.ANIMATION_SCHEMA} v{_export.SCHEMA_VERSION})"
+          f"{args.output} ({kind})"
           + ("" if args.gif is None else f"; preview: {args.gif}"))
 
 
