@@ -1,0 +1,372 @@
+"""Speed to reach: every glyph outline of a full font, 64 constant-speed points each.
+
+The font is DejaVu Sans as matplotlib ships it (``mpl-data/fonts/ttf/DejaVuSans.ttf``):
+every character of its cmap, 64 to a line, read by ``torcharc.io.glyph_contours`` at one em
+= 1.0 in float64 (about 15,100 closed contours, 141k quadratic segments, 3 to 160 a
+contour). Reading the font and building the curves are reported on their own; each row
+times only the sampling of every contour at 64 points equally spaced in arc length
+(``u = k/63``):
+
+- ``ragged table`` / ``ragged newton``: one call, ``sample_constant_speed(batch, 64)`` on
+  the ragged batch ``BezierSpline([ctrl_0, ctrl_1, ...], degree=2, closed=True)``, with the
+  default table or Newton method (default accuracy);
+- ``python loop``: ``sample_constant_speed`` on each contour alone, timed on an evenly
+  spread subset of ``--loop-contours`` contours and extrapolated to the whole font;
+- ``padded``: the contours as one rectangular batch, each padded to the font's largest
+  contour with zero-length segments (its first point repeated), the parameter rescaled
+  to the contour's own (``t·M/m``) inside the timed region; a subset, extrapolated
+  (the work grows as contours × the largest size);
+- ``svgpathtools``: ``Path.length``, then ``Path.ilength`` and ``Path.point`` per target, on
+  the same quadratic segments (pure Python; a subset, extrapolated).
+
+Columns: wall time (best of ``--repeat``) for the whole font (extrapolated rows say so),
+points per second and its ratio to the target of 1 M points/s, the spacing error
+``max_k |s(t_k) - u_k·L| / L`` over a sample of ``--check`` contours (``s`` and ``L`` from
+``torcharc.arc_length(contour, t, method="quadrature")`` on each contour alone, adaptive
+Gauss–Legendre to 1e-13, another code path than the table's), and the peak memory of the
+timed call: resident memory above its start (the peak is reset through
+``/proc/self/clear_refs`` where Linux allows, else the ``getrusage`` maximum's growth).
+
+    python benchmarks/bench_fonts.py --threads 1           # the whole font (minutes)
+    python benchmarks/bench_fonts.py --quick               # a subset (under a minute)
+    python benchmarks/bench_fonts.py --contours 3000 --profile
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import ctypes
+import gc
+import io
+import pstats
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import torcharc
+
+N_POINTS = 64
+TARGET = 1e6                                # points per second
+CHARS_PER_LINE = 64
+F64 = torch.float64
+
+QUICK = {"contours": 1000, "loop_contours": 40, "padded_contours": 25, "svg_contours": 40,
+         "check": 20}
+
+
+def font_path() -> Path:
+    import matplotlib
+
+    return Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans.ttf"
+
+
+def font_text(tt) -> str:
+    """Every character of the font's cmap (but the line break), in lines of 64."""
+    chars = [chr(c) for c in sorted(tt.getBestCmap()) if chr(c) != "\n"]
+    return "\n".join("".join(chars[i:i + CHARS_PER_LINE])
+                     for i in range(0, len(chars), CHARS_PER_LINE))
+
+
+def spread(count: int, k: int | None) -> np.ndarray:
+    """``k`` indices evenly spread over ``range(count)`` (all of them when ``k`` is None)."""
+    if k is None or k >= count:
+        return np.arange(count)
+    return np.unique(np.linspace(0, count - 1, max(1, k)).round().astype(np.int64))
+
+
+# ---------------------------------------------------------------------------- memory
+class PeakMemory:
+    """Peak resident memory of a block above the memory at its start, in MB.
+
+    Memory freed by earlier rows is handed back to the system first (``malloc_trim``), so
+    that a row's allocations show as growth even when an earlier row used more.
+    """
+
+    def __enter__(self):
+        gc.collect()
+        _trim()
+        self.reset = _reset_peak()
+        self.start_rss = _status("VmRSS")
+        self.start_max = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.reset and self.start_rss is not None:
+            self.mb = (_status("VmHWM") - self.start_rss) / 1024
+        else:                   # only growth past the process's earlier peak is seen
+            self.mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - self.start_max) / 1024
+
+
+def _status(field: str) -> int | None:
+    """A ``/proc/self/status`` field in kB (None where there is no /proc)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
+def _trim() -> None:
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):         # not glibc
+        pass
+
+
+def _reset_peak() -> bool:
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
+
+
+# ---------------------------------------------------------------------------- the rows
+def spacing_error(data, t_rows: dict[int, torch.Tensor]) -> float:
+    """``max |s(t_k) - u_k L| / L`` over the given contours, each measured alone."""
+    u = torch.linspace(0, 1, N_POINTS, dtype=F64)
+    worst = 0.0
+    for i, t in t_rows.items():
+        c = data[i].curve()
+        L = torcharc.arc_length(c, method="quadrature")
+        s = torcharc.arc_length(c, t.to(F64), method="quadrature")
+        worst = max(worst, float(((s - u * L).abs() / L).max()))
+    return worst
+
+
+def ragged_row(curve, method: str, repeat: int):
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        with PeakMemory() as mem:
+            start = time.perf_counter()
+            out = torcharc.sample_constant_speed(curve, N_POINTS, method=method)
+            elapsed = time.perf_counter() - start
+        best = min(best, elapsed)
+    return best, mem.mb, out.t
+
+
+def loop_row(data, subset: np.ndarray, repeat: int):
+    curves = [data[i].curve() for i in subset]
+    best, ts = float("inf"), None
+    for _ in range(repeat):
+        with PeakMemory() as mem:
+            start = time.perf_counter()
+            ts = [torcharc.sample_constant_speed(c, N_POINTS).t for c in curves]
+            elapsed = time.perf_counter() - start
+        best = min(best, elapsed)
+    return best, mem.mb, dict(zip(subset.tolist(), ts, strict=True))
+
+
+def padded_batch(data, subset: np.ndarray, M: int):
+    """The contours as open splines of ``M`` segments: the closing point, then zero-length
+    segments (the first point repeated)."""
+    rows = []
+    for i in subset:
+        p = data[i].control_points
+        closed = torch.cat([p, p[:1]])
+        rows.append(torch.cat([closed, p[:1].expand(2 * M + 1 - closed.shape[0], 2)]))
+    m = torch.tensor([data[i].num_segments for i in subset], dtype=F64)
+    return torcharc.BezierSpline(torch.stack(rows), degree=2), m
+
+
+def padded_row(curve, m: torch.Tensor, M: int, repeat: int):
+    best, t = float("inf"), None
+    for _ in range(repeat):
+        with PeakMemory() as mem:
+            start = time.perf_counter()
+            out = torcharc.sample_constant_speed(curve, N_POINTS)
+            t = (out.t * (M / m).unsqueeze(-1)).clamp(max=1.0)     # the contour's own t
+            elapsed = time.perf_counter() - start
+        best = min(best, elapsed)
+    return best, mem.mb, t
+
+
+def svg_paths(data, subset: np.ndarray):
+    from svgpathtools import Path as SvgPath
+    from svgpathtools import QuadraticBezier
+
+    paths = []
+    for i in subset:
+        p = data[i].control_points.numpy()
+        z = p[:, 0] + 1j * p[:, 1]
+        z = np.append(z, z[0])
+        paths.append(SvgPath(*[QuadraticBezier(z[2 * j], z[2 * j + 1], z[2 * j + 2])
+                               for j in range(data[i].num_segments)]))
+    return paths
+
+
+def svg_row(data, subset: np.ndarray, repeat: int):
+    paths = svg_paths(data, subset)
+    u = np.linspace(0, 1, N_POINTS)
+    best, params = float("inf"), None
+    for _ in range(repeat):
+        with PeakMemory() as mem:
+            start = time.perf_counter()
+            params, points = [], []
+            for path in paths:
+                L = path.length()
+                T = [path.ilength(x * L) for x in u]
+                points.append([path.point(x) for x in T])
+                params.append(T)
+            elapsed = time.perf_counter() - start
+        best = min(best, elapsed)
+    # svgpathtools' T runs over the path by segment length; torcharc's t by segment index.
+    ts = {}
+    for i, path, T in zip(subset.tolist(), paths, params, strict=True):
+        m = len(path)
+        ts[i] = torch.tensor([(k + x) / m for k, x in map(path.T2t, T)], dtype=F64)
+    return best, mem.mb, ts
+
+
+def profile_ragged(curve, method: str, top: int = 25) -> str:
+    """cProfile of one ragged call: the functions by cumulative and by own time."""
+    profiler = cProfile.Profile()
+    profiler.enable()
+    torcharc.sample_constant_speed(curve, N_POINTS, method=method)
+    profiler.disable()
+    out = io.StringIO()
+    stats = pstats.Stats(profiler, stream=out).strip_dirs()
+    stats.sort_stats("cumulative").print_stats(top)
+    stats.sort_stats("tottime").print_stats(top)
+    return out.getvalue()
+
+
+def table_shape(curve, data, check: np.ndarray, method) -> str:
+    """Buckets and knots of a method's table on the ragged batch, and the intervals the
+    ``check`` contours need with a table of their own."""
+    from torcharc import methods
+
+    config = {"table": methods.Table(), "newton": methods.Newton()}[method]
+    table = config.table_for(curve)
+    parts = list(zip(curve.bucket_rows(), table.parts, strict=True))
+    knots = sum(p.t.numel() for _, p in parts)
+    segments = int(curve.num_segments.sum())
+    widest = max(p.size for _, p in parts)
+    size = table.size
+    own = np.array([config.table_for(data[i].curve()).size for i in check])
+    m = np.array([data[i].num_segments for i in check])
+    return (f"{method} table: {len(parts)} buckets, {knots:,} knots in all "
+            f"({knots / segments:.1f} per segment), widest bucket {widest} intervals; "
+            f"{len(check)} contours alone need {own.sum() / m.sum():.1f} intervals per "
+            f"segment (median {np.median(own / m):.1f}), in the batch they get "
+            f"{size[torch.as_tensor(check)].sum().item() / m.sum():.1f}")
+
+
+# ---------------------------------------------------------------------------- main
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true",
+                        help="a subset of the font and small subsets for the slow rows")
+    parser.add_argument("--contours", type=int, default=None,
+                        help="use this many contours, evenly spread over the font (default all)")
+    parser.add_argument("--loop-contours", type=int, default=500)
+    parser.add_argument("--padded-contours", type=int, default=300)
+    parser.add_argument("--svg-contours", type=int, default=500)
+    parser.add_argument("--check", type=int, default=200,
+                        help="contours whose spacing error is measured, per row")
+    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads")
+    parser.add_argument("--profile", action="store_true",
+                        help="print a cProfile of the ragged table call")
+    args = parser.parse_args(argv)
+    if args.quick:              # quick values, unless given explicitly
+        given = {a.split("=")[0].lstrip("-").replace("-", "_") for a in (argv or [])
+                 if a.startswith("--")}
+        for key, value in QUICK.items():
+            if key not in given:
+                setattr(args, key, value)
+    return args
+
+
+def main(argv=None) -> list[dict]:
+    args = parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    from fontTools.ttLib import TTFont
+
+    start = time.perf_counter()
+    with TTFont(font_path(), lazy=True) as tt:
+        text = font_text(tt)
+        data = torcharc.io.glyph_contours(tt, text, size=1.0, dtype=F64)
+    read_s = time.perf_counter() - start
+    total = len(data)
+    data = [data[i] for i in spread(total, args.contours)]
+    B = len(data)
+    sizes = np.array([d.num_segments for d in data])
+    M = int(sizes.max())
+    start = time.perf_counter()
+    curve = torcharc.BezierSpline([d.control_points for d in data], degree=2, closed=True)
+    build_s = time.perf_counter() - start
+    chars = len(text) - text.count("\n")
+    print(f"font: {font_path().name}, {chars} characters, {total} contours "
+          f"(read by glyph_contours in {read_s:.2f} s, not timed below)")
+    print(f"batch: {B} contours, {int(sizes.sum()):,} quadratic segments (min "
+          f"{sizes.min()}, median {int(np.median(sizes))}, max {M}), "
+          f"{len(np.unique(sizes))} distinct sizes; ragged BezierSpline built in "
+          f"{build_s:.3f} s; {torch.get_num_threads()} thread(s)")
+    print(f"{N_POINTS} points per contour, float64, target {TARGET:,.0f} points/s\n")
+
+    def subset(k):
+        return spread(B, k)
+
+    def check_of(rows):
+        return rows[spread(len(rows), args.check)]
+
+    results = []
+
+    def report(name, contours, seconds, mb, ts, note=""):
+        full = seconds * B / contours
+        rate = B * N_POINTS / full
+        err = spacing_error(data, ts)
+        row = {"name": name, "contours": contours, "seconds": full, "points_per_s": rate,
+               "vs_target": rate / TARGET, "spacing_error": err, "peak_mb": mb, "note": note}
+        results.append(row)
+        timed = "all" if contours == B else f"{contours}"
+        print(f"{name:<15} {timed:>6} {full:>9.2f} {rate:>12,.0f} {rate / TARGET:>8.4f} "
+              f"{err:>9.1e} {mb:>8.1f}  {note}", flush=True)
+
+    print(f"{'method':<15} {'timed':>6} {'time s':>9} {'points/s':>12} {'x target':>8} "
+          f"{'spacing':>9} {'peak MB':>8}")
+    check = check_of(np.arange(B))
+    for method in ("table", "newton"):
+        seconds, mb, t = ragged_row(curve, method, args.repeat)
+        report(f"ragged {method}", B, seconds, mb, {i: t[i] for i in check.tolist()},
+               "one call")
+    rows = subset(args.loop_contours)
+    seconds, mb, ts = loop_row(data, rows, args.repeat)
+    report("python loop", len(rows), seconds, mb, {i: ts[i] for i in check_of(rows).tolist()},
+           "" if len(rows) == B else "extrapolated from the subset")
+    rows = subset(args.padded_contours)
+    padded, m = padded_batch(data, rows, M)
+    seconds, mb, t = padded_row(padded, m, M, args.repeat)
+    picked = check_of(np.arange(len(rows)))
+    report(f"padded to {M}", len(rows), seconds, mb,
+           {int(rows[j]): t[j] for j in picked.tolist()},
+           "" if len(rows) == B else "extrapolated; peak MB of the subset")
+    try:
+        import svgpathtools  # noqa: F401
+    except ImportError:
+        print("svgpathtools        (not installed: pip install svgpathtools)")
+    else:
+        rows = subset(args.svg_contours)
+        seconds, mb, ts = svg_row(data, rows, args.repeat)
+        report("svgpathtools", len(rows), seconds, mb,
+               {i: ts[i] for i in check_of(rows).tolist()},
+               "" if len(rows) == B else "extrapolated from the subset")
+    print(f"\nspacing: max over {len(check)} contours (per row, of those it timed), by "
+          f"quadrature on each contour alone")
+    if args.profile:
+        for method in ("table", "newton"):
+            print(table_shape(curve, data, check, method))
+        print("\n" + profile_ragged(curve, "table"))
+    return results
+
+
+if __name__ == "__main__":
+    main()
