@@ -99,6 +99,62 @@ def test_ddp_example_runs_as_one_process(tmp_path, monkeypatch):
     assert (tmp_path / "pathnet.pt").is_file() and (tmp_path / "parameters_rank0.pt").is_file()
 
 
+def test_text_outlines(tmp_path, capsys):
+    """Equal-distance dots, letters moved rigidly along the path, a constant-speed trace in
+    glTF: each checked against quadrature (another code path than the table's inversion)."""
+    for module in ("fontTools", "svgelements", "pygltflib", "matplotlib"):
+        pytest.importorskip(module)
+    import pygltflib
+
+    import torcharc
+
+    ex = load("text_outlines")
+    result = ex.main(["--quick", "--output", str(tmp_path)])
+    assert result["contours"] == 4 and result["dots"] > 100          # "arc": a has a hole
+    assert 0 < result["dots_spacing_error"] < 1e-9
+    assert result["along_length_change"] < 1e-12                     # a rigid motion
+    assert all(_is_png(p) and p.parent == tmp_path for p in result["figures"])
+    # The trace moves every path at one speed: s = min(v·τ, L), and s(t) by quadrature
+    # agrees with it.
+    anim = result["animation"]
+    v = float(anim.length.max()) / 4.0
+    expected = torch.minimum(v * anim.tau, anim.length.unsqueeze(-1))
+    torch.testing.assert_close(anim.s, expected, rtol=0, atol=1e-9 * float(anim.length.max()))
+    drawing = ex.read_drawing(ex.logo_path())
+    s = torcharc.arc_length(drawing, anim.t)
+    assert float((s - expected).abs().max()) < 1e-8 * float(anim.length.max())
+    gltf = pygltflib.GLTF2().load(str(result["gltf"]))
+    assert len(gltf.nodes) == 2 * result["paths"] and len(gltf.animations) == 1
+    times = gltf.accessors[gltf.animations[0].samplers[0].input]
+    assert times.count == anim.tau.shape[0] and times.max[0] == pytest.approx(float(anim.tau[-1]))
+    assert "paths traced" in capsys.readouterr().out
+
+
+def test_text_outlines_letters_sit_at_their_advances():
+    """Each letter's midpoint lies on the path at start + pen + advance/2 (arc length by
+    quadrature from the closest point), and its outline keeps its shape."""
+    for module in ("fontTools", "matplotlib"):
+        pytest.importorskip(module)
+    import torcharc
+    from torcharc.geometry import closest_point
+
+    ex = load("text_outlines")
+    word, path = ex.read_word(ex.font_path(), "Ao b"), ex.text_path()
+    assert word.pen.tolist() == pytest.approx(
+        torch.cumsum(word.advance, 0).sub(word.advance).tolist())
+    placed, anchors = ex.place_along(word, path, start=0.7)
+    near = closest_point(path, anchors)
+    assert float(near.distance.max()) < 1e-10
+    s = torcharc.arc_length(path, near.t)
+    torch.testing.assert_close(s, 0.7 + word.pen + word.advance / 2, rtol=0, atol=1e-9)
+    alone = torcharc.BezierSpline.from_packed(word.points, word.offsets, degree=2, closed=True)
+    torch.testing.assert_close(torcharc.arc_length(placed), torcharc.arc_length(alone))
+    # A letter's points keep their distances to its anchor (rotation about the midpoint).
+    mid = torch.stack([word.advance / 2, torch.zeros_like(word.advance)], -1)[word.owner]
+    torch.testing.assert_close((placed.control_points - anchors[word.owner]).norm(dim=-1),
+                               (word.points - mid).norm(dim=-1))
+
+
 @pytest.mark.cuda
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 def test_examples_on_cuda(tmp_path):
