@@ -189,11 +189,14 @@ def test_batch_equals_per_curve(family):
     t = torch.rand(2, 3, 6, dtype=F64, generator=torch.Generator().manual_seed(2))
     out = curve.derivatives(t, 3)
     _, build = family
+    # A reparametrised curve inverts to Newton's tolerance (1e-13 of L), alone or batched:
+    # its derivatives agree to that, amplified by the curve's derivatives.
+    tol = 1e-9 if family is FAMILIES["arc_length_curve"] else 1e-12
     for i in range(2):
         for j in range(3):
             single = build(*(x[i, j] for x in tensors)).derivatives(t[i, j], 3)
             for k in range(4):
-                torch.testing.assert_close(out[k][i, j], single[k], rtol=1e-12, atol=1e-12)
+                torch.testing.assert_close(out[k][i, j], single[k], rtol=tol, atol=tol)
 
 
 def test_derivatives_match_autograd_in_t(family):
