@@ -16,6 +16,7 @@ nav:
   - Conventions (shapes & symbols): conventions.md
   - How it works (arc length): how-it-works.md
   - Motion and animation: motion.md
+  - Text and drawings: text-and-drawings.md
   - Learning with torcharc: learning.md
   - API reference:
       - api/index.md
