@@ -19,13 +19,18 @@ times only the sampling of every contour at 64 points equally spaced in arc leng
 - ``svgpathtools``: ``Path.length``, then ``Path.ilength`` and ``Path.point`` per target, on
   the same quadratic segments (pure Python; a subset, extrapolated).
 
-Columns: wall time (best of ``--repeat``) for the whole font (extrapolated rows say so),
-points per second and its ratio to the target of 1 M points/s, the spacing error
+Columns: wall time and process CPU time (of the run with the best wall time of
+``--repeat``) for the whole font (extrapolated rows say so), points per second of each and
+the wall rate's ratio to the target of 1 M points/s, the spacing error
 ``max_k |s(t_k) - u_k·L| / L`` over a sample of ``--check`` contours (``s`` and ``L`` from
 ``torcharc.arc_length(contour, t, method="quadrature")`` on each contour alone, adaptive
 Gauss–Legendre to 1e-13, another code path than the table's), and the peak memory of the
-timed call: resident memory above its start (the peak is reset through
-``/proc/self/clear_refs`` where Linux allows, else the ``getrusage`` maximum's growth).
+timed call: resident memory above its start (freed memory handed back first with
+``malloc_trim``; the peak reset through ``/proc/self/clear_refs`` where Linux allows, else
+the growth of the ``getrusage`` maximum). On a machine shared with other work the CPU
+time, with ``--threads 1``, is the steadier figure. ``--profile`` adds each method's table
+layout (buckets, knots per segment against what the contours need alone) and a cProfile
+of the ragged table call.
 
     python benchmarks/bench_fonts.py --threads 1           # the whole font (minutes)
     python benchmarks/bench_fonts.py --quick               # a subset (under a minute)
@@ -140,27 +145,43 @@ def spacing_error(data, t_rows: dict[int, torch.Tensor]) -> float:
     return worst
 
 
+class Clock:
+    """Wall and process CPU time of a block (the best of several runs is kept by the caller).
+
+    On a machine shared with other work the CPU time is the steadier figure: with one
+    thread it is the time the computation itself took."""
+
+    def __enter__(self):
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.wall = time.perf_counter() - self.wall
+        self.cpu = time.process_time() - self.cpu
+
+
+def _best(runs: list[tuple[Clock, PeakMemory]]) -> tuple[float, float, float]:
+    clock, mem = min(runs, key=lambda r: r[0].wall)
+    return clock.wall, clock.cpu, mem.mb
+
+
 def ragged_row(curve, method: str, repeat: int):
-    best, out = float("inf"), None
+    runs = []
     for _ in range(repeat):
-        with PeakMemory() as mem:
-            start = time.perf_counter()
+        with PeakMemory() as mem, Clock() as clock:
             out = torcharc.sample_constant_speed(curve, N_POINTS, method=method)
-            elapsed = time.perf_counter() - start
-        best = min(best, elapsed)
-    return best, mem.mb, out.t
+        runs.append((clock, mem))
+    return (*_best(runs), out.t)
 
 
 def loop_row(data, subset: np.ndarray, repeat: int):
     curves = [data[i].curve() for i in subset]
-    best, ts = float("inf"), None
+    runs = []
     for _ in range(repeat):
-        with PeakMemory() as mem:
-            start = time.perf_counter()
+        with PeakMemory() as mem, Clock() as clock:
             ts = [torcharc.sample_constant_speed(c, N_POINTS).t for c in curves]
-            elapsed = time.perf_counter() - start
-        best = min(best, elapsed)
-    return best, mem.mb, dict(zip(subset.tolist(), ts, strict=True))
+        runs.append((clock, mem))
+    return (*_best(runs), dict(zip(subset.tolist(), ts, strict=True)))
 
 
 def padded_batch(data, subset: np.ndarray, M: int):
@@ -176,15 +197,13 @@ def padded_batch(data, subset: np.ndarray, M: int):
 
 
 def padded_row(curve, m: torch.Tensor, M: int, repeat: int):
-    best, t = float("inf"), None
+    runs = []
     for _ in range(repeat):
-        with PeakMemory() as mem:
-            start = time.perf_counter()
+        with PeakMemory() as mem, Clock() as clock:
             out = torcharc.sample_constant_speed(curve, N_POINTS)
             t = (out.t * (M / m).unsqueeze(-1)).clamp(max=1.0)     # the contour's own t
-            elapsed = time.perf_counter() - start
-        best = min(best, elapsed)
-    return best, mem.mb, t
+        runs.append((clock, mem))
+    return (*_best(runs), t)
 
 
 def svg_paths(data, subset: np.ndarray):
@@ -204,24 +223,22 @@ def svg_paths(data, subset: np.ndarray):
 def svg_row(data, subset: np.ndarray, repeat: int):
     paths = svg_paths(data, subset)
     u = np.linspace(0, 1, N_POINTS)
-    best, params = float("inf"), None
+    runs = []
     for _ in range(repeat):
-        with PeakMemory() as mem:
-            start = time.perf_counter()
+        with PeakMemory() as mem, Clock() as clock:
             params, points = [], []
             for path in paths:
                 L = path.length()
                 T = [path.ilength(x * L) for x in u]
                 points.append([path.point(x) for x in T])
                 params.append(T)
-            elapsed = time.perf_counter() - start
-        best = min(best, elapsed)
+        runs.append((clock, mem))
     # svgpathtools' T runs over the path by segment length; torcharc's t by segment index.
     ts = {}
     for i, path, T in zip(subset.tolist(), paths, params, strict=True):
         m = len(path)
         ts[i] = torch.tensor([(k + x) / m for k, x in map(path.T2t, T)], dtype=F64)
-    return best, mem.mb, ts
+    return (*_best(runs), ts)
 
 
 def profile_ragged(curve, method: str, top: int = 25) -> str:
@@ -262,7 +279,8 @@ def table_shape(curve, data, check: np.ndarray, method) -> str:
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true",
-                        help="a subset of the font and small subsets for the slow rows")
+                        help="a subset in under a minute: " + " ".join(
+                            f"--{k.replace('_', '-')} {v}" for k, v in QUICK.items()))
     parser.add_argument("--contours", type=int, default=None,
                         help="use this many contours, evenly spread over the font (default all)")
     parser.add_argument("--loop-contours", type=int, default=500)
@@ -274,14 +292,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads")
     parser.add_argument("--profile", action="store_true",
                         help="print a cProfile of the ragged table call")
-    args = parser.parse_args(argv)
-    if args.quick:              # quick values, unless given explicitly
-        given = {a.split("=")[0].lstrip("-").replace("-", "_") for a in (argv or [])
-                 if a.startswith("--")}
-        for key, value in QUICK.items():
-            if key not in given:
-                setattr(args, key, value)
-    return args
+    if parser.parse_known_args(argv)[0].quick:     # explicit options still win
+        parser.set_defaults(**QUICK)
+    return parser.parse_args(argv)
 
 
 def main(argv=None) -> list[dict]:
@@ -320,33 +333,35 @@ def main(argv=None) -> list[dict]:
 
     results = []
 
-    def report(name, contours, seconds, mb, ts, note=""):
-        full = seconds * B / contours
-        rate = B * N_POINTS / full
+    def report(name, contours, seconds, cpu, mb, ts, note=""):
+        full, full_cpu = seconds * B / contours, cpu * B / contours
+        rate, rate_cpu = B * N_POINTS / full, B * N_POINTS / full_cpu
         err = spacing_error(data, ts)
-        row = {"name": name, "contours": contours, "seconds": full, "points_per_s": rate,
-               "vs_target": rate / TARGET, "spacing_error": err, "peak_mb": mb, "note": note}
+        row = {"name": name, "contours": contours, "seconds": full, "cpu_seconds": full_cpu,
+               "points_per_s": rate, "points_per_cpu_s": rate_cpu, "vs_target": rate / TARGET,
+               "spacing_error": err, "peak_mb": mb, "note": note}
         results.append(row)
         timed = "all" if contours == B else f"{contours}"
-        print(f"{name:<15} {timed:>6} {full:>9.2f} {rate:>12,.0f} {rate / TARGET:>8.4f} "
-              f"{err:>9.1e} {mb:>8.1f}  {note}", flush=True)
+        print(f"{name:<15} {timed:>6} {full:>9.2f} {full_cpu:>9.2f} {rate:>11,.0f} "
+              f"{rate_cpu:>11,.0f} {rate / TARGET:>8.4f} {err:>9.1e} {mb:>8.1f}  {note}",
+              flush=True)
 
-    print(f"{'method':<15} {'timed':>6} {'time s':>9} {'points/s':>12} {'x target':>8} "
-          f"{'spacing':>9} {'peak MB':>8}")
+    print(f"{'method':<15} {'timed':>6} {'wall s':>9} {'cpu s':>9} {'points/s':>11} "
+          f"{'per cpu-s':>11} {'x target':>8} {'spacing':>9} {'peak MB':>8}")
     check = check_of(np.arange(B))
     for method in ("table", "newton"):
-        seconds, mb, t = ragged_row(curve, method, args.repeat)
-        report(f"ragged {method}", B, seconds, mb, {i: t[i] for i in check.tolist()},
+        seconds, cpu, mb, t = ragged_row(curve, method, args.repeat)
+        report(f"ragged {method}", B, seconds, cpu, mb, {i: t[i] for i in check.tolist()},
                "one call")
     rows = subset(args.loop_contours)
-    seconds, mb, ts = loop_row(data, rows, args.repeat)
-    report("python loop", len(rows), seconds, mb, {i: ts[i] for i in check_of(rows).tolist()},
+    seconds, cpu, mb, ts = loop_row(data, rows, args.repeat)
+    report("python loop", len(rows), seconds, cpu, mb, {i: ts[i] for i in check_of(rows).tolist()},
            "" if len(rows) == B else "extrapolated from the subset")
     rows = subset(args.padded_contours)
     padded, m = padded_batch(data, rows, M)
-    seconds, mb, t = padded_row(padded, m, M, args.repeat)
+    seconds, cpu, mb, t = padded_row(padded, m, M, args.repeat)
     picked = check_of(np.arange(len(rows)))
-    report(f"padded to {M}", len(rows), seconds, mb,
+    report(f"padded to {M}", len(rows), seconds, cpu, mb,
            {int(rows[j]): t[j] for j in picked.tolist()},
            "" if len(rows) == B else "extrapolated; peak MB of the subset")
     try:
@@ -355,8 +370,8 @@ def main(argv=None) -> list[dict]:
         print("svgpathtools        (not installed: pip install svgpathtools)")
     else:
         rows = subset(args.svg_contours)
-        seconds, mb, ts = svg_row(data, rows, args.repeat)
-        report("svgpathtools", len(rows), seconds, mb,
+        seconds, cpu, mb, ts = svg_row(data, rows, args.repeat)
+        report("svgpathtools", len(rows), seconds, cpu, mb,
                {i: ts[i] for i in check_of(rows).tolist()},
                "" if len(rows) == B else "extrapolated from the subset")
     print(f"\nspacing: max over {len(check)} contours (per row, of those it timed), by "
