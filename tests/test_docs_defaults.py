@@ -156,3 +156,21 @@ def test_number_reads_the_pages_notation():
     assert number("two") == 2
     with pytest.raises(ValueError, match="could not convert"):
         number("about")
+
+
+def test_learning_quotes_the_measured_accuracy_of_a_size_64_table():
+    """docs/learning.md quotes the spacing error of Table(size=64) on random splines."""
+    from torcharc import methods
+
+    text = " ".join((DOCS / "learning.md").read_text(encoding="utf-8").split())
+    quoted = re.search(r"median of ([\d.e-]+) of the length and at worst by ([\d.e-]+)", text)
+    assert quoted, "learning.md no longer quotes the size=64 table's accuracy"
+    median, worst = (float(x) for x in quoted.groups())
+    c = torch.randn(64, 25, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    curve = torcharc.BezierSpline(c, degree=3)
+    u = torch.linspace(0, 1, 1001, dtype=torch.float64)
+    t = torcharc.invert(curve, u, normalized=True, method=methods.Table(size=64))
+    L = torcharc.arc_length(curve)
+    err = ((torcharc.arc_length(curve, t) - u * L[:, None]).abs() / L[:, None]).amax(-1)
+    assert abs(float(err.median()) / median - 1) < 0.1
+    assert abs(float(err.max()) / worst - 1) < 0.1
