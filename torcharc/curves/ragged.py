@@ -314,7 +314,7 @@ class RaggedCurve(Curve):
         parts = []
         for rows, curve in self.buckets():
             tk = t if t.ndim == 1 else t.index_select(-2, rows)
-            parts.append(curve._derivatives(tk, order))
+            parts.append(curve.derivatives(tk, order))
         return [self.combine([p[j] for p in parts], -3) for j in range(order + 1)]
 
     def extra_repr(self) -> str:
