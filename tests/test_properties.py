@@ -37,9 +37,10 @@ from torcharc.arclength.table import default_table_tol
 F64 = torch.float64
 F32 = torch.float32
 
-#: Examples per test in each profile: (default, slow).
+#: Examples per test, as a multiple of each test's count, by profile (``TORCHARC_EXAMPLES``
+#: overrides it).
 _EXAMPLES = {"properties": 1, "dev": 4, "slow": 25}
-_FACTOR = _EXAMPLES.get(PROPERTY_PROFILE, 1)
+_FACTOR = int(os.environ.get("TORCHARC_EXAMPLES", _EXAMPLES.get(PROPERTY_PROFILE, 1)))
 
 
 #: Spacing error ``max |s_ref(t(u)) - u·L| / L`` each inversion method promises (float64).
@@ -241,14 +242,16 @@ DEGENERACIES = ("repeat", "coincident", "collinear", "nudge", "on_neighbour")
 
 
 @st.composite
-def coordinates(draw, n: int, D: int, scale: float) -> np.ndarray:
+def coordinates(draw, n: int, D: int, scale: float, coincident: bool = True) -> np.ndarray:
     """``(n, D)`` points: a small integer grid (exact coincidences and collinearities) or
-    thousandths, then a few degeneracies, times ``scale`` plus an offset."""
+    thousandths, then a few degeneracies (all points on one only if ``coincident``), times
+    ``scale`` plus an offset."""
     if draw(st.booleans()):
         a = draw(hnp.arrays(np.int64, (n, D), elements=st.integers(-4, 4))).astype(np.float64)
     else:
         a = draw(hnp.arrays(np.int64, (n, D), elements=st.integers(-1000, 1000))) / 1000.0
-    ops = draw(st.lists(st.tuples(st.sampled_from(DEGENERACIES), st.integers(0, n - 1),
+    kinds = DEGENERACIES if coincident else tuple(d for d in DEGENERACIES if d != "coincident")
+    ops = draw(st.lists(st.tuples(st.sampled_from(kinds), st.integers(0, n - 1),
                                   st.integers(3, 12)), max_size=3))
     for op, i, k in ops:
         j = (i + 1) % n
@@ -361,7 +364,11 @@ def curve_data(draw, family: str, structure: dict) -> dict:
                 "tangents": draw(coordinates(n, D, scale))}
     if family == "bspline":
         n, D = structure["count"], structure["dim"]
-        out = {"points": draw(coordinates(n, D, scale))}
+        # A B-spline of coincident points has its own test (its speed is rounding noise).
+        pts = draw(coordinates(n, D, scale, coincident=False))
+        if (pts == pts[:1]).all():
+            pts[-1, 0] += scale
+        out = {"points": pts}
         if structure["rational"]:
             w = draw(hnp.arrays(np.int64, (n,), elements=st.integers(-3, 3)))
             out["weights"] = 2.0 ** w.astype(np.float64)
@@ -443,6 +450,10 @@ def _joint_line(m: int = 47, k: int = 12) -> Case:
 #: Defect 3: a line of 47 unit quadratics, segment 12's control point on its start; k/m
 #: rounds below 12 and the joint is evaluated on the wrong piece (the ODE never returns).
 JOINT_LINE = _joint_line()
+#: Defect 3: two straight quadratics, each with its control point on its start, so the speed
+#: is 0 at the joint t = 1/2 (exact in binary).
+ZERO_SPEED_JOINT = _points_case("bezier_spline", {"degree": 2, "segments": 2, "dim": 2},
+                                [[0., 0.], [0., 0.], [1., 0.], [1., 0.], [2., 0.]])
 #: Defect 9: a zero-length first segment.
 ZERO_FIRST_SEGMENT = _points_case("bezier_spline", {"degree": 3, "segments": 2, "dim": 2},
                                   [[0., 0.], [0., 0.], [0., 0.], [0., 0.], [1., 2.], [3., 2.],
@@ -571,6 +582,7 @@ def test_lengths_match_reference(case, method):
 @examples(6)
 @given(case=cases())
 @example(case=ZERO_SPEED_LINES)
+@example(case=ZERO_SPEED_JOINT)
 def test_invert_is_monotone_with_exact_ends(case, method):
     """``t(u)`` is finite, non-decreasing, ``t(0) = 0`` and ``t(1) = 1`` exactly (``t = u``
     on a curve whose length evaluates to exactly 0)."""
@@ -623,6 +635,7 @@ def test_newton_converges(case):
 
 @examples(6)
 @given(case=cases())
+@example(case=ZERO_SPEED_JOINT)
 def test_ode_meets_its_tolerance(case):
     """The ODE's spacing error at its defaults is at most 1e-7 (float64)."""
     t = invert(case, "ode", targets())
@@ -722,14 +735,12 @@ def test_float32(case, method):
     t = invert(case, method, u, dtype=F32)
     rows = case.flat(t)
     assert np.isfinite(rows).all()
+    assert (rows[:, 0] == 0).all() and (rows[:, -1] == 1).all(), rows[:, [0, -1]]
+    assert (np.diff(rows, axis=-1) >= 0).all()
     refs = case.references(F32)
     good = _well_conditioned(case, refs)
     errors = spacing_errors(case, t, u.to(F64).numpy(), dtype=F32)
-    for row, ref, ok, err in zip(rows, refs, good, errors, strict=True):
-        if ref.length == 0.0:
-            continue
-        assert row[0] == 0.0 and row[-1] == 1.0, (row[0], row[-1])
-        assert (np.diff(row) >= 0).all()
+    for ok, err in zip(good, errors, strict=True):
         if ok:
             assert err <= FLOAT32, err
 
@@ -758,3 +769,32 @@ def test_float32_collapsing_curves_stay_finite(case, method, shrink):
     t = case.flat(samples.t)
     assert np.isfinite(t).all() and torch.isfinite(samples.points).all()
     assert (t[:, 0] == 0).all() and (t[:, -1] == 1).all() and (np.diff(t, axis=-1) >= 0).all()
+
+
+# ---------------------------------------------------------------------------- a point
+POINT_BSPLINE = np.full((3, 2), 10.0)
+
+
+@pytest.mark.parametrize("method", [
+    "quadrature", "table",
+    pytest.param("ode", marks=known("every solve bounded (defect 3): the ODE length of a "
+                                    "B-spline of coincident points (speed = rounding noise) "
+                                    "does not return"))])
+@examples(3)
+@given(points=coordinates(7, 2, 1.0).map(lambda p: np.broadcast_to(p[:1], p.shape).copy()),
+       scale=scales(), degree=st.integers(1, 4))
+@example(points=np.full((7, 2), 0.3), scale=1.0, degree=3)
+@example(points=POINT_BSPLINE, scale=1.0, degree=2)
+def test_bspline_of_coincident_points_is_a_cheap_point(points, scale, degree, method):
+    """A B-spline whose control points coincide is a point (its evaluated speed is rounding
+    noise): its length is rounding-level small, returned quickly and without warnings."""
+    import warnings
+
+    pts = torch.as_tensor(points * scale, dtype=F64)
+    curve = torcharc.BSpline(pts, degree=min(degree, pts.shape[0] - 1))
+    bound = 64 * torch.finfo(F64).eps * float(pts.abs().max())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with time_limit(f"arc_length(method={method!r}) of a point", 5.0):
+            L = float(torcharc.arc_length(curve, method=method))
+    assert 0.0 <= L <= bound, (method, L, bound)
