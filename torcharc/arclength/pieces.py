@@ -67,31 +67,53 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
     return edges
 
 
+def _inside(lo: Tensor, hi: Tensor) -> Tensor:
+    """A few units in the last place left of ``hi`` (not below ``lo``): still on the piece
+    (the curve evaluates a joint on the piece to its right)."""
+    inside = hi
+    for _ in range(4):
+        inside = torch.nextafter(inside, lo)
+    return torch.maximum(inside, lo)
+
+
 def _slow_points(curve, edges: Tensor) -> Tensor | None:
     """One split point per piece ``(*batch, P)`` (a piece's start where it needs none), or
     ``None`` if no piece of the batch needs one."""
     lo, hi = edges[..., :-1], edges[..., 1:]
     frac = torch.linspace(0.0, 1.0, _SAMPLES + 2, dtype=edges.dtype, device=edges.device)
     grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
+    grid = torch.cat([grid[..., :-1], _inside(lo, hi).unsqueeze(-1)], -1)
     lead = grid.shape[:-2]
-    vel = curve.velocity(grid.reshape(*lead, grid.shape[-2] * grid.shape[-1]))
-    speed = vel.norm(dim=-1).reshape(grid.shape)
+    _, d1, d2 = curve.derivatives(grid.reshape(*lead, grid.shape[-2] * grid.shape[-1]), 2)
+    d1, d2 = d1.reshape(*grid.shape, -1), d2.reshape(*grid.shape, -1)
+    speed = d1.norm(dim=-1)
+    rise = (d1 * d2).sum(-1)                                            # (1/2) d|P'|^2/dt
     vmax = speed.amax(-1)
-    # The slowest interior local minimum of the samples (a speed falling towards the piece's
-    # end is no kink: the piece already ends there).
-    interior = speed[..., 1:-1]
-    local = (interior <= speed[..., :-2]) & (interior <= speed[..., 2:])
-    vmin, i = torch.where(local, interior, torch.full_like(interior, torch.inf)).min(-1)
-    # Only a minimum sampled below four times the threshold can hide one under it (a cusp
-    # between samples leaves them ~6 % of the fastest): the others need no search.
-    candidate = (vmin < 4 * SLOW_FRACTION * vmax) & (hi > lo)
-    if not bool(candidate.any()):
-        return None
-    # Bracket the minimum between its neighbouring samples, then Newton with bisection.
+    # Candidates: interior samples below both neighbours, and an end from which the speed
+    # falls into the piece and rises again before the next sample (a minimum between them;
+    # a speed that falls towards an end is no kink: the piece already ends there).
+    mid = speed[..., 1:-1]
+    local = (mid <= speed[..., :-2]) & (mid <= speed[..., 2:])
+    first = (rise[..., 0] < 0) & (speed[..., 1] >= speed[..., 0])
+    last = (rise[..., -1] > 0) & (speed[..., -2] >= speed[..., -1])
+    vmin, i = torch.where(local, mid, torch.full_like(mid, torch.inf)).min(-1)
     i = i + 1
-    a = torch.gather(grid, -1, (i - 1).unsqueeze(-1)).squeeze(-1)
-    b = torch.gather(grid, -1, (i + 1).unsqueeze(-1)).squeeze(-1)
-    x = torch.gather(grid, -1, i.unsqueeze(-1)).squeeze(-1)
+    # An interior minimum sampled above four times the threshold hides none below it (a
+    # cusp between samples leaves them ~6 % of the fastest): it is not searched.
+    live = (hi > lo).unsqueeze(-1)
+    n = grid.shape[-1]
+    # Three searches per piece, side by side: the slowest interior local minimum and each
+    # flagged end, each from its sample, bracketed by the samples next to it.
+    start = torch.stack([i, torch.zeros_like(i), torch.full_like(i, n - 1)], -1)
+    search = torch.stack([vmin < 4 * SLOW_FRACTION * vmax, first, last], -1) & live
+    if not bool(search.any()):
+        return None
+    vmax = vmax.unsqueeze(-1)
+    a = torch.gather(grid, -1, (start - 1).clamp(0, n - 1))
+    b = torch.gather(grid, -1, (start + 1).clamp(0, n - 1))
+    x = torch.gather(grid, -1, start)
+    shape = x.shape
+    a, b, x = (y.reshape(*lead, -1) for y in (a, b, x))
     for _ in range(_NEWTON_STEPS):
         _, d1, d2, d3 = curve.derivatives(x, 3)
         g = (d1 * d2).sum(-1)                                           # (1/2) d|P'|^2/dt
@@ -104,11 +126,16 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
         ok = (dg > 0) & (newton >= a) & (newton <= b)     # converged: newton == a or b
         x = torch.where(ok, newton, 0.5 * (a + b))
     # A cusp between two samples shows only after the search (the samples next to it can be
-    # 6 % of the fastest): judge the minimum found. A minimum at the piece's end is no kink.
-    v_x = curve.velocity(x).norm(dim=-1)
-    margin = 1e-9 * (hi - lo)
-    inside = (x - lo > margin) & (hi - x > margin)
-    slow = (torch.minimum(vmin, v_x) < SLOW_FRACTION * vmax) & candidate & inside
+    # 6 % of the fastest): judge the minima found. One at the piece's end is no kink.
+    v_x = curve.velocity(x).norm(dim=-1).reshape(shape)
+    x = x.reshape(shape)
+    lo3, hi3 = lo.unsqueeze(-1), hi.unsqueeze(-1)
+    margin = 1e-9 * (hi3 - lo3)
+    inside = (x - lo3 > margin) & (hi3 - x > margin)
+    slow = (v_x < SLOW_FRACTION * vmax) & search & inside
     if not bool(slow.any()):
         return None
-    return torch.where(slow, x, lo)
+    # The slowest of them splits the piece this round (the pieces are searched again).
+    pick = torch.where(slow, v_x, torch.full_like(v_x, torch.inf)).argmin(-1, keepdim=True)
+    found = slow.any(-1)
+    return torch.where(found, torch.gather(x, -1, pick).squeeze(-1), lo)

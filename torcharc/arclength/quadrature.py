@@ -9,18 +9,40 @@ go where *its* speed needs them.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 
 import torch
 
 from .gauss import interval_lengths
+from .pieces import piece_grid
 from .subdivide import subdivide
 
 Tensor = torch.Tensor
 
 DEFAULT_NODES = 8
 MAX_ROUNDS = 40
+# The length's error budget never goes below this many units in the last place of the
+# curve's coordinates: a curve whose length is at their rounding level (a point written with
+# rounding noise, a float32 curve shrunk next to nothing far from the origin) has speeds
+# that are noise, which no refinement makes converge.
+_FLOOR_ULPS = 16
+
+
+def underflows(length: Tensor) -> Tensor:
+    """Where a length is too short for its speeds: ``‖P'‖² < 16·tiny`` underflows into the
+    subnormals (float32: lengths below ~4e-19), so the speeds, and any refinement of them,
+    are rounding noise. Such curves keep their first measurement."""
+    return length.abs() < 4 * math.sqrt(torch.finfo(length.dtype).tiny)
+
+
+def coordinate_scale(curve, edges: Tensor) -> Tensor:
+    """``max |P|`` over every coordinate of 4 points per piece, ``(*batch, 1)``, detached:
+    the scale at which the curve's coordinates, and so its distances, are rounded."""
+    with torch.no_grad():
+        pts = curve(piece_grid(edges, 4))
+        return pts.abs().amax(-1).amax(-1, keepdim=True)
 
 
 def default_tol(dtype: torch.dtype) -> float:
@@ -66,26 +88,31 @@ def adaptive_intervals(curve, edges: Tensor, *, tol: float | None = None,
     Args:
         curve: the curve.
         edges: piece edges ``(*batch, P + 1)`` (see `piece_edges`).
-        tol: relative tolerance on each curve's total length (default per dtype).
+        tol: relative tolerance on each curve's total length (default per dtype); the
+            budget is ``tol·L + 16·eps·max|P|``, which matters only for a length near the
+            rounding level of the coordinates.
         nodes: ``n`` of the ``n``/``2n`` Gauss–Legendre pair.
         max_intervals: cap on intervals per curve; reaching it warns.
     """
     tol = default_tol(curve.dtype) if tol is None else float(tol)
     lo, hi = edges[..., :-1].detach(), edges[..., 1:].detach()
+    floor = _FLOOR_ULPS * torch.finfo(curve.dtype).eps * coordinate_scale(curve, edges)
     length, error = _rule_pair(curve, lo, hi, nodes)
+    lost = underflows(length.detach().sum(-1, keepdim=True))
+    floor = torch.where(lost, torch.full_like(floor, torch.inf), floor)
     # One predicted layout first: the n-point rule's error falls as h^(2n), so the first
     # estimates say how many parts each piece needs (a few bisection rounds in one step);
     # the bisections below then fix whatever the prediction missed.
     total = length.detach().sum(-1, keepdim=True).abs()
-    if lo.shape[-1] and not bool((error.sum(-1, keepdim=True) <= tol * total).all()):
-        share = tol * total / lo.shape[-1]
+    if lo.shape[-1] and not bool((error.sum(-1, keepdim=True) <= tol * total + floor).all()):
+        share = (tol * total + floor) / lo.shape[-1]
         knots = subdivide(torch.cat([lo, hi[..., -1:]], -1), error, share, max_intervals,
                           order=2 * nodes)
         lo, hi = knots[..., :-1], knots[..., 1:]
         length, error = _rule_pair(curve, lo, hi, nodes)
     for _ in range(MAX_ROUNDS):
         total = length.detach().sum(-1, keepdim=True).abs()
-        budget = tol * total
+        budget = tol * total + floor
         if bool((error.sum(-1, keepdim=True) <= budget).all()):
             break
         count = lo.shape[-1]

@@ -33,7 +33,7 @@ from .._validation import as_float_tensor, check_choice, check_device, check_pos
 from .brackets import bracket
 from .gauss import gauss_legendre, speed_at_intervals
 from .pieces import piece_edges, piece_grid
-from .quadrature import Intervals, adaptive_intervals
+from .quadrature import Intervals, adaptive_intervals, coordinate_scale, underflows
 from .quadrature import default_tol as default_quadrature_tol
 from .subdivide import subdivide
 
@@ -52,6 +52,9 @@ _CHECK_POINTS = 7
 # Each interval's estimated error must stay under this fraction of tol·L: the samples may
 # miss the peak by a few per cent, and the knots' s_k carry their own (tiny) error.
 _MARGIN = 0.8
+# No interval's error budget goes below this many units in the last place of the curve's
+# coordinates (its `resolution`): distances finer than that are rounding noise.
+_RESOLUTION_ULPS = 0.5
 # n of the n/2n pair of the adaptive quadrature behind s_k: local integrals then take 2n = 8.
 _QUADRATURE_NODES = 4
 _MAX_ROUNDS = 30
@@ -216,6 +219,9 @@ class ArcLengthTable(nn.Module):
         s: arc length at the knots ``(*batch, K)``, from 0 to ``L``.
         speed: ``‖P'(t_k)‖`` ``(*batch, K)`` (at a joint, the speed of the piece to its right).
         length: ``L`` ``(*batch,)``.
+        resolution: ``½·eps·max|P|`` ``(*batch,)``, the distance the curve's coordinates
+            resolve: no interval's error budget goes below it (a curve whose length is near
+            it, such as a float32 curve collapsing far from the origin, keeps a coarse table).
 
     Raises:
         TypeError: ``curve`` is not a Curve.
@@ -259,6 +265,9 @@ class ArcLengthTable(nn.Module):
         self.tol = tol
         edges = piece_edges(curve, split_slow=(mode == "integrated"))
         pieces = edges.shape[-1] - 1
+        resolution = (_RESOLUTION_ULPS * torch.finfo(curve.dtype).eps
+                      * coordinate_scale(curve, edges)).squeeze(-1)
+        self.register_buffer("resolution", resolution)
         if size is None:
             size = 8 * pieces if mode == "integrated" else 200
         knots = piece_grid(edges, max(1, math.ceil(size / pieces)))
@@ -435,7 +444,9 @@ class ArcLengthTable(nn.Module):
         h, err, v0, v1 = self._measure(lo, hi)
         resized = False
         for _ in range(_MAX_ROUNDS):
-            budget = _MARGIN * tol * h.sum(-1, keepdim=True).abs()
+            L = h.sum(-1, keepdim=True)
+            budget = torch.maximum(_MARGIN * tol * L.abs(), self.resolution.unsqueeze(-1))
+            budget = torch.where(underflows(L), torch.full_like(budget, torch.inf), budget)
             k = int((err > budget).sum(-1).max().item())
             count = lo.shape[-1]
             if k == 0:
@@ -555,9 +566,9 @@ class ArcLengthTable(nn.Module):
             scale = None
         else:
             x, guide = self._queries("s", s, L)
-            inv = 1 / torch.where(positive, L, torch.ones_like(L))
-            u = x * inv.unsqueeze(-1)
-            scale = inv
+            safe = torch.where(positive, L, torch.ones_like(L))
+            u = x / safe.unsqueeze(-1)                  # exactly 1 at s = L
+            scale = 1 / safe
             if guide is not None and not bool(positive.all()):
                 guide = None                    # s -> u needs every L > 0
         t = self._t_of_u(u, guide, scale)

@@ -17,7 +17,7 @@ import torch
 
 from .._math import blocks, safe_norm
 from ..arclength.pieces import piece_edges
-from ..arclength.quadrature import adaptive_intervals
+from ..arclength.quadrature import adaptive_intervals, underflows
 from .implicit import attach_implicit_gradient
 
 Tensor = torch.Tensor
@@ -25,6 +25,8 @@ Tensor = torch.Tensor
 # A Newton step from residual f lands at about ½|v'|(f/v)²: the query is done after it when
 # that is below tol·L / _PREDICTION_MARGIN (no further evaluation).
 _PREDICTION_MARGIN = 16
+# A length within this many times the table's resolution is rounding noise.
+_PRECISION_ENDS = 64
 
 
 def default_newton_tol(dtype: torch.dtype) -> float:
@@ -43,6 +45,11 @@ def newton_invert(curve, s: Tensor, table, tol: float | None = None,
         tol: relative residual to reach (default per dtype, see `default_newton_tol`).
         max_iterations: bound on the iterations; a query still unconverged then keeps its
             last iterate (inside its bracket, which every step keeps or shrinks).
+
+    A curve whose length is within 64 times the table's
+    [`resolution`][torcharc.ArcLengthTable] (half an ulp of its coordinates) is lost in their
+    rounding, and one whose squared speeds underflow (float32: shorter than ~4e-19) has
+    speeds that are noise: either keeps the table's answer.
     """
     tol = default_newton_tol(s.dtype) if tol is None else float(tol)
     quadrature = table.quadrature
@@ -75,12 +82,17 @@ def _solve(curve, quadrature, table, L: Tensor, s_d: Tensor, tol: float,
     # The table's Hermite estimate on the interval just found: the start, ~tol·L from t*.
     t = table.t_in_interval(idx, s_d).clamp(lo, hi)
     eps = torch.finfo(t.dtype).eps
-    budget = tol * L
+    # Residuals below the table's resolution (half an ulp of the coordinates) are noise; a
+    # curve only a few times longer than it is a point written with rounding noise, whose
+    # speeds no iteration can trust: it keeps the table's (monotone) answer.
+    resolution = table.resolution.unsqueeze(-1)
+    budget = torch.maximum(tol * L, resolution)
+    lost = (L <= _PRECISION_ENDS * resolution) | underflows(L)
     # A target on a knot (to rounding) is that knot: at a cusp, where ‖P'‖ = 0, Newton
     # would only creep towards it. So are the ends.
     close = 4 * eps * L
     on_lo, on_hi = (s_d - s_lo).abs() <= close, (s_hi - s_d).abs() <= close
-    done = on_lo | on_hi | (s_d <= 0) | (s_d >= L)
+    done = on_lo | on_hi | (s_d <= 0) | (s_d >= L) | lost
     for _ in range(max_iterations):
         # Iterate on the columns where some curve's query has not converged.
         open_ = ~done
