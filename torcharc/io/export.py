@@ -438,7 +438,7 @@ def load_control_points(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
       the order their ids first appear.
     - ``.json``: nested lists ``(n, D)`` or ``(B, n, D)`` of numbers (curves of different
       sizes: a list of ``(n_b, D)`` lists), or an object with
-      ``"points"`` and optional [`POINTS_OPTIONS`][torcharc.io.export.POINTS_OPTIONS]
+      ``"points"`` and the optional keys of ``POINTS_OPTIONS``
       (``"curve"``, ``"alpha"``, ``"closed"``, ``"degree"``), each of its JSON type.
 
     Args:
