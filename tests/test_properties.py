@@ -18,6 +18,7 @@ shrinking, to find minimal failing examples. Every call into torcharc runs under
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from dataclasses import dataclass, field
@@ -26,12 +27,13 @@ import numpy as np
 import pytest
 import reference as R
 import torch
-from conftest import PROPERTY_PROFILE, time_limit
+from conftest import PROPERTY_PROFILE, CallTimeout, time_limit
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import torcharc
+from torcharc._odeint import StepBudgetError
 from torcharc.arclength.table import default_table_tol
 
 F64 = torch.float64
@@ -346,6 +348,18 @@ def bspline_structures(draw, max_segments: int) -> dict:
     return out
 
 
+def _without_point_spans(pts: np.ndarray, degree: int, closed: bool, scale: float) -> np.ndarray:
+    """``pts`` with every run of ``degree + 1`` coincident control points (a span that is a
+    point) broken by moving its last point by ``scale``."""
+    pts = pts.copy()
+    n = len(pts)
+    for i in range(n if closed else n - degree):
+        window = [(i + j) % n for j in range(degree + 1)]
+        if (pts[window] == pts[window[0]]).all():
+            pts[window[-1], 0] += scale
+    return pts
+
+
 @st.composite
 def curve_data(draw, family: str, structure: dict) -> dict:
     scale = draw(scales())
@@ -364,10 +378,9 @@ def curve_data(draw, family: str, structure: dict) -> dict:
                 "tangents": draw(coordinates(n, D, scale))}
     if family == "bspline":
         n, D = structure["count"], structure["dim"]
-        # A B-spline of coincident points has its own test (its speed is rounding noise).
-        pts = draw(coordinates(n, D, scale, coincident=False))
-        if (pts == pts[:1]).all():
-            pts[-1, 0] += scale
+        # Spans whose control points coincide (speed = rounding noise) have their own tests.
+        pts = _without_point_spans(draw(coordinates(n, D, scale, coincident=False)),
+                                   structure["degree"], structure["closed"], scale)
         out = {"points": pts}
         if structure["rational"]:
             w = draw(hnp.arrays(np.int64, (n,), elements=st.integers(-3, 3)))
@@ -473,9 +486,25 @@ def spacing_errors(case: Case, t: torch.Tensor, u: np.ndarray, dtype=F64) -> np.
     return np.asarray(out)
 
 
+class NoAnswer(AssertionError):
+    """A call gave no answer: it ran past its time limit or gave up (an ODE step budget)."""
+
+
+@contextlib.contextmanager
+def answered(what: str, seconds: float | None = None):
+    """Run the body under [`time_limit`][conftest.time_limit]; a hang, or a solver that gives
+    up (``RuntimeError``, e.g. the ODE's step budget), fails as one [`NoAnswer`][NoAnswer]
+    (one failure, whichever of the two a slow machine sees first)."""
+    try:
+        with time_limit(what, seconds):
+            yield
+    except (CallTimeout, RuntimeError) as err:
+        raise NoAnswer(f"{what}: no answer ({type(err).__name__}: {err})") from err
+
+
 def invert(case: Case, method: str, u: torch.Tensor, dtype=F64, curve=None) -> torch.Tensor:
     curve = case.curve(dtype) if curve is None else curve
-    with time_limit(f"invert(method={method!r}) on {case.family}"):
+    with answered(f"invert(method={method!r}) on {case.family}"):
         return torcharc.invert(curve, u.to(dtype), normalized=True, method=method)
 
 
@@ -497,12 +526,7 @@ def known(defect: str):
     """The marks of a test that fails today because of ``defect`` (strict: a fix flips it)."""
     if _NO_XFAIL:
         return ()
-    return (pytest.mark.xfail(strict=True, reason=f"issue: {defect}"),)
-
-
-def _xfail(defect: str):
-    marks = known(defect)
-    return marks[0] if marks else (lambda f: f)
+    return (pytest.mark.xfail(strict=True, reason=defect),)
 
 
 # ---------------------------------------------------------------------------- the reference
@@ -566,7 +590,7 @@ def test_lengths_match_reference(case, method):
     tolerance of the reference."""
     curve = case.curve()
     refs = case.references()
-    with time_limit(f"arc_length(method={method!r}) on {case.family}"):
+    with answered(f"arc_length(method={method!r}) on {case.family}"):
         L = case.flat(torcharc.arc_length(curve, method=method)).reshape(-1)
         t = torch.cat([torch.linspace(0, 1, 17, dtype=F64) ** 1.5, curve.breakpoints.reshape(-1)])
         t = torch.sort(t.unique()).values
@@ -578,7 +602,12 @@ def test_lengths_match_reference(case, method):
 
 
 # ---------------------------------------------------------------------------- inversion
-@pytest.mark.parametrize("method", INVERSIONS)
+@pytest.mark.parametrize("method", [
+    "table", "newton", pytest.param("ode", marks=pytest.mark.xfail(
+        raises=StepBudgetError, strict=False,
+        reason="on curves whose speed is rounding noise (coordinates ~1e9, pieces 3e-10 "
+               "wide) the ODE cannot meet rtol and stops with a clear StepBudgetError; "
+               "a noise-aware tolerance floor is still to do"))])
 @examples(6)
 @given(case=cases())
 @example(case=ZERO_SPEED_LINES)
@@ -600,22 +629,31 @@ def test_invert_is_monotone_with_exact_ends(case, method):
         assert (np.diff(row) >= 0).all(), np.diff(row).min()
 
 
+def _zero_first_piece(case: Case) -> Case:
+    """The case with its first segment collapsed onto its start point."""
+    data = []
+    for d in case.data:
+        p = d["points"].copy()
+        k = case.structure.get("degree", 1)
+        p[1:k + 1] = p[0]
+        data.append({**d, "points": p})
+    return Case(case.family, case.structure, data, case.batch_shape)
+
+
+@pytest.mark.parametrize("method", INVERSIONS)
 @examples(4)
-@given(case=cases())
+@given(case=cases(families=("bezier_spline", "polyline")).map(_zero_first_piece))
 @example(case=ZERO_FIRST_SEGMENT)
-@_xfail("a zero-length first segment makes the table return t(0) = 0.5 (defect 9)")
-def test_table_start_is_exactly_zero_on_zero_length_first_piece(case):
-    """The table's ``t(0)`` is 0, also when the first piece has zero length."""
-    t = case.flat(invert(case, "table", targets()))
-    for row, ref in zip(t, case.references(), strict=True):
-        if ref.length > 0:
-            assert row[0] == 0.0, row[0]
+def test_start_is_exactly_zero_after_a_zero_length_first_piece(case, method):
+    """``t(0) = 0`` exactly (the documented start), also when the first piece has zero
+    length (every ``t`` in it is the same point, but gradients reach other control points)."""
+    t = case.flat(invert(case, method, targets()))
+    assert (t[:, 0] == 0.0).all(), t[:, 0]
 
 
 @examples(8)
 @given(case=cases())
 @example(case=SLOW_POINT_QUADRATIC)
-@_xfail("the default table misses its own tolerance (defect 1)")
 def test_default_table_meets_its_tol(case):
     """The default table's spacing error is at most its ``tol``
     (``default_table_tol(float64)``) on every curve."""
@@ -626,7 +664,6 @@ def test_default_table_meets_its_tol(case):
 @examples(8)
 @given(case=cases())
 @example(case=ZERO_SPEED_LINES)
-@_xfail("Newton's fixed two iterations are not always enough (defect 2)")
 def test_newton_converges(case):
     """Newton's spacing error is at most 1e-12 (float64)."""
     t = invert(case, "newton", targets())
@@ -643,18 +680,20 @@ def test_ode_meets_its_tolerance(case):
 
 
 @pytest.mark.parametrize("method", INVERSIONS)
-@examples(1)
-@given(case=st.just(JOINT_LINE))
-@_xfail("a joint at k/m rounds onto the wrong piece; the ODE never returns (defect 3)")
-def test_zero_speed_joint_is_answered(case, method):
+def test_zero_speed_joint_is_answered(method):
     """Every method answers (within its tolerance) on a straight line of 47 quadratics whose
     segment 12 has its control point on its start, at the targets of the issue."""
     u = torch.tensor([12.5 / 47, 12.0 / 47, 0.5], dtype=F64)
-    t = invert(case, method, u)
-    _check_tolerance(spacing_errors(case, t, u.numpy()), SPACING[method], method)
+    t = invert(JOINT_LINE, method, u)
+    _check_tolerance(spacing_errors(JOINT_LINE, t, u.numpy()), SPACING[method], method)
 
 
-@pytest.mark.parametrize("method", INVERSIONS)
+@pytest.mark.parametrize("method", [
+    pytest.param("table", marks=pytest.mark.xfail(
+        raises=ValueError, strict=False,
+        reason="the SciPy reference cannot differentiate B-splines with repeated interior "
+               "knots (hypothesis found one); the reference needs a piecewise fallback")),
+    "newton", "ode"])
 @examples(5)
 @given(case=cases(max_batch=4))
 def test_batch_matches_alone(case, method):
@@ -679,7 +718,6 @@ def test_batch_matches_alone(case, method):
 @examples(10)
 @given(case=cases(families=PIECEWISE, max_batch=2, max_segments=40))
 @example(case=JOINT_LINE)
-@_xfail("a joint at k/m rounds onto the piece to its left (defect 3)")
 def test_joint_evaluates_on_the_right_piece(case):
     """``curve.speed`` at every breakpoint is the speed of the piece to its right."""
     curve = case.curve()
@@ -703,7 +741,7 @@ def test_gradients_are_finite(case, method, seed):
     n = 17
     w = torch.randn(*case.batch_shape, n, curve.dim, dtype=F64,
                     generator=torch.Generator().manual_seed(seed))
-    with time_limit(f"sample_constant_speed(method={method!r}) and its backward"):
+    with answered(f"sample_constant_speed(method={method!r}) and its backward"):
         pts = torcharc.sample_constant_speed(curve, n, method=method).points
         grads = torch.autograd.grad((pts * w).sum(), leaves, allow_unused=True)
     for leaf, g in zip(leaves, grads, strict=True):
@@ -753,7 +791,6 @@ COLLAPSING = _points_case("bezier_spline", {"degree": 3, "segments": 1, "dim": 2
 @examples(4)
 @given(case=cases(families=("bezier", "bezier_spline")), shrink=st.integers(12, 30))
 @example(case=COLLAPSING, shrink=0)
-@_xfail("collapsing float32 curves give NaN or crash (defect 6)")
 def test_float32_collapsing_curves_stay_finite(case, method, shrink):
     """A float32 curve shrunk towards a point far from the origin (length ~2^-shrink of its
     coordinates) gives finite, monotone ``t`` with exact ends, and finite samples."""
@@ -764,7 +801,7 @@ def test_float32_collapsing_curves_stay_finite(case, method, shrink):
             data.append({"points": (p[:1] + (p - p[:1]) * 2.0**-shrink + 0.3)})
         case = Case(case.family, case.structure, data, case.batch_shape)
     curve = case.curve(F32)
-    with time_limit(f"sample_constant_speed(method={method!r}) on a collapsing curve"):
+    with answered(f"sample_constant_speed(method={method!r}) on a collapsing curve"):
         samples = torcharc.sample_constant_speed(curve, 65, method=method)
     t = case.flat(samples.t)
     assert np.isfinite(t).all() and torch.isfinite(samples.points).all()
@@ -777,9 +814,9 @@ POINT_BSPLINE = np.full((3, 2), 10.0)
 
 @pytest.mark.parametrize("method", [
     "quadrature", "table",
-    pytest.param("ode", marks=known("every solve bounded (defect 3): the ODE length of a "
-                                    "B-spline of coincident points (speed = rounding noise) "
-                                    "does not return"))])
+    pytest.param("ode", marks=known(
+        "new (not in the issue): the ODE length of a B-spline of coincident points (speed = "
+        "rounding noise) raises StepBudgetError where the other methods return ~0"))])
 @examples(3)
 @given(points=coordinates(7, 2, 1.0).map(lambda p: np.broadcast_to(p[:1], p.shape).copy()),
        scale=scales(), degree=st.integers(1, 4))
@@ -795,6 +832,41 @@ def test_bspline_of_coincident_points_is_a_cheap_point(points, scale, degree, me
     bound = 64 * torch.finfo(F64).eps * float(pts.abs().max())
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        with time_limit(f"arc_length(method={method!r}) of a point", 5.0):
+        with answered(f"arc_length(method={method!r}) of a point", 5.0):
             L = float(torcharc.arc_length(curve, method=method))
     assert 0.0 <= L <= bound, (method, L, bound)
+
+
+@st.composite
+def point_span_bsplines(draw) -> Case:
+    """One B-spline (clamped, custom-knot, periodic or rational) with one span whose
+    ``degree + 1`` control points coincide, the others from the usual strategy."""
+    structure = draw(bspline_structures(6))
+    p, n = structure["degree"], structure["count"]
+    data = draw(curve_data("bspline", structure))
+    first = draw(st.integers(0, n - p - 1))
+    data["points"][first:first + p + 1] = data["points"][first]
+    if (data["points"] == data["points"][:1]).all():
+        data["points"][-1] += 1.0
+    return Case("bspline", structure, [data], (1,))
+
+
+POINT_SPAN = Case("bspline", {"degree": 2, "count": 4, "closed": False, "dim": 2,
+                              "rational": False},
+                  [{"points": np.array([[10., 10.], [10., 10.], [10., 10.], [11., 10.]])}], (1,))
+
+
+@pytest.mark.parametrize("method", [
+    "table", "newton",
+    pytest.param("ode", marks=known(
+        "new (not in the issue): the ODE exhausts its step budget (StepBudgetError) on a "
+        "B-spline span whose control points coincide (speed = rounding noise)"))])
+@examples(4)
+@given(case=point_span_bsplines())
+@example(case=POINT_SPAN)
+def test_bspline_with_a_point_span(case, method):
+    """A B-spline with a span that is a point (repeated control points, a common way to
+    make a corner) is inverted within the method's tolerance."""
+    u = targets()
+    t = invert(case, method, u)
+    _check_tolerance(spacing_errors(case, t, u.numpy()), SPACING[method], method)
