@@ -23,26 +23,28 @@ Tensor = torch.Tensor
 
 DEFAULT_NODES = 8
 MAX_ROUNDS = 40
-# The length's error budget never goes below this many units in the last place of the
-# curve's coordinates: a curve whose length is at their rounding level (a point written with
-# rounding noise, a float32 curve shrunk next to nothing far from the origin) has speeds
-# that are noise, which no refinement makes converge.
-_FLOOR_ULPS = 16
+# A curve no longer than this many times its resolution is a point written with rounding
+# noise (or a float32 curve shrunk next to nothing far from the origin): its speeds are
+# noise, which no refinement makes converge.
+_LOST_RESOLUTIONS = 64
 
 
-def underflows(length: Tensor) -> Tensor:
-    """Where a length is too short for its speeds: ``‖P'‖² < 16·tiny`` underflows into the
-    subnormals (float32: lengths below ~4e-19), so the speeds, and any refinement of them,
-    are rounding noise. Such curves keep their first measurement."""
-    return length.abs() < 4 * math.sqrt(torch.finfo(length.dtype).tiny)
-
-
-def coordinate_scale(curve, edges: Tensor) -> Tensor:
-    """``max |P|`` over every coordinate of 4 points per piece, ``(*batch, 1)``, detached:
-    the scale at which the curve's coordinates, and so its distances, are rounded."""
+def resolution(curve, edges: Tensor) -> Tensor:
+    """Half a unit in the last place of the curve's coordinates, ``½·eps·max|P|`` over 4
+    points per piece, ``(*batch, 1)``, detached: the distance its coordinates resolve."""
     with torch.no_grad():
         pts = curve(piece_grid(edges, 4))
-        return pts.abs().amax(-1).amax(-1, keepdim=True)
+        scale = pts.abs().amax(-1).amax(-1, keepdim=True)
+    return 0.5 * torch.finfo(scale.dtype).eps * scale
+
+
+def lost(length: Tensor, res: Tensor) -> Tensor:
+    """Where a length is lost in rounding, its speeds noise: within 64 resolutions (see
+    `resolution`), or so short that
+    ``‖P'‖² < 16·tiny`` underflows into the subnormals (float32: below ~4e-19). Such curves
+    keep their first measurement. Shapes broadcast."""
+    tiny = torch.finfo(length.dtype).tiny
+    return (length.abs() <= _LOST_RESOLUTIONS * res) | (length.abs() < 4 * math.sqrt(tiny))
 
 
 def default_tol(dtype: torch.dtype) -> float:
@@ -89,17 +91,18 @@ def adaptive_intervals(curve, edges: Tensor, *, tol: float | None = None,
         curve: the curve.
         edges: piece edges ``(*batch, P + 1)`` (see `piece_edges`).
         tol: relative tolerance on each curve's total length (default per dtype); the
-            budget is ``tol·L + 16·eps·max|P|``, which matters only for a length near the
-            rounding level of the coordinates.
+            budget is ``tol·L`` plus the curve's
+            `resolution`, and a curve
+            `lost` in rounding is not refined.
         nodes: ``n`` of the ``n``/``2n`` Gauss–Legendre pair.
         max_intervals: cap on intervals per curve; reaching it warns.
     """
     tol = default_tol(curve.dtype) if tol is None else float(tol)
     lo, hi = edges[..., :-1].detach(), edges[..., 1:].detach()
-    floor = _FLOOR_ULPS * torch.finfo(curve.dtype).eps * coordinate_scale(curve, edges)
+    floor = resolution(curve, edges)
     length, error = _rule_pair(curve, lo, hi, nodes)
-    lost = underflows(length.detach().sum(-1, keepdim=True))
-    floor = torch.where(lost, torch.full_like(floor, torch.inf), floor)
+    floor = torch.where(lost(length.detach().sum(-1, keepdim=True), floor),
+                        torch.full_like(floor, torch.inf), floor)
     # One predicted layout first: the n-point rule's error falls as h^(2n), so the first
     # estimates say how many parts each piece needs (a few bisection rounds in one step);
     # the bisections below then fix whatever the prediction missed.

@@ -33,7 +33,7 @@ from .._validation import as_float_tensor, check_choice, check_device, check_pos
 from .brackets import bracket
 from .gauss import gauss_legendre, speed_at_intervals
 from .pieces import piece_edges, piece_grid
-from .quadrature import Intervals, adaptive_intervals, coordinate_scale, underflows
+from .quadrature import Intervals, adaptive_intervals, lost, resolution
 from .quadrature import default_tol as default_quadrature_tol
 from .subdivide import subdivide
 
@@ -52,9 +52,6 @@ _CHECK_POINTS = 7
 # Each interval's estimated error must stay under this fraction of tol·L: the samples may
 # miss the peak by a few per cent, and the knots' s_k carry their own (tiny) error.
 _MARGIN = 0.8
-# No interval's error budget goes below this many units in the last place of the curve's
-# coordinates (its `resolution`): distances finer than that are rounding noise.
-_RESOLUTION_ULPS = 0.5
 # n of the n/2n pair of the adaptive quadrature behind s_k: local integrals then take 2n = 8.
 _QUADRATURE_NODES = 4
 _MAX_ROUNDS = 30
@@ -220,8 +217,8 @@ class ArcLengthTable(nn.Module):
         speed: ``‖P'(t_k)‖`` ``(*batch, K)`` (at a joint, the speed of the piece to its right).
         length: ``L`` ``(*batch,)``.
         resolution: ``½·eps·max|P|`` ``(*batch,)``, the distance the curve's coordinates
-            resolve: no interval's error budget goes below it (a curve whose length is near
-            it, such as a float32 curve collapsing far from the origin, keeps a coarse table).
+            resolve: no interval's error budget goes below it, and a curve within 64 times it
+            (such as a float32 curve collapsing far from the origin) keeps a coarse table.
 
     Raises:
         TypeError: ``curve`` is not a Curve.
@@ -265,9 +262,7 @@ class ArcLengthTable(nn.Module):
         self.tol = tol
         edges = piece_edges(curve, split_slow=(mode == "integrated"))
         pieces = edges.shape[-1] - 1
-        resolution = (_RESOLUTION_ULPS * torch.finfo(curve.dtype).eps
-                      * coordinate_scale(curve, edges)).squeeze(-1)
-        self.register_buffer("resolution", resolution)
+        self.register_buffer("resolution", resolution(curve, edges).squeeze(-1))
         if size is None:
             size = 8 * pieces if mode == "integrated" else 200
         knots = piece_grid(edges, max(1, math.ceil(size / pieces)))
@@ -341,7 +336,7 @@ class ArcLengthTable(nn.Module):
         ``(*batch, I)`` from interval ends ``(*batch, I)``.
 
         The speeds are sampled at ``lo``, at the 6 Gauss–Legendre nodes and just inside
-        ``hi`` (see [`_errors`][torcharc.ArcLengthTable._errors]), in blocks of a few MB
+        ``hi`` (see `_errors`), in blocks of a few MB
         along the intervals: the dozen temporaries per block then stay in cache.
         """
         x, _ = gauss_legendre(_NODES, lo.dtype, lo.device)
@@ -444,9 +439,9 @@ class ArcLengthTable(nn.Module):
         h, err, v0, v1 = self._measure(lo, hi)
         resized = False
         for _ in range(_MAX_ROUNDS):
-            L = h.sum(-1, keepdim=True)
-            budget = torch.maximum(_MARGIN * tol * L.abs(), self.resolution.unsqueeze(-1))
-            budget = torch.where(underflows(L), torch.full_like(budget, torch.inf), budget)
+            L, res = h.sum(-1, keepdim=True), self.resolution.unsqueeze(-1)
+            budget = torch.maximum(_MARGIN * tol * L.abs(), res)
+            budget = torch.where(lost(L, res), torch.full_like(budget, torch.inf), budget)
             k = int((err > budget).sum(-1).max().item())
             count = lo.shape[-1]
             if k == 0:

@@ -17,7 +17,7 @@ import torch
 
 from .._math import blocks, safe_norm
 from ..arclength.pieces import piece_edges
-from ..arclength.quadrature import adaptive_intervals, underflows
+from ..arclength.quadrature import adaptive_intervals, lost
 from .implicit import attach_implicit_gradient
 
 Tensor = torch.Tensor
@@ -25,8 +25,6 @@ Tensor = torch.Tensor
 # A Newton step from residual f lands at about ½|v'|(f/v)²: the query is done after it when
 # that is below tol·L / _PREDICTION_MARGIN (no further evaluation).
 _PREDICTION_MARGIN = 16
-# A length within this many times the table's resolution is rounding noise.
-_PRECISION_ENDS = 64
 
 
 def default_newton_tol(dtype: torch.dtype) -> float:
@@ -87,12 +85,11 @@ def _solve(curve, quadrature, table, L: Tensor, s_d: Tensor, tol: float,
     # speeds no iteration can trust: it keeps the table's (monotone) answer.
     resolution = table.resolution.unsqueeze(-1)
     budget = torch.maximum(tol * L, resolution)
-    lost = (L <= _PRECISION_ENDS * resolution) | underflows(L)
     # A target on a knot (to rounding) is that knot: at a cusp, where ‖P'‖ = 0, Newton
     # would only creep towards it. So are the ends.
     close = 4 * eps * L
     on_lo, on_hi = (s_d - s_lo).abs() <= close, (s_hi - s_d).abs() <= close
-    done = on_lo | on_hi | (s_d <= 0) | (s_d >= L) | lost
+    done = on_lo | on_hi | (s_d <= 0) | (s_d >= L) | lost(L, resolution)
     for _ in range(max_iterations):
         # Iterate on the columns where some curve's query has not converged.
         open_ = ~done
