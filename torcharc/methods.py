@@ -323,12 +323,11 @@ class Newton(Method):
     residual ``|s(t) - s*|`` is within ``tol·L``, when the Newton step just taken is
     predicted (from ``½|d‖P'‖/dt|·Δt²``) to have brought it within ``tol·L / 16``, or when
     its step or bracket is down to a few units in the last place. From the default table's
-    ~1e-6 start that is 2 iterations for almost every query in float64, 3 for the rest
-    (curves with zero speed at the ends of their pieces).
+    start that is 2 iterations for almost every query in float64.
 
     Attributes:
-        tol: relative residual ``|s(t) - s*| / L`` to reach (default ``1e-13`` float64,
-            ``1e-7`` float32).
+        tol: relative residual ``|s(t) - s*| / L`` to reach (default ``1e-15`` float64,
+            about rounding level, ``1e-7`` float32).
         max_iterations: bound on the batched iterations; a query still unconverged after it
             keeps its last iterate, which lies inside its bracket (each step keeps or shrinks
             it; bisection halves it).

@@ -29,7 +29,7 @@ _PREDICTION_MARGIN = 16
 
 def default_newton_tol(dtype: torch.dtype) -> float:
     """Default relative residual ``|s(t) - s*| / L`` of Newton inversion, per dtype."""
-    return 1e-13 if dtype == torch.float64 else 1e-7
+    return 1e-15 if dtype == torch.float64 else 1e-7
 
 
 def newton_invert(curve, s: Tensor, table, tol: float | None = None,
