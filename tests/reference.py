@@ -460,14 +460,15 @@ def bspline(ctrl: np.ndarray, degree: int, knots=None, weights=None,
     lo, hi = kv[degree], kv[num]
     coef = c if w is None else np.concatenate([c * w[:, None], w[:, None]], axis=1)
     spl = interpolate.BSpline(kv, coef, degree, extrapolate=False)
-    d1, d2 = spl.derivative(1), spl.derivative(2) if degree >= 2 else None
     scale = hi - lo
 
     def parts(t, k):
+        # Derivatives evaluated span by span (``nu=``): BSpline.derivative refuses repeated
+        # interior knots, across which the curve is only C^(p - multiplicity).
         u = np.clip(lo + np.asarray(t) * scale, lo, hi)
         A = spl(u)
-        A1 = d1(u)
-        A2 = d2(u) if d2 is not None else np.zeros_like(A)
+        A1 = spl(u, nu=1)
+        A2 = spl(u, nu=2) if degree >= 2 else np.zeros_like(A)
         return A, A1, A2
 
     def velocity(t):

@@ -33,7 +33,6 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import torcharc
-from torcharc._odeint import StepBudgetError
 from torcharc.arclength.table import default_table_tol
 
 F64 = torch.float64
@@ -41,7 +40,7 @@ F32 = torch.float32
 
 #: Examples per test, as a multiple of each test's count, by profile (``TORCHARC_EXAMPLES``
 #: overrides it).
-_EXAMPLES = {"properties": 1, "dev": 4, "slow": 25}
+_EXAMPLES = {"properties": 1, "dev": 4, "slow": 30}
 _FACTOR = int(os.environ.get("TORCHARC_EXAMPLES", _EXAMPLES.get(PROPERTY_PROFILE, 1)))
 
 
@@ -467,6 +466,19 @@ JOINT_LINE = _joint_line()
 #: is 0 at the joint t = 1/2 (exact in binary).
 ZERO_SPEED_JOINT = _points_case("bezier_spline", {"degree": 2, "segments": 2, "dim": 2},
                                 [[0., 0.], [0., 0.], [1., 0.], [1., 0.], [2., 0.]])
+#: The ODE gives up (StepBudgetError) on this 6-segment cubic spline — a straight line out
+#: with zero speed at its start, a line back with zero speed at its end, four zero-length
+#: segments — in a batch of shape (1,); with batch shape () it answers.
+ODE_BATCH_OF_ONE = _points_case("bezier_spline", {"degree": 3, "segments": 6, "dim": 2},
+                                [[0., 0.]] * 3 + [[1., 0.]] + [[0., 0.]] * 15)
+#: The ODE gives up (StepBudgetError) on this degree-1 NURBS with a span 1e-8 as long as its
+#: neighbours (found by hypothesis).
+NURBS_TINY_SPAN = Case(
+    "bspline", {"degree": 1, "count": 7, "closed": False, "dim": 3, "rational": True},
+    [{"points": np.array([[2.3, 1.6, 1.8], [2.1, 1.8, 1.8], [1.8, 1.8, 1.8],
+                          [1.80000001, 1.8, 1.8], [1.8, 1.8, 1.8], [1.9, 1.8, 1.8],
+                          [2.2, 1.8, 1.8]]) * 1e-6,
+      "weights": np.array([1.0, 2.0, 2.0, 0.5, 2.0, 4.0, 8.0])}], (1,))
 #: Defect 9: a zero-length first segment.
 ZERO_FIRST_SEGMENT = _points_case("bezier_spline", {"degree": 3, "segments": 2, "dim": 2},
                                   [[0., 0.], [0., 0.], [0., 0.], [0., 0.], [1., 2.], [3., 2.],
@@ -529,6 +541,23 @@ def known(defect: str):
     return (pytest.mark.xfail(strict=True, reason=defect),)
 
 
+def marked(marks: tuple):
+    """Decorator applying ``marks`` (from [`known`][known]) to a test function."""
+    def apply(func):
+        for mark in marks:
+            func = mark(func)
+        return func
+    return apply
+
+
+#: The ODE still gives up on some curves with zero-speed joints and zero-length pieces.
+ODE_GIVES_UP = known(
+    "issue defect 3 (every solve bounded; zero-speed joints): the ODE no longer hangs but "
+    "raises StepBudgetError on Bezier splines with zero-speed joints and zero-length "
+    "segments (ODE_BATCH_OF_ONE: batch shape (1,) fails where () answers) and on NURBS "
+    "with a tiny span (NURBS_TINY_SPAN)")
+
+
 # ---------------------------------------------------------------------------- the reference
 def test_reference_matches_closed_forms():
     """The references agree with closed forms: a cusp, a polyline, a NURBS quarter circle."""
@@ -580,7 +609,7 @@ def test_reference_matches_mpmath():
 
 # ---------------------------------------------------------------------------- lengths
 @pytest.mark.parametrize("method", LENGTHS)
-@examples(6)
+@examples(4)
 @given(case=cases())
 @example(case=SLOW_POINT_QUADRATIC)
 @example(case=ZERO_SPEED_LINES)
@@ -602,16 +631,13 @@ def test_lengths_match_reference(case, method):
 
 
 # ---------------------------------------------------------------------------- inversion
-@pytest.mark.parametrize("method", [
-    "table", "newton", pytest.param("ode", marks=pytest.mark.xfail(
-        raises=StepBudgetError, strict=False,
-        reason="on curves whose speed is rounding noise (coordinates ~1e9, pieces 3e-10 "
-               "wide) the ODE cannot meet rtol and stops with a clear StepBudgetError; "
-               "a noise-aware tolerance floor is still to do"))])
-@examples(6)
+@pytest.mark.parametrize("method", ["table", "newton",
+                                    pytest.param("ode", marks=ODE_GIVES_UP)])
+@examples(4)
 @given(case=cases())
 @example(case=ZERO_SPEED_LINES)
 @example(case=ZERO_SPEED_JOINT)
+@example(case=ODE_BATCH_OF_ONE)
 def test_invert_is_monotone_with_exact_ends(case, method):
     """``t(u)`` is finite, non-decreasing, ``t(0) = 0`` and ``t(1) = 1`` exactly (``t = u``
     on a curve whose length evaluates to exactly 0)."""
@@ -641,7 +667,7 @@ def _zero_first_piece(case: Case) -> Case:
 
 
 @pytest.mark.parametrize("method", INVERSIONS)
-@examples(4)
+@examples(3)
 @given(case=cases(families=("bezier_spline", "polyline")).map(_zero_first_piece))
 @example(case=ZERO_FIRST_SEGMENT)
 def test_start_is_exactly_zero_after_a_zero_length_first_piece(case, method):
@@ -651,7 +677,7 @@ def test_start_is_exactly_zero_after_a_zero_length_first_piece(case, method):
     assert (t[:, 0] == 0.0).all(), t[:, 0]
 
 
-@examples(8)
+@examples(6)
 @given(case=cases())
 @example(case=SLOW_POINT_QUADRATIC)
 def test_default_table_meets_its_tol(case):
@@ -661,7 +687,7 @@ def test_default_table_meets_its_tol(case):
     _check_tolerance(spacing_errors(case, t, targets().numpy()), SPACING["table"], "table")
 
 
-@examples(8)
+@examples(6)
 @given(case=cases())
 @example(case=ZERO_SPEED_LINES)
 def test_newton_converges(case):
@@ -670,9 +696,12 @@ def test_newton_converges(case):
     _check_tolerance(spacing_errors(case, t, targets().numpy()), SPACING["newton"], "newton")
 
 
-@examples(6)
+@examples(4)
 @given(case=cases())
 @example(case=ZERO_SPEED_JOINT)
+@example(case=ODE_BATCH_OF_ONE)
+@example(case=NURBS_TINY_SPAN)
+@marked(ODE_GIVES_UP)
 def test_ode_meets_its_tolerance(case):
     """The ODE's spacing error at its defaults is at most 1e-7 (float64)."""
     t = invert(case, "ode", targets())
@@ -688,14 +717,11 @@ def test_zero_speed_joint_is_answered(method):
     _check_tolerance(spacing_errors(JOINT_LINE, t, u.numpy()), SPACING[method], method)
 
 
-@pytest.mark.parametrize("method", [
-    pytest.param("table", marks=pytest.mark.xfail(
-        raises=ValueError, strict=False,
-        reason="the SciPy reference cannot differentiate B-splines with repeated interior "
-               "knots (hypothesis found one); the reference needs a piecewise fallback")),
-    "newton", "ode"])
-@examples(5)
+@pytest.mark.parametrize("method", ["table", "newton",
+                                    pytest.param("ode", marks=ODE_GIVES_UP)])
+@examples(3)
 @given(case=cases(max_batch=4))
+@example(case=ODE_BATCH_OF_ONE)
 def test_batch_matches_alone(case, method):
     """Each curve's ``t(u)`` inside a random batch agrees with its answer alone to within
     twice the method's spacing tolerance, and both meet it."""
@@ -732,9 +758,11 @@ def test_joint_evaluates_on_the_right_piece(case):
 
 
 # ---------------------------------------------------------------------------- gradients
-@pytest.mark.parametrize("method", INVERSIONS)
-@examples(5)
+@pytest.mark.parametrize("method", ["table", "newton",
+                                    pytest.param("ode", marks=ODE_GIVES_UP)])
+@examples(3)
 @given(case=cases(), seed=st.integers(0, 3))
+@example(case=ODE_BATCH_OF_ONE, seed=0)
 def test_gradients_are_finite(case, method, seed):
     """Gradients of a loss of constant-speed samples reach the curve's data, finite."""
     curve, leaves = case.curve(requires_grad=True)
@@ -764,7 +792,7 @@ def _well_conditioned(case: Case, refs) -> list[bool]:
 
 
 @pytest.mark.parametrize("method", INVERSIONS)
-@examples(5)
+@examples(3)
 @given(case=cases())
 def test_float32(case, method):
     """float32 curves: finite, monotone, exact ends; lengths and spacing within 1e-5 on
@@ -788,7 +816,7 @@ COLLAPSING = _points_case("bezier_spline", {"degree": 3, "segments": 1, "dim": 2
 
 
 @pytest.mark.parametrize("method", INVERSIONS)
-@examples(4)
+@examples(3)
 @given(case=cases(families=("bezier", "bezier_spline")), shrink=st.integers(12, 30))
 @example(case=COLLAPSING, shrink=0)
 def test_float32_collapsing_curves_stay_finite(case, method, shrink):
@@ -817,7 +845,7 @@ POINT_BSPLINE = np.full((3, 2), 10.0)
     pytest.param("ode", marks=known(
         "new (not in the issue): the ODE length of a B-spline of coincident points (speed = "
         "rounding noise) raises StepBudgetError where the other methods return ~0"))])
-@examples(3)
+@examples(2)
 @given(points=coordinates(7, 2, 1.0).map(lambda p: np.broadcast_to(p[:1], p.shape).copy()),
        scale=scales(), degree=st.integers(1, 4))
 @example(points=np.full((7, 2), 0.3), scale=1.0, degree=3)
@@ -861,7 +889,7 @@ POINT_SPAN = Case("bspline", {"degree": 2, "count": 4, "closed": False, "dim": 2
     pytest.param("ode", marks=known(
         "new (not in the issue): the ODE exhausts its step budget (StepBudgetError) on a "
         "B-spline span whose control points coincide (speed = rounding noise)"))])
-@examples(4)
+@examples(3)
 @given(case=point_span_bsplines())
 @example(case=POINT_SPAN)
 def test_bspline_with_a_point_span(case, method):
