@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import torch
 
+from .._math import safe_norm
+
 Tensor = torch.Tensor
 
 # A piece is split at its slowest interior point when that speed is below this fraction of the
@@ -84,10 +86,11 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
     grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
     grid = torch.cat([grid[..., :-1], _inside(lo, hi).unsqueeze(-1)], -1)
     lead = grid.shape[:-2]
-    _, d1, d2 = curve.derivatives(grid.reshape(*lead, grid.shape[-2] * grid.shape[-1]), 2)
-    d1, d2 = d1.reshape(*grid.shape, -1), d2.reshape(*grid.shape, -1)
-    speed = d1.norm(dim=-1)
-    rise = (d1 * d2).sum(-1)                                            # (1/2) d|P'|^2/dt
+    speed = safe_norm(curve.velocity(grid.reshape(*lead, -1))).reshape(grid.shape)
+    # (1/2) d|P'|^2/dt = P'·P'' at both ends of every piece.
+    ends = torch.stack([grid[..., 0], grid[..., -1]], -1)
+    _, d1, d2 = curve.derivatives(ends.reshape(*lead, -1), 2)
+    rise = (d1 * d2).sum(-1).reshape(ends.shape)
     vmax = speed.amax(-1)
     # Candidates: interior samples below both neighbours, and an end from which the speed
     # falls into the piece and rises again before the next sample (a minimum between them;
@@ -95,7 +98,7 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
     mid = speed[..., 1:-1]
     local = (mid <= speed[..., :-2]) & (mid <= speed[..., 2:])
     first = (rise[..., 0] < 0) & (speed[..., 1] >= speed[..., 0])
-    last = (rise[..., -1] > 0) & (speed[..., -2] >= speed[..., -1])
+    last = (rise[..., 1] > 0) & (speed[..., -2] >= speed[..., -1])
     vmin, i = torch.where(local, mid, torch.full_like(mid, torch.inf)).min(-1)
     i = i + 1
     # An interior minimum sampled above four times the threshold hides none below it (a
@@ -114,6 +117,8 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
     x = torch.gather(grid, -1, start)
     shape = x.shape
     a, b, x = (y.reshape(*lead, -1) for y in (a, b, x))
+    idle = ~search.reshape(*lead, -1)
+    eps = torch.finfo(x.dtype).eps
     for _ in range(_NEWTON_STEPS):
         _, d1, d2, d3 = curve.derivatives(x, 3)
         g = (d1 * d2).sum(-1)                                           # (1/2) d|P'|^2/dt
@@ -124,10 +129,14 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
                            torch.zeros_like(g))
         newton = x - step
         ok = (dg > 0) & (newton >= a) & (newton <= b)     # converged: newton == a or b
-        x = torch.where(ok, newton, 0.5 * (a + b))
+        new_x = torch.where(ok, newton, 0.5 * (a + b))
+        settled = (new_x - x).abs() <= 4 * eps * x.abs().clamp_min(1.0)
+        x = new_x
+        if bool((settled | idle).all()):
+            break
     # A cusp between two samples shows only after the search (the samples next to it can be
     # 6 % of the fastest): judge the minima found. One at the piece's end is no kink.
-    v_x = curve.velocity(x).norm(dim=-1).reshape(shape)
+    v_x = safe_norm(curve.velocity(x)).reshape(shape)
     x = x.reshape(shape)
     lo3, hi3 = lo.unsqueeze(-1), hi.unsqueeze(-1)
     margin = 1e-9 * (hi3 - lo3)
