@@ -11,9 +11,9 @@ The conversion is checked against fontTools' own pen decomposition.
 Contours have different segment counts, so they are batched by count (one
 [`BezierSpline`][torcharc.BezierSpline] batch per count). Lengths and spacing errors are
 measured against ``reference.SplineGroup`` (SciPy ``quad_vec`` piece by piece, split at every
-critical point of the speed), never against torcharc. The default run uses a few glyphs;
-``TORCHARC_SLOW=1`` runs every contour of the letters, digits and punctuation (133
-contours) and the ``"end"`` variant.
+critical point of the speed), never against torcharc. The default run uses a few glyphs
+(29 contours); ``TORCHARC_SLOW=1`` runs every glyph of Basic Latin, Latin-1, Latin
+Extended-A, Greek and Cyrillic (829 contours, 30 segment counts) and the ``"end"`` variant.
 """
 
 from __future__ import annotations
@@ -36,16 +36,17 @@ from torcharc.arclength.table import default_table_tol
 
 fontTools = pytest.importorskip("fontTools")
 from fontTools.pens.basePen import decomposeQuadraticSegment  # noqa: E402
-from fontTools.pens.recordingPen import RecordingPen  # noqa: E402
+from fontTools.pens.recordingPen import DecomposingRecordingPen  # noqa: E402
 from fontTools.ttLib import TTFont  # noqa: E402
 
 F64 = torch.float64
 FONT = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans.ttf"
 
 #: Glyphs of the default run: straight lines, curves, several contours, many segment counts.
-GLYPHS = "aegQ8%"
-#: Glyphs of the slow run.
-ALL_GLYPHS = string.ascii_letters + string.digits + string.punctuation
+GLYPHS = "aegkmsBQRS8%&@"
+#: Glyphs of the slow run: every glyph of Basic Latin, Latin-1, Latin Extended-A, Greek and
+#: Cyrillic (accented letters are composite glyphs, read with their components placed).
+BLOCKS = ((0x21, 0x17F), (0x391, 0x3C9), (0x410, 0x44F))
 
 #: Spacing error ``max |s_ref(t(u)) - u·L| / L`` each method promises (float64).
 SPACING = {"table": default_table_tol(F64), "newton": 1e-12, "ode": 1e-7}
@@ -68,6 +69,13 @@ def _font():
     if not FONT.exists():
         pytest.skip(f"matplotlib ships no {FONT.name}")
     return TTFont(str(FONT))
+
+
+@functools.cache
+def all_glyphs() -> str:
+    """The characters of [`BLOCKS`][BLOCKS] that the font maps to a glyph."""
+    cmap = _font().getBestCmap()
+    return "".join(chr(c) for c in sorted(cmap) if any(a <= c <= b for a, b in BLOCKS))
 
 
 def glyph_contours(char: str, line: str) -> list[np.ndarray]:
@@ -99,7 +107,7 @@ def _pen_segments(char: str) -> list[tuple]:
     """Each contour's segments by fontTools' pen: ``("line", a, b)`` or ``("quad", a, c, b)``."""
     font = _font()
     glyph_set = font.getGlyphSet()
-    pen = RecordingPen()
+    pen = DecomposingRecordingPen(glyph_set)
     glyph_set[font.getBestCmap()[ord(char)]].draw(pen)
     contours, current, start, here = [], [], None, None
     for op, args in pen.value:
@@ -143,14 +151,17 @@ def _cyclic_equal(x: list, y: list) -> bool:
 def test_contours_match_fonttools_pen():
     """The glyf-table conversion gives exactly the segments of fontTools' pen decomposition
     (implied on-curve points included), each contour closed."""
-    for char in ALL_GLYPHS:
+    for char in string.ascii_letters + string.digits + string.punctuation + all_glyphs():
         mine = glyph_contours(char, "start")
         pen = _pen_segments(char)
         assert len(mine) == len(pen), char
         for ctrl, segs in zip(mine, pen, strict=True):
             np.testing.assert_array_equal(ctrl[0], ctrl[-1])
+            # Repeated on-curve points (the font has a few) are zero-length lines: the curves
+            # keep them, the comparison drops them on both sides.
             segs = [s for s in segs if not (s[0] == "line" and s[1] == s[2])]
-            assert _cyclic_equal(_as_segments(ctrl), segs), char
+            ours = [s for s in _as_segments(ctrl) if not (s[0] == "line" and s[1] == s[2])]
+            assert _cyclic_equal(ours, segs), char
 
 
 def test_line_variants():
@@ -163,14 +174,14 @@ def test_line_variants():
     for k in lines:
         np.testing.assert_array_equal(e[2 * k + 1], e[2 * k + 2])
         np.testing.assert_array_equal(m[2 * k + 1], 0.5 * (m[2 * k] + m[2 * k + 2]))
-    assert sum(len(c) for c in groups(GLYPHS, "start").values()) >= 10
+    assert sum(len(c) for c in groups(GLYPHS, "start").values()) == 29
 
 
 # ---------------------------------------------------------------------------- accuracy
 def _runs(methods, variants=("start", "mid"), failing=None):
     failing = failing or {}
     out = []
-    for glyphs, extra in ((GLYPHS, ()), (ALL_GLYPHS, tuple(SLOW))):
+    for glyphs, extra in ((GLYPHS, ()), ("all", tuple(SLOW))):
         for line in variants + (("end",) if extra else ()):
             for method in methods:
                 marks = extra + tuple(failing.get((method, line), ()))
@@ -180,6 +191,7 @@ def _runs(methods, variants=("start", "mid"), failing=None):
 
 
 def _curves(glyphs: str, line: str):
+    glyphs = all_glyphs() if glyphs == "all" else glyphs
     for m, ctrl in groups(glyphs, line).items():
         curve = torcharc.BezierSpline(torch.from_numpy(ctrl), degree=2)
         yield m, curve, references(glyphs, line)[m]
