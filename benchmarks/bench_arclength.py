@@ -47,7 +47,7 @@ def run_one(method: str, B: int, N: int, dtype_name: str, threads: int) -> dict:
         torch.set_num_threads(threads)
 
     import torcharc
-    from torcharc.inverse.compare import _exact_s
+    from torcharc.diagnostics.inversions import _exact_s
 
     torch.manual_seed(0)
     dtype = getattr(torch, dtype_name)
