@@ -3,7 +3,9 @@
 Each function returns one value per curve, shape ``(*batch,)``, differentiable with respect
 to everything the curves are made of; reduce it (``.mean()``, ``.sum()``) as the training
 loop needs. Formulas use the symbols of the conventions page: ``t`` the curve parameter,
-``v(t) = ‖P'(t)‖`` the speed, ``L = ∫_0^1 v(t) dt`` the length, ``u = s/L``.
+``v(t) = ‖P'(t)‖`` the speed, ``L = ∫_0^1 v(t) dt`` the length, ``u = s/L``. A float16 or
+bfloat16 curve is measured in float32 (autocast disabled inside) and its loss returned in
+its own dtype.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import math
 
 import torch
 
+from ._precision import cast, guarded, no_autocast
 from ._queries import check_curve
 from ._validation import as_float_tensor, check_device, check_positive_int
 from .arclength.api import arc_length
@@ -78,6 +81,11 @@ def constant_speed_loss(curve, *, nodes: int = 8, intervals: int = 4,
         True
     """
     check_curve(curve)
+    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
+        from .curves.float32 import in_float32
+
+        return in_float32(constant_speed_loss, curve, nodes=nodes, intervals=intervals,
+                          normalized=normalized)
     nodes = check_positive_int("nodes", nodes)
     intervals = check_positive_int("intervals", intervals)
     edges = curve_breakpoints(curve).detach()                        # (*batch, K + 1)
@@ -132,6 +140,11 @@ def length_loss(curve, target=None, *, relative: bool = False, method="quadratur
         tensor(1.)
     """
     check_curve(curve)
+    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
+        from .curves.float32 import in_float32
+
+        return in_float32(length_loss, curve, target, relative=relative, method=method,
+                          **options)
     length = arc_length(curve, method=method, **options)
     if target is None:
         return length
@@ -214,6 +227,13 @@ def arc_length_distance(curve_a, curve_b, n: int = 64, *, squared: bool = True,
         raise ValueError(f"batch shapes do not broadcast: curve_a has batch shape "
                          f"{tuple(curve_a.batch_shape)} and curve_b "
                          f"{tuple(curve_b.batch_shape)}") from err
+    if guarded(curve_a):          # float16/bfloat16, or autocast: computed in float32
+        from .curves.float32 import float32_view
+
+        with no_autocast(curve_a.device):
+            d = arc_length_distance(float32_view(curve_a), float32_view(curve_b), n,
+                                    squared=squared, method=method, **options)
+        return cast(d, curve_a.dtype)
     u = torch.linspace(0.0, 1.0, n, dtype=curve_a.dtype, device=curve_a.device)
     points = []
     for curve in (curve_a, curve_b):

@@ -9,10 +9,12 @@ import torch
 
 from . import methods as M
 from ._math import safe_norm
+from ._precision import guarded, no_autocast
 from ._queries import check_curve
 from ._validation import as_float_tensor, check_positive_int
 from .arclength.api import arc_length
 from .curves.base import Curve
+from .curves.float32 import float32_view, in_float32
 from .curves.ragged import is_ragged
 from .inverse.api import invert
 
@@ -30,6 +32,10 @@ class ArcLengthCurve(Curve):
     The table (for ``"table"`` and ``"newton"``) is built when the object is made: after the
     base curve's parameters change, make a new one (``reparametrize(curve)`` again).
 
+    A float16 or bfloat16 base is measured and inverted in float32 (its table and length are
+    float32); ``Q(u)`` and its derivatives are computed in float32 and returned in the base's
+    dtype.
+
     Args:
         base: the curve to reparametrise.
         method: ``"table"`` (default), ``"newton"`` or ``"ode"``, or a config object.
@@ -37,7 +43,7 @@ class ArcLengthCurve(Curve):
 
     Attributes:
         base: the original curve.
-        length: ``L`` ``(*batch,)``.
+        length: ``L`` ``(*batch,)`` (float32 for a half-precision base).
         table: the [`ArcLengthTable`][torcharc.ArcLengthTable] used, or ``None`` for ``"ode"``.
     """
 
@@ -46,9 +52,14 @@ class ArcLengthCurve(Curve):
         check_curve(base)
         self.base = base
         self.config = M.resolve(method, M.INVERSION_METHODS, options)
+        # What is measured and inverted: the base, or the float32 view of a half-precision base
+        # (referenced, not registered: the view owns no tensors).
+        measured = float32_view(base)
+        object.__setattr__(self, "_measured", measured)
         # The table is a submodule and the length a buffer, so .to() moves them with the base.
-        self.table = self.config.table_for(base)
-        self.register_buffer("length", self.config.total_length(base, self.table))
+        with no_autocast(base.device):
+            self.table = self.config.table_for(measured)
+            self.register_buffer("length", self.config.total_length(measured, self.table))
 
     # Curve protocol ---------------------------------------------------------------
     @property
@@ -74,14 +85,15 @@ class ArcLengthCurve(Curve):
     @property
     def breakpoints(self) -> Tensor:
         """The base curve's breakpoints mapped to ``u = s(t)/L``, ``(*batch, K + 1)``."""
-        b = self.base.breakpoints
-        b = b.expand(*self.batch_shape, b.shape[-1]) if b.ndim == 1 else b
-        L = self.length.detach().unsqueeze(-1)
-        s = arc_length(self.base, b) if self.table is None else self.table.s_of_t(b)
-        u = torch.where(L > 0, s.detach() / torch.where(L > 0, L, torch.ones_like(L)), b)
-        u = u.clamp(0.0, 1.0)
-        u[..., 0], u[..., -1] = 0.0, 1.0
-        return u
+        with no_autocast(self.device):
+            b = self._measured.breakpoints
+            b = b.expand(*self.batch_shape, b.shape[-1]) if b.ndim == 1 else b
+            L = self.length.detach().unsqueeze(-1)
+            s = arc_length(self._measured, b) if self.table is None else self.table.s_of_t(b)
+            u = torch.where(L > 0, s.detach() / torch.where(L > 0, L, torch.ones_like(L)), b)
+            u = u.clamp(0.0, 1.0)
+            u[..., 0], u[..., -1] = 0.0, 1.0
+        return u.to(self.dtype)
 
     def parameter_at(self, u: Tensor) -> Tensor:
         """The base curve's ``t`` at fractions ``u`` ``(N,)`` or ``(*extra, *batch, N)``."""
@@ -93,11 +105,13 @@ class ArcLengthCurve(Curve):
             t = self.parameter_at(folded.reshape(*rest[:-1], -1))
             t = t.reshape(*rest[:-1], *lead, rest[-1])
             return t.movedim(tuple(range(-extra - 1, -1)), tuple(range(extra)))
-        return invert(self.base, u, method=self.config, normalized=True, table=self.table)
+        t = invert(self._measured, u, method=self.config, normalized=True, table=self.table)
+        return t.to(self.dtype)
 
     def at_distance(self, s) -> Tensor:
         """Points at absolute distances ``s`` ``(N,)`` or ``(*batch, N)``: ``(*batch, N, D)``."""
-        t = invert(self.base, s, method=self.config, table=self.table)
+        # The float32 t of a half-precision base is used as it is (the base evaluates in float32).
+        t = invert(self._measured, s, method=self.config, table=self.table)
         return self.base(t)
 
     def _derivatives(self, u: Tensor, order: int) -> list[Tensor]:
@@ -207,6 +221,9 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
       ``floor(L_b / spacing) + 1`` points per curve instead, packed
       ([`PackedSamples`][torcharc.PackedSamples]).
 
+    A float16 or bfloat16 curve is sampled in float32 (autocast disabled inside) and its
+    points and ``t`` are returned in its dtype.
+
     Args:
         curve: any [`Curve`][torcharc.Curve].
         method, table, **options: as [`invert`][torcharc.invert].
@@ -222,6 +239,16 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
     check_curve(curve)
     if (n is None) == (spacing is None):
         raise ValueError("give exactly one of n (a point count) and spacing (a distance)")
+    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
+        return in_float32(_sample, curve, n, spacing, method, options, table=table,
+                          packed=is_ragged(curve))
+    return _sample(curve, n, spacing, method, options, table=table, packed=is_ragged(curve))
+
+
+def _sample(curve: Curve, n, spacing, method, options: dict, *, table,
+            packed: bool) -> ConstantSpeedSamples | PackedSamples:
+    """The body of `sample_constant_speed`; ``packed``: the curve is a ragged batch (whose
+    ``spacing=`` samples are packed), decided on the caller's curve, not its float32 view."""
     if n is not None:
         n = check_positive_int("n", n, minimum=2)
         u = torch.linspace(0.0, 1.0, n, dtype=curve.dtype, device=curve.device)
@@ -238,7 +265,7 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
         k = torch.arange(count, dtype=curve.dtype, device=curve.device)
         s = k * step.unsqueeze(-1) if step.ndim else k * step
         t = invert(curve, s, method=config, table=table)
-        if is_ragged(curve):
+        if packed:
             return _packed(curve(t), t, L, step)
     return ConstantSpeedSamples(curve(t), t)
 

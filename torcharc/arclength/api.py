@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from .._precision import guarded
 from .._queries import check_curve, expand_shared, is_empty, queries
 
 Tensor = torch.Tensor
@@ -24,6 +25,9 @@ def arc_length(curve, t=None, *, method="quadrature", table=None, **options) -> 
     Returns:
         ``L`` of shape ``(*batch,)`` when ``t`` is None, else ``s`` of shape ``(*batch, N)``.
 
+    A float16 or bfloat16 curve is measured in float32, with the float32 defaults (autocast
+    disabled inside), and the result is rounded to its dtype.
+
     Raises:
         TypeError: ``curve`` is not a Curve, an unknown option.
         ValueError: an unknown method, ``t`` of a shape that does not fit the batch.
@@ -37,6 +41,10 @@ def arc_length(curve, t=None, *, method="quadrature", table=None, **options) -> 
     from .. import methods as M
 
     check_curve(curve)
+    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
+        from ..curves.float32 import in_float32
+
+        return in_float32(arc_length, curve, t, method=method, table=table, **options)
     config = M.resolve(method, M.LENGTH_METHODS, options, table)
     if t is not None:
         t, shared, scalar = queries("t", t, curve)

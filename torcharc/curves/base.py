@@ -8,6 +8,7 @@ import torch
 from torch import nn
 
 from .._math import safe_norm
+from .._precision import compute_dtype, guarded
 from .._validation import as_float_tensor, broadcast_batch, check_device
 
 Tensor = torch.Tensor
@@ -25,6 +26,12 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
     the nearest end (as ``t`` creeps past 1 by rounding in animation loops, an error would
     be a trap, and a check would cost a device sync on every call). Derivatives are taken
     with respect to this global ``t``.
+
+    **Precision.** float16 and bfloat16 curves keep their tensors in that dtype, but are
+    evaluated in float32 (each half tensor cast for the call, so gradients reach it) and
+    answer in their own dtype: ``t`` is taken in float32 (a half ``t`` is widened exactly),
+    and positions and derivatives are the float32 values rounded once. Inside
+    ``torch.autocast`` evaluation runs with autocast disabled, in the curve's own dtype.
 
     It is abstract: instantiating ``Curve`` (or a subclass missing one of those) raises
     TypeError.
@@ -90,8 +97,9 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
     # ------------------------------------------------------------------ what every curve gets
     def _prepare_t(self, t) -> tuple[Tensor, bool]:
         # Numbers and sequences are created on the curve's device; tensors must already be there.
+        # A half-precision curve is evaluated in float32, at t as given (not rounded to half).
         device = None if isinstance(t, Tensor) else self.device
-        t = as_float_tensor("t", t, dtype=self.dtype, device=device)
+        t = as_float_tensor("t", t, dtype=compute_dtype(self.dtype), device=device)
         check_device("t", t, self.device)
         scalar = t.ndim == 0
         if scalar:
@@ -122,7 +130,12 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         if order < 0:
             raise ValueError(f"order must be a non-negative int, got {order!r}")
         t, scalar = self._prepare_t(t)
-        out = self._derivatives(t, order)
+        if guarded(self):
+            from .float32 import evaluate
+
+            out = evaluate(self, "_derivatives", t, order)
+        else:
+            out = self._derivatives(t, order)
         return [d.squeeze(-2) for d in out] if scalar else out
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
@@ -136,7 +149,12 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
 
     def _single(self, t, k: int) -> Tensor:
         t, scalar = self._prepare_t(t)
-        out = self._derivative(t, k)
+        if guarded(self):
+            from .float32 import evaluate
+
+            out = evaluate(self, "_derivative", t, k)
+        else:
+            out = self._derivative(t, k)
         return out.squeeze(-2) if scalar else out
 
     def forward(self, t) -> Tensor:

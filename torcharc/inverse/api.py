@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 
 from .. import methods as M
+from .._precision import guarded
 from .._queries import check_curve, is_empty, queries
 
 Tensor = torch.Tensor
@@ -38,6 +39,9 @@ def invert(curve, s, *, method="table", normalized: bool = False, table=None,
         theorem for ``"newton"``, the table's interpolant for ``"table"``, the solver for
         ``"ode"``).
 
+    A float16 or bfloat16 curve is inverted in float32, with the float32 defaults (autocast
+    disabled inside), and ``t`` is rounded to its dtype.
+
     Raises:
         TypeError: ``curve`` is not a Curve, ``s`` not floating, an unknown option.
         ValueError: an unknown method, ``s`` of a shape that does not fit the batch, a
@@ -45,6 +49,11 @@ def invert(curve, s, *, method="table", normalized: bool = False, table=None,
             (``size=``, ``tol=``…) next to a prebuilt ``table``.
     """
     check_curve(curve)
+    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
+        from ..curves.float32 import in_float32
+
+        return in_float32(invert, curve, s, method=method, normalized=normalized, table=table,
+                          wrap=wrap, **options)
     config = M.resolve(method, M.INVERSION_METHODS, options, table)
     x, shared, scalar = queries("u" if normalized else "s", s, curve)
     if is_empty(curve, x):
