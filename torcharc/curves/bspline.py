@@ -14,6 +14,7 @@ import math
 
 import torch
 
+from .._precision import compute_dtype
 from .._validation import as_float_tensor, check_finite, check_positive_int, control_points
 from .base import ControlPointCurve
 
@@ -155,7 +156,9 @@ class BSpline(ControlPointCurve):
         p = check_positive_int("degree", degree)
         pts = _checked_points(control_points, p)
         n = pts.shape[-2]
-        dtype, device = pts.dtype, pts.device
+        # Knots are derived data: kept in float32 for half-precision control points, so the
+        # curve is the float32 one of the same points (not one on knots rounded to half).
+        dtype, device = compute_dtype(pts.dtype), pts.device
         self._degree = p
         self._closed = bool(closed)
         if self._closed:
