@@ -23,6 +23,7 @@ closed forms: a parabola, a straight line traversed at varying speed, a circle).
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import mpmath as mp
@@ -101,6 +102,7 @@ class PolyReference:
                 self._part_s.append(np.asarray([float(s) for s in starts]))
         self.length_mp = total
         self.length = float(total)
+        self._scalar = None
         d = max(len(c) for c in pieces)
         self.coef = np.zeros((len(pieces), d, D))                        # float64 (P, d+1, D)
         for p, c in enumerate(pieces):
@@ -212,17 +214,19 @@ class PolyReference:
 
     def speed(self, t: float) -> float:
         """``‖dP/dt‖`` at one scalar ``t`` (plain Python floats: for scalar integrators)."""
-        p, x = self.locate(np.asarray([t]))
-        p, x = int(p[0]), float(x[0])
-        v = self._vel[p]
-        w = 1.0 / (self.edges[p + 1] - self.edges[p])
+        if self._scalar is None:
+            self._scalar = (self.edges.tolist(), [v.T.tolist() for v in self._vel])
+        edges, vel = self._scalar
+        p = min(max(bisect.bisect_right(edges, t) - 1, 0), len(edges) - 2)
+        a, b = edges[p], edges[p + 1]
+        x = min(max((t - a) / (b - a), 0.0), 1.0)
         total = 0.0
-        for j in range(v.shape[1]):
+        for comp in vel[p]:
             acc = 0.0
-            for k in range(v.shape[0] - 1, -1, -1):
-                acc = acc * x + v[k, j]
+            for c in reversed(comp):
+                acc = acc * x + c
             total += acc * acc
-        return math.sqrt(total) * w
+        return math.sqrt(total) / (b - a)
 
 
 class ArcReference:
