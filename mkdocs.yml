@@ -18,6 +18,7 @@ nav:
   - Motion and animation: motion.md
   - Text and drawings: text-and-drawings.md
   - Learning with torcharc: learning.md
+  - Performance: performance.md
   - API reference:
       - api/index.md
       - Curves: api/curves.md
