@@ -10,6 +10,7 @@ the ratio column is the cost of not lurching.
     python benchmarks/bench_arclength.py                 # B in {1, 64, 1024}, N in {1001, 100000}
     python benchmarks/bench_arclength.py --quick         # B in {1, 1024}, N = 1001
     python benchmarks/bench_arclength.py --dtype float32
+    python benchmarks/bench_arclength.py --smoke         # B = 2, N = 51: the tests' check
 
 Reference ``s(t)`` comes from adaptive Gauss–Legendre at tolerance 1e-14 (float64), whose
 own accuracy the test suite checks against mpmath.
@@ -118,6 +119,7 @@ def single_curve_latency(dtype_name: str, threads: int) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="B in {1, 1024}, N = 1001 only")
+    parser.add_argument("--smoke", action="store_true", help="B = 2, N = 51 (the tests' check)")
     parser.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     parser.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS)
     parser.add_argument("--threads", type=int, default=0,
@@ -130,6 +132,8 @@ def main(argv=None) -> int:
         return 0
     sizes_b = (1, 1024) if args.quick else (1, 64, 1024)
     sizes_n = (1001,) if args.quick else (1001, 100000)
+    if args.smoke:
+        sizes_b, sizes_n = (2,), (51,)
     header = (f"{'method':<19} {'B':>5} {'N':>7} {'time ms':>9} {'Mpts/s':>8} {'x plain':>8} "
               f"{'build ms':>9} {'len err':>9} {'spacing':>9} {'ripple':>9} {'peak MB':>8}")
     import torch

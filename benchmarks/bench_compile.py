@@ -13,6 +13,7 @@ is checked against eager (max absolute difference). Stages:
     python benchmarks/bench_compile.py                  # B in {16, 256}, N = 1024
     python benchmarks/bench_compile.py --quick          # B = 16, N = 256
     python benchmarks/bench_compile.py --batch 1024 --points 4096 --device cuda
+    python benchmarks/bench_compile.py --smoke          # tiny, backend "eager": the tests' check
 
 A cold inductor cache makes the first compile slow (tens of seconds on a small CPU); the
 timings themselves do not include it.
@@ -77,7 +78,8 @@ def stages(size: int):
     return build, make_lookup, make_evaluate, path
 
 
-def run(batch: int, points: int, size: int, dtype, device, repeat: int) -> list[dict]:
+def run(batch: int, points: int, size: int, dtype, device, repeat: int,
+        backend: str = "inductor") -> list[dict]:
     torch.manual_seed(0)
     control = torch.randn(batch, 3 * SEGMENTS + 1, 3, dtype=dtype, device=device)
     u = torch.rand(batch, points, dtype=dtype, device=device).sort(-1).values
@@ -90,7 +92,7 @@ def run(batch: int, points: int, size: int, dtype, device, repeat: int) -> list[
     rows = []
     with torch.no_grad():
         for name, fn, args in cases:
-            compiled = torch.compile(fn)
+            compiled = torch.compile(fn, backend=backend)
             _sync(device)
             start = time.perf_counter()
             got = compiled(*args)
@@ -115,16 +117,21 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--repeat", type=int, default=20)
     p.add_argument("--threads", type=int, default=0, help="torch.set_num_threads (0: default)")
     p.add_argument("--quick", action="store_true", help="B = 16, N = 256, 5 repeats")
+    p.add_argument("--backend", default="inductor", help="torch.compile backend")
+    p.add_argument("--smoke", action="store_true",
+                   help="B = 2, N = 16, 1 repeat, backend 'eager' (the tests' check)")
     args = p.parse_args(argv)
     if args.quick:
         args.batch, args.points, args.repeat = [16], 256, 5
+    if args.smoke:
+        args.batch, args.points, args.repeat, args.backend = [2], 16, 1, "eager"
     if args.threads:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     dtype = getattr(torch, args.dtype)
     rows = []
     for batch in args.batch:
-        rows += run(batch, args.points, args.size, dtype, device, args.repeat)
+        rows += run(batch, args.points, args.size, dtype, device, args.repeat, args.backend)
     print(f"torch {torch.__version__}, {device}, {args.dtype}, table size K = {args.size}, "
           f"{torch.get_num_threads()} CPU threads; best of {args.repeat}")
     head = (f"{'stage':<9}{'B':>6}{'N':>7}{'eager ms':>11}{'compiled ms':>13}"

@@ -35,6 +35,7 @@ of the ragged table call.
     python benchmarks/bench_fonts.py --threads 1           # the whole font (minutes)
     python benchmarks/bench_fonts.py --quick               # a subset (under a minute)
     python benchmarks/bench_fonts.py --contours 3000 --profile
+    python benchmarks/bench_fonts.py --smoke               # a few contours: the tests' check
 """
 
 from __future__ import annotations
@@ -61,6 +62,8 @@ F64 = torch.float64
 
 QUICK = {"contours": 1000, "loop_contours": 40, "padded_contours": 25, "svg_contours": 40,
          "check": 20}
+SMOKE = {"contours": 12, "loop_contours": 3, "padded_contours": 3, "svg_contours": 3,
+         "check": 3}
 
 
 def font_path() -> Path:
@@ -292,8 +295,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads")
     parser.add_argument("--profile", action="store_true",
                         help="print a cProfile of the ragged table call")
-    if parser.parse_known_args(argv)[0].quick:     # explicit options still win
-        parser.set_defaults(**QUICK)
+    parser.add_argument("--smoke", action="store_true", help="a few contours (the tests' check)")
+    known = parser.parse_known_args(argv)[0]
+    if known.quick or known.smoke:                 # explicit options still win
+        parser.set_defaults(**(SMOKE if known.smoke else QUICK))
     return parser.parse_args(argv)
 
 

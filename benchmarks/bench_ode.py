@@ -14,6 +14,7 @@ large batches: it is run only up to ``--torchdiffeq-max`` curves).
     python benchmarks/bench_ode.py                 # B = 16, 128
     python benchmarks/bench_ode.py --large         # adds B = 1024
     python benchmarks/bench_ode.py --threads 1     # one intra-op thread
+    python benchmarks/bench_ode.py --smoke         # B = 2: the tests' check
 """
 
 from __future__ import annotations
@@ -68,7 +69,10 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads")
     parser.add_argument("--torchdiffeq-max", type=int, default=16,
                         help="largest batch for the torchdiffeq rows")
+    parser.add_argument("--smoke", action="store_true", help="B = 2 (the tests' check)")
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.sizes, args.torchdiffeq_max = args.sizes or [2], 2
     if args.threads:
         torch.set_num_threads(args.threads)
     sizes = args.sizes or ([16, 128, 1024] if args.large else [16, 128])
