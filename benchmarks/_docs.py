@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 import os
 import platform
+import subprocess
 from pathlib import Path
 
 import torch
@@ -26,11 +27,21 @@ def cpu_name() -> str:
     return f"{name}, {cores} cores"
 
 
+def revision() -> str:
+    """``git describe --always --dirty`` of the repository, or "unknown"."""
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=DOC.parent,
+                             capture_output=True, text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() or "unknown"
+
+
 def section(lines: list[str], command: str, threads: int | str) -> list[str]:
     """The lines, under a note of the command, machine and threads that produced them."""
     today = datetime.date.today().isoformat()
     return [f"*Produced by `{command.strip()}` on {cpu_name()}, {threads} thread(s), "
-            f"torch {torch.__version__}, {today}.*", ""] + lines
+            f"torch {torch.__version__}, torcharc at {revision()}, {today}.*", ""] + lines
 
 
 def write_section(name: str, lines: list[str], command: str, threads: int | str,
