@@ -147,12 +147,13 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         """
         return self._derivatives(t, k)[k]
 
-    def _single(self, t, k: int) -> Tensor:
+    def _single(self, t, k: int, *, rounded: bool = True) -> Tensor:
+        # rounded=False: a half-precision curve's result stays in float32 (for speed()).
         t, scalar = self._prepare_t(t)
         if guarded(self):
             from .float32 import evaluate
 
-            out = evaluate(self, "_derivative", t, k)
+            out = evaluate(self, "_derivative", t, k, rounded=rounded)
         else:
             out = self._derivative(t, k)
         return out.squeeze(-2) if scalar else out
@@ -171,7 +172,8 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
 
     def speed(self, t) -> Tensor:
         """``‖dP/dt‖``, shape ``(*batch, N)``; its gradient stays finite where it is 0."""
-        return safe_norm(self.velocity(t))
+        # A half-precision curve's norm is taken in float32 (its squares overflow float16).
+        return safe_norm(self._single(t, 1, rounded=False)).to(self.dtype)
 
     def extra_repr(self) -> str:
         return f"batch_shape={tuple(self.batch_shape)}, dim={self.dim}"

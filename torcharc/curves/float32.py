@@ -111,13 +111,15 @@ def float32_view(curve: Curve) -> Curve:
     return view
 
 
-def evaluate(curve: Curve, name: str, t: Tensor, k: int) -> Tensor | list[Tensor]:
+def evaluate(curve: Curve, name: str, t: Tensor, k: int, *,
+             rounded: bool = True) -> Tensor | list[Tensor]:
     """``curve.<name>(t, k)`` (``_derivative`` or ``_derivatives``) computed in float32 for a
-    half curve and with autocast off, returned in the curve's dtype."""
+    half curve and with autocast off, returned in the curve's dtype (left in float32 when
+    not ``rounded``)."""
     work = float32_view(curve)
     with no_autocast(curve.device):
         out = getattr(work, name)(t, k)
-    return cast(out, curve.dtype)
+    return cast(out, curve.dtype) if rounded else out
 
 
 def check_table(table, curve: Curve) -> None:
