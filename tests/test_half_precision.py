@@ -212,6 +212,18 @@ def test_table_of_the_half_curve_itself_is_refused():
         torcharc.invert(curve, torch.tensor([0.5]), table=table)
 
 
+@pytest.mark.parametrize("dtype", HALF)
+def test_animate(dtype):
+    data = torch.randn(2, 6, 3, generator=torch.Generator().manual_seed(4)).to(dtype)
+    got = torcharc.animate(torcharc.CatmullRom(data), torcharc.Ease(duration=1.0), fps=8)
+    want = torcharc.animate(torcharc.CatmullRom(data.float()), torcharc.Ease(duration=1.0),
+                            fps=8)
+    for name in ("t", "s", "positions", "tangents", "normals", "orientations", "length"):
+        assert getattr(got, name).dtype == dtype
+        assert torch.equal(getattr(got, name), getattr(want, name).to(dtype)), name
+    assert got.fps == 8.0 and got.frame == "rmf"
+
+
 # ------------------------------------------------------------------------------ gradients
 @pytest.mark.parametrize(("method", "dtype"), SOME_PAIRS)
 def test_gradients_reach_half_control_points(method, dtype):

@@ -10,6 +10,7 @@ import torch
 
 from .. import methods as M
 from .._math import safe_norm
+from .._precision import cast, guarded, no_autocast
 from .._validation import as_float_tensor, check_choice, check_positive_int
 from ..arclength.table import ArcLengthTable
 from ..curves.base import Curve
@@ -299,6 +300,18 @@ def animate(curve: Curve, profile: SpeedProfile, *, fps: float = 30.0,
                         f"{type(profile).__name__}")
     frame = check_choice("frame", frame, FRAMES)
     orientation = check_choice("orientation", orientation, ORIENTATIONS)
+    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
+        from ..curves.float32 import check_table, float32_view
+
+        check_table(table, curve)
+        with no_autocast(curve.device):
+            anim = animate(float32_view(curve), profile, fps=fps, num_frames=num_frames,
+                           tau=tau, mode=mode, method=method, table=table, frame=frame, up=up,
+                           roll=roll, orientation=orientation, frame_samples=frame_samples,
+                           markers=markers, metadata=metadata, **options)
+        return replace(anim, **{name: cast(getattr(anim, name), curve.dtype) for name in (
+            "tau", "t", "s", "s_unwrapped", "speed", "positions", "tangents", "normals",
+            "binormals", "orientations", "length")})
     config = M.resolve(method, M.INVERSION_METHODS, dict(options), table)
     table = config.table_for(curve, table)
     length = config.total_length(curve, table)
