@@ -2,12 +2,12 @@
 
 float16 and bfloat16 resolve a curve parameter ``t`` near 1 only to ``2^-11`` and ``2^-8``:
 far too coarse for the arc-length machinery (tables, quadrature, Newton, ODE), whose
-tolerances are relative errors of ``1e-7`` and below, and several kernels it uses
-(``linalg.vander``, ``searchsorted`` of some builds) have no half kernels at all. So a half
-curve keeps its parameters in their dtype, but every evaluation and every arc-length
-computation runs on its ``Float32View`` — the same curve
-with each half tensor cast to float32 for the call (differentiably, so gradients reach the
-half parameters) — and the results are rounded to the curve's dtype at the end.
+tolerances are relative errors of ``1e-6`` and below, and some kernels of the evaluation
+(``linalg.vander``) have no half versions. So a half curve keeps its parameters in their
+dtype, but every evaluation and every arc-length computation runs on its ``Float32View``:
+the same curve with each half tensor cast to float32 for the call (differentiably, so
+gradients reach the half parameters), whose results are rounded to the curve's dtype once,
+at the end.
 
 Inside ``torch.autocast`` the internal computations run with autocast disabled, so a
 matrix product of the float32 machinery is not silently done in bfloat16.

@@ -2,8 +2,7 @@
 
 See ``torcharc._precision`` for the rules: a half curve stores its tensors as given; its
 evaluation ([`Curve`][torcharc.Curve]'s position, velocity and derivatives, through
-``evaluate``) and the arc-length entry points (through
-``in_float32``) compute on its
+``evaluate``) and the arc-length entry points (through ``in_float32``) compute on its
 ``Float32View`` and round the results to its dtype.
 """
 
@@ -46,8 +45,10 @@ class Float32View(Curve):
     tensors) and runs the family's own evaluation on them, with autocast disabled. The
     base curve is referenced, not registered: the view owns no tensors.
 
-    Get it with ``float32_view``, which keeps one view per
-    curve, so a table built on the view of a curve answers for that curve later.
+    Get it with ``float32_view``, which keeps one view per curve, so a table built on the
+    view of a curve answers for that curve later. The swap is per call and in place on the
+    base module (as `torch.func.functional_call` does): one curve must not be evaluated from
+    two threads at once.
     """
 
     def __init__(self, base: Curve) -> None:
@@ -100,8 +101,8 @@ class Float32View(Curve):
 
 def float32_view(curve: Curve) -> Curve:
     """The curve the arc-length machinery works on: ``curve`` itself, or for a float16 or
-    bfloat16 curve its ``Float32View`` (one per curve, kept
-    on it, so its identity is stable: tables built on it answer for the curve)."""
+    bfloat16 curve its ``Float32View`` (one per curve, kept on it, so its identity is
+    stable: tables built on it answer for the curve)."""
     if curve.dtype not in HALF_DTYPES:
         return curve
     view = curve.__dict__.get("_float32_view")
