@@ -303,3 +303,10 @@ def test_integer_data_is_still_refused():
     with pytest.raises(TypeError, match=r"s must be a floating-point tensor, got dtype "
                                         r"torch.int64"):
         torcharc.invert(curve, torch.tensor([0, 1]))
+
+
+@pytest.mark.parametrize("dtype", [torch.float8_e4m3fn, torch.float8_e5m2])
+def test_eight_bit_floats_are_refused(dtype):
+    with pytest.raises(TypeError, match=r"control_points has dtype torch.float8_e\w+, which "
+                                        r"torcharc does not compute with; use float16"):
+        torcharc.BezierSpline(torch.zeros(4, 2).to(dtype))

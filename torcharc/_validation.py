@@ -34,6 +34,11 @@ def as_float_tensor(
                 f"{name} must be a floating-point tensor, got dtype {value.dtype}; "
                 f"convert it with {name}.to(torch.float32) or .double()"
             )
+        if value.dtype.itemsize < 2:
+            raise TypeError(
+                f"{name} has dtype {value.dtype}, which torcharc does not compute with; use "
+                f"float16, bfloat16 (computed in float32), float32 or float64"
+            )
         out = value
     elif isinstance(value, np.ndarray):
         if not np.issubdtype(value.dtype, np.floating):
