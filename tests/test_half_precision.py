@@ -190,17 +190,20 @@ def test_sample_spacing_and_ragged(dtype):
     assert _ulps(packed.points, packed32.points, dtype) <= 1.0
 
 
-@pytest.mark.parametrize("dtype", HALF)
-def test_reparametrize(dtype):
+@pytest.mark.parametrize(("method", "dtype"), SOME_PAIRS)
+def test_reparametrize(method, dtype):
     curve, ref = _pair("Hermite", dtype)
-    q, q32 = torcharc.reparametrize(curve), torcharc.reparametrize(ref)
+    q, q32 = torcharc.reparametrize(curve, method), torcharc.reparametrize(ref, method)
     assert q.dtype == dtype and q.length.dtype == F32 and torch.equal(q.length, q32.length)
     u = torch.linspace(0, 1, 9)
     assert q(u).dtype == dtype and torch.equal(q(u), q32(u).to(dtype))
     assert torch.equal(q.speed(u), q32.speed(u).to(dtype))
-    assert q.breakpoints.dtype == dtype
-    # Its table is the table of the curve's float32 view: it answers for the curve.
+    assert torch.equal(q.breakpoints, q32.breakpoints.to(dtype))
     s = torch.tensor([0.25, 1.0], dtype=dtype)
+    assert torch.equal(q.at_distance(s), q32.at_distance(s.float()).to(dtype))
+    if method == "ode":
+        return
+    # Its table is the table of the curve's float32 view: it answers for the curve.
     t = torcharc.invert(curve, s, table=q.table)
     assert torch.equal(t, torcharc.invert(ref, s.float(), table=q32.table).to(dtype))
 
