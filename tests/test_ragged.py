@@ -189,3 +189,33 @@ def test_spacing_on_a_ragged_batch_gives_each_curve_its_own_count_packed():
         s = torcharc.arc_length(alone, t)
         torch.testing.assert_close(s, 0.25 * torch.arange(n, dtype=F64), rtol=0, atol=1e-11)
         torch.testing.assert_close(points, alone(t))
+
+
+def test_bspline_knots_per_curve_split_buckets_and_keep_closed_flags():
+    """Regression: a ragged BSpline with per-curve knots failed (the bucket passed a (B_k, K)
+    knot matrix to a family that takes one knot vector); curves of one size with different
+    knots now get buckets of their own, and per-curve closed flags stay with the right
+    bucket."""
+    pts = [_rand(n, 2, seed=i) for i, n in enumerate((5, 6, 5, 5))]
+    knots = [torch.tensor(k, dtype=F64) for k in (
+        [0, 0, 0, 0, .3, 1, 1, 1, 1], [0, 0, 0, 0, .2, .5, 1, 1, 1, 1],
+        [0, 0, 0, 0, .6, 1, 1, 1, 1], [0, 0, 0, 0, .3, 1, 1, 1, 1])]
+    for closed in (False, [False] * 4):
+        curve = torcharc.BSpline(pts, knots=knots, closed=closed)
+        assert len(curve.bucket_rows()) == 3            # curves 0 and 3 share their knots
+        alone = [torcharc.BSpline(p, knots=k) for p, k in zip(pts, knots, strict=True)]
+        t = torch.linspace(0, 1, 9, dtype=F64)
+        torch.testing.assert_close(curve(t), torch.stack([a(t) for a in alone]))
+        torch.testing.assert_close(torcharc.arc_length(curve),
+                                   torch.stack([torcharc.arc_length(a) for a in alone]),
+                                   rtol=1e-13, atol=0)
+        torch.testing.assert_close(curve[2].knots, knots[2], rtol=0, atol=0)
+    values, offsets = torch.cat(knots), torch.tensor([0, 9, 19, 28, 37])
+    packed = torcharc.BSpline.from_packed(torch.cat(pts), torch.tensor([0, 5, 11, 16, 21]),
+                                          knots=(values, offsets))
+    torch.testing.assert_close(packed(t), curve(t), rtol=0, atol=0)
+    # per-curve flags with buckets split by value: each bucket keeps its own flag
+    mixed = torcharc.BSpline(pts, weights=[torch.ones(len(p), dtype=F64) for p in pts],
+                             closed=[True, False, True, False])
+    assert [mixed[i].closed for i in range(4)] == [True, False, True, False]
+    torch.testing.assert_close(mixed(t)[[0, 2], 0], mixed(t)[[0, 2], -1])   # closed: P(0) = P(1)

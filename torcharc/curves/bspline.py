@@ -149,6 +149,8 @@ class BSpline(ControlPointCurve):
     """
 
     RAGGED = (("control_points", 2), ("knots", 1), ("weights", 1))
+    #: Per-curve knots of a ragged batch: one knot vector per bucket of equal ones.
+    RAGGED_SHARED = ("knots",)
 
     def __init__(self, control_points, degree: int = 3, knots=None, weights=None, *,
                  closed: bool = False, learnable: bool = False) -> None:

@@ -106,9 +106,12 @@ class RaggedCurve(Curve):
         self._options = dict(options)
         self._names = tuple(packed)
         counts = []
+        # Per-curve arguments the family takes only as one row shared by a batch (a
+        # BSpline's knots): each bucket holds curves whose rows are equal, passed as one.
+        self._shared = tuple(n for n in getattr(family, "RAGGED_SHARED", ()) if n in packed)
         for name, (values, offsets) in packed.items():
             check_finite(name, values)
-            if learnable:
+            if learnable and name not in self._shared:
                 self.register_parameter(name, nn.Parameter(values))
             else:
                 self.register_buffer(name, values)
@@ -125,6 +128,10 @@ class RaggedCurve(Curve):
         flags = self._closed_flags(self._options, keys.shape[0])
         if flags is not None:
             keys = torch.cat([keys, flags.unsqueeze(-1)], -1)
+        if self._shared:
+            keys = torch.cat([keys] + [self._value_ids(name, *packed[name], keys[:, j])
+                                       for j, name in enumerate(self._names)
+                                       if name in self._shared], -1)
         self._bucket_options = []
         distinct, which = torch.unique(keys, dim=0, return_inverse=True)
         self._buckets = len(distinct)
@@ -138,7 +145,7 @@ class RaggedCurve(Curve):
                 self.register_buffer(f"bucket{k}_{name}", index)
             options = dict(self._options)
             if flags is not None:
-                options["closed"] = bool(distinct[k, -1])
+                options["closed"] = bool(distinct[k, len(self._names)])   # the flags column
             self._bucket_options.append(options)
         self.register_buffer("_order", torch.cat([getattr(self, f"bucket{k}_rows")
                                                   for k in range(self._buckets)]))
@@ -186,6 +193,18 @@ class RaggedCurve(Curve):
                              f"curve), got {closed!r}")
         return torch.tensor(closed, dtype=torch.int64)
 
+    @staticmethod
+    def _value_ids(name: str, values: Tensor, offsets: Tensor, counts: Tensor) -> Tensor:
+        """``(B, 1)`` ids that are equal for two curves exactly when their rows of ``name``
+        are (among curves with as many rows; a loop over the distinct counts)."""
+        values, offsets = values.detach().cpu(), offsets.cpu()
+        ids = torch.zeros(counts.shape[0], 1, dtype=torch.int64)
+        for n in torch.unique(counts).tolist():
+            rows = torch.nonzero(counts == n).squeeze(-1)
+            index = offsets[rows].unsqueeze(-1) + torch.arange(n)
+            ids[rows, 0] = torch.unique(values[index], dim=0, return_inverse=True)[1]
+        return ids
+
     @classmethod
     def from_packed(cls, family: type, values, offsets, *, learnable: bool = False,
                     **options) -> RaggedCurve:
@@ -208,6 +227,8 @@ class RaggedCurve(Curve):
         for k in range(self._buckets):
             data = {name: getattr(self, name)[getattr(self, f"bucket{k}_{name}")]
                     for name in self._names}
+            for name in self._shared:                 # equal rows: the bucket's one row
+                data[name] = data[name][0]
             out.append((getattr(self, f"bucket{k}_rows"),
                         self.family(**data, **self._bucket_options[k])))
         return out
