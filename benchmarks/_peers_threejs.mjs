@@ -61,7 +61,9 @@ for (const divisions of input.divisions) {
       curve.arcLengthDivisions = divisions;
       return curve.getSpacedPoints(n - 1);
     };
-    for (let i = 0; i < 5; i++) once(); // JIT warm-up
+    // JIT warm-up: 20 calls, or 300 ms, whichever comes first
+    const warmStart = performance.now();
+    for (let i = 0; i < 20 && performance.now() - warmStart < 300; i++) once();
     const times = [];
     for (let r = 0; r < input.repeat; r++) {
       const start = performance.now();

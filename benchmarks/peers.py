@@ -13,7 +13,8 @@ time), on one thread, in one run:
 - the SciPy recipe: ``scipy.integrate.quad`` for each piece's length (``epsrel=1e-10``), then
   ``scipy.optimize.brentq`` per point on ``quad`` from the piece's start (``xtol=1e-14``);
 - svgpathtools (2-D curves of lines, quadratic and cubic Beziers and arcs):
-  ``Path.length``, then ``Path.ilength`` and ``Path.point`` per point;
+  ``Path.length``, then ``Path.ilength`` and ``Path.point`` per point, its absolute
+  tolerances (1e-12) scaled by the curve's size (unscaled, the 1e6 curve does not converge);
 - splines: ``UnitSpeedAdapter(Monomial(pieces, grid))`` (its ``Bernstein`` curves have no
   derivatives), then the parameter of each distance (its ``_s2t``, what its ``evaluate``
   does) and the curve's point there;
@@ -39,6 +40,7 @@ as a multiple of plain evaluation ``curve(t)`` at per-curve ``t``.
 
     python benchmarks/peers.py                     # everything (minutes: the pure-Python peers)
     python benchmarks/peers.py --quick             # 3 repeats, 101 points for the slow peers
+    python benchmarks/peers.py --curves camera --no-many --profile   # where the time goes
     python benchmarks/peers.py --smoke             # tiny: the test suite's check
     python benchmarks/peers.py --quick --write-docs  # also update docs/performance.md
 
@@ -343,16 +345,26 @@ def run_svgpathtools(case: Case, points: int, repeat: int) -> Result:
         return Result("svgpathtools", case.name, note="not supported (3-D or degree > 3)")
     u = np.linspace(0.0, 1.0, N)[_subset(points)]
 
+    # svgpathtools' tolerances are absolute (1e-12): scaled here to the drawing's size, the
+    # sum of its control polygons' sides (with the defaults, the 1e6 curve never converges)
+    size = sum(float(np.linalg.norm(np.diff(b, axis=0), axis=-1).sum())
+               for b in case.bezier) if case.bezier else 2 * np.pi * case.circle
+    tol = 1e-12 * size
+
     def setup():
         path = spt.Path(*segments)
-        return path, path.length()
+        return path, path.length(error=tol)
 
     setup_s = _median_time(setup, repeat)
     path, L = setup()
     start = time.perf_counter()
-    Ts = []
+    Ts, failed = [], 0
     for target in u * L:
-        T = path.ilength(min(target, L))
+        try:
+            T = path.ilength(min(target, L), s_tol=tol, error=tol)
+        except Exception:                       # it raises a bare Exception
+            failed += 1
+            T = float(target / L)
         path.point(T)
         Ts.append(T)
     query_s = time.perf_counter() - start
@@ -365,6 +377,8 @@ def run_svgpathtools(case: Case, points: int, repeat: int) -> Result:
         else:
             t.append(case.ref.edges[k] + tk * (case.ref.edges[k + 1] - case.ref.edges[k]))
     ms, note = _extrapolated(setup_s, query_s, len(u))
+    if failed:
+        note = f"{note}; {failed} point(s) raised (no convergence)".lstrip("; ")
     le, se = _errors(case, np.asarray(t), u, L)
     return Result("svgpathtools", case.name, ms, le, se, note)
 
@@ -385,13 +399,22 @@ def run_splines(case: Case, points: int, repeat: int) -> Result:
     curve, adapter = setup()
     L = adapter.grid[-1]
     start = time.perf_counter()
-    t = []
+    t, failed = [], 0
     for target in u * L:
-        tk = adapter._s2t(min(float(target), L))
+        try:
+            tk = adapter._s2t(min(float(target), L))
+        except ValueError:
+            # its bisection needs a sign change on the piece: a target that rounds past the
+            # piece's integrated length has none; take the piece's end, as a user would
+            failed += 1
+            idx = int(np.searchsorted(adapter.grid, target, side="right")) - 1
+            tk = grid[min(idx + 1, len(grid) - 1)]
         curve.evaluate(tk)
         t.append(tk)
     query_s = time.perf_counter() - start
     ms, note = _extrapolated(setup_s, query_s, len(u))
+    if failed:
+        note = f"{note}; {failed} point(s) raised (bisect found no sign change)".lstrip("; ")
     le, se = _errors(case, np.asarray(t), u, L)
     return Result("splines UnitSpeedAdapter", case.name, ms, le, se, note)
 
@@ -464,6 +487,23 @@ def many_curves(B: int, repeat: int, threads: int = 2) -> list[dict]:
         torch.set_num_threads(previous)
 
 
+def profile_torcharc(case: Case, config, rows: int = 15) -> str:
+    """cProfile of ``sample_constant_speed`` on one fresh curve (by internal time)."""
+    import cProfile
+    import io
+    import pstats
+
+    with torch.no_grad():
+        torcharc.sample_constant_speed(case.make(), N, method=config)
+        prof = cProfile.Profile()
+        prof.enable()
+        torcharc.sample_constant_speed(case.make(), N, method=config)
+        prof.disable()
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(rows)
+    return f"cProfile, {config} on {case.name}:\n" + out.getvalue()
+
+
 # ---------------------------------------------------------------------------- output
 def _fmt_ms(ms: float | None) -> str:
     if ms is None:
@@ -491,8 +531,15 @@ def format_tables(results: list[Result], names: list[str], self_test: dict,
                      f"{_fmt_ms(max(ms))}){ext} | {N / (1e-3 * statistics.median(ms)):,.0f} | "
                      f"{_fmt_e(max(r.length_error for r in rs))} | {_fmt_e(min(sp))}–"
                      f"{_fmt_e(max(sp))} | {len(rs)} of {len(names)} |")
-    lines += ["", "¹ set-up timed in full, the queries on a subset of the 1001 targets and "
-              "scaled to 1001.", ""]
+    subset = sorted({r.note.split(";")[0] for r in results if r.note.startswith("extrapolated")})
+    lines += ["", "¹ set-up timed in full, the queries on a subset of the 1001 targets "
+              f"({', '.join(subset) or 'none'}) and scaled to 1001.", ""]
+    raised = [f"{r.method} on {r.curve}: {r.note.split('; ')[-1]}" for r in results
+              if "raised" in r.note]
+    if raised:
+        lines += ["Failures of the peers (such a point is then taken at a fallback: its piece's "
+                  "end for splines, T = s/L for svgpathtools): "
+                  + "; ".join(raised) + ".", ""]
     # targets
     default = {r.curve: r.ms for r in results if r.method == "torcharc default table"}
     chord = {r.curve: r.ms for r in results if r.method == "torcharc chord/linear 200"}
@@ -556,6 +603,8 @@ def main(argv=None) -> list[Result]:
     p.add_argument("--curves", nargs="*", help="only curves whose name starts so")
     p.add_argument("--many", type=int, default=MANY_B, help="curves of the many-curves row")
     p.add_argument("--no-many", action="store_true")
+    p.add_argument("--profile", action="store_true",
+                   help="print a cProfile of the default table on the slowest curve")
     p.add_argument("--quick", action="store_true", help="3 repeats, 101 points for slow peers")
     p.add_argument("--smoke", action="store_true", help="tiny: two curves, 1 repeat (tests)")
     p.add_argument("--write-docs", action="store_true",
@@ -601,6 +650,9 @@ def main(argv=None) -> list[Result]:
         done = [r for r in results if r.curve == case.name and r.ms is not None]
         print(f"{case.name}: " + ", ".join(f"{r.method} {r.ms:.3g} ms" for r in done),
               flush=True)
+        for r in done:
+            if "raised" in r.note:
+                print(f"  {r.method}: {r.note}")
     three, note = run_threejs(all_cases, args.repeat)
     print(note, flush=True)
     results += three
@@ -608,6 +660,11 @@ def main(argv=None) -> list[Result]:
     lines = format_tables(results, [c.name for c in all_cases], self_test, note, many)
     print()
     print("\n".join(lines))
+    if args.profile:
+        default = [r for r in results if r.method == "torcharc default table"]
+        slowest = max(default, key=lambda r: r.ms).curve
+        case = next(c for c in all_cases if c.name == slowest)
+        print("\n" + profile_torcharc(case, TORCHARC["torcharc default table"]))
     if args.write_docs:
         command = "python benchmarks/peers.py " + " ".join(argv or sys.argv[1:])
         _docs.write_section("peers", lines, command.replace(" --write-docs", ""),

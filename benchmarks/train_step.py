@@ -35,6 +35,7 @@ that ``torch._dynamo.explain`` finds (target: one graph, no break) and the recom
     python benchmarks/train_step.py                     # the five rows of the issue
     python benchmarks/train_step.py --quick             # 2 warm-up + 3 timed steps per variant
     python benchmarks/train_step.py --rows float32,1024,64 float64,1024,64
+    python benchmarks/train_step.py --rows float64,1024,64 --profile "default table"
     python benchmarks/train_step.py --smoke             # tiny sizes: the test suite's check
     python benchmarks/train_step.py --quick --write-docs    # also update docs/performance.md
 """
@@ -218,6 +219,20 @@ def run_row(dtype_name: str, B: int, N: int, warmup: int, repeat: int, check: in
             "accuracy": accuracy, "reference_check": ref_check, "steps": repeat}
 
 
+def profile_step(dtype_name: str, B: int, N: int, variant: str, rows: int = 15) -> str:
+    """``torch.profiler``'s operator table (by self CPU time) of one step of ``variant``."""
+    from torch.profiler import ProfilerActivity, profile
+
+    z, mlp, target = make_problem(B, N, getattr(torch, dtype_name))
+    trainer = Trainer(z, mlp, target, VARIANTS[variant])
+    trainer.step()
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        trainer.step()
+    head = f"torch.profiler, one {variant} step ({dtype_name}, B = {B}, N = {N}):"
+    return head + "\n" + prof.key_averages().table(sort_by="self_cpu_time_total",
+                                                   row_limit=rows)
+
+
 # ---------------------------------------------------------------------------- compile
 def compile_report(B: int, N: int, steps: int) -> dict:
     """Graphs and breaks (dynamo's explain) and recompiles of the ``Table(size=64)`` step."""
@@ -274,7 +289,7 @@ def _target(row: dict) -> float | None:
 def _mark(ratio: float, target: float | None) -> str:
     if target is None:
         return ""
-    return " ok" if ratio <= target else " no"
+    return " ✓" if ratio <= target else " ✗"
 
 
 def format_rows(rows: list[dict]) -> list[str]:
@@ -310,10 +325,10 @@ def format_rows(rows: list[dict]) -> list[str]:
 
 
 def format_compile(rep: dict) -> list[str]:
-    ok = "ok" if rep["graphs"] == 1 and rep["breaks"] == 0 else "no"
+    ok = "✓" if rep["graphs"] == 1 and rep["breaks"] == 0 else "✗"
     lines = [f"torch.compile of the Table(size=64) step (float32, B = {rep['B']}, "
              f"N = {rep['N']}): {rep['graphs']} graph(s), {rep['breaks']} graph break(s) "
-             f"(target: one graph, no break: {ok}); {rep['first_step_graphs']} graph(s) "
+             f"(target: one graph, no break {ok}); {rep['first_step_graphs']} graph(s) "
              f"compiled at the first step, {rep['recompiles']} more over "
              f"{rep['steps'] - 1} further training steps (recompiles; target 0)."]
     if rep["reasons"]:
@@ -346,6 +361,9 @@ def main(argv=None) -> list[dict]:
                    help="curves on which the quadrature reference is checked against mpmath")
     p.add_argument("--compile-steps", type=int, default=6)
     p.add_argument("--no-compile", action="store_true", help="skip the torch.compile report")
+    p.add_argument("--profile", metavar="VARIANT", choices=[n for n in VARIANTS if VARIANTS[n]],
+                   help="print torch.profiler's operator table of one step of this variant "
+                        "on the first row")
     p.add_argument("--quick", action="store_true", help="2 warm-up and 3 timed steps")
     p.add_argument("--smoke", action="store_true", help="tiny sizes, one step (for tests)")
     p.add_argument("--write-docs", action="store_true",
@@ -373,6 +391,8 @@ def main(argv=None) -> list[dict]:
         lines += [""] + format_compile(compile_report(B, N, args.compile_steps))
     print()
     print("\n".join(lines))
+    if args.profile:
+        print("\n" + profile_step(*rows_spec[0], args.profile))
     bad = [r["reference_check"] for r in rows
            if r["reference_check"] is not None and r["reference_check"] > 1e-12]
     if bad:
