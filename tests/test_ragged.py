@@ -219,3 +219,31 @@ def test_bspline_knots_per_curve_split_buckets_and_keep_closed_flags():
                              closed=[True, False, True, False])
     assert [mixed[i].closed for i in range(4)] == [True, False, True, False]
     torch.testing.assert_close(mixed(t)[[0, 2], 0], mixed(t)[[0, 2], -1])   # closed: P(0) = P(1)
+
+
+@pytest.mark.parametrize("method", [
+    pytest.param("table", marks=pytest.mark.xfail(strict=True, reason=(
+        "methods.Table.invert decides wrapping once for the whole batch (curve.closed, "
+        "False unless every curve is closed) and passes shared targets straight to the "
+        "ragged table, so the closed curves of a mixed batch clamp instead of wrapping; "
+        "dispatching ragged curves through _per_bucket_inversion (as Newton and the ODE "
+        "do) fixes it"))),
+    "newton", "ode"])
+def test_wrap_on_per_curve_closed_flags_wraps_only_the_closed_curves(method):
+    """wrap=True on a batch of closed and open curves: each curve as alone (the closed one
+    takes targets modulo its length, the open one clamps), shared and per-curve targets."""
+    pts = [_rand(4, 2, seed=0), _rand(5, 2, seed=1)]
+    curve = torcharc.Polyline(pts, closed=[True, False])
+    alone = [torcharc.Polyline(p, closed=c) for p, c in zip(pts, (True, False), strict=True)]
+    u = torch.tensor([0.25, 1.25, -0.5], dtype=F64)
+    t = torcharc.invert(curve, u, normalized=True, wrap=True, method=method)
+    same = torch.stack([torcharc.invert(a, u, normalized=True, wrap=True, method=method)
+                        for a in alone])
+    torch.testing.assert_close(t, same, rtol=0, atol=1e-9)
+    assert float(same[0, 1]) < 1.0 and float(same[1, 1]) == 1.0       # wraps / clamps
+    L = torch.stack([torcharc.arc_length(a) for a in alone])
+    s = torch.stack([L * 0.3, L * 1.3], -1)                            # per-curve distances
+    t = torcharc.invert(curve, s, wrap=True, method=method)
+    same = torch.stack([torcharc.invert(a, s[i], wrap=True, method=method)
+                        for i, a in enumerate(alone)])
+    torch.testing.assert_close(t, same, rtol=0, atol=1e-9)
