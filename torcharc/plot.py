@@ -8,12 +8,16 @@ headless; save them with ``fig.savefig(path)``.
 - [`plot_sampling`][torcharc.plot.plot_sampling]: the path with equal-time dots, constant ``t``
   beside constant speed.
 - [`plot_speeds`][torcharc.plot.plot_speeds]: apparent speed over time for both.
+- [`plot_samples`][torcharc.plot.plot_samples]: samples already taken (``n`` per curve, or
+  a count per curve from ``spacing=`` on a ragged batch) on their paths, and the gaps
+  between neighbours.
 - [`save_glide_gif`][torcharc.plot.save_glide_gif]: an animated GIF of both followers side by side.
 - [`save_animation_gif`][torcharc.plot.save_animation_gif]: an animated GIF of any
   [`Animation`][torcharc.Animation].
 
 Curves in 3-D are drawn on 3-D axes; curves in more dimensions by their first two
-coordinates. Every curve of a batch is drawn.
+coordinates. Every curve of a batch is drawn, also of a ragged batch (curves of different
+sizes, a [`RaggedCurve`][torcharc.RaggedCurve]).
 """
 
 from __future__ import annotations
@@ -23,13 +27,16 @@ from pathlib import Path
 
 import torch
 
+from ._validation import check_positive_int
 from .curves.base import Curve
 from .diagnostics.speeds import compare_speeds
 from .motion.animation import Animation
+from .reparam import ConstantSpeedSamples, PackedSamples
 
 Tensor = torch.Tensor
 
-__all__ = ["plot_sampling", "plot_speeds", "save_animation_gif", "save_glide_gif"]
+__all__ = ["plot_samples", "plot_sampling", "plot_speeds", "save_animation_gif",
+           "save_glide_gif"]
 
 _COLOURS = ("#d62728", "#1f77b4")                 # constant t, constant speed
 _LABELS = ("constant t", "constant speed")
@@ -181,6 +188,101 @@ def plot_speeds(curve: Curve, num_frames: int = 200, *, duration: float = 1.0,
     ax.set_title(f"speed max/min: constant t {worst_t:.2f}, constant speed {worst_s:.4f} "
                  f"(method {c.method!r})")
     ax.legend()
+    return fig
+
+
+def _packed_rows(samples) -> tuple[Tensor, Tensor]:
+    """Samples as packed rows ``(Σ n_b, D)`` (float64, CPU) and counts ``(B,)``."""
+    if isinstance(samples, PackedSamples):
+        points = samples.points.detach().to("cpu", torch.float64)
+        counts = samples.offsets.detach().cpu().diff()
+        if points.ndim != 2 or int(counts.sum()) != points.shape[0]:
+            raise ValueError(f"samples.points must be (Σ n_b, D) with Σ n_b = offsets[-1] = "
+                             f"{int(counts.sum())}, got shape {tuple(points.shape)}")
+        return points, counts
+    if isinstance(samples, ConstantSpeedSamples):
+        if samples.points.ndim < 2:
+            raise ValueError(f"samples.points must be (*batch, n, D), got shape "
+                             f"{tuple(samples.points.shape)}")
+        points = _flat(samples.points, 2)                                   # (B, n, D)
+        counts = torch.full((points.shape[0],), points.shape[1], dtype=torch.int64)
+        return points.reshape(-1, points.shape[-1]), counts
+    raise TypeError(f"samples must be ConstantSpeedSamples or PackedSamples (what "
+                    f"sample_constant_speed returns), got {type(samples).__name__}")
+
+
+def _gaps(points: Tensor, counts: Tensor) -> Tensor:
+    """Chords ``‖p_{k+1} - p_k‖`` between neighbours of the same curve, packed
+    ``(Σ max(n_b - 1, 0),)`` (one pass over every row, none across two curves)."""
+    owner = torch.repeat_interleave(torch.arange(counts.shape[0]), counts)
+    same = owner[1:] == owner[:-1]
+    return torch.linalg.vector_norm(points.diff(dim=0), dim=-1)[same]
+
+
+def plot_samples(samples, curve: Curve | None = None, *, max_curves: int = 64, fig=None):
+    """Samples already taken, as dots on their paths (left), and the gap between each
+    sample and the next (right).
+
+    Takes what [`sample_constant_speed`][torcharc.sample_constant_speed] returns:
+    [`ConstantSpeedSamples`][torcharc.ConstantSpeedSamples] (``n`` points per curve) or
+    [`PackedSamples`][torcharc.PackedSamples] (a count per curve, from ``spacing=`` on a
+    ragged batch). Samples equally spaced in arc length have gaps that are equal up to the
+    chord/arc difference in turns (a flat line at about ``spacing`` per curve).
+
+    Each drawn curve gets one line on the right panel (its gaps against their index ``k``,
+    none for a curve of one sample) and on the left its path (when ``curve`` is given, in
+    grey) and one line of dots; colours cycle with the curve.
+
+    Args:
+        samples: the points to draw.
+        curve: the sampled [`Curve`][torcharc.Curve] (as many curves as ``samples``), drawn
+            under the dots; optional.
+        max_curves: draw the first ``max_curves`` curves only.
+        fig: a matplotlib ``Figure`` to draw into (default: a new one).
+
+    Returns:
+        the ``matplotlib.figure.Figure``.
+
+    Raises:
+        TypeError: ``samples`` is neither kind of samples; ``curve`` is not a Curve.
+        ValueError: points with ``D < 2``; packed points that do not match their offsets;
+            a ``curve`` with another number of curves; ``max_curves < 1``.
+        ImportError: matplotlib is not installed.
+
+    Shape:
+        - ``samples.points``: ``(*batch, n, D)`` or packed ``(Σ n_b, D)``.
+    """
+    points, counts = _packed_rows(samples)
+    max_curves = check_positive_int("max_curves", max_curves)
+    dim = points.shape[-1]
+    if dim < 2:
+        raise ValueError(f"plot_samples needs points with D >= 2, got D = {dim}")
+    paths = None
+    if curve is not None:
+        _check_curve(curve)
+        if curve.batch_shape.numel() != counts.shape[0]:
+            raise ValueError(f"curve has {curve.batch_shape.numel()} curve(s) (batch shape "
+                             f"{tuple(curve.batch_shape)}) but samples has {counts.shape[0]}")
+        dense = torch.linspace(0, 1, 600, dtype=curve.dtype, device=curve.device)
+        paths = _flat(curve(dense), 2)
+    Figure, _ = _matplotlib()
+    fig = fig if fig is not None else Figure(figsize=(10, 4.5), layout="constrained")
+    ax, right = _axes(fig, (1, 2, 1), dim), fig.add_subplot(1, 2, 2)
+    gaps = _gaps(points, counts).split((counts - 1).clamp(min=0).tolist())
+    shown = min(max_curves, counts.shape[0])
+    for b, (rows, gap) in enumerate(zip(points.split(counts.tolist()), gaps, strict=True)):
+        if b == shown:
+            break
+        colour = f"C{b % 10}"
+        if paths is not None:
+            ax.plot(*_coords(paths[b], dim), color="0.6", lw=1.2, zorder=1)
+        ax.plot(*_coords(rows, dim), "o", color=colour, ms=4, zorder=3)
+        right.plot(torch.arange(gap.shape[0]), gap, color=colour, lw=1.4)
+    ax.set_title(f"{shown} of {counts.shape[0]} curve(s), {int(counts[:shown].sum())} samples")
+    right.set_xlabel("sample k")
+    right.set_ylabel("gap ‖p[k+1] - p[k]‖")
+    right.set_ylim(bottom=0)
+    right.set_title("gap between neighbours")
     return fig
 
 
