@@ -52,6 +52,14 @@ function median(values) {
 }
 
 const input = JSON.parse(readFileSync(0, "utf8"));
+// milliseconds: wall time, or this process's CPU time (user + system)
+const clock =
+  input.clock === "cpu"
+    ? () => {
+        const u = process.cpuUsage();
+        return (u.user + u.system) / 1000;
+      }
+    : () => performance.now();
 const n = input.n;
 const results = [];
 for (const divisions of input.divisions) {
@@ -66,9 +74,9 @@ for (const divisions of input.divisions) {
     for (let i = 0; i < 20 && performance.now() - warmStart < 300; i++) once();
     const times = [];
     for (let r = 0; r < input.repeat; r++) {
-      const start = performance.now();
+      const start = clock();
       once();
-      times.push(performance.now() - start);
+      times.push(clock() - start);
     }
     const curve = makeCurve(spec);
     curve.arcLengthDivisions = divisions;

@@ -23,7 +23,8 @@ time), on one thread, in one run:
   the pieces (``ArcCurve`` for the circle), ``getSpacedPoints(1000)`` with
   ``arcLengthDivisions`` 200 (its default) and 20,000; the JIT is warmed first.
 
-For each: median time per curve (of ``--repeat`` runs after one warm-up), points/s, the
+For each: median time per curve (of ``--repeat`` runs after one warm-up; wall time, or with
+``--clock cpu`` the process's CPU time, steadier on a shared machine), points/s, the
 length error ``|L - L_ref| / L_ref`` and the spacing error ``max_k |s_ref(t_k) - u_k L_ref| /
 L_ref`` of the parameters ``t_k`` it chose. The reference (``benchmarks/_reference.py``) is
 ``mpmath.quad`` at 30 digits on each polynomial piece (split at the critical points of the
@@ -78,6 +79,9 @@ CHORD_TARGET = 2.0                                 # × three.js with 200 divisi
 MANY_B = 1024
 MANY_TARGETS = {"float32": 30e6, "float64": 15e6}
 MANY_EVAL_RATIO = 1.5
+#: the clock of the one-thread timings (``--clock``): wall time, or this process's CPU time
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+_clock = CLOCKS["wall"]
 TORCHARC = {
     "torcharc default table": methods.Table(),
     "torcharc chord/linear 200": methods.Table(mode="chord", interpolation="linear", size=200),
@@ -250,13 +254,14 @@ def _errors(case: Case, t: np.ndarray, u: np.ndarray, length: float) -> tuple[fl
     return abs(length - L) / L, float(np.abs(s - u * L).max() / L)
 
 
-def _median_time(fn, repeat: int) -> float:
+def _median_time(fn, repeat: int, clock=None) -> float:
+    clock = clock or _clock
     fn()
     times = []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = clock()
         fn()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return statistics.median(times)
 
 
@@ -316,9 +321,9 @@ def run_scipy(case: Case, points: int, repeat: int) -> Result:
 
     setup_s = _median_time(setup, repeat)
     speed, cum = setup()
-    start = time.perf_counter()
+    start = _clock()
     t = queries(speed, cum)
-    query_s = time.perf_counter() - start
+    query_s = _clock() - start
     ms, note = _extrapolated(setup_s, query_s, len(u))
     le, se = _errors(case, t, u, cum[-1])
     return Result("SciPy quad + brentq", case.name, ms, le, se, note)
@@ -357,7 +362,7 @@ def run_svgpathtools(case: Case, points: int, repeat: int) -> Result:
 
     setup_s = _median_time(setup, repeat)
     path, L = setup()
-    start = time.perf_counter()
+    start = _clock()
     Ts, failed = [], 0
     for target in u * L:
         try:
@@ -367,7 +372,7 @@ def run_svgpathtools(case: Case, points: int, repeat: int) -> Result:
             T = float(target / L)
         path.point(T)
         Ts.append(T)
-    query_s = time.perf_counter() - start
+    query_s = _clock() - start
     # the path's T -> (segment, local t) -> this curve's global t
     t = []
     for T in Ts:
@@ -398,7 +403,7 @@ def run_splines(case: Case, points: int, repeat: int) -> Result:
     setup_s = _median_time(setup, repeat)
     curve, adapter = setup()
     L = adapter.grid[-1]
-    start = time.perf_counter()
+    start = _clock()
     t, failed = [], 0
     for target in u * L:
         try:
@@ -411,7 +416,7 @@ def run_splines(case: Case, points: int, repeat: int) -> Result:
             tk = grid[min(idx + 1, len(grid) - 1)]
         curve.evaluate(tk)
         t.append(tk)
-    query_s = time.perf_counter() - start
+    query_s = _clock() - start
     ms, note = _extrapolated(setup_s, query_s, len(u))
     if failed:
         note = f"{note}; {failed} point(s) raised (bisect found no sign change)".lstrip("; ")
@@ -419,7 +424,8 @@ def run_splines(case: Case, points: int, repeat: int) -> Result:
     return Result("splines UnitSpeedAdapter", case.name, ms, le, se, note)
 
 
-def run_threejs(all_cases: list[Case], repeat: int) -> tuple[list[Result], str]:
+def run_threejs(all_cases: list[Case], repeat: int,
+                clock_name: str = "wall") -> tuple[list[Result], str]:
     """three.js rows through node, or ([], why not)."""
     node = shutil.which("node")
     if node is None:
@@ -434,7 +440,7 @@ def run_threejs(all_cases: list[Case], repeat: int) -> tuple[list[Result], str]:
             specs.append({"name": case.name, "dim": case.dim,
                           "edges": case.ref.edges.tolist(), "coef": case.ref.coef.tolist()})
     payload = json.dumps({"curves": specs, "n": N, "divisions": [200, 20000],
-                          "repeat": repeat})
+                          "repeat": repeat, "clock": clock_name})
     res = subprocess.run([node, str(HERE / "_peers_threejs.mjs")], input=payload,
                          capture_output=True, text=True, check=False, cwd=HERE)
     if res.returncode != 0:
@@ -465,8 +471,8 @@ def _many_row(dtype_name: str, B: int, repeat: int) -> dict:
         t = torcharc.invert(curve, u, normalized=True, table=table)
         return curve(t), t
 
-    both = _median_time(lookup_eval, repeat)
-    plain = _median_time(lambda: curve(t_plain), repeat)
+    both = _median_time(lookup_eval, repeat, time.perf_counter)      # wall: 2 threads
+    plain = _median_time(lambda: curve(t_plain), repeat, time.perf_counter)
     _, t = lookup_eval()
     c64 = torcharc.Bezier(curve.control_points.double())
     s = torcharc.arc_length(c64, t.double(), method="quadrature")
@@ -516,9 +522,10 @@ def _fmt_e(x: float | None) -> str:
 
 
 def format_tables(results: list[Result], names: list[str], self_test: dict,
-                  threejs_note: str, many: list[dict]) -> list[str]:
+                  threejs_note: str, many: list[dict], clock_name: str = "wall") -> list[str]:
     methods_order = list(dict.fromkeys(r.method for r in results))
-    lines = ["| method | per curve, median (min–max) | points/s (median) | length error "
+    lines = [f"One curve, 1001 points, one thread, {clock_name} time:", "",
+             "| method | per curve, median (min–max) | points/s (median) | length error "
              "(worst) | spacing error (min–max) | curves |", "|---|---|---|---|---|---|"]
     for m in methods_order:
         rs = [r for r in results if r.method == m and r.ms is not None]
@@ -579,7 +586,9 @@ def format_tables(results: list[Result], names: list[str], self_test: dict,
         lines.append(f"| {name} | " + " | ".join(row) + " |")
     if many:
         lines += ["", f"Many curves, per-curve targets ({many[0]['B']} random cubic 3-D "
-                  f"Beziers × {N} sorted targets each, default table prebuilt, 2 threads):", "",
+                  f"Beziers × {N} sorted targets each, default table prebuilt, 2 threads, "
+                  "wall time):",
+                  "",
                   "| dtype | lookup + evaluation | points/s | target | × plain evaluation "
                   f"(target ≤ ×{MANY_EVAL_RATIO:g}) | spacing error |",
                   "|---|---|---|---|---|---|"]
@@ -598,6 +607,9 @@ def format_tables(results: list[Result], names: list[str], self_test: dict,
 def main(argv=None) -> list[Result]:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=7)
+    p.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
+                   help="one-thread timings in wall time or in the process's CPU time (the "
+                        "steadier figure on a machine shared with other work)")
     p.add_argument("--peer-points", type=int, default=N,
                    help="targets the pure-Python peers answer (time scaled to 1001)")
     p.add_argument("--curves", nargs="*", help="only curves whose name starts so")
@@ -610,6 +622,8 @@ def main(argv=None) -> list[Result]:
     p.add_argument("--write-docs", action="store_true",
                    help="write the tables into docs/performance.md between its markers")
     args = p.parse_args(argv)
+    global _clock
+    _clock = CLOCKS[args.clock]
     if args.quick:
         args.repeat, args.peer_points = 3, 101
     if args.smoke:
@@ -653,11 +667,12 @@ def main(argv=None) -> list[Result]:
         for r in done:
             if "raised" in r.note:
                 print(f"  {r.method}: {r.note}")
-    three, note = run_threejs(all_cases, args.repeat)
+    three, note = run_threejs(all_cases, args.repeat, args.clock)
     print(note, flush=True)
     results += three
     many = [] if args.no_many else many_curves(args.many, args.repeat)
-    lines = format_tables(results, [c.name for c in all_cases], self_test, note, many)
+    lines = format_tables(results, [c.name for c in all_cases], self_test, note, many,
+                          args.clock)
     print()
     print("\n".join(lines))
     if args.profile:

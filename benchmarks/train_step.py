@@ -15,7 +15,8 @@ distance of N points per curve to fixed targets. One step is ``zero_grad``, forw
 Every variant trains its own copy of one model; all run in one process on one thread
 (``torch.set_num_threads(1)``), interleaved (each repeat runs every variant once, so drifts
 of the machine hit them alike); a figure is the median over ``--repeat`` steps after
-``--warmup`` steps. Printed per row (dtype, B, N):
+``--warmup`` steps, in wall time or, with ``--clock cpu``, the process's CPU time (the
+steadier figure on a machine shared with other work). Printed per row (dtype, B, N):
 
 - the uniform-t step in ms and each method's step as a multiple of it, beside the target
   (≤ 2× for float32 and ≤ 3× for float64, at B = 1024);
@@ -78,6 +79,9 @@ VARIANTS = {
     "Newton": methods.Newton(),
 }
 TABLES = ("Table(size=64)", "default table")
+#: the clock of the timings (``--clock``): wall time, or this process's CPU time
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+_clock = CLOCKS["wall"]
 
 
 # ---------------------------------------------------------------------------- the model
@@ -116,34 +120,34 @@ class Trainer:
 
     def step(self) -> float:
         """One full training step; its wall time in seconds."""
-        start = time.perf_counter()
+        start = _clock()
         self.opt.zero_grad(set_to_none=True)
         curve = torcharc.BezierSpline(control_points(self.mlp, self.z), degree=3)
         pts = points(curve, self.target.shape[-2], self.config)
         loss = (pts - self.target).square().sum(-1).mean()
         loss.backward()
         self.opt.step()
-        return time.perf_counter() - start
+        return _clock() - start
 
     def instrumented_step(self) -> dict[str, float]:
         """The same step, timed part by part (seconds)."""
         parts = {}
-        start = time.perf_counter()
+        start = _clock()
         self.opt.zero_grad(set_to_none=True)
         curve = torcharc.BezierSpline(control_points(self.mlp, self.z), degree=3)
-        t0 = time.perf_counter()
+        t0 = _clock()
         table = self.config.table_for(curve)
-        t1 = time.perf_counter()
+        t1 = _clock()
         u = torch.linspace(0, 1, self.target.shape[-2], dtype=curve.dtype)
         t = torcharc.invert(curve, u, normalized=True, method=self.config, table=table)
         pts = curve(t)
-        t2 = time.perf_counter()
+        t2 = _clock()
         loss = (pts - self.target).square().sum(-1).mean()
-        t3 = time.perf_counter()
+        t3 = _clock()
         loss.backward()
-        t4 = time.perf_counter()
+        t4 = _clock()
         self.opt.step()
-        end = time.perf_counter()
+        end = _clock()
         parts["build"] = t1 - t0
         parts["lookup"] = t2 - t1
         parts["backward"] = t4 - t3
@@ -292,9 +296,11 @@ def _mark(ratio: float, target: float | None) -> str:
     return " ✓" if ratio <= target else " ✗"
 
 
-def format_rows(rows: list[dict]) -> list[str]:
+def format_rows(rows: list[dict], clock_name: str = "wall") -> list[str]:
     names = [n for n in VARIANTS if VARIANTS[n] is not None]
-    lines = ["| dtype, B, N | uniform-t step | " + " | ".join(names) + " | target |",
+    lines = [f"One step, one thread, {clock_name} time (median), and each method as a multiple "
+             "of the uniform-t step:", "",
+             "| dtype, B, N | uniform-t step | " + " | ".join(names) + " | target |",
              "|---|---|" + "---|" * len(names) + "---|"]
     for row in rows:
         base = row["ms"]["uniform t"]
@@ -356,6 +362,8 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--rows", type=parse_row, nargs="+", default=None,
                    help="rows as dtype,B,N (default: the five of the issue)")
     p.add_argument("--warmup", type=int, default=3)
+    p.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
+                   help="wall time, or the process's CPU time (steadier on a shared machine)")
     p.add_argument("--repeat", type=int, default=7)
     p.add_argument("--check", type=int, default=2,
                    help="curves on which the quadrature reference is checked against mpmath")
@@ -369,6 +377,8 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--write-docs", action="store_true",
                    help="write the tables into docs/performance.md between its markers")
     args = p.parse_args(argv)
+    global _clock
+    _clock = CLOCKS[args.clock]
     if args.quick:
         args.warmup, args.repeat = 2, 3
     if args.smoke:
@@ -377,7 +387,7 @@ def main(argv=None) -> list[dict]:
     rows_spec = args.rows or ROWS
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, {platform.machine()} "
-          f"({_docs.cpu_name()}), 1 thread; median of {args.repeat} steps after "
+          f"({_docs.cpu_name()}), 1 thread, {args.clock} time; median of {args.repeat} steps after "
           f"{args.warmup} warm-up, variants interleaved", flush=True)
     rows = []
     for spec in rows_spec:
@@ -385,7 +395,7 @@ def main(argv=None) -> list[dict]:
         r = rows[-1]
         print(f"{r['dtype']}, B={r['B']}, N={r['N']}: " + ", ".join(
             f"{n} {v:.1f} ms" for n, v in r["ms"].items()), flush=True)
-    lines = format_rows(rows)
+    lines = format_rows(rows, args.clock)
     if not args.no_compile:
         B, N = (4, 16) if args.smoke else (64, 64)
         lines += [""] + format_compile(compile_report(B, N, args.compile_steps))
