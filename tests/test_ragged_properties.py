@@ -200,14 +200,14 @@ def segment_points(draw, degree: int, count: int, D: int, closed: bool) -> np.nd
     """Control points of a composite Bezier path of ``degree``: some segments straight with
     their inner points on an end point, some of zero length."""
     pts = draw(coordinates(count, D))
-    ext = _wrapped(pts, closed)                       # a view-free copy with the closing point
+    ext = _wrapped(pts, closed).copy()                # with the closing point when closed
     m = (len(ext) - 1) // degree
     for op, k in draw(st.lists(st.tuples(st.sampled_from(["on_start", "on_end", "zero"]),
                                          st.integers(0, m - 1)), max_size=3)):
         a, z = ext[degree * k], ext[degree * (k + 1)]
         inner = slice(degree * k + 1, degree * (k + 1))
         ext[inner] = {"on_start": a, "on_end": z, "zero": a}[op]
-        if op == "zero":
+        if op == "zero":                  # (a closed path's closing point stays put)
             ext[degree * (k + 1)] = a
     return ext[:count].copy()
 
@@ -458,17 +458,22 @@ def test_ode_is_each_curve_alone(batch):
 # ---------------------------------------------------------------------------- spacing
 @examples(5)
 @given(batch=batches(), method=st.sampled_from(["table", "newton"]),
-       parts=st.integers(1, 12))
-def test_spacing_gives_each_curve_its_documented_count_packed(batch, method, parts):
-    """``spacing=`` on a ragged batch: ``floor(L_b / spacing) + 1`` points per curve (the
-    docstring's count, ``L_b`` from the reference), ``offsets`` their running sum, each
-    curve's points at ``s = k·spacing`` (reference) and equal to the curve alone at its
-    ``t``, which rises from exactly 0."""
+       parts=st.lists(st.integers(1, 12), min_size=5, max_size=5), per_curve=st.booleans())
+def test_spacing_gives_each_curve_its_documented_count_packed(batch, method, parts,
+                                                              per_curve):
+    """``spacing=`` (one number, or one per curve) on a ragged batch:
+    ``floor(L_b / spacing_b) + 1`` points per curve (the docstring's count, ``L_b`` from the
+    reference), ``offsets`` their running sum, each curve's points at ``s = k·spacing_b``
+    (reference) and equal to the curve alone at its ``t``, which rises from exactly 0."""
     refs = batch.references()
     Lr = np.array([ref.length for ref in refs])
     if Lr.max() == 0.0:
         return                               # every curve a point: see the count test below
-    spacing = float(Lr.max()) / parts * 0.9871
+    if per_curve:                            # a point's spacing: a part of the longest curve
+        each = np.where(Lr > 0, Lr, Lr.max()) / np.array(parts[:batch.size]) * 0.9871
+    else:
+        each = np.full(batch.size, Lr.max() / parts[0] * 0.9871)
+    spacing = torch.tensor(each, dtype=F64) if per_curve else float(each[0])
     curve = batch.ragged()
     with time_limit(f"sample_constant_speed(spacing=, method={method!r})"):
         samples = torcharc.sample_constant_speed(curve, spacing=spacing, method=method)
@@ -481,7 +486,7 @@ def test_spacing_gives_each_curve_its_documented_count_packed(batch, method, par
     split = samples.split()
     assert len(split) == batch.size
     for i, (ref, (p, tb)) in enumerate(zip(refs, split, strict=True)):
-        ratio = ref.length / spacing
+        ratio = ref.length / each[i]
         want = {math.floor(ratio) + 1}
         if abs(ratio - round(ratio)) <= 1e-10 * max(ratio, 1.0):
             want = {round(ratio), round(ratio) + 1}              # rounding decides
@@ -491,7 +496,7 @@ def test_spacing_gives_each_curve_its_documented_count_packed(batch, method, par
         torch.testing.assert_close(p, batch.alone(i)(tb), rtol=0, atol=1e-13 * (
             batch.extent(i) + float(np.abs(next(iter(batch.data[i].values()))).max())))
         if ref.length > 0:
-            err = np.abs(ref.s(_rows(tb)) - spacing * np.arange(counts[i])).max()
+            err = np.abs(ref.s(_rows(tb)) - each[i] * np.arange(counts[i])).max()
             assert err <= SPACING[method] * ref.length, (i, err / ref.length)
 
 
