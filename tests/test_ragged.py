@@ -247,3 +247,29 @@ def test_wrap_on_per_curve_closed_flags_wraps_only_the_closed_curves(method):
     same = torch.stack([torcharc.invert(a, s[i], wrap=True, method=method)
                         for i, a in enumerate(alone)])
     torch.testing.assert_close(t, same, rtol=0, atol=1e-9)
+
+
+def test_packed_samples_csv_rows_and_mismatched_offsets():
+    """Packed samples of a ragged batch write one CSV row per sample, numbered per curve;
+    regression: points or t that do not match the offsets raised torch's RuntimeError from
+    split, not the documented ValueError."""
+    import csv
+    import io
+
+    from torcharc.io.export import write_samples_csv
+
+    curve = torcharc.Polyline([_rand(3, 2, seed=0), _rand(6, 2, seed=1)])
+    samples = torcharc.sample_constant_speed(curve, spacing=0.3, method="newton")
+    out = io.StringIO()
+    write_samples_csv(out, samples.points, samples.t, offsets=samples.offsets)
+    rows = list(csv.reader(io.StringIO(out.getvalue())))[1:]
+    counts = samples.offsets.diff().tolist()
+    assert [(int(r[0]), int(r[1])) for r in rows] == [
+        (b, i) for b, n in enumerate(counts) for i in range(n)]
+    torch.testing.assert_close(torch.tensor([[float(v) for v in r[3:]] for r in rows],
+                                            dtype=F64), samples.points, rtol=0, atol=0)
+    for points, t in ((samples.points[:-1], samples.t[:-1]), (samples.points, samples.t[:-1]),
+                      (samples.points[None], samples.t)):
+        with pytest.raises(ValueError, match=r"packed points \(Σ n_b, D\), t and s \(Σ n_b,\) "
+                                             r"must agree with offsets"):
+            write_samples_csv(io.StringIO(), points, t, offsets=samples.offsets)

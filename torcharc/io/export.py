@@ -267,6 +267,16 @@ def write_samples_csv(file: TextIO, points: Tensor, t: Tensor, s: Tensor | None 
         ValueError: shapes that do not match.
     """
     if offsets is not None:
+        # Packed rows must match their offsets (a mismatch failed inside torch's split).
+        total = points.shape[0] if points.ndim == 2 else -1
+        if (total < 0 or tuple(t.shape) != (total,) or (s is not None and tuple(s.shape) !=
+                                                          (total,)) or offsets.ndim != 1
+                or len(offsets) < 2 or int(offsets[0]) != 0 or int(offsets[-1]) != total
+                or bool((offsets.diff() < 0).any())):
+            raise ValueError(f"packed points (Σ n_b, D), t and s (Σ n_b,) must agree with "
+                             f"offsets rising from 0 to Σ n_b, got {tuple(points.shape)}, "
+                             f"{tuple(t.shape)}, {None if s is None else tuple(s.shape)} and "
+                             f"offsets {offsets.tolist()[:8]}")
         counts = offsets.diff().tolist()
         rows = [(p, tt, None if s is None else ss) for p, tt, ss in zip(
             points.split(counts), t.split(counts),
