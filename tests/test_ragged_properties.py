@@ -542,12 +542,13 @@ def test_indexing_iteration_and_from_packed_give_back_the_curves(batch, seed, da
     for i in range(B):
         for got in (curve.curve(i), curve[i], curve[i - B], items[i]):
             _same_curve(got, alone[i], batch.flag(i), names)
-        # batched and lone evaluation agree to rounding (batched kernels may round apart)
+        # batched and lone evaluation agree to rounding (batched kernels may round apart;
+        # a rational derivative cancels terms of the size of its largest values)
         for k, d in enumerate(alone[i].derivatives(shared, 1)):
-            torch.testing.assert_close(d_shared[k][i], d, rtol=1e-14, atol=1e-14 * float(
+            torch.testing.assert_close(d_shared[k][i], d, rtol=1e-14, atol=1e-12 * float(
                 d.abs().max()))
         for k, d in enumerate(alone[i].derivatives(t[i], 1)):
-            torch.testing.assert_close(d_each[k][i], d, rtol=1e-14, atol=1e-14 * float(
+            torch.testing.assert_close(d_each[k][i], d, rtol=1e-14, atol=1e-12 * float(
                 d.abs().max()))
     torch.testing.assert_close(curve.num_segments, torch.tensor(
         [a.breakpoints.shape[-1] - 1 for a in alone]))
