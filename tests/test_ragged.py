@@ -273,3 +273,21 @@ def test_packed_samples_csv_rows_and_mismatched_offsets():
         with pytest.raises(ValueError, match=r"packed points \(Σ n_b, D\), t and s \(Σ n_b,\) "
                                              r"must agree with offsets"):
             write_samples_csv(io.StringIO(), points, t, offsets=samples.offsets)
+
+
+def test_ragged_indexing_takes_any_integer_scalar():
+    """``ragged[i]`` takes NumPy integers and 0-d integer tensors (as from ``argmax``) as
+    well as ints; bools, floats, slices and non-scalar tensors are TypeErrors."""
+    import numpy as np
+
+    pts = [_rand(3, 2, seed=0), _rand(5, 2, seed=1), _rand(4, 2, seed=2)]
+    curve = torcharc.Polyline(pts)
+    lengths = torcharc.arc_length(curve)
+    for i in (np.int64(1), torch.tensor(1), lengths.argmax(), -2):
+        torch.testing.assert_close(curve[i].points, pts[int(i)], rtol=0, atol=0)
+    for bad in (True, np.bool_(False), torch.tensor(True), torch.tensor([1]), torch.tensor(1.0),
+                1.0, slice(0, 2)):
+        with pytest.raises(TypeError, match="a ragged batch is indexed by an int"):
+            curve[bad]
+    with pytest.raises(IndexError, match="curve index 3 out of range for a batch of 3"):
+        curve[np.int64(3)]

@@ -17,6 +17,7 @@ batch's order.
 from __future__ import annotations
 
 import inspect
+import operator
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -274,11 +275,23 @@ class RaggedCurve(Curve):
         return self.batch_shape[0]
 
     def __getitem__(self, i: int) -> Curve:
-        """Curve ``i`` alone (an int index; see
-        [`curve`][torcharc.RaggedCurve.curve])."""
-        if isinstance(i, bool) or not isinstance(i, int):
+        """Curve ``i`` alone (an integer: ``int``, a NumPy integer or a 0-d integer tensor;
+        see [`curve`][torcharc.RaggedCurve.curve]).
+
+        Raises:
+            TypeError: a bool, float, slice or any other index.
+            IndexError: ``i`` outside ``[-B, B)``.
+        """
+        # Any integer scalar (numpy's, a 0-d integer tensor) indexes; bools and slices not.
+        if isinstance(i, (bool, np.bool_)) or (isinstance(i, Tensor) and (
+                i.dtype == torch.bool or i.is_floating_point() or i.ndim)):
             raise TypeError(f"a ragged batch is indexed by an int (one curve), got "
                             f"{type(i).__name__}")
+        try:
+            i = operator.index(i)
+        except TypeError:
+            raise TypeError(f"a ragged batch is indexed by an int (one curve), got "
+                            f"{type(i).__name__}") from None
         return self.curve(i)
 
     def __iter__(self):
