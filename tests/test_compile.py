@@ -13,9 +13,12 @@ import functools
 
 import pytest
 import torch
+from problems import slow
 from torch.func import functional_call, vmap
 
 import torcharc
+from torcharc import methods
+from torcharc.arclength.pieces import _slow_points, curve_breakpoints, piece_edges
 
 F64 = torch.float64
 
@@ -120,3 +123,133 @@ def test_batch_dimension_is_the_alternative_to_vmap():
         alone = table_path(control, u, t)
         for a, b in zip(alone, batched, strict=True):
             torch.testing.assert_close(a, b[i], rtol=1e-13, atol=1e-13)
+
+
+# ---------------------------------------------------------------------------- slow-point slivers
+# Compiled and eager gradients of a float32 batch used to disagree (cosine ~0.05 in training,
+# errors as large as the gradient itself) while every compiled graph was right on its own
+# inputs: the slow-point search (`pieces._slow_points`) turned rounding-level differences
+# into a different set of pieces. When a piece is searched again after a split, its end sits
+# on the slow point just found and the search converges back onto it, give or take an ulp;
+# the check that rejects a minimum at a piece's end used a margin of 1e-9·(hi - lo), below
+# float32's resolution of t (~6e-8), so a "new" slow point one ulp from the edge made a
+# sliver piece, in eager mode too (27 of 1024 random splines). Whether it happens depends on
+# the last bit of the Newton iterate, which inductor's kernels round differently: one curve's
+# sliver adds a split round, which pads every curve of the batch with zero-width pieces and
+# halves the intervals per real piece of a table sized by `size=` (and a one-ulp interval
+# makes the gradients of its 1/w³ columns overflow). Fixed-size tables no longer search for
+# slow points; refined ones (`tol=`, the default) still do.
+#
+# pending: the float32 cases need `margin = torch.clamp_min(1e-9 * (hi3 - lo3), 16 * eps)`
+# in `pieces._slow_points` (eps = torch.finfo(x.dtype).eps, defined there); remove the
+# xfail marks with that change.
+_NEEDS_MARGIN = pytest.mark.xfail(
+    strict=True, reason="pieces._slow_points: the end margin 1e-9·(hi - lo) is below float32's "
+                        "resolution of t; needs clamp_min(..., 16 * eps)")
+# No genuine slow point of these random curves lies within 1e-3 of another edge; the slivers
+# are ~1e-9 to 1e-8 wide.
+_SLIVER = 1e-5
+
+
+def _random_splines(batch: int, dtype: torch.dtype, seed: int = 0) -> torch.Tensor:
+    # random cubic BezierSplines of 8 segments in 2D: cusps and sharp slow turns in most curves
+    gen = torch.Generator().manual_seed(seed)
+    return torch.randn(batch, 25, 2, generator=gen, dtype=dtype)
+
+
+def _narrowest_new_split(new: torch.Tensor | None, edges: torch.Tensor) -> tuple[int, float]:
+    """Number of real splits (a split equal to its piece's start means none) and the smallest
+    distance from one to an existing edge."""
+    if new is None:
+        return 0, float("inf")
+    real = new > edges[..., :-1]
+    gap = (new.unsqueeze(-1) - edges.unsqueeze(-2)).abs().amin(-1)
+    return int(real.sum()), float(torch.where(real, gap, torch.inf).min())
+
+
+@_NEEDS_MARGIN
+def test_float32_slow_points_make_no_sliver_pieces():
+    """The pieces of a float32 batch: every non-empty one is wider than a rounding artefact."""
+    curve = torcharc.BezierSpline(_random_splines(256, torch.float32), degree=3)
+    widths = piece_edges(curve).diff(dim=-1)
+    narrowest = float(widths[widths > 0].min())
+    assert narrowest > _SLIVER, f"a piece {narrowest:.1e} wide"
+
+
+@pytest.mark.parametrize("dtype", [
+    pytest.param(torch.float32, id="float32", marks=_NEEDS_MARGIN),
+    pytest.param(torch.float64, id="float64")])
+def test_slow_point_search_ignores_rounding_of_earlier_splits(dtype):
+    """The second split round finds the same slow points whatever the last bits of the first
+    round's (what a compiled kernel rounds differently): moving each split found by 1 or 4
+    ulps either way changes neither the count nor places one next to an edge."""
+    curve = torcharc.BezierSpline(_random_splines(256, dtype), degree=3)
+    breaks = curve_breakpoints(curve)
+    with torch.no_grad():
+        split = _slow_points(curve, breaks)
+        assert split is not None
+        moved = split > breaks[..., :-1]                                 # real splits only
+        counts = set()
+        for ulps in (-4, -1, 0, 1, 4):
+            toward = torch.full_like(split, 1.0 if ulps > 0 else 0.0)
+            nudged = split
+            for _ in range(abs(ulps)):
+                nudged = torch.where(moved, torch.nextafter(nudged, toward), nudged)
+            edges = torch.sort(torch.cat([breaks, nudged], -1), -1).values
+            count, gap = _narrowest_new_split(_slow_points(curve, edges), edges)
+            assert gap > _SLIVER, f"{ulps:+d} ulps: a split {gap:.1e} from an edge"
+            counts.add(count)
+    assert len(counts) == 1, f"split counts {sorted(counts)} depend on the rounding"
+
+
+@slow
+@pytest.mark.parametrize("dtype", [
+    pytest.param(torch.float32, id="float32", marks=_NEEDS_MARGIN),
+    pytest.param(torch.float64, id="float64")])
+def test_compiled_piece_edges_match_eager(dtype):
+    """The pieces found under ``torch.compile`` are eager's, B = 1024 random splines: the
+    same count (no extra split round) and the same edges to a few ulps."""
+    _skip_without_compiler()
+    control = _random_splines(1024, dtype)
+    eager = piece_edges(torcharc.BezierSpline(control, degree=3))
+    compiled = torch.compile(lambda c: piece_edges(torcharc.BezierSpline(c, degree=3)),
+                             backend="inductor")(control)
+    assert compiled.shape == eager.shape
+    torch.testing.assert_close(compiled, eager, rtol=0, atol=8 * torch.finfo(dtype).eps)
+
+
+def _sampling_loss(control: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    curve = torcharc.BezierSpline(control, degree=3)
+    samples = torcharc.sample_constant_speed(curve, 64, method=methods.Table(size=64))
+    return (samples.points * weights).sum()
+
+
+def _gradient(fn, control: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    control = control.clone().requires_grad_()
+    fn(control, weights).backward()
+    return control.grad
+
+
+@slow
+@pytest.mark.parametrize("dtype", [
+    pytest.param(torch.float32, id="float32", marks=_NEEDS_MARGIN),
+    pytest.param(torch.float64, id="float64")])
+def test_compiled_sampling_gradient_matches_eager(dtype):
+    """Gradients of a constant-speed sampling loss through a fixed-size table, B = 1024 random
+    splines: inductor (CPU) against eager, twice (the second call runs the compiled graphs
+    without tracing and must give the same)."""
+    _skip_without_compiler()
+    control = _random_splines(1024, dtype)
+    weights = torch.randn(1024, 64, 2, generator=torch.Generator().manual_seed(1), dtype=dtype)
+    eager = _gradient(_sampling_loss, control, weights)
+    compiled = torch.compile(_sampling_loss, backend="inductor")
+    first = _gradient(compiled, control, weights)
+    second = _gradient(compiled, control, weights)
+    assert bool(torch.isfinite(first).all())
+    torch.testing.assert_close(second, first, rtol=0, atol=0)
+    scale = float(eager.abs().max())
+    # float32: the gradients agree to ~1.3e-5 of the largest entry (before: errors of ~80 %)
+    atol = (1e-4 if dtype == torch.float32 else 1e-10) * scale
+    torch.testing.assert_close(first, eager, rtol=0, atol=atol)
+    cosine = torch.nn.functional.cosine_similarity(first.flatten(), eager.flatten(), 0)
+    assert float(cosine) > 1 - (1e-6 if dtype == torch.float32 else 1e-12)
