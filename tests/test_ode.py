@@ -224,6 +224,159 @@ def test_float32_keeps_its_dtype():
     assert spacing(ref, t.double(), u.double()) <= 1e-5
 
 
+# ------------------------------------------------------------------ rounding noise
+# The minimal cases the property suite (tests/test_properties.py) found, where the ODE used
+# up its step budget on speeds that are rounding noise while every other method answered.
+
+def _out_and_back(batch: tuple[int, ...], dtype=F64) -> torcharc.BezierSpline:
+    """Six cubics: a line out to (1, 0) with zero speed at its start (``x = τ³``), a line
+    back with zero speed at its end (``x = (1 - τ)³``), four segments of zero length."""
+    pts = torch.tensor([[0.0, 0.0]] * 3 + [[1.0, 0.0]] + [[0.0, 0.0]] * 15, dtype=dtype)
+    return torcharc.BezierSpline(pts.expand(*batch, *pts.shape), degree=3)
+
+
+def _out_and_back_s(t: torch.Tensor) -> torch.Tensor:
+    """The closed form ``s(t)`` of `_out_and_back` (length 2)."""
+    t = t.double()
+    out = (6 * t).clamp(0, 1) ** 3
+    back = 1 - (1 - (6 * t - 1).clamp(0, 1)) ** 3
+    return out + back
+
+
+@pytest.mark.parametrize("grid", ["per_query", "shared"])
+@pytest.mark.parametrize("batch", [(), (1,), (2,)], ids=["alone", "batch_of_one", "batch"])
+def test_zero_speed_ends_and_zero_length_segments(grid, batch):
+    """A batch of one used to fail where the curve alone answered: per-curve parameters are
+    evaluated in the power basis, whose rounding near a zero of the speed differs from the
+    Bernstein basis of shared ones, and made the piece search split off slivers whose speed
+    is noise. Every layout answers, to the closed form, monotone with exact ends."""
+    curve = _out_and_back(batch)
+    u = torch.linspace(0, 1, 257, dtype=F64)
+    with time_limit(60):
+        t = torcharc.invert(curve, u, normalized=True, method="ode", grid=grid)
+        L = torcharc.arc_length(curve, method="ode")
+    torch.testing.assert_close(L, torch.full(batch, 2.0, dtype=F64), rtol=1e-9, atol=0)
+    assert float((_out_and_back_s(t) - 2 * u).abs().max()) <= 2e-9
+    assert bool((t[..., 0] == 0).all()) and bool((t[..., -1] == 1).all())
+    assert bool((t.diff(dim=-1) >= 0).all())
+
+
+def test_zero_speed_ends_float32():
+    curve = _out_and_back((1,), torch.float32)
+    u = torch.linspace(0, 1, 1001)
+    with time_limit(60):
+        t = torcharc.invert(curve, u, normalized=True, method="ode")
+    assert t.dtype == torch.float32
+    assert float((_out_and_back_s(t) - 2 * u.double()).abs().max()) <= 2e-5
+    assert bool((t.diff(dim=-1) >= 0).all()) and float(t[0, -1]) == 1.0
+
+
+def _nurbs_tiny_span(dtype=F64) -> torcharc.BSpline:
+    """A degree-1 NURBS with a span 1e-8 as long as its neighbours."""
+    pts = torch.tensor([[2.3, 1.6, 1.8], [2.1, 1.8, 1.8], [1.8, 1.8, 1.8],
+                        [1.80000001, 1.8, 1.8], [1.8, 1.8, 1.8], [1.9, 1.8, 1.8],
+                        [2.2, 1.8, 1.8]], dtype=F64) * 1e-6
+    weights = torch.tensor([1.0, 2.0, 2.0, 0.5, 2.0, 4.0, 8.0], dtype=F64)
+    return torcharc.BSpline(pts.to(dtype).unsqueeze(0), degree=1,
+                            weights=weights.to(dtype).unsqueeze(0))
+
+
+@pytest.mark.parametrize("grid", ["per_query", "shared"])
+@pytest.mark.parametrize(("dtype", "tol"), [(F64, 1e-7), (torch.float32, 1e-5)],
+                         ids=["float64", "float32"])
+def test_nurbs_with_a_tiny_span(grid, dtype, tol):
+    """Spacing against the quadrature of the float64 curve of the same (rounded) data; in
+    float32 the tiny span is below the coordinates' rounding."""
+    curve = _nurbs_tiny_span(dtype)
+    u = torch.linspace(0, 1, 257, dtype=dtype)
+    with time_limit(60):
+        t = torcharc.invert(curve, u, normalized=True, method="ode", grid=grid)
+    ref = torcharc.BSpline(curve.control_points.double(), degree=1,
+                           weights=curve.weights.double())
+    assert spacing(ref, t.double(), u.double()) <= tol
+    assert bool((t.diff(dim=-1) >= 0).all())
+
+
+@pytest.mark.parametrize("grid", ["per_query", "shared"])
+@pytest.mark.parametrize(("dtype", "tol"), [(F64, 1e-9), (torch.float32, 1e-5)],
+                         ids=["float64", "float32"])
+def test_bspline_with_a_point_span(grid, dtype, tol):
+    """Knots 0, 0, 0, ½, 1, 1, 1 and control points (10, 10) ×3, (11, 10): the first span is
+    a point (its speed rounding noise), the second ``x = 10 + 4 (t - ½)²``, so ``s = 4 (t -
+    ½)²`` there and ``L = 1``."""
+    pts = torch.tensor([[10.0, 10.0], [10.0, 10.0], [10.0, 10.0], [11.0, 10.0]], dtype=dtype)
+    curve = torcharc.BSpline(pts.unsqueeze(0), degree=2)
+    u = torch.linspace(0, 1, 257, dtype=dtype)
+    with time_limit(60):
+        t = torcharc.invert(curve, u, normalized=True, method="ode", grid=grid)
+    s = 4 * (t.double() - 0.5).clamp_min(0) ** 2
+    assert float((s - u.double()).abs().max()) <= tol
+    assert bool((t.diff(dim=-1) >= 0).all()) and float(t[0, 0]) == 0 and float(t[0, -1]) == 1
+
+
+@pytest.mark.parametrize(("points", "degree"), [
+    (torch.full((7, 2), 0.3, dtype=F64), 3), (torch.full((3, 2), 10.0, dtype=F64), 2),
+    (torch.full((2, 5, 3), -1e8, dtype=F64), 4)], ids=["0.3", "10", "batch_1e8"])
+def test_bspline_of_coincident_points_is_a_point(points, degree):
+    """Coincident control points: the speed is rounding noise, the curve is lost in rounding.
+    The length is rounding-level small and quick, and ``t = u`` exactly (as on a curve of
+    length 0), with both layouts; absolute distances give ``t`` in ``[0, 1]``."""
+    import warnings
+
+    curve = torcharc.BSpline(points, degree=degree)
+    bound = 64 * torch.finfo(F64).eps * float(points.abs().max())
+    u = torch.linspace(0, 1, 257, dtype=F64)
+    with warnings.catch_warnings(), time_limit(20):
+        warnings.simplefilter("error")
+        L = torcharc.arc_length(curve, method="ode")
+        ts = [torcharc.invert(curve, u, normalized=True, method="ode", grid=grid)
+              for grid in ("per_query", "shared")]
+        t_abs = torcharc.invert(curve, torch.tensor([0.0, 1e-300, 1.0], dtype=F64),
+                                method="ode")
+    assert bool((L >= 0).all()) and float(L.max()) <= bound, (L, bound)
+    for t in ts:
+        assert torch.equal(t, u.expand_as(t))
+    assert bool(torch.isfinite(t_abs).all()) and bool(((t_abs >= 0) & (t_abs <= 1)).all())
+    assert bool((t_abs[..., 0] == 0).all()) and bool((t_abs[..., -1] == 1).all())
+
+
+def _noisy(seed: int, size: float):
+    """``dy/dτ = 1`` plus uniform noise of relative ``size``, fresh on every call."""
+    gen = torch.Generator().manual_seed(seed)
+
+    def func(tau, y):
+        return 1 + size * (2 * torch.rand(y.shape, generator=gen, dtype=F64) - 1)
+
+    return func
+
+
+def test_error_floor_lets_noise_through():
+    """A right-hand side whose noise no step size resolves: with an absolute floor above
+    what the noise does, the solve takes a handful of steps; without it, the budget."""
+    opts = methods.ODE(max_steps=300).ode_options()
+    y0 = torch.zeros(3, dtype=F64)
+    with time_limit(30), pytest.raises(StepBudgetError, match="max_steps=300"):
+        integrate(_noisy(0, 1e-3), y0, opts)
+    sol = integrate(_noisy(0, 1e-3), y0, opts, floor=torch.tensor(1e-3, dtype=F64))
+    assert int(sol.steps.max()) <= 10
+    torch.testing.assert_close(sol.y1, torch.ones(3, dtype=F64), rtol=0, atol=2e-3)
+    # A floor may depend on the step: here 2e-3 of its increment, so the floors add up to
+    # 2e-3 over the solve.
+    sol = integrate(_noisy(0, 1e-3), y0, opts, floor=lambda tau, h, k, dy: 2e-3 * dy.abs())
+    assert int(sol.steps.max()) <= 10
+    torch.testing.assert_close(sol.y1, torch.ones(3, dtype=F64), rtol=0, atol=2e-3)
+
+
+def test_steps_stay_at_min_step():
+    """Once a step is down to ``min_step`` (accepted whatever its error), the next is not
+    made smaller: noise costs about ``1 / min_step`` steps, not the budget."""
+    opts = methods.ODE(max_steps=1000).ode_options()
+    sol = integrate(_noisy(1, 1e-3), torch.zeros(2, dtype=F64), opts,
+                    min_step=torch.tensor(1e-2, dtype=F64))
+    assert int(sol.steps.max()) <= 150
+    torch.testing.assert_close(sol.y1, torch.ones(2, dtype=F64), rtol=0, atol=2e-3)
+
+
 # ------------------------------------------------------------------ gradients
 def _spline_gradient(method):
     c = torch.tensor([[[0.0, 0.0], [1.0, 1.0], [2.0, 1.0], [3.0, 0.0], [3.0, -1.0], [5.0, -1.0],

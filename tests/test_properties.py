@@ -466,12 +466,14 @@ JOINT_LINE = _joint_line()
 #: is 0 at the joint t = 1/2 (exact in binary).
 ZERO_SPEED_JOINT = _points_case("bezier_spline", {"degree": 2, "segments": 2, "dim": 2},
                                 [[0., 0.], [0., 0.], [1., 0.], [1., 0.], [2., 0.]])
-#: The ODE gives up (StepBudgetError) on this 6-segment cubic spline — a straight line out
+#: The ODE gave up (StepBudgetError) on this 6-segment cubic spline — a straight line out
 #: with zero speed at its start, a line back with zero speed at its end, four zero-length
-#: segments — in a batch of shape (1,); with batch shape () it answers.
+#: segments — in a batch of shape (1,), where with batch shape () it answered: per-curve
+#: parameters are evaluated in the power basis, whose rounding near the zero speed made the
+#: piece search split off slivers whose speed is rounding noise (tests/test_ode.py).
 ODE_BATCH_OF_ONE = _points_case("bezier_spline", {"degree": 3, "segments": 6, "dim": 2},
                                 [[0., 0.]] * 3 + [[1., 0.]] + [[0., 0.]] * 15)
-#: The ODE gives up (StepBudgetError) on this degree-1 NURBS with a span 1e-8 as long as its
+#: The ODE gave up (StepBudgetError) on this degree-1 NURBS with a span 1e-8 as long as its
 #: neighbours (found by hypothesis).
 NURBS_TINY_SPAN = Case(
     "bspline", {"degree": 1, "count": 7, "closed": False, "dim": 3, "rational": True},
@@ -528,34 +530,6 @@ def _check_tolerance(errors: np.ndarray, tol: float, what: str) -> None:
     finite = errors[~np.isnan(errors)]
     worst = float(finite.max()) if finite.size else 0.0
     assert worst <= tol, f"{what}: spacing errors {errors.tolist()} exceed {tol:.1e}"
-
-
-#: ``TORCHARC_NO_XFAIL=1`` runs the known failures as ordinary tests (to see their examples).
-_NO_XFAIL = os.environ.get("TORCHARC_NO_XFAIL", "") not in ("", "0")
-
-
-def known(defect: str):
-    """The marks of a test that fails today because of ``defect`` (strict: a fix flips it)."""
-    if _NO_XFAIL:
-        return ()
-    return (pytest.mark.xfail(strict=True, reason=defect),)
-
-
-def marked(marks: tuple):
-    """Decorator applying ``marks`` (from [`known`][known]) to a test function."""
-    def apply(func):
-        for mark in marks:
-            func = mark(func)
-        return func
-    return apply
-
-
-#: The ODE still gives up on some curves with zero-speed joints and zero-length pieces.
-ODE_GIVES_UP = known(
-    "issue defect 3 (every solve bounded; zero-speed joints): the ODE no longer hangs but "
-    "raises StepBudgetError on Bezier splines with zero-speed joints and zero-length "
-    "segments (ODE_BATCH_OF_ONE: batch shape (1,) fails where () answers) and on NURBS "
-    "with a tiny span (NURBS_TINY_SPAN)")
 
 
 # ---------------------------------------------------------------------------- the reference
@@ -631,8 +605,7 @@ def test_lengths_match_reference(case, method):
 
 
 # ---------------------------------------------------------------------------- inversion
-@pytest.mark.parametrize("method", ["table", "newton",
-                                    pytest.param("ode", marks=ODE_GIVES_UP)])
+@pytest.mark.parametrize("method", INVERSIONS)
 @examples(4)
 @given(case=cases())
 @example(case=ZERO_SPEED_LINES)
@@ -701,7 +674,6 @@ def test_newton_converges(case):
 @example(case=ZERO_SPEED_JOINT)
 @example(case=ODE_BATCH_OF_ONE)
 @example(case=NURBS_TINY_SPAN)
-@marked(ODE_GIVES_UP)
 def test_ode_meets_its_tolerance(case):
     """The ODE's spacing error at its defaults is at most 1e-7 (float64)."""
     t = invert(case, "ode", targets())
@@ -717,8 +689,7 @@ def test_zero_speed_joint_is_answered(method):
     _check_tolerance(spacing_errors(JOINT_LINE, t, u.numpy()), SPACING[method], method)
 
 
-@pytest.mark.parametrize("method", ["table", "newton",
-                                    pytest.param("ode", marks=ODE_GIVES_UP)])
+@pytest.mark.parametrize("method", INVERSIONS)
 @examples(3)
 @given(case=cases(max_batch=4))
 @example(case=ODE_BATCH_OF_ONE)
@@ -758,8 +729,7 @@ def test_joint_evaluates_on_the_right_piece(case):
 
 
 # ---------------------------------------------------------------------------- gradients
-@pytest.mark.parametrize("method", ["table", "newton",
-                                    pytest.param("ode", marks=ODE_GIVES_UP)])
+@pytest.mark.parametrize("method", INVERSIONS)
 @examples(3)
 @given(case=cases(), seed=st.integers(0, 3))
 @example(case=ODE_BATCH_OF_ONE, seed=0)
@@ -840,11 +810,7 @@ def test_float32_collapsing_curves_stay_finite(case, method, shrink):
 POINT_BSPLINE = np.full((3, 2), 10.0)
 
 
-@pytest.mark.parametrize("method", [
-    "quadrature", "table",
-    pytest.param("ode", marks=known(
-        "new (not in the issue): the ODE length of a B-spline of coincident points (speed = "
-        "rounding noise) raises StepBudgetError where the other methods return ~0"))])
+@pytest.mark.parametrize("method", LENGTHS)
 @examples(2)
 @given(points=coordinates(7, 2, 1.0).map(lambda p: np.broadcast_to(p[:1], p.shape).copy()),
        scale=scales(), degree=st.integers(1, 4))
@@ -884,11 +850,7 @@ POINT_SPAN = Case("bspline", {"degree": 2, "count": 4, "closed": False, "dim": 2
                   [{"points": np.array([[10., 10.], [10., 10.], [10., 10.], [11., 10.]])}], (1,))
 
 
-@pytest.mark.parametrize("method", [
-    "table", "newton",
-    pytest.param("ode", marks=known(
-        "new (not in the issue): the ODE exhausts its step budget (StepBudgetError) on a "
-        "B-spline span whose control points coincide (speed = rounding noise)"))])
+@pytest.mark.parametrize("method", INVERSIONS)
 @examples(3)
 @given(case=point_span_bsplines())
 @example(case=POINT_SPAN)

@@ -267,11 +267,14 @@ class DenseSolution:
 def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOptions, *,
               dense: bool = False, label: Callable[[tuple[int, ...]], str] | None = None,
               bounds: tuple[float, float] | None = None,
-              min_step: Tensor | None = None) -> DenseSolution:
+              min_step: Tensor | None = None,
+              floor: Tensor | Callable[..., Tensor] | None = None,
+              ) -> DenseSolution:
     """Solve ``dy/dτ = func(τ, y)`` from ``τ = 0`` to ``1`` for every element of ``y0`` at once.
 
     Each element has its own ``τ``, step size and error test
-    ``|err| ≤ atol + rtol·max(|y|, |y_new|)``: ``func`` receives ``τ`` of the state's shape and
+    ``|err| ≤ max(atol + rtol·max(|y|, |y_new|), floor)``: ``func`` receives ``τ`` of the
+    state's shape and
     must treat elements independently. Runs without autograd; the callers attach gradients
     by the implicit-function theorem. A float32 state is carried in float64.
 
@@ -288,7 +291,17 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
         min_step: per element (state shape), a step size at or below which a step is
             accepted whatever its error estimate: where ``τ`` maps to a curve parameter
             with the resolution of its float spacing, the right-hand side is a staircase
-            of rounding noise that no smaller step resolves.
+            of rounding noise that no smaller step resolves. A step is never made smaller
+            than it: once there, steps stay at ``min_step`` until the error test passes.
+        floor: per element (broadcast to the state), an absolute error that is not asked
+            for (``inf``: every step passes): where the state's error maps to a distance
+            along the curve, the errors below the coordinates' rounding. Rounding noise in
+            the right-hand side (a piece whose speed is noise) then costs a few steps, not
+            the step budget. Either a tensor or ``floor(τ, h, k, dy)``, called on every
+            step attempt with the step's start ``τ``, size ``h``, its seven stage
+            derivatives ``k`` (stage ``i`` at ``τ + c_i h``, the last at the step's end)
+            and its increment ``dy``, for a floor that depends on the step (one that
+            scales with the step lets the floors of a solve add up to a fixed amount).
 
     Returns:
         A [DenseSolution][torcharc._odeint.DenseSolution]; ``y1`` is in ``y0``'s dtype.
@@ -301,6 +314,10 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
     dtype = y0.dtype
     with torch.no_grad():
         y = y0.detach().to(torch.float64)
+        if isinstance(floor, Tensor):
+            floor = floor.detach().to(torch.float64).expand_as(y)
+        if min_step is not None:
+            min_step = min_step.detach().to(torch.float64).expand_as(y)
         tau = torch.zeros_like(y)
         one = torch.ones_like(y)
         h = torch.full_like(y, 1e-2)
@@ -327,6 +344,9 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
             y_new = _combine(y, h, _A[6], k)                  # 5th order (row 6 = weights)
             err = h * sum(e * ki for e, ki in zip(_E, k, strict=True) if e != 0.0)
             scale = atol + rtol * torch.maximum(y.abs(), y_new.abs())
+            if floor is not None:
+                scale = torch.maximum(scale, floor(tau, h, k, y_new - y) if callable(floor)
+                                      else floor)
             ratio = (err.abs() / scale).nan_to_num(nan=torch.inf)
             finite = torch.isfinite(y_new)
             small_enough = ratio <= 1
@@ -355,6 +375,8 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
             factor = torch.where(accept, factor, factor.clamp_max(1.0))
             factor = torch.where(inside, factor, _SHRINK)
             h = torch.where(finite, h * factor, h * _SHRINK)
+            if min_step is not None:
+                h = torch.where(finite & inside, torch.maximum(h, min_step), h)
             stuck = active & ~done & ((tau + h == tau) | (steps >= opts.max_steps))
             if bool(stuck.any()):
                 _fail(stuck, steps, tau, opts, rtol, label)

@@ -22,7 +22,8 @@ from torch import nn
 
 from .._math import safe_norm
 from .._odeint import ODEOptions, curve_name, integrate, solve
-from .quadrature import adaptive_intervals
+from .gauss import interval_lengths
+from .quadrature import adaptive_intervals, lost, resolution
 
 Tensor = torch.Tensor
 
@@ -67,15 +68,52 @@ class _SpeedAlongSegments(nn.Module):
         return self.width * safe_norm(self.curve.velocity(t)) / self.scale
 
 
-def _scale(curve, start: Tensor, width: Tensor) -> Tensor:
-    """A rough length of each segment (5-point average speed × width), never 0."""
+def rounding(curve, edges: Tensor) -> tuple[Tensor, Tensor]:
+    """The curve's resolution and whether it is lost in rounding, both ``(*batch, 1)``.
+
+    The resolution is [resolution][torcharc.arclength.quadrature.resolution]
+    (``½·eps·max|P|``, the distance its coordinates resolve); a curve is lost when its
+    first measurement (16-point Gauss–Legendre per piece, as the quadrature's) is
+    [lost][torcharc.arclength.quadrature.lost]: its speeds are noise, and the quadrature
+    and the table keep their first measurement of it.
+    """
+    with torch.no_grad():
+        res = resolution(curve, edges)
+        lo, hi = edges[..., :-1], edges[..., 1:]
+        first = interval_lengths(curve, lo, hi, 16).sum(-1, keepdim=True)
+        return res, lost(first, res)
+
+
+#: The floors of a segment's steps add up to this fraction of the curve's resolution (plus
+#: the rounding of its length): a whole resolution, spread over the steps, leaves a float32
+#: curve's dense output a few resolutions off where its coordinates are ~100 times its
+#: length; a sixteenth starts to cost steps on pieces whose speed is noise.
+_RESOLUTION_SHARE = 4
+
+
+def noise_floor(curve, res: Tensor, width: Tensor, vmax: Tensor) -> Tensor:
+    """The speed error that rounding leaves in ``‖P'‖`` on segments of ``width``:
+    ``eps·vmax`` (the speed's own rounding, ``vmax`` its largest sampled value) plus
+    ``res / (4·width)`` (moving the coordinates by a quarter of their resolution across the
+    segment). Integrated over a segment it is a length error of ``eps·vmax·width + res/4``:
+    below the rounding of the length and of the coordinates.
+
+    Shape: ``res`` ``(*batch, 1)``, ``width`` and ``vmax`` ``(*batch, M)``; returns
+    ``(*batch, M)``."""
+    eps = torch.finfo(curve.dtype).eps
+    return eps * vmax + res / (_RESOLUTION_SHARE * width.clamp_min(torch.finfo(width.dtype).tiny))
+
+
+def segment_scale(curve, start: Tensor, width: Tensor) -> tuple[Tensor, Tensor]:
+    """A rough length of each segment (5-point average speed × width), never 0, and the
+    largest of the 5 speeds."""
     with torch.no_grad():
         frac = torch.tensor([0.1, 0.3, 0.5, 0.7, 0.9], dtype=start.dtype, device=start.device)
         t = (start.unsqueeze(-1) + width.unsqueeze(-1) * frac)
         flat = t.reshape(*t.shape[:-2], t.shape[-2] * t.shape[-1])
         v = safe_norm(curve.velocity(flat)).reshape(t.shape)
         est = v.mean(-1) * width
-        return torch.where(est > 0, est, torch.ones_like(est))
+        return torch.where(est > 0, est, torch.ones_like(est)), v.amax(-1)
 
 
 def curve_tensors(curve) -> tuple[Tensor, ...]:
@@ -99,7 +137,8 @@ def _label(pieces: int):
 
 
 def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions,
-                        pieces: int | None = None) -> Tensor:
+                        pieces: int | None = None,
+                        rounded: tuple[Tensor, Tensor] | None = None) -> Tensor:
     """``∫_{start}^{start+width} ‖P'‖ dt`` per segment by one ODE solve, ``(*batch, M)``.
 
     With ``"torcharc"`` the values carry no gradient (see
@@ -108,15 +147,33 @@ def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions,
     is attached outside the solve as ``∂/∂width = ‖P'(start + width)‖``, so the adjoint
     solve needs only the curve's own tensors. ``pieces``: how many of the segments are
     whole pieces (for error messages).
+
+    ``rounded`` (``"torcharc"``): the curve's resolution and whether it is lost, ``(*batch,
+    1)`` (see `rounding`). Each step's error test then has an absolute floor of the length
+    error rounding leaves over the step (`noise_floor` times its share of the segment, so
+    the floors of a segment's steps add up to ``eps·vmax·width + res/4``): speeds that are
+    rounding noise, near a zero of the speed or on a segment only a few resolutions long,
+    cost a few steps instead of the step budget. A lost curve's steps all pass.
     """
     start = start.detach()
-    scale = _scale(curve, start, width.detach())
+    scale, vmax = segment_scale(curve, start, width.detach())
     func = _SpeedAlongSegments(curve, start, width.detach(), scale)
     y0 = torch.zeros_like(start)
     if opts.resolved_backend == "torcharc":
         label = _label(start.shape[-1] if pieces is None else pieces)
+        floor = None
+        if rounded is not None:
+            res, gone = rounded
+            # Per unit of pseudo-time (σ ∈ [0, 1] spans the segment), in state units.
+            per_step = torch.where(gone, math.inf, noise_floor(curve, res, width, vmax)
+                                   * width.detach() / scale).to(torch.float64)
+
+            def floor(tau, h, k, dy):
+                return h * per_step
+
         return integrate(func, y0, opts, label=label,
-                         min_step=resolution_step(start, start + width.detach())).y1 * scale
+                         min_step=resolution_step(start, start + width.detach()),
+                         floor=floor).y1 * scale
     grid = torch.tensor([0.0, 1.0], dtype=start.dtype, device=start.device)
     y1 = solve(func, y0, grid, opts, adjoint_params=curve_tensors(curve))[-1] * scale
     if width.requires_grad and torch.is_grad_enabled():
@@ -134,10 +191,14 @@ def _needs_grad(curve, edges: Tensor, t: Tensor | None) -> bool:
     return bool(curve.velocity(edges[..., :1].detach()).requires_grad)
 
 
-def ode_piece_lengths(curve, edges: Tensor, opts: ODEOptions) -> Tensor:
-    """The lengths of the curve's pieces ``(*batch, P)`` by one ODE solve."""
+def ode_piece_lengths(curve, edges: Tensor, opts: ODEOptions,
+                      rounded: tuple[Tensor, Tensor] | None = None) -> Tensor:
+    """The lengths of the curve's pieces ``(*batch, P)`` by one ODE solve (``rounded``: see
+    `rounding`, computed when not given)."""
     lo, hi = edges[..., :-1], edges[..., 1:]
-    y = ode_segment_lengths(curve, lo, hi - lo, opts)
+    if rounded is None and opts.resolved_backend == "torcharc":
+        rounded = rounding(curve, edges)
+    y = ode_segment_lengths(curve, lo, hi - lo, opts, rounded=rounded)
     if opts.resolved_backend == "torcharc" and _needs_grad(curve, edges, None):
         quad = adaptive_intervals(curve, edges)
         q = quad.s_at(curve, hi) - quad.s_at(curve, lo)
@@ -149,16 +210,18 @@ def ode_arc_length(curve, edges: Tensor, t: Tensor | None, opts: ODEOptions):
     """Total length ``(*batch,)`` (``t=None``) or ``s(t)`` ``(*batch, N)`` by ODE."""
     lo, hi = edges[..., :-1], edges[..., 1:]
     pieces = lo.shape[-1]
-    grad = opts.resolved_backend == "torcharc" and _needs_grad(curve, edges, t)
+    own = opts.resolved_backend == "torcharc"
+    grad = own and _needs_grad(curve, edges, t)
+    rounded = rounding(curve, edges) if own else None
     if t is None:
-        out = ode_segment_lengths(curve, lo, hi - lo, opts).sum(-1)
+        out = ode_segment_lengths(curve, lo, hi - lo, opts, rounded=rounded).sum(-1)
     else:
         j = torch.searchsorted(edges[..., 1:-1].contiguous(), t.detach().contiguous(),
                                right=True)
         a = torch.gather(lo, -1, j)
         start = torch.cat([lo, a], -1)
         width = torch.cat([hi - lo, t - a], -1)
-        y = ode_segment_lengths(curve, start, width, opts, pieces)
+        y = ode_segment_lengths(curve, start, width, opts, pieces, rounded)
         piece_len, partial = y[..., :pieces], y[..., pieces:]
         piece_start = torch.cumsum(piece_len, -1) - piece_len
         out = torch.gather(piece_start, -1, j) + partial

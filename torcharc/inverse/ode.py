@@ -26,15 +26,25 @@ stepping across joints.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
 from .._math import safe_norm
+from .._odeint import _C as _STAGE_TIMES
 from .._odeint import curve_name, integrate, solve
 from .._queries import expand_shared
-from ..arclength.ode import ode_piece_lengths, resolution_step, strictly_inside
+from ..arclength.ode import (
+    noise_floor,
+    ode_piece_lengths,
+    resolution_step,
+    rounding,
+    segment_scale,
+    strictly_inside,
+)
 from ..arclength.pieces import piece_edges
-from ..arclength.quadrature import adaptive_intervals
+from ..arclength.quadrature import adaptive_intervals, lost
 from .implicit import attach_implicit_gradient
 from .targets import distances, zero_length
 
@@ -51,11 +61,17 @@ class _HalfRate(nn.Module):
 
     Every argument has the state's shape ``(*batch, K)``: each element is an independent
     solve from ``start`` over an arc length ``H`` in the time ``w = √(s / H)``, on the piece
-    ``[a, b]`` (``t`` is kept strictly inside it, on the piece's own polynomial).
+    ``[a, b]`` (``t`` is kept strictly inside it, on the piece's own polynomial). Where
+    ``chord`` is set (a piece no longer than the coordinates' resolution, whose speeds are
+    rounding noise) the speed is the piece's mean ``mean = length / width`` instead: ``t``
+    moves evenly along it, ``dx/dw = 2 w H / length`` (``x = w²/2`` on a half piece).
+    ``noise`` is the speed error rounding leaves on the piece
+    ([noise_floor][torcharc.arclength.ode.noise_floor]), for `error_floor`.
     """
 
     def __init__(self, curve, start: Tensor, sign: Tensor, width: Tensor, dist: Tensor,
-                 floor: Tensor, a: Tensor, b: Tensor) -> None:
+                 floor: Tensor, a: Tensor, b: Tensor, mean: Tensor, chord: Tensor,
+                 noise: Tensor) -> None:
         super().__init__()
         self.curve, self.start, self.sign, self.width = curve, start, sign, width
         self.lo, self.hi = strictly_inside(a, b)
@@ -63,6 +79,14 @@ class _HalfRate(nn.Module):
         # 2 H / width, 0 on zero-width pieces (t stays at their start).
         self.gain = torch.where(positive, 2 * dist / torch.where(positive, width, 1.0), 0.0)
         self.floor = floor
+        # The even rate 2 H / (width · mean) = 2 H / length on chord pieces (0 if H = 0).
+        self.chord = chord
+        self.even = torch.where(self.gain > 0, self.gain / torch.where(mean > 0, mean, 1.0),
+                                0.0)
+        # noise / gain: with k / w = gain / max(‖P'‖, floor) the floor of error_floor.
+        self.moving = (self.gain > 0) & ~chord
+        self.noise_per_gain = (noise / torch.where(self.moving, self.gain, 1.0)).to(
+            torch.float64)
 
     def param(self, x: Tensor) -> Tensor:
         t = self.start + self.sign * x.clamp(0.0, 1.0) * self.width
@@ -70,7 +94,26 @@ class _HalfRate(nn.Module):
 
     def forward(self, w: Tensor, x: Tensor) -> Tensor:
         v = safe_norm(self.curve.velocity(self.param(x).to(self.curve.dtype))).to(x.dtype)
-        return w * self.gain / torch.maximum(v, self.floor)
+        return w * torch.where(self.chord, self.even, self.gain / torch.maximum(v, self.floor))
+
+    def error_floor(self, tau: Tensor, h: Tensor, k: list[Tensor], dx: Tensor) -> Tensor:
+        """The error in ``x`` not asked for on a step that moves it by ``dx``: what the
+        rounding of the speed, ``noise``, makes of it, ``|dx| · noise / ‖P'‖`` with the
+        largest speed of the step's stages (``inf`` on chord pieces and where there is
+        nothing to go).
+
+        In ``s`` that is ``|dx| · width · noise``, so the floors of a solve add up to at most
+        ``width · noise = eps·vmax·width + res/4``: a length error below the rounding of the
+        piece's length and of the coordinates. Near a zero of the speed, or on a piece a
+        few resolutions long, the speed's rounding noise is large beside it and no step
+        size resolves ``x`` to ``rtol``; there the floor lets the steps through.
+        """
+        rate = None
+        for c, ki in zip(_STAGE_TIMES, k, strict=True):
+            w = tau + c * h
+            r = torch.where(w > 0, ki / torch.where(w > 0, w, 1.0), math.inf)
+            rate = r if rate is None else torch.minimum(rate, r)
+        return torch.where(self.moving, dx.abs() * self.noise_per_gain * rate, math.inf)
 
 
 class _InverseSpeed(nn.Module):
@@ -102,9 +145,11 @@ def _label(curve, pieces: int | None):
     return label
 
 
-def piece_lengths(curve, edges: Tensor, config) -> Tensor:
-    """The lengths of the pieces ``(*batch, P)`` by one ODE solve."""
-    return ode_piece_lengths(curve, edges, config.ode_options())
+def piece_lengths(curve, edges: Tensor, config,
+                  rounded: tuple[Tensor, Tensor] | None = None) -> Tensor:
+    """The lengths of the pieces ``(*batch, P)`` by one ODE solve (``rounded``: see
+    [rounding][torcharc.arclength.ode.rounding])."""
+    return ode_piece_lengths(curve, edges, config.ode_options(), rounded)
 
 
 def _choose_grid(config, opts, count: int, shared: bool, pieces: int) -> str:
@@ -155,12 +200,15 @@ def ode_invert(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool, con
     grid = _choose_grid(config, opts, x.shape[-1], shared, edges.shape[-1] - 1)
     grad = _needs_grad(curve, edges, x)
     xs = expand_shared(x, curve)
+    own = opts.resolved_backend == "torcharc"
     with torch.no_grad():
-        lengths = piece_lengths(curve, edges, config)                   # (*batch, P)
+        res, gone = rounding(curve, edges)                              # (*batch, 1)
+        lengths = piece_lengths(curve, edges, config, (res, gone) if own else None)
         L = lengths.sum(-1, keepdim=True)
         target = distances(xs.detach(), L, normalized, wrap and curve.closed)
-        if opts.resolved_backend == "torcharc":
-            t = _own_invert(curve, target, edges, lengths, config, dense=grid == "shared")
+        if own:
+            t = _own_invert(curve, target, edges, lengths, res, gone, config,
+                            dense=grid == "shared")
         elif grid == "shared" and not (wrap and curve.closed):
             x_d = x.detach()
             t = _torchdiffeq_shared(curve, x_d.clamp(0.0, 1.0) if normalized
@@ -169,6 +217,8 @@ def ode_invert(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool, con
             t = _torchdiffeq_per_query(curve, target, edges, lengths, config)
         t = torch.where(target >= L, torch.ones_like(t), t)
         t = torch.where(target <= 0, torch.zeros_like(t), t)
+        if own:
+            t = _lost_in_rounding(t, xs.detach(), target, L, gone | lost(L, res), normalized)
     if grad:
         quad = adaptive_intervals(curve, edges)
         L_q = quad.length.sum(-1, keepdim=True)
@@ -178,17 +228,41 @@ def ode_invert(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool, con
     return zero_length(t, xs.detach(), L, normalized)
 
 
-def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, config,
-                dense: bool) -> Tensor:
+def _lost_in_rounding(t: Tensor, x: Tensor, target: Tensor, L: Tensor, gone: Tensor,
+                      normalized: bool) -> Tensor:
+    """A curve lost in rounding (its speeds noise) answers ``t = u``: the fraction of its
+    (rounding-level) length, which is what any of its points is."""
+    if not bool(gone.any()):
+        return t
+    u = x.clamp(0.0, 1.0) if normalized else torch.where(
+        L > 0, target / torch.where(L > 0, L, 1.0), 0.0).clamp(0.0, 1.0)
+    return torch.where(gone, u, t)
+
+
+def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, res: Tensor,
+                gone: Tensor, config, dense: bool) -> Tensor:
     """The torcharc backend: solves from the piece ends (``dense``: two per piece, targets
-    from the dense output; else one per target from the nearer end)."""
+    from the dense output; else one per target from the nearer end).
+
+    Error control in ``x`` (the fraction of the piece's width) has an absolute floor of
+    ``res / length``: an error in ``x`` moves ``s`` by about ``length`` times it, and errors
+    in ``s`` below the coordinates' resolution ``res`` are not asked for. A piece no longer
+    than ``res``, and every piece of a curve lost in rounding (``gone``, ``(*batch, 1)``), is
+    crossed evenly (``t`` linear in ``s``, its speeds being rounding noise)."""
     lo, hi = edges[..., :-1], edges[..., 1:]
     pieces = lo.shape[-1]
     start_s = torch.cumsum(lengths, -1) - lengths
     j = torch.searchsorted(start_s[..., 1:].contiguous(), target.contiguous(), right=True)
     width = hi - lo
     tiny = torch.finfo(target.dtype).tiny
-    floor = (config.speed_floor * lengths / width.clamp_min(tiny)).clamp_min(tiny)
+    mean = lengths / width.clamp_min(tiny)
+    # Speeds below res / width cover less than res over the whole piece: flooring them there
+    # moves s by less than the resolution, and keeps rounding noise in the speed (which can
+    # dip to 0 anywhere on a piece only a few resolutions long) from blowing up the rate.
+    floor = torch.maximum(config.speed_floor * mean, res / width.clamp_min(tiny))
+    floor = floor.clamp_min(tiny)
+    chord = (lengths <= res) | gone
+    noise = noise_floor(curve, res, width, segment_scale(curve, lo, width)[1])
     half = lengths / 2
     ahead = target - torch.gather(start_s, -1, j)
     behind = torch.gather(start_s + lengths, -1, j) - target
@@ -199,23 +273,31 @@ def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, config,
         func = _HalfRate(curve, torch.cat([lo, hi], -1), torch.cat([one, -one], -1),
                          torch.cat([width, width], -1), torch.cat([half, half], -1),
                          torch.cat([floor, floor], -1), torch.cat([lo, lo], -1),
-                         torch.cat([hi, hi], -1))
+                         torch.cat([hi, hi], -1), torch.cat([mean, mean], -1),
+                         torch.cat([chord, chord], -1), torch.cat([noise, noise], -1))
         sol = integrate(func, torch.zeros_like(func.start), opts, dense=True,
                         label=_label(curve, pieces), bounds=(0.0, 1.0),
-                        min_step=resolution_step(func.lo, func.hi))
+                        min_step=resolution_step(func.lo, func.hi), floor=func.error_floor)
         h = torch.gather(half, -1, j)
         dist = torch.where(forward, ahead, behind).clamp_min(0.0)
         w = torch.where(h > 0, (dist / torch.where(h > 0, h, 1.0)).clamp(0.0, 1.0).sqrt(), 0.0)
         x = sol(w, torch.where(forward, j, j + pieces))
+        # The two halves meet at one point: each ends where the other does (x_f + x_b = 1 to
+        # the tolerance), so t stays monotone across a piece's middle whatever the error.
+        meet = (0.5 * (1.0 + sol.y1[..., :pieces] - sol.y1[..., pieces:])).clamp(0.0, 1.0)
+        meet = torch.gather(meet, -1, j)
+        x = torch.where(forward, torch.minimum(x, meet), torch.minimum(x, 1.0 - meet))
     else:
         dist = torch.where(forward, ahead, behind).clamp_min(0.0)
         start = torch.where(forward, torch.gather(lo, -1, j), torch.gather(hi, -1, j))
         sign = torch.where(forward, 1.0, -1.0).to(target.dtype)
         func = _HalfRate(curve, start, sign, torch.gather(width, -1, j), dist,
                          torch.gather(floor, -1, j), torch.gather(lo, -1, j),
-                         torch.gather(hi, -1, j))
+                         torch.gather(hi, -1, j), torch.gather(mean, -1, j),
+                         torch.gather(chord, -1, j), torch.gather(noise, -1, j))
         x = integrate(func, torch.zeros_like(target), opts, label=_label(curve, None),
-                      bounds=(0.0, 1.0), min_step=resolution_step(func.lo, func.hi)).y1
+                      bounds=(0.0, 1.0), min_step=resolution_step(func.lo, func.hi),
+                      floor=func.error_floor).y1
     a, b = torch.gather(lo, -1, j), torch.gather(hi, -1, j)
     wj = b - a
     t = torch.where(forward, a + x.clamp(0.0, 1.0) * wj, b - x.clamp(0.0, 1.0) * wj)
