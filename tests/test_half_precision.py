@@ -208,11 +208,19 @@ def test_reparametrize(method, dtype):
     assert torch.equal(t, torcharc.invert(ref, s.float(), table=q32.table).to(dtype))
 
 
-def test_table_of_the_half_curve_itself_is_refused():
-    curve, _ = _pair("BezierSpline", torch.float16)
+@pytest.mark.parametrize("method", ["table", "newton"])
+def test_table_of_the_half_curve_itself_is_its_float32_table(method):
+    """A table built on a half curve measures it in float32 and answers for the curve."""
+    curve, ref = _pair("BezierSpline", torch.float16)
     table = torcharc.ArcLengthTable(curve)
-    with pytest.raises(ValueError, match=r"table= was built on the torch.float16 curve itself"):
-        torcharc.invert(curve, torch.tensor([0.5]), table=table)
+    assert table.t.dtype == torch.float32
+    table.check_for(curve)
+    s = torch.tensor([0.0, 0.5, 1.0], dtype=torch.float16)
+    got = torcharc.invert(curve, s, method=method, normalized=True, table=table)
+    want = torcharc.invert(ref, s.float(), method=method, normalized=True,
+                           table=torcharc.ArcLengthTable(ref))
+    assert got.dtype == torch.float16
+    assert torch.equal(got, want.to(torch.float16))
 
 
 @pytest.mark.parametrize("dtype", HALF)

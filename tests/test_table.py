@@ -57,16 +57,30 @@ def test_knot_values_are_exact(name, method):
     assert err <= TOL["length"]["table"], f"{name}: knot error {err:.2e}"
 
 
-@pytest.mark.parametrize(("name", "method"), cases("knots", HARD, ("tol=1e-6", "size=64")))
+@pytest.mark.parametrize(("name", "method"), cases("knots", HARD, ("tol=1e-6",)))
 def test_knot_values_exact_for_coarse_tables(name, method):
-    """'Exact to rounding' holds for coarse tables too (the one Newton starts from)."""
+    """'Exact to rounding' holds for loosely refined tables too (the one Newton starts from):
+    their s_k come from an adaptive quadrature."""
     c = curve(name)
-    key, value = method.split("=")
-    opts = {"tol": float(value)} if key == "tol" else {"size": int(value)}
-    table = torcharc.ArcLengthTable(c, **opts)
+    table = torcharc.ArcLengthTable(c, tol=float(method.split("=")[1]))
     ref = reference(name)
     err = np.abs(table.s.numpy() - ref.s(table.t.numpy())).max() / ref.length
     assert err <= TOL["length"]["table"], f"{name} {method}: knot error {err:.2e}"
+
+
+@pytest.mark.parametrize("size", [64, 256])
+@pytest.mark.parametrize("name", HARD)
+def test_fixed_size_knot_values_are_not_the_weak_point(name, size):
+    """A fixed-size table's s_k are 6-point sums over its own intervals: never less accurate
+    than its interpolation between them (the spacing error, against the reference)."""
+    c = curve(name)
+    table = torcharc.ArcLengthTable(c, size=size)
+    assert table.size == max(size, c.breakpoints.numel() - 1)
+    ref = reference(name)
+    knot_err = np.abs(table.s.numpy() - ref.s(table.t.numpy())).max() / ref.length
+    u = torch.linspace(0.0, 1.0, TARGETS, dtype=F64)
+    spacing = ref.spacing(table.t_of_s(u, normalized=True), uniform_targets(ref.length))
+    assert knot_err <= max(spacing, 1e-13), f"{name}: knots {knot_err:.2e}, spacing {spacing:.2e}"
 
 
 def test_cusp_is_a_knot():

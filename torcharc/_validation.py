@@ -78,7 +78,13 @@ def reject_vmap(name: str, value) -> None:
 
 
 def check_finite(name: str, value: Tensor) -> None:
-    """Raise ``ValueError`` if ``value`` holds NaN or infinity (a construction-time check)."""
+    """Raise ``ValueError`` if ``value`` holds NaN or infinity (a construction-time check).
+
+    Skipped while ``torch.compile`` traces: the check reads a result back from the device,
+    which would split the compiled graph (the eager call checks).
+    """
+    if torch.compiler.is_compiling():
+        return
     if value.numel() and not bool(torch.isfinite(value).all()):
         bad = (~torch.isfinite(value)).sum().item()
         raise ValueError(f"{name} must be finite, but {bad} entries are NaN or infinite")

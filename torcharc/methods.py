@@ -27,7 +27,7 @@ from .arclength.pieces import piece_edges
 from .arclength.quadrature import adaptive_intervals
 from .arclength.table import INTERPOLATIONS, MODES, ArcLengthTable
 from .curves.ragged import is_ragged
-from .inverse.newton import newton_invert
+from .inverse.newton import newton_invert, newton_measure
 from .inverse.ode import GRIDS, ode_invert
 from .inverse.targets import distances, zero_length
 
@@ -366,9 +366,10 @@ class Newton(Method):
         if is_ragged(curve):
             return _per_bucket_inversion(self, curve, x, shared, normalized, wrap, table)
         x = expand_shared(x, curve)
-        L = table.length.unsqueeze(-1)
+        measure = newton_measure(curve, table)
+        L = measure[0].length.sum(-1).unsqueeze(-1)
         t = newton_invert(curve, distances(x, L, normalized, wrap and curve.closed), table,
-                          self.tol, self.max_iterations)
+                          self.tol, self.max_iterations, measure)
         return zero_length(t, x, L, normalized)
 
 

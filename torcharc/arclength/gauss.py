@@ -6,8 +6,6 @@ inside one smooth piece of the curve, where Gauss–Legendre converges geometric
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import torch
 
@@ -16,18 +14,28 @@ from .._math import blocks, safe_norm
 Tensor = torch.Tensor
 
 
-@functools.lru_cache(maxsize=64)
-def _legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
-    x, w = np.polynomial.legendre.leggauss(n)
-    # Map from [-1, 1] to [0, 1] once, in float64.
-    return (x + 1.0) / 2.0, w / 2.0
+def _legendre(n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Nodes and weights on ``[0, 1]`` as Python floats (float64), computed once per ``n``."""
+    rule = _RULES.get(n)
+    if rule is None:
+        x, w = np.polynomial.legendre.leggauss(n)
+        # Map from [-1, 1] to [0, 1] once, in float64.
+        rule = _RULES[n] = (tuple(((x + 1.0) / 2.0).tolist()), tuple((w / 2.0).tolist()))
+    return rule
+
+
+# The rules torcharc uses are made at import: inside torch.compile they are then constants,
+# with no call into NumPy to trace.
+_RULES: dict[int, tuple[tuple[float, ...], tuple[float, ...]]] = {}
+for _n in (1, 2, 3, 4, 5, 6, 7, 8, 10, 12, 16, 24, 32):
+    _legendre(_n)
 
 
 def gauss_legendre(n: int, dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor]:
     """Nodes and weights of the ``n``-point Gauss–Legendre rule on ``[0, 1]``, each ``(n,)``."""
     x, w = _legendre(int(n))
-    return (torch.as_tensor(x, dtype=dtype, device=device),
-            torch.as_tensor(w, dtype=dtype, device=device))
+    return (torch.tensor(x, dtype=dtype, device=device),
+            torch.tensor(w, dtype=dtype, device=device))
 
 
 def interval_lengths(curve, lo: Tensor, hi: Tensor, n: int) -> Tensor:

@@ -13,7 +13,8 @@ import torch
 Tensor = torch.Tensor
 
 
-def subdivide(knots: Tensor, err: Tensor, budget: Tensor, max_size: int, order: int) -> Tensor:
+def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, order: int,
+              *, total: int | None = None) -> Tensor:
     """Subdivide every interval into the number of equal parts its error asks for.
 
     Args:
@@ -25,24 +26,42 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor, max_size: int, order: 
             width ``h``, so interval ``i`` needs ``(err_i / budget)^(1/order)`` parts
             (times a safety factor of 1.25).
 
+        total: a fixed number of intervals per curve (``budget`` is then unused): the
+            counts equidistribute the predicted error, ``(err_i)^(1/order)`` parts per
+            unit, with at least one part per interval. The shape is then known before the
+            errors are, and nothing is read back from the device.
+
     Returns:
         the new knots ``(*batch, K + 1)``, the old ones among them. Counts are scaled so
-        every curve of the batch gets the same total, the largest any curve needs, and the
-        spare parts go to the intervals the rounding shortchanged most.
+        every curve of the batch gets the same total, the largest any curve needs (or
+        ``total``), and the spare parts go to the intervals the rounding shortchanged most.
     """
     # Zero-width intervals (the padding pieces of curves with fewer pieces than others in
     # the batch) get no parts: their knot survives as the next interval's start, and knots
     # piled on one value would only cost work and memory.
     real = knots[..., 1:] > knots[..., :-1]
-    ratio = err / budget.clamp_min(torch.finfo(err.dtype).tiny)
-    need = torch.ceil(1.25 * ratio.clamp_min(0.0) ** (1.0 / order)).clamp_min(1.0) * real
-    total = need.sum(-1, keepdim=True)
-    K = float(min(total.max().item(), max_size))
-    share = need * (K / total)
-    parts = share.floor().clamp_min(1.0) * real
-    K = int(parts.sum(-1).max().item())
-    spare = K - parts.sum(-1, keepdim=True)                                    # >= 0
     intervals = real.sum(-1, keepdim=True)
+    if total is None:
+        ratio = err / budget.clamp_min(torch.finfo(err.dtype).tiny)
+        need = torch.ceil(1.25 * ratio.clamp_min(0.0) ** (1.0 / order)).clamp_min(1.0) * real
+        needed = need.sum(-1, keepdim=True)
+        K = float(min(needed.max().item(), max_size))
+        share = need * (K / needed)
+        parts = share.floor().clamp_min(1.0) * real
+        K = int(parts.sum(-1).max().item())
+    else:
+        # One part each, the rest in proportion to err^(1/order): the parts' errors then come
+        # out about equal. A curve with no measurable error anywhere (a straight line) gets
+        # its parts in proportion to the intervals' widths.
+        K = int(total)
+        weight = err.clamp_min(0.0) ** (1.0 / order) * real
+        width = (knots[..., 1:] - knots[..., :-1]) * real
+        flat = weight.sum(-1, keepdim=True) <= 0
+        weight = torch.where(flat, width, weight)
+        weight = weight / weight.sum(-1, keepdim=True).clamp_min(torch.finfo(err.dtype).tiny)
+        share = real + weight * (K - intervals)
+        parts = share.floor().clamp_min(1.0) * real
+    spare = K - parts.sum(-1, keepdim=True)                                    # >= 0
     # Spare parts go to the real intervals shortchanged most by the rounding.
     shortfall = torch.where(real, parts - share, torch.inf)
     rank = torch.argsort(torch.argsort(shortfall, dim=-1), dim=-1)

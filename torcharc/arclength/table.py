@@ -4,9 +4,11 @@ Game engines build this table from chords at uniform ``t`` and invert it by bina
 and linear interpolation. torcharc keeps that as ``mode="chord"``, ``interpolation="linear"``,
 and by default does better on both counts:
 
-- ``mode="integrated"``: ``s_k`` are Gauss–Legendre integrals of the speed (exact to
-  rounding), knots never straddle a piece edge (joints, interior knots, cusps), and with
-  ``tol`` the knots are refined where the interpolation error says they are needed;
+- ``mode="integrated"``: ``s_k`` are sums of 6-point Gauss–Legendre integrals of the speed
+  over the table's own intervals, knots never straddle a piece edge (joints, interior knots,
+  cusps), and with ``tol`` the knots are refined where the interpolation error says they are
+  needed (intervals that fine integrate to rounding level); with a fixed ``size`` they are laid
+  out in one pass where a coarse measurement of that error says they are needed;
 - ``interpolation="hermite"``: on each interval ``t(s)`` is the cubic Hermite interpolant with
   the exact end slopes ``dt/ds = 1/‖P'(t_k)‖``, so ``t(s)`` is C1 and the speed of the
   resampled curve has no jumps at knots. Slopes are limited to three times the secant
@@ -30,6 +32,7 @@ from torch import nn
 from .._math import blocks, safe_norm
 from .._queries import check_curve
 from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
+from ..curves.float32 import float32_view
 from .brackets import bracket
 from .gauss import gauss_legendre, speed_at_intervals
 from .pieces import piece_edges, piece_grid
@@ -52,8 +55,11 @@ _CHECK_POINTS = 7
 # Each interval's estimated error must stay under this fraction of tol·L: the samples may
 # miss the peak by a few per cent, and the knots' s_k carry their own (tiny) error.
 _MARGIN = 0.8
-# n of the n/2n pair of the adaptive quadrature behind s_k: local integrals then take 2n = 8.
+# Newton's local integrals inside a table interval take 2·4 = 8 Gauss–Legendre points.
 _QUADRATURE_NODES = 4
+# A fixed-size table measures its pieces in this many equal parts first, then lays out its
+# `size` intervals from the errors measured.
+_COARSE_PARTS = 4
 _MAX_ROUNDS = 30
 
 
@@ -191,7 +197,12 @@ class ArcLengthTable(nn.Module):
         size: number of intervals per curve to start from, spread over the pieces
             (default: 8 per piece for ``"integrated"``, 200 in all for ``"chord"``, the
             three.js default). With ``tol=None`` and an explicit ``size`` the table has
-            exactly that resolution.
+            exactly ``size`` intervals (at least one per piece): an integrated one measures
+            every piece in a few equal parts and lays them out where that measurement puts
+            the interpolation error (no slow-point search, no refinement rounds, nothing read
+            back from the device: a fixed cost and one graph under ``torch.compile``), and
+            its ``s_k`` are 6-point Gauss–Legendre sums over them, as accurate as its
+            intervals allow (never the weak point next to the interpolation error).
         tol: bound on the relative spacing error ``max |s(t(s)) - s| / L`` of
             [`t_of_s`][torcharc.ArcLengthTable.t_of_s]; knots are added (bisecting the worst
             intervals of each curve) until every interval's error, sampled at 7 points inside
@@ -234,15 +245,19 @@ class ArcLengthTable(nn.Module):
             cls = RaggedArcLengthTable
         return super().__new__(cls)
 
-    quadrature_lo: Tensor
-    quadrature_hi: Tensor
-    quadrature_length: Tensor
+    lengths: Tensor
+    quadrature_lo: Tensor | None
+    quadrature_hi: Tensor | None
+    quadrature_length: Tensor | None
 
     def __init__(self, curve, *, size: int | None = None, tol: float | None = None,
                  mode: str = "integrated", interpolation: str = "hermite",
                  max_size: int = 1 << 14) -> None:
         super().__init__()
         check_curve(curve)
+        # A half-precision curve is measured in float32 (its float32 view, which the curve
+        # keeps, so this table also answers for the curve itself).
+        curve = float32_view(curve)
         self.mode = check_choice("mode", mode, MODES)
         self.interpolation = check_choice("interpolation", interpolation, INTERPOLATIONS)
         if size is not None:
@@ -260,37 +275,57 @@ class ArcLengthTable(nn.Module):
         # other way round (and a table's state_dict holds only the table).
         object.__setattr__(self, "curve", curve)
         self.tol = tol
-        edges = piece_edges(curve, split_slow=(mode == "integrated"))
+        # A refined table splits its pieces at slow points (cusps, where the speed has a
+        # kink); a fixed-size one does not search for them (the search reads results back
+        # from the device, and its layout already puts knots where the speed turns).
+        edges = piece_edges(curve, split_slow=(mode == "integrated" and tol is not None))
         pieces = edges.shape[-1] - 1
         self.register_buffer("resolution", resolution(curve, edges).squeeze(-1))
         if size is None:
             size = 8 * pieces if mode == "integrated" else 200
-        knots = piece_grid(edges, max(1, math.ceil(size / pieces)))
-        ends = None
-        if tol is not None and knots.numel():
-            knots, ends = self._refine(knots, tol, max_size)
-        # The knots' s_k come from adaptive quadrature (exact to rounding whatever the table's
-        # size); Newton inversion reuses it for its local integrals. Its tolerance stays below
-        # the table's (float32's default 1e-6 would use up 2e-7 five times over), but not
-        # below half float32's epsilon, where the rules' difference is rounding noise.
-        quad_tol = default_quadrature_tol(curve.dtype)
-        if tol is not None:
-            quad_tol = max(min(quad_tol, tol / 2), torch.finfo(curve.dtype).eps / 2)
-        quadrature = (adaptive_intervals(curve, edges, tol=quad_tol, nodes=_QUADRATURE_NODES)
-                      if mode == "integrated" else None)
+        measured = None
+        if mode == "chord" or not edges.numel():
+            knots = piece_grid(edges, max(1, math.ceil(size / pieces)))
+        elif tol is not None:
+            measured = self._refine(piece_grid(edges, max(1, math.ceil(size / pieces))), tol,
+                                    max_size)
+            knots = measured[0]
+        else:
+            knots = self._layout(edges, size)
+        # A table refined to a loose tolerance (as Newton starts from) has intervals too wide
+        # for its 6-point sums to be exact: its s_k come from an adaptive quadrature, which
+        # Newton reuses. Its tolerance stays below the table's, but not below half the
+        # dtype's epsilon, where the rules' difference is rounding noise.
+        quadrature = None
+        if mode == "integrated" and tol is not None and tol > default_table_tol(
+                curve.dtype, interpolation) and edges.numel():
+            quad_tol = max(min(default_quadrature_tol(curve.dtype), tol / 2),
+                           torch.finfo(curve.dtype).eps / 2)
+            quadrature = adaptive_intervals(curve, edges, tol=quad_tol, nodes=_QUADRATURE_NODES)
         for name in ("lo", "hi", "length"):
             self.register_buffer(f"quadrature_{name}",
                                  None if quadrature is None else getattr(quadrature, name))
-        self._build(knots, quadrature, ends)
+        self._build(knots, measured, quadrature)
 
     @property
     def quadrature(self) -> Intervals | None:
-        """The adaptive quadrature behind ``s_k`` (``None`` for a chord table): ``s(t)`` to
-        rounding level anywhere, as Newton inversion uses it."""
-        if self.quadrature_lo is None:
+        """A quadrature exact to rounding behind ``s_k``: ``s(t)`` anywhere is the lengths of
+        the intervals before ``t`` plus an 8-point Gauss–Legendre integral inside its own
+        (Newton inversion uses it).
+
+        A table refined to its default tolerance or a tighter one is its own (its intervals,
+        fine enough for an ``h^4`` interpolation error of ``tol``, leave the 6-point rule's
+        ``h^12`` error at rounding level); one refined to a looser ``tol`` keeps the adaptive
+        quadrature its ``s_k`` come from; a fixed-size or chord table has none (``None``):
+        its ``s_k`` are as accurate as its intervals allow.
+        """
+        if self.quadrature_lo is not None:
+            return Intervals(self.quadrature_lo, self.quadrature_hi, self.quadrature_length,
+                             torch.zeros_like(self.quadrature_length), _QUADRATURE_NODES)
+        if self.mode != "integrated" or self.tol is None:
             return None
-        return Intervals(self.quadrature_lo, self.quadrature_hi, self.quadrature_length,
-                         torch.zeros_like(self.quadrature_length), _QUADRATURE_NODES)
+        return Intervals(self.t[..., :-1], self.t[..., 1:], self.lengths,
+                         torch.zeros_like(self.lengths), _QUADRATURE_NODES)
 
     def check_for(self, curve) -> None:
         """Raise ValueError unless this table was built for ``curve``, as it is now.
@@ -299,6 +334,7 @@ class ArcLengthTable(nn.Module):
         family and shape), or this one moved to another dtype or device, gets an error
         rather than wrong distances.
         """
+        curve = float32_view(curve)
         if curve is not self.curve:
             raise ValueError(f"table= was built for another curve ({type(self.curve).__name__} "
                              f"with batch shape {tuple(self.curve.batch_shape)}), not for this "
@@ -339,6 +375,20 @@ class ArcLengthTable(nn.Module):
         ``hi`` (see `_errors`), in blocks of a few MB
         along the intervals: the dozen temporaries per block then stay in cache.
         """
+        return self._sampled(lo, hi, lambda a, b, v: (*self._errors(a, b, v), v[..., 0],
+                                                      v[..., -1]))
+
+    def _lengths_and_speeds(self, lo: Tensor, hi: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Length (6-point Gauss–Legendre) and both end speeds of every interval, each
+        ``(*batch, I)``: the same samples as `_measure` without the error estimate (the
+        differentiable pass of a build)."""
+        _, w = gauss_legendre(_NODES, lo.dtype, lo.device)
+        return self._sampled(lo, hi, lambda a, b, v: (torch.matmul(v[..., 1:-1], w) * (b - a),
+                                                      v[..., 0], v[..., -1]))
+
+    def _sampled(self, lo: Tensor, hi: Tensor, reduce) -> tuple[Tensor, ...]:
+        """``reduce(lo, hi, v)`` over blocks of intervals, ``v`` ``(*block, 8)`` the speeds at
+        ``lo``, the 6 Gauss–Legendre nodes and just inside ``hi``; results concatenated."""
         x, _ = gauss_legendre(_NODES, lo.dtype, lo.device)
         count = lo.shape[-1]
         rows = lo.numel() // max(1, count)
@@ -347,8 +397,7 @@ class ArcLengthTable(nn.Module):
         for a, b in zip(lo.split(step, -1), hi.split(step, -1), strict=True):
             nodes = a.unsqueeze(-1) + (b - a).unsqueeze(-1) * x
             t = torch.cat([a.unsqueeze(-1), nodes, _inside(a, b).unsqueeze(-1)], -1)
-            v = speed_at_intervals(self.curve, t)
-            parts.append((*self._errors(a, b, v), v[..., 0], v[..., -1]))
+            parts.append(reduce(a, b, speed_at_intervals(self.curve, t)))
         if len(parts) == 1:
             return parts[0]
         return tuple(torch.cat(p, -1) for p in zip(*parts, strict=True))
@@ -384,18 +433,27 @@ class ArcLengthTable(nn.Module):
         err = torch.maximum(e, (sj[..., -1] - hw.squeeze(-1)).abs())
         return h, err.to(v.dtype)
 
-    def _build(self, knots: Tensor, quadrature: Intervals | None,
-               ends: tuple[Tensor, Tensor] | None = None) -> None:
+    def _build(self, knots: Tensor, measured: tuple[Tensor, ...] | None = None,
+               quadrature: Intervals | None = None) -> None:
+        """Buffers from the knots; ``measured`` = ``(knots, lengths, v_start, v_end)`` of a
+        refinement done without gradients (measured again when gradients are on); the
+        ``quadrature``, if any, gives ``s_k``."""
         t = knots.detach()
-        if ends is None or torch.is_grad_enabled():
-            ends = self._end_speeds(t)
+        integrated = self.mode == "integrated"
+        if measured is not None and not torch.is_grad_enabled():
+            _, lengths, *ends = measured
+        elif integrated:
+            lengths, *ends = self._lengths_and_speeds(t[..., :-1], t[..., 1:])
+        else:
+            lengths, ends = _chord_lengths(self.curve, t), self._end_speeds(t)
         # Speeds at the knots, each seen from the interval to its right (the last from the left).
         speed = torch.cat([ends[0], ends[1][..., -1:]], -1)
         if quadrature is not None:
             s = quadrature.s_at(self.curve, t)
             s = torch.cat([torch.zeros_like(s[..., :1]), s[..., 1:]], -1)
+            lengths = s[..., 1:] - s[..., :-1]
         else:
-            s = _cumulative(_chord_lengths(self.curve, t), self.curve.dtype)
+            s = _cumulative(lengths, self.curve.dtype)
         L = s[..., -1:]
         # t(u) is keyed by u = s/L: its columns are then free of the curve's scale (a float32
         # curve 1e-20 long interpolates as well as one 1 long). A zero-length curve (answered
@@ -410,7 +468,7 @@ class ArcLengthTable(nn.Module):
         # one gather of packed rows) and a Horner step in the offset from the interval's start.
         keep = 3 if self.interpolation == "linear" else 5
         buffers = {
-            "t": t, "s": s, "speed": speed, "length": s[..., -1],
+            "t": t, "s": s, "speed": speed, "length": s[..., -1], "lengths": lengths,
             # (columns, *batch, K - 1): each column t_columns[i] is contiguous.
             "t_columns": torch.stack(_columns(u, t_coef)[:keep]),
             "s_columns": torch.stack(_columns(t, s_coef)[:keep]),
@@ -432,7 +490,8 @@ class ArcLengthTable(nn.Module):
         the Hermite error falls only as ``h^2``) is bisected in further rounds, which measure
         only the new intervals (each interval's error depends on its own samples alone).
 
-        Returns the knots and the end speeds of their intervals (for the build).
+        Returns the knots, and the lengths and both end speeds of their intervals (for the
+        build), each ``(*batch, K)``.
         """
         order = 2 if self.interpolation == "linear" else 4
         lo, hi = knots[..., :-1], knots[..., 1:]
@@ -475,8 +534,26 @@ class ArcLengthTable(nn.Module):
         order_ = torch.argsort(hi, dim=-1, stable=True)
         order_ = torch.gather(order_, -1, torch.argsort(torch.gather(lo, -1, order_), dim=-1,
                                                         stable=True))
-        lo, hi, v0, v1 = (torch.gather(x, -1, order_) for x in (lo, hi, v0, v1))
-        return torch.cat([lo, hi[..., -1:]], -1), (v0, v1)
+        lo, hi, h, v0, v1 = (torch.gather(x, -1, order_) for x in (lo, hi, h, v0, v1))
+        return torch.cat([lo, hi[..., -1:]], -1), h, v0, v1
+
+    def _layout(self, edges: Tensor, size: int) -> Tensor:
+        """Knots of a fixed-size table: ``size`` intervals per curve (at least one per piece),
+        where a measurement of every piece in a few equal parts says the interpolation error
+        is (the parts equidistribute the predicted ``h^4`` error; ``h^2`` when linear). The
+        number of intervals is known in advance and nothing is read back from the device, so
+        the build makes one graph under ``torch.compile`` and never waits for a GPU."""
+        pieces = edges.shape[-1] - 1
+        # At most half the intervals in the coarse grid: the rest go where its errors say.
+        parts = max(1, min(_COARSE_PARTS, size // (2 * pieces)))
+        coarse = piece_grid(edges, parts)
+        if parts * pieces >= size:
+            return coarse
+        # (A `with` block, not a decorator: torch.compile traces through it.)
+        with torch.no_grad():
+            _, err, _, _ = self._measure(coarse[..., :-1], coarse[..., 1:])
+            order = 2 if self.interpolation == "linear" else 4
+            return subdivide(coarse, err, None, size, order, total=size)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -504,8 +581,12 @@ class ArcLengthTable(nn.Module):
                                  f"(N,) or {tuple(batch)} + (N,)")
         shared = x.ndim == 1
         x = x.clamp_min(0.0)
-        # Shared sorted targets (the constant-speed case) guide a faster exact search.
-        guide = x if shared and x.shape[-1] > 1 and bool((x[1:] >= x[:-1]).all()) else None
+        # Shared sorted targets (the constant-speed case) guide a faster exact search; the
+        # check that they are sorted reads back from the device, so a compiled call (which
+        # would split its graph there) takes the plain search.
+        guide = None
+        if shared and x.shape[-1] > 1 and not torch.compiler.is_compiling():
+            guide = x if bool((x[1:] >= x[:-1]).all()) else None
         return torch.minimum(x.expand(*batch, x.shape[-1]), hi.unsqueeze(-1)), guide
 
     def locate(self, s: Tensor) -> Tensor:
@@ -567,9 +648,7 @@ class ArcLengthTable(nn.Module):
             if guide is not None and not bool(positive.all()):
                 guide = None                    # s -> u needs every L > 0
         t = self._t_of_u(u, guide, scale)
-        if not bool(positive.all()):
-            t = torch.where(positive.unsqueeze(-1), t, u if normalized else u * 0)
-        return t
+        return torch.where(positive.unsqueeze(-1), t, u if normalized else u * 0)
 
     def _t_of_u(self, u: Tensor, guide: Tensor | None = None,
                 scale: Tensor | None = None) -> Tensor:

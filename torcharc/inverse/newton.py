@@ -1,9 +1,11 @@
 """Inversion by safeguarded Newton iteration on ``s(t) - s* = 0`` (Eberly's hybrid).
 
 Start from the table's estimate; bracket the root by the table's knots; each step uses
-``s(t)`` from the adaptive quadrature behind the table (the lengths before ``t``'s interval
-plus a Gauss–Legendre integral inside it, exact to rounding) and ``s'(t) = ‖P'(t)‖``; a
-Newton step that leaves the bracket, or meets zero speed, becomes a bisection step.
+``s(t)`` exact to rounding (the lengths before ``t``'s interval plus a Gauss–Legendre integral
+inside it: the table's own intervals where they are fine enough, see
+`ArcLengthTable.quadrature`, else an adaptive quadrature of the curve) and
+``s'(t) = ‖P'(t)‖``; a Newton step that leaves the bracket, or meets zero speed, becomes a
+bisection step.
 
 Every query iterates until it has converged — its residual is within ``tol·L``, or one more
 Newton step is predicted to bring it there, or its step or bracket is down to rounding —
@@ -16,8 +18,9 @@ from __future__ import annotations
 import torch
 
 from .._math import blocks, safe_norm
+from ..arclength.brackets import bracket
 from ..arclength.pieces import piece_edges
-from ..arclength.quadrature import adaptive_intervals, lost
+from ..arclength.quadrature import Intervals, adaptive_intervals, lost
 from .implicit import attach_implicit_gradient
 
 Tensor = torch.Tensor
@@ -32,17 +35,37 @@ def default_newton_tol(dtype: torch.dtype) -> float:
     return 1e-15 if dtype == torch.float64 else 1e-7
 
 
+def newton_measure(curve, table) -> tuple[Intervals, Tensor]:
+    """The measure Newton iterates on: a quadrature exact to rounding and ``s(t_k)`` at the
+    table's knots by that quadrature, ``(*batch, K)``.
+
+    The table's own intervals serve where they are fine enough (see
+    [`ArcLengthTable.quadrature`][torcharc.ArcLengthTable.quadrature]); beside a loose,
+    fixed-size or chord table the curve is measured by adaptive quadrature, and the table's
+    knots by the same measure, so that brackets and lengths agree with it.
+    """
+    quadrature = table.quadrature
+    if quadrature is not None:
+        return quadrature, table.s.detach()
+    quadrature = adaptive_intervals(curve, piece_edges(curve), nodes=4)
+    with torch.no_grad():
+        knots_s = quadrature.s_at(curve, table.t)
+        knots_s = torch.cat([torch.zeros_like(knots_s[..., :1]), knots_s[..., 1:]], -1)
+    return quadrature, knots_s
+
+
 def newton_invert(curve, s: Tensor, table, tol: float | None = None,
-                  max_iterations: int = 50) -> Tensor:
+                  max_iterations: int = 50, measure=None) -> Tensor:
     """``t`` with ``s(t) = s`` for absolute targets ``s`` ``(*batch, N)`` in ``[0, L]``.
 
     Args:
         curve: the curve.
         s: targets ``(*batch, N)``.
-        table: its [`ArcLengthTable`][torcharc.ArcLengthTable] (start, bracket, quadrature).
+        table: its [`ArcLengthTable`][torcharc.ArcLengthTable] (start, bracket).
         tol: relative residual to reach (default per dtype, see `default_newton_tol`).
         max_iterations: bound on the iterations; a query still unconverged then keeps its
             last iterate (inside its bracket, which every step keeps or shrinks).
+        measure: `newton_measure` of the curve and table, if already made.
 
     A curve whose length is within 64 times the table's
     [`resolution`][torcharc.ArcLengthTable] (half an ulp of its coordinates) is lost in their
@@ -50,9 +73,7 @@ def newton_invert(curve, s: Tensor, table, tol: float | None = None,
     speeds that are noise: either keeps the table's answer.
     """
     tol = default_newton_tol(s.dtype) if tol is None else float(tol)
-    quadrature = table.quadrature
-    if quadrature is None:                      # a chord table: measure the curve properly
-        quadrature = adaptive_intervals(curve, piece_edges(curve), nodes=4)
+    quadrature, knots_s = newton_measure(curve, table) if measure is None else measure
     L = quadrature.length.sum(-1).detach().unsqueeze(-1)
     with torch.no_grad():
         s_d = s.detach()
@@ -62,17 +83,18 @@ def newton_invert(curve, s: Tensor, table, tol: float | None = None,
         rows = s_d.numel() // max(1, count)
         step = blocks(count, rows, (2 * quadrature.nodes + 3) * (curve.dim + 2)
                       * s_d.element_size())
-        t = torch.cat([_solve(curve, quadrature, table, L, part, tol, max_iterations)
+        t = torch.cat([_solve(curve, quadrature, table, knots_s, L, part, tol, max_iterations)
                        for part in s_d.split(step, -1)], -1)
     floor = (1e-8 * L).clamp_min(torch.finfo(t.dtype).tiny)
     return attach_implicit_gradient(curve, t, s, lambda x: quadrature.s_at(curve, x), floor)
 
 
-def _solve(curve, quadrature, table, L: Tensor, s_d: Tensor, tol: float,
+def _solve(curve, quadrature, table, knots_s: Tensor, L: Tensor, s_d: Tensor, tol: float,
            max_iterations: int) -> Tensor:
-    """The detached Newton–bisection solve for targets ``s_d`` ``(*batch, M)``."""
-    knots_t, knots_s = table.t, table.s.detach()
-    idx = table.locate(s_d)
+    """The detached Newton–bisection solve for targets ``s_d`` ``(*batch, M)``; ``knots_s``:
+    ``s(t_k)`` by the ``quadrature``'s measure."""
+    knots_t = table.t
+    idx = bracket(knots_s[..., 1:-1].contiguous(), s_d)
     lo = torch.gather(knots_t, -1, idx)
     hi = torch.gather(knots_t, -1, idx + 1)
     s_lo = torch.gather(knots_s, -1, idx)
