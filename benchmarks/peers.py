@@ -595,9 +595,9 @@ def format_tables(results: list[Result], names: list[str], self_test: dict,
         for r in many:
             goal = MANY_TARGETS[r["dtype"]]
             lines.append(f"| {r['dtype']} | {r['ms']:.1f} ms | {r['rate'] / 1e6:.1f} M | "
-                         f"≥ {goal / 1e6:g} M: {'ok' if r['rate'] >= goal else 'no'} | "
-                         f"×{r['ratio']:.2f}: "
-                         f"{'ok' if r['ratio'] <= MANY_EVAL_RATIO else 'no'} | "
+                         f"≥ {goal / 1e6:g} M {'✓' if r['rate'] >= goal else '✗'} | "
+                         f"×{r['ratio']:.2f} "
+                         f"{'✓' if r['ratio'] <= MANY_EVAL_RATIO else '✗'} | "
                          f"{r['spacing']:.1e} |")
     lines += ["", "Reference self-test (error against closed forms, relative to L): "
               + ", ".join(f"{k} {v:.1e}" for k, v in self_test.items()) + f". {threejs_note}."]
