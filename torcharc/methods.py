@@ -154,7 +154,9 @@ class Table(Method):
     option).
 
     Attributes:
-        size: intervals per curve to start from.
+        size: intervals per curve to start from; with ``tol=None``, exactly that many
+            (a fixed-size table: a fixed cost per build, no host reads, one graph under
+            ``torch.compile``: the training path).
         tol: target relative spacing error.
         mode: ``"integrated"`` or ``"chord"``.
         interpolation: ``"hermite"`` or ``"linear"``.
