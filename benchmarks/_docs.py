@@ -40,7 +40,7 @@ def revision() -> str:
 def section(lines: list[str], command: str, threads: int | str) -> list[str]:
     """The lines, under a note of the command, machine and threads that produced them."""
     today = datetime.date.today().isoformat()
-    return [f"*Produced by `{command.strip()}` on {cpu_name()}, {threads} thread(s), "
+    return [f"*Produced by `{command.strip()}` on {cpu_name()}, threads: {threads}, "
             f"torch {torch.__version__}, torcharc at {revision()}, {today}.*", ""] + lines
 
 
