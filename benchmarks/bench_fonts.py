@@ -54,6 +54,7 @@ import numpy as np
 import torch
 
 import torcharc
+from torcharc import methods
 
 N_POINTS = 64
 TARGET = 1e6                                # points per second
@@ -354,10 +355,13 @@ def main(argv=None) -> list[dict]:
     print(f"{'method':<15} {'timed':>6} {'wall s':>9} {'cpu s':>9} {'points/s':>11} "
           f"{'per cpu-s':>11} {'x target':>8} {'spacing':>9} {'peak MB':>8}")
     check = check_of(np.arange(B))
-    for method in ("table", "newton"):
+    # The default table (tol 1e-10) and Newton, then fixed-size tables: as many intervals
+    # per contour as points asked for (or half), the sizing for many small curves with a
+    # few points each, where a 1e-10 table would hold more knots than points.
+    fixed = {f"ragged size={k}": methods.Table(size=k) for k in (N_POINTS, N_POINTS // 2)}
+    for name, method in {"ragged table": "table", "ragged newton": "newton", **fixed}.items():
         seconds, cpu, mb, t = ragged_row(curve, method, args.repeat)
-        report(f"ragged {method}", B, seconds, cpu, mb, {i: t[i] for i in check.tolist()},
-               "one call")
+        report(name, B, seconds, cpu, mb, {i: t[i] for i in check.tolist()}, "one call")
     rows = subset(args.loop_contours)
     seconds, cpu, mb, ts = loop_row(data, rows, args.repeat)
     report("python loop", len(rows), seconds, cpu, mb, {i: ts[i] for i in check_of(rows).tolist()},
