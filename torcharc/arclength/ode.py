@@ -6,11 +6,13 @@ cusp. Queries ``s(t_q)`` get states of their own, integrated from the start of t
 States are divided by a rough size estimate so the tolerances act relatively for curves
 of any scale.
 
-With the ``"torcharc"`` backend every state element (piece or query) has its own step size
-and the solve runs without autograd: the gradient is attached afterwards from the
-differentiable adaptive Gauss–Legendre quadrature (the derivative of the exact length, at
-the memory of one quadrature). With ``"torchdiffeq"`` it flows through the solver (plain
-backprop, memory growing with the steps) or its adjoint (``adjoint=True``).
+With the ``"torcharc"`` backend every state element (piece or query) has its own step size,
+an error test with an absolute floor at what rounding leaves in the speed (see
+`ode_segment_lengths`), and the solve runs without autograd: the gradient is attached
+afterwards from the differentiable adaptive Gauss–Legendre quadrature (the derivative of
+the exact length, at the memory of one quadrature). With ``"torchdiffeq"`` it flows
+through the solver (plain backprop, memory growing with the steps) or its adjoint
+(``adjoint=True``).
 """
 
 from __future__ import annotations

@@ -18,6 +18,14 @@ Layouts with the ``"torcharc"`` backend (a step size per state element):
 - ``"per_query"``: each target gets its own state, solved the same way from the nearer end
   of its piece (state ``B·N``; no interpolation).
 
+Rounding noise (``"torcharc"``): each step's error test has an absolute floor, what the
+rounding of the speed makes of the step (`_HalfRate.error_floor`; over a piece the floors
+add up to a length below the rounding of its length and coordinates); the speed floor is at
+least ``res / width`` (slower speeds cover less than the resolution ``res`` over the
+piece); a piece no longer than ``res`` is crossed evenly; the two halves of a piece are
+made to meet at one point, so ``t`` stays monotone; and a curve lost in rounding (see
+[lost][torcharc.arclength.quadrature.lost]) answers ``t = u``, as one of length 0 does.
+
 With the ``"torchdiffeq"`` backend (one step size for the whole state): ``"per_query"`` as
 above but from the slower end of the piece; ``"shared"`` (shared targets only) solves one
 state per curve along the sorted targets and reads them from torchdiffeq's dense output,
