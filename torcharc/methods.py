@@ -255,7 +255,9 @@ class ODE(Method):
             of one smooth piece), else ``"per_query"``.
         speed_floor: inversion only. ``dt/ds = 1 / max(‖P'‖, speed_floor · v̄)`` with ``v̄``
             the piece's mean speed, which keeps the right-hand side finite at cusps and
-            zero-length pieces.
+            zero-length pieces; on the torcharc backend the floor is at least ``res/width``
+            (the curve's resolution over the piece's width: speeds below it are rounding
+            noise).
     """
 
     name: ClassVar[str] = "ode"
