@@ -221,14 +221,7 @@ def test_bspline_knots_per_curve_split_buckets_and_keep_closed_flags():
     torch.testing.assert_close(mixed(t)[[0, 2], 0], mixed(t)[[0, 2], -1])   # closed: P(0) = P(1)
 
 
-@pytest.mark.parametrize("method", [
-    pytest.param("table", marks=pytest.mark.xfail(strict=True, reason=(
-        "methods.Table.invert decides wrapping once for the whole batch (curve.closed, "
-        "False unless every curve is closed) and passes shared targets straight to the "
-        "ragged table, so the closed curves of a mixed batch clamp instead of wrapping; "
-        "dispatching ragged curves through _per_bucket_inversion (as Newton and the ODE "
-        "do) fixes it"))),
-    "newton", "ode"])
+@pytest.mark.parametrize("method", ["table", "newton", "ode"])
 def test_wrap_on_per_curve_closed_flags_wraps_only_the_closed_curves(method):
     """wrap=True on a batch of closed and open curves: each curve as alone (the closed one
     takes targets modulo its length, the open one clamps), shared and per-curve targets."""

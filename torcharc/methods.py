@@ -200,6 +200,10 @@ class Table(Method):
 
     def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
         table = self.table_for(curve, table)
+        if wrap and is_ragged(curve):
+            # A ragged batch may mix closed and open curves (its buckets never do): wrap
+            # bucket by bucket.
+            return _per_bucket_inversion(self, curve, x, shared, normalized, wrap, table)
         if shared and not (wrap and curve.closed):
             # Shared targets keep their (N,) form, which lets the table merge sorted,
             # evenly spaced ones instead of searching for each.
