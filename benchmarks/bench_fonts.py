@@ -265,7 +265,8 @@ def table_shape(curve, data, check: np.ndarray, method) -> str:
 
     config = {"table": methods.Table(), "newton": methods.Newton()}[method]
     table = config.table_for(curve)
-    parts = list(zip(curve.bucket_rows(), table.parts, strict=True))
+    parts = [(rows, part) for (rows, _), part in zip(table.bucket_curves(), table.parts,
+                                                     strict=True)]
     knots = sum(p.t.numel() for _, p in parts)
     segments = int(curve.num_segments.sum())
     widest = max(p.size for _, p in parts)

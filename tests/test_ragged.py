@@ -284,3 +284,51 @@ def test_ragged_indexing_takes_any_integer_scalar():
             curve[bad]
     with pytest.raises(IndexError, match="curve index 3 out of range for a batch of 3"):
         curve[np.int64(3)]
+
+
+def _mixed_difficulty_quadratics() -> list[torch.Tensor]:
+    """Twelve closed 3-segment quadratic contours: straight-sided triangles (each control
+    point the midpoint of its side: constant speed), gentle bulges, and contours whose
+    control points sit close to a corner (a slow turn, many knots)."""
+    corners = torch.tensor([[0.0, 0.0], [1.0, 0.0], [0.3, 0.8]], dtype=torch.float64)
+    out = []
+    for k in range(12):
+        a, b = corners, corners.roll(-1, 0)
+        if k % 3 == 0:
+            ctrl = 0.5 * (a + b)                                  # straight sides
+        elif k % 3 == 1:
+            ctrl = 0.5 * (a + b) + 0.1 * torch.tensor([0.2, -0.3], dtype=torch.float64)
+        else:
+            ctrl = b + 1e-3 * (k + 1) * (a - b)                   # next to the corner
+        out.append(torch.stack([a, ctrl], 1).reshape(-1, 2) * (1 + 0.1 * k))
+    return out
+
+
+@pytest.mark.parametrize("method", ["table", "newton"])
+def test_a_bucket_of_mixed_difficulty_is_split_and_each_curve_answers_as_alone(method):
+    """A bucket of equal-size curves whose tables need very different sizes is built in
+    groups: the easy curves get small tables (not the hardest curve's), and every answer is
+    that of the curve alone to the method's tolerance."""
+    data = _mixed_difficulty_quadratics()
+    curve = torcharc.BezierSpline(data, degree=2, closed=True)
+    assert len(curve.bucket_rows()) == 1                       # one bucket of 12 curves
+    table = torcharc.methods.NAMES[method]().table_for(curve)
+    assert len(table.parts) > 1
+    alone = [torcharc.ArcLengthTable(torcharc.BezierSpline(c, degree=2, closed=True)).size
+             for c in data]
+    sizes = table.size if method == "table" else None
+    if sizes is not None:
+        # within the factor of two of a group (and the rounding of its refinement)
+        assert all(int(s) <= 2.5 * a + 8 for s, a in zip(sizes.tolist(), alone, strict=True))
+        assert int(sizes.min()) < int(sizes.max()) // 4
+    u = torch.linspace(0.0, 1.0, 101, dtype=torch.float64)
+    t = torcharc.invert(curve, u, method=method, normalized=True, table=table)
+    L = torcharc.arc_length(curve)
+    tol = 1e-10 if method == "table" else 1e-12
+    for i, c in enumerate(data):
+        lone = torcharc.BezierSpline(c, degree=2, closed=True)
+        s = torcharc.arc_length(lone, t[i])
+        assert float((s - u * L[i]).abs().max() / L[i]) <= tol
+        assert float(t[i, 0]) == 0.0 and float(t[i, -1]) == 1.0
+    # and the lengths are each curve's own, in the batch's order
+    torch.testing.assert_close(table.length, L, rtol=1e-13, atol=0)

@@ -109,7 +109,7 @@ def _per_bucket_inversion(method: Method, curve, x: Tensor, shared: bool, normal
         xk = x if shared else x.index_select(-2, rows)
         parts.append(method.invert(sub, xk, shared=shared, normalized=normalized, wrap=wrap,
                                    table=part))
-    return curve.combine(parts, -2)
+    return (table if table is not None else curve).combine(parts, -2)
 
 
 def _checked_table(table, curve) -> ArcLengthTable:

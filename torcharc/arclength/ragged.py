@@ -1,9 +1,12 @@
 """The arc-length table of a ragged batch: one table per bucket of equal-size curves.
 
 Each bucket of a [`RaggedCurve`][torcharc.RaggedCurve] is a rectangular
-batch; it gets its own [`ArcLengthTable`][torcharc.ArcLengthTable], as wide as that bucket's
-hardest curve needs (never as wide as the whole batch's hardest). Queries are split by
-bucket and the answers put back in the batch's order.
+batch. A tolerance-driven table first predicts how many intervals each curve needs (one
+measurement, `ArcLengthTable.predicted_sizes`) and splits the bucket into groups whose
+needs are within a factor of two, each with its own
+[`ArcLengthTable`][torcharc.ArcLengthTable]: an easy curve no longer gets a table as wide
+as its bucket's hardest. Queries are split by part and the answers put back in the batch's
+order.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ class RaggedArcLengthTable(ArcLengthTable):
     ``ArcLengthTable(ragged_curve, ...)``; the options are those of the table).
 
     Attributes:
-        parts: the bucket tables, in the curve's bucket order.
+        parts: the part tables: the curve's buckets, each split into groups of curves of
+            like difficulty (see [`bucket_curves`][torcharc.RaggedArcLengthTable]).
         length: ``L`` ``(B,)``.
     """
 
@@ -30,16 +34,30 @@ class RaggedArcLengthTable(ArcLengthTable):
         nn.Module.__init__(self)
         check_curve(curve)
         object.__setattr__(self, "curve", curve)
-        buckets = curve.buckets()
-        self.parts = nn.ModuleList(ArcLengthTable(c, **options) for _, c in buckets)
+        rows, curves = [], []
+        for k, (bucket_rows, bucket) in enumerate(curve.buckets()):
+            for index in _difficulty_groups(bucket, options):
+                rows.append(bucket_rows if index is None else bucket_rows[index])
+                curves.append(bucket if index is None else curve.bucket_part(k, index))
+        object.__setattr__(self, "_part_curves", curves)
+        self._counts = [r.numel() for r in rows]
+        order = torch.cat(rows)
+        self.register_buffer("part_rows", order)
+        self.register_buffer("_inverse", torch.argsort(order))
+        self.parts = nn.ModuleList(ArcLengthTable(c, **options) for c in curves)
         first = self.parts[0]
         self.mode, self.interpolation, self.tol = first.mode, first.interpolation, first.tol
-        self.register_buffer("length", curve.combine([p.length for p in self.parts]))
+        self.register_buffer("length", self.combine([p.length for p in self.parts]))
+
+    def combine(self, parts, dim: int = 0) -> Tensor:
+        """Per-part results (each with its part's rows along ``dim``) in the batch's order."""
+        return torch.cat(list(parts), dim).index_select(dim, self._inverse)
 
     def bucket_curves(self) -> list[tuple[Tensor, object]]:
-        """``[(rows, curve)]`` as the parts were built for (the curves their tables know)."""
-        rows = self.curve.bucket_rows()
-        return [(r, p.curve) for r, p in zip(rows, self.parts, strict=True)]
+        """``[(rows, curve)]`` as the parts were built for (the curves their tables know):
+        the curve's buckets of equal-size curves, each split into groups whose predicted
+        table sizes are within a factor of two."""
+        return list(zip(self.part_rows.split(self._counts), self._part_curves, strict=True))
 
     def check_for(self, curve) -> None:
         if curve is not self.curve:
@@ -58,13 +76,13 @@ class RaggedArcLengthTable(ArcLengthTable):
         for (rows, _), part in zip(self.bucket_curves(), self.parts, strict=True):
             xk = x if x is None or x.ndim == 1 else x.index_select(-2, rows)
             parts.append(fn(part, xk))
-        return self.curve.combine(parts, -2)
+        return self.combine(parts, -2)
 
     @property
     def size(self) -> Tensor:
         """Intervals of every curve's table ``(B,)`` (int64)."""
-        return self.curve.combine([torch.full(p.length.shape, p.size, dtype=torch.int64,
-                                              device=p.length.device) for p in self.parts])
+        return self.combine([torch.full(p.length.shape, p.size, dtype=torch.int64,
+                                        device=p.length.device) for p in self.parts])
 
     def t_of_s(self, s, *, normalized: bool = False) -> Tensor:
         s = torch.as_tensor(s, dtype=self.length.dtype, device=self.length.device) \
@@ -85,3 +103,22 @@ class RaggedArcLengthTable(ArcLengthTable):
     def extra_repr(self) -> str:
         return (f"batch_shape={tuple(self.length.shape)}, buckets={len(self.parts)}, "
                 f"mode={self.mode!r}, interpolation={self.interpolation!r}")
+
+
+# A bucket smaller than this is built whole: splitting it saves little and costs a table each.
+_MIN_SPLIT = 8
+
+
+def _difficulty_groups(bucket, options: dict) -> list[Tensor | None]:
+    """Positions within ``bucket`` of each group of curves whose predicted table sizes are
+    within a factor of two (``[None]``: the bucket whole)."""
+    if bucket.batch_shape[0] < _MIN_SPLIT or options.get("mode", "integrated") != "integrated":
+        return [None]
+    need = ArcLengthTable.predicted_sizes(bucket, **options)
+    if need is None:
+        return [None]
+    group = torch.log2(need.clamp_min(1).double()).ceil().long().cpu()
+    keys = torch.unique(group)
+    if keys.numel() == 1:
+        return [None]
+    return [torch.nonzero(group == key).squeeze(-1).to(need.device) for key in keys.tolist()]

@@ -307,6 +307,33 @@ class ArcLengthTable(nn.Module):
                                  None if quadrature is None else getattr(quadrature, name))
         self._build(knots, measured, quadrature)
 
+    @classmethod
+    @torch.no_grad()
+    def predicted_sizes(cls, curve, *, size: int | None = None, tol: float | None = None,
+                        interpolation: str = "hermite", **_) -> Tensor | None:
+        """Intervals each curve's tolerance-driven table is predicted to need, ``(*batch,)``
+        (int64), from the first measurement of its refinement (the one whose ``h^4``
+        prediction lays out the knots); ``None`` for a fixed-size table. A ragged table uses
+        it to build curves of like difficulty together, so that an easy curve does not
+        get a table as wide as its bucket's hardest."""
+        if tol is None and size is not None:
+            return None
+        probe = cls.__new__(ArcLengthTable)
+        nn.Module.__init__(probe)
+        object.__setattr__(probe, "curve", float32_view(curve))
+        probe.interpolation = interpolation
+        tol = default_table_tol(probe.curve.dtype, interpolation) if tol is None else tol
+        edges = piece_edges(probe.curve)
+        pieces = edges.shape[-1] - 1
+        knots = piece_grid(edges, max(1, math.ceil((size or 8 * pieces) / pieces)))
+        h, err, _, _ = probe._measure(knots[..., :-1], knots[..., 1:])
+        L, res = h.sum(-1, keepdim=True), resolution(probe.curve, edges)
+        budget = torch.maximum(_MARGIN * tol * L.abs(), res)
+        order = 2 if interpolation == "linear" else 4
+        parts = torch.ceil(1.25 * (err / budget).clamp_min(0.0) ** (1.0 / order)).clamp_min(1)
+        real = knots[..., 1:] > knots[..., :-1]
+        return (parts * real).sum(-1).to(torch.int64)
+
     @property
     def quadrature(self) -> Intervals | None:
         """A quadrature exact to rounding behind ``s_k``: ``s(t)`` anywhere is the lengths of

@@ -234,6 +234,16 @@ class RaggedCurve(Curve):
                         self.family(**data, **self._bucket_options[k])))
         return out
 
+    def bucket_part(self, k: int, index: Tensor) -> Curve:
+        """Curves ``index`` (positions within bucket ``k``, ``(n,)``) of bucket ``k`` as one
+        rectangular curve of batch ``(n,)``, gathered from the packed data (gradients flow
+        back): for tables that split a bucket by how hard its curves are."""
+        data = {name: getattr(self, name)[getattr(self, f"bucket{k}_{name}")[index]]
+                for name in self._names}
+        for name in self._shared:
+            data[name] = data[name][0]
+        return self.family(**data, **self._bucket_options[k])
+
     def bucket_rows(self) -> list[Tensor]:
         """Each bucket's batch rows ``(B_k,)``, in bucket order."""
         return [getattr(self, f"bucket{k}_rows") for k in range(self._buckets)]
