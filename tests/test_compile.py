@@ -13,6 +13,7 @@ import functools
 
 import pytest
 import torch
+from conftest import DTYPES
 from problems import slow
 from torch.func import functional_call, vmap
 
@@ -137,15 +138,8 @@ def test_batch_dimension_is_the_alternative_to_vmap():
 # the last bit of the Newton iterate, which inductor's kernels round differently: one curve's
 # sliver adds a split round, which pads every curve of the batch with zero-width pieces and
 # halves the intervals per real piece of a table sized by `size=` (and a one-ulp interval
-# makes the gradients of its 1/w³ columns overflow). Fixed-size tables no longer search for
-# slow points; refined ones (`tol=`, the default) still do.
-#
-# pending: the float32 cases need `margin = torch.clamp_min(1e-9 * (hi3 - lo3), 16 * eps)`
-# in `pieces._slow_points` (eps = torch.finfo(x.dtype).eps, defined there); remove the
-# xfail marks with that change.
-_NEEDS_MARGIN = pytest.mark.xfail(
-    strict=True, reason="pieces._slow_points: the end margin 1e-9·(hi - lo) is below float32's "
-                        "resolution of t; needs clamp_min(..., 16 * eps)")
+# makes the gradients of its 1/w³ columns overflow). The margin is now at least 16 eps of t;
+# fixed-size tables no longer search for slow points, refined ones (`tol=`, the default) do.
 # No genuine slow point of these random curves lies within 1e-3 of another edge; the slivers
 # are ~1e-9 to 1e-8 wide.
 _SLIVER = 1e-5
@@ -167,7 +161,6 @@ def _narrowest_new_split(new: torch.Tensor | None, edges: torch.Tensor) -> tuple
     return int(real.sum()), float(torch.where(real, gap, torch.inf).min())
 
 
-@_NEEDS_MARGIN
 def test_float32_slow_points_make_no_sliver_pieces():
     """The pieces of a float32 batch: every non-empty one is wider than a rounding artefact."""
     curve = torcharc.BezierSpline(_random_splines(256, torch.float32), degree=3)
@@ -176,9 +169,7 @@ def test_float32_slow_points_make_no_sliver_pieces():
     assert narrowest > _SLIVER, f"a piece {narrowest:.1e} wide"
 
 
-@pytest.mark.parametrize("dtype", [
-    pytest.param(torch.float32, id="float32", marks=_NEEDS_MARGIN),
-    pytest.param(torch.float64, id="float64")])
+@pytest.mark.parametrize("dtype", DTYPES)
 def test_slow_point_search_ignores_rounding_of_earlier_splits(dtype):
     """The second split round finds the same slow points whatever the last bits of the first
     round's (what a compiled kernel rounds differently): moving each split found by 1 or 4
@@ -203,9 +194,7 @@ def test_slow_point_search_ignores_rounding_of_earlier_splits(dtype):
 
 
 @slow
-@pytest.mark.parametrize("dtype", [
-    pytest.param(torch.float32, id="float32", marks=_NEEDS_MARGIN),
-    pytest.param(torch.float64, id="float64")])
+@pytest.mark.parametrize("dtype", DTYPES)
 def test_compiled_piece_edges_match_eager(dtype):
     """The pieces found under ``torch.compile`` are eager's, B = 1024 random splines: the
     same count (no extra split round) and the same edges to a few ulps."""
@@ -218,9 +207,13 @@ def test_compiled_piece_edges_match_eager(dtype):
     torch.testing.assert_close(compiled, eager, rtol=0, atol=8 * torch.finfo(dtype).eps)
 
 
-def _sampling_loss(control: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+_FIXED = methods.Table(size=64)
+
+
+def _sampling_loss(control: torch.Tensor, weights: torch.Tensor,
+                   method: methods.Table = _FIXED) -> torch.Tensor:
     curve = torcharc.BezierSpline(control, degree=3)
-    samples = torcharc.sample_constant_speed(curve, 64, method=methods.Table(size=64))
+    samples = torcharc.sample_constant_speed(curve, 64, method=method)
     return (samples.points * weights).sum()
 
 
@@ -230,10 +223,27 @@ def _gradient(fn, control: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     return control.grad
 
 
+def _refined_loss(control: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    return _sampling_loss(control, weights, methods.Table(size=64, tol=1e-4))
+
+
 @slow
-@pytest.mark.parametrize("dtype", [
-    pytest.param(torch.float32, id="float32", marks=_NEEDS_MARGIN),
-    pytest.param(torch.float64, id="float64")])
+def test_compiled_refined_table_gradient_matches_eager_float32():
+    """The same loss through a refined float32 table (``tol=``: slow-point search and
+    refinement rounds), B = 1024: compiled and eager agree to 2e-3 of the largest entry
+    (measured: 2.7e-4, from knots that refinement places where errors sit at the budget;
+    3.5e-2 with the slivers)."""
+    _skip_without_compiler()
+    control = _random_splines(1024, torch.float32)
+    weights = torch.randn(1024, 64, 2, generator=torch.Generator().manual_seed(1))
+    eager = _gradient(_refined_loss, control, weights)
+    compiled = _gradient(torch.compile(_refined_loss, backend="inductor"), control, weights)
+    assert bool(torch.isfinite(compiled).all())
+    torch.testing.assert_close(compiled, eager, rtol=0, atol=2e-3 * float(eager.abs().max()))
+
+
+@slow
+@pytest.mark.parametrize("dtype", DTYPES)
 def test_compiled_sampling_gradient_matches_eager(dtype):
     """Gradients of a constant-speed sampling loss through a fixed-size table, B = 1024 random
     splines: inductor (CPU) against eager, twice (the second call runs the compiled graphs
