@@ -139,7 +139,9 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
     v_x = safe_norm(curve.velocity(x)).reshape(shape)
     x = x.reshape(shape)
     lo3, hi3 = lo.unsqueeze(-1), hi.unsqueeze(-1)
-    margin = 1e-9 * (hi3 - lo3)
+    # Minima this close to a piece's end are that end (also the split of an earlier round,
+    # up to its rounding: float32 resolves t to ~6e-8, far above 1e-9 of a piece).
+    margin = (1e-9 * (hi3 - lo3)).clamp_min(16 * eps)
     inside = (x - lo3 > margin) & (hi3 - x > margin)
     slow = (v_x < SLOW_FRACTION * vmax) & search & inside
     if not bool(slow.any()):
