@@ -26,7 +26,7 @@ class RaggedArcLengthTable(ArcLengthTable):
 
     Attributes:
         parts: the part tables: the curve's buckets, each split into groups of curves of
-            like difficulty (see [`bucket_curves`][torcharc.RaggedArcLengthTable]).
+            like difficulty (see ``bucket_curves``).
         length: ``L`` ``(B,)``.
     """
 
