@@ -13,6 +13,14 @@ import torch
 Tensor = torch.Tensor
 
 
+def parts_needed(err: Tensor, budget: Tensor, order: int) -> Tensor:
+    """Equal parts each interval needs for its error to fall within ``budget`` when the
+    error falls as ``h^order``: ``ceil(1.25·(err/budget)^(1/order))``, at least 1 (float,
+    shapes broadcast)."""
+    ratio = err / budget.clamp_min(torch.finfo(err.dtype).tiny)
+    return torch.ceil(1.25 * ratio.clamp_min(0.0) ** (1.0 / order)).clamp_min(1.0)
+
+
 def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, order: int,
               *, total: int | None = None) -> Tensor:
     """Subdivide every interval into the number of equal parts its error asks for.
@@ -42,8 +50,7 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
     real = knots[..., 1:] > knots[..., :-1]
     intervals = real.sum(-1, keepdim=True)
     if total is None:
-        ratio = err / budget.clamp_min(torch.finfo(err.dtype).tiny)
-        need = torch.ceil(1.25 * ratio.clamp_min(0.0) ** (1.0 / order)).clamp_min(1.0) * real
+        need = parts_needed(err, budget, order) * real
         needed = need.sum(-1, keepdim=True)
         K = float(min(needed.max().item(), max_size))
         share = need * (K / needed)

@@ -38,7 +38,7 @@ from .gauss import gauss_legendre, speed_at_intervals
 from .pieces import piece_edges, piece_grid
 from .quadrature import Intervals, adaptive_intervals, lost, resolution
 from .quadrature import default_tol as default_quadrature_tol
-from .subdivide import subdivide
+from .subdivide import parts_needed, subdivide
 
 Tensor = torch.Tensor
 
@@ -72,6 +72,15 @@ def default_table_tol(dtype: torch.dtype, interpolation: str = "hermite") -> flo
     if interpolation == "linear":
         return 1e-7 if dtype == torch.float64 else 1e-6
     return 1e-10 if dtype == torch.float64 else 2e-7
+
+
+def _budget(lengths: Tensor, tol: float, res: Tensor) -> Tensor:
+    """Each interval's error budget ``(*batch, 1)`` from the intervals' lengths
+    ``(*batch, I)``: ``0.8·tol·L``, never below the curve's resolution ``res``
+    ``(*batch, 1)``, and infinite for a curve lost in rounding (not refined)."""
+    L = lengths.sum(-1, keepdim=True)
+    budget = torch.maximum(_MARGIN * tol * L.abs(), res)
+    return torch.where(lost(L, res), torch.full_like(budget, torch.inf), budget)
 
 
 def _chord_lengths(curve, knots: Tensor) -> Tensor:
@@ -327,10 +336,8 @@ class ArcLengthTable(nn.Module):
         pieces = edges.shape[-1] - 1
         knots = piece_grid(edges, max(1, math.ceil((size or 8 * pieces) / pieces)))
         h, err, _, _ = probe._measure(knots[..., :-1], knots[..., 1:])
-        L, res = h.sum(-1, keepdim=True), resolution(probe.curve, edges)
-        budget = torch.maximum(_MARGIN * tol * L.abs(), res)
-        order = 2 if interpolation == "linear" else 4
-        parts = torch.ceil(1.25 * (err / budget).clamp_min(0.0) ** (1.0 / order)).clamp_min(1)
+        budget = _budget(h, tol, resolution(probe.curve, edges))
+        parts = parts_needed(err, budget, 2 if interpolation == "linear" else 4)
         real = knots[..., 1:] > knots[..., :-1]
         return (parts * real).sum(-1).to(torch.int64)
 
@@ -525,9 +532,7 @@ class ArcLengthTable(nn.Module):
         h, err, v0, v1 = self._measure(lo, hi)
         resized = False
         for _ in range(_MAX_ROUNDS):
-            L, res = h.sum(-1, keepdim=True), self.resolution.unsqueeze(-1)
-            budget = torch.maximum(_MARGIN * tol * L.abs(), res)
-            budget = torch.where(lost(L, res), torch.full_like(budget, torch.inf), budget)
+            budget = _budget(h, tol, self.resolution.unsqueeze(-1))
             k = int((err > budget).sum(-1).max().item())
             count = lo.shape[-1]
             if k == 0:
