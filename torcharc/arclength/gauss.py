@@ -43,7 +43,7 @@ def interval_lengths(curve, lo: Tensor, hi: Tensor, n: int) -> Tensor:
 
     Shape:
         - ``lo``, ``hi``: ``(*batch, I)`` interval ends (any order; ``hi < lo`` gives a
-          negative integral).
+          negative integral), each interval on one piece of the curve.
         - returns: ``(*batch, I)``.
     """
     x, w = gauss_legendre(n, lo.dtype, lo.device)
@@ -58,14 +58,34 @@ def interval_lengths(curve, lo: Tensor, hi: Tensor, n: int) -> Tensor:
 
 
 def _rule(curve, lo: Tensor, hi: Tensor, x: Tensor, w: Tensor) -> Tensor:
-    h = hi - lo
-    nodes = lo.unsqueeze(-1) + h.unsqueeze(-1) * x          # (*batch, I, n)
-    v = speed_at_intervals(curve, nodes)
-    return torch.matmul(v, w) * h                              # a weighted sum over the nodes
+    v = speed_at_intervals(curve, lo, hi, x)                   # (*batch, I, n)
+    return torch.matmul(v, w) * (hi - lo)                      # a weighted sum over the nodes
 
 
-def speed_at_intervals(curve, nodes: Tensor) -> Tensor:
-    """Speeds at ``nodes`` of shape ``(*batch, I, n)`` (batch as the curve's), same shape."""
-    lead = nodes.shape[:-2]
-    v = safe_norm(curve.velocity(nodes.reshape(*lead, nodes.shape[-2] * nodes.shape[-1])))
-    return v.reshape(*v.shape[:-1], *nodes.shape[-2:])
+def inside(lo: Tensor, hi: Tensor) -> Tensor:
+    """A few units in the last place left of ``hi`` (not below ``lo``): a point on the
+    interval's own piece, where the curve gives the speed at the interval's right end."""
+    point = hi
+    for _ in range(4):
+        point = torch.nextafter(point, lo)
+    return torch.maximum(point, lo)
+
+
+def speed_at_intervals(curve, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor:
+    """Speeds at ``lo + (hi - lo)·y`` of every interval, seen from inside it: ``y = 1``
+    gives the speed of the interval's own piece at ``hi`` (at a joint the speed may jump).
+
+    Each interval must lie on one piece of the curve (between two consecutive breakpoints,
+    either end included), as every table and quadrature interval does.
+
+    Shapes: ``lo``, ``hi`` ``(*batch, I)`` (batch as the curve's), ``y`` ``(n,)`` in
+    ``[0, 1]``; returns ``(*batch, I, n)``.
+    """
+    v = curve._interval_velocity(lo, hi, y)
+    if v is None:
+        nodes = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * y
+        nodes = torch.where(y == 1, inside(lo, hi).unsqueeze(-1), nodes)
+        lead, (count, n) = nodes.shape[:-2], nodes.shape[-2:]
+        v = curve.velocity(nodes.reshape(*lead, count * n))
+        v = v.reshape(*v.shape[:-2], count, n, v.shape[-1]).transpose(-1, -2)
+    return safe_norm(v, dim=-2)

@@ -34,7 +34,7 @@ from .._queries import check_curve
 from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
 from ..curves.float32 import float32_view
 from .brackets import bracket
-from .gauss import gauss_legendre, speed_at_intervals
+from .gauss import gauss_legendre, inside, speed_at_intervals
 from .pieces import piece_edges, piece_grid
 from .quadrature import Intervals, adaptive_intervals, lost, resolution
 from .quadrature import default_tol as default_quadrature_tol
@@ -163,15 +163,6 @@ def _columns(keys: Tensor, coef: Tensor) -> tuple[Tensor, ...]:
     a1, a2, a3 = scaled(inv3, c1, c2, c3)
     cols = (keys[..., :-1], c0, a1 + dt * inv1, a2, a3)
     return tuple(c.contiguous() for c in cols)
-
-
-def _inside(lo: Tensor, hi: Tensor) -> Tensor:
-    """A few units in the last place left of ``hi`` (not below ``lo``): a point on the
-    interval's own piece, where the curve gives the speed at the interval's right end."""
-    inside = hi
-    for _ in range(4):
-        inside = torch.nextafter(inside, lo)
-    return torch.maximum(inside, lo)
 
 
 @functools.lru_cache(maxsize=8)
@@ -396,8 +387,7 @@ class ArcLengthTable(nn.Module):
         of the piece to its right, so each interval's right end is evaluated a few units in the
         last place to its left, where the curve is still on the interval's own piece.
         """
-        inside = _inside(knots[..., :-1], knots[..., 1:])
-        v = self.curve.speed(torch.cat([knots, inside], -1))
+        v = self.curve.speed(torch.cat([knots, inside(knots[..., :-1], knots[..., 1:])], -1))
         count = knots.shape[-1]
         return v[..., : count - 1], v[..., count:]
 
@@ -424,14 +414,13 @@ class ArcLengthTable(nn.Module):
         """``reduce(lo, hi, v)`` over blocks of intervals, ``v`` ``(*block, 8)`` the speeds at
         ``lo``, the 6 Gauss–Legendre nodes and just inside ``hi``; results concatenated."""
         x, _ = gauss_legendre(_NODES, lo.dtype, lo.device)
+        y = torch.cat([x.new_zeros(1), x, x.new_ones(1)])
         count = lo.shape[-1]
         rows = lo.numel() // max(1, count)
         step = blocks(count, rows, (_NODES + 2) * (self.curve.dim + 6) * 8)
         parts = []
         for a, b in zip(lo.split(step, -1), hi.split(step, -1), strict=True):
-            nodes = a.unsqueeze(-1) + (b - a).unsqueeze(-1) * x
-            t = torch.cat([a.unsqueeze(-1), nodes, _inside(a, b).unsqueeze(-1)], -1)
-            parts.append(reduce(a, b, speed_at_intervals(self.curve, t)))
+            parts.append(reduce(a, b, speed_at_intervals(self.curve, a, b, y)))
         if len(parts) == 1:
             return parts[0]
         return tuple(torch.cat(p, -1) for p in zip(*parts, strict=True))

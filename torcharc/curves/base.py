@@ -147,6 +147,20 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         """
         return self._derivatives(t, k)[k]
 
+    def _interval_velocity(self, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
+        """Velocity at ``lo + (hi - lo)·y`` of intervals that each lie on one piece, from
+        the interval's own piece (``y = 1`` is the limit from inside it), or ``None``.
+
+        A hook for families that can do better than evaluating every node (piecewise
+        polynomials: one polynomial per interval, then one matrix product for all nodes);
+        callers go through ``torcharc.arclength.gauss.speed_at_intervals``, which evaluates
+        the nodes one by one when this returns ``None`` (the default).
+
+        Shapes: ``lo``, ``hi`` ``(*batch, I)`` with the curve's batch, ``y`` ``(n,)`` in
+        ``[0, 1]``; returns ``(*batch, I, D, n)``.
+        """
+        return None
+
     def _single(self, t, k: int, *, rounded: bool = True) -> Tensor:
         # rounded=False: a half-precision curve's result stays in float32 (for speed()).
         t, scalar = self._prepare_t(t)

@@ -18,6 +18,7 @@ from .._math import (
     horner,
     power_coefficients,
 )
+from .._precision import guarded
 from .._validation import check_bool, check_positive_int, control_points
 from .base import ControlPointCurve
 
@@ -123,6 +124,37 @@ class PiecewiseBezier(ControlPointCurve):
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         return self._segment_derivative(self.segment_control_points(), t, k)
+
+    def _interval_velocity(self, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
+        # The velocity on an interval is one polynomial of its segment: re-expanded in the
+        # interval's own parameter y (a Taylor shift of the segment's power coefficients),
+        # every interval's nodes are one matrix product with the shared powers of y. A gather
+        # and a Horner step per node (and a scatter per node backwards) cost several times more.
+        segments = self.segment_control_points()                   # (*cb, m, d+1, D)
+        m, degree = segments.shape[-3], segments.shape[-2] - 1
+        batch = lo.shape[:-1]
+        if (guarded(self) or degree < 1 or degree - 1 > POWER_BASIS_MAX_DEGREE
+                or lo.dtype != segments.dtype or not batch
+                or torch.broadcast_shapes(segments.shape[:-3], batch) != batch):
+            return None
+        coef = power_coefficients(forward_differences(segments, 1)) * float(degree * m)
+        index, a = locate_segments(lo, m)                         # a: lo's local parameter
+        # The interval's end in the same segment's parameter (kept on [0, 1], as for a node).
+        end = (hi - index.to(hi.dtype) / m) * m
+        end = end + (end.detach().clamp(0.0, 1.0) - end.detach())
+        q = list(_gather_segments(coef, index).unbind(-2))        # each (*batch, I, D)
+        # p(a + x) by repeated synthetic division, then x = w·y.
+        w, a = (end - a).unsqueeze(-1), a.unsqueeze(-1)
+        r = len(q)
+        for k in range(r - 1):
+            for j in range(r - 2, k - 1, -1):
+                q[j] = torch.addcmul(q[j], q[j + 1], a)
+        scale = torch.ones_like(w)
+        for k in range(1, r):
+            scale = scale * w
+            q[k] = q[k] * scale
+        powers = torch.stack([y ** k for k in range(r)])           # (r, n)
+        return torch.matmul(torch.stack(q, -1), powers)            # (*batch, I, D, n)
 
     @staticmethod
     def _segment_derivative(segments: Tensor, t: Tensor, k: int) -> Tensor:

@@ -95,6 +95,10 @@ class Float32View(Curve):
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         return self.run(lambda c, x: c._derivative(x, k), t).to(self.dtype)
 
+    def _interval_velocity(self, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
+        out = self.run(lambda c, *args: c._interval_velocity(*args), lo, hi, y)
+        return None if out is None else out.to(self.dtype)
+
     def extra_repr(self) -> str:
         return f"{type(self.base).__name__} in {self.base.dtype} computed in {self.dtype}"
 
