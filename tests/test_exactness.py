@@ -450,7 +450,7 @@ def test_reproduction_collapsing_float32_table():
     # table: the length is one unit in the last place of the coordinates, below the table's
     # resolution, so no knots are added for its tolerance.
     assert float((t.double() ** 3 - u.double()).abs().max()) <= 1e-3
-    assert bool(torch.isfinite(table.t_columns).all() and torch.isfinite(table.s_columns).all())
+    assert bool(torch.isfinite(table.t_columns).all() and torch.isfinite(table._s_columns()).all())
     default = ArcLengthTable(curve)
     assert float(default.resolution) >= 0.5 * float(default.length)
     t = default.t_of_s(u, normalized=True)
@@ -505,7 +505,7 @@ def test_columns_are_finite_for_tiny_intervals():
     constant interpolation instead of overflowing ``c3/w³``."""
     curve = BezierSpline(torch.tensor(COLLAPSING), degree=3)
     table = ArcLengthTable(curve, size=64)
-    for cols in (table.t_columns, table.s_columns):
+    for cols in (table.t_columns, table._s_columns()):
         assert bool(torch.isfinite(cols).all())
     u = torch.rand(1000, generator=torch.Generator().manual_seed(0))
     t = table.t_of_s(torch.sort(u).values, normalized=True)

@@ -28,12 +28,7 @@ def blocks(count: int, rows: int, bytes_per_item: int) -> int:
     return count if per >= count else per
 
 
-def safe_norm(v: Tensor, dim: int = -1) -> Tensor:
-    """Euclidean norm along ``dim`` whose gradient is 0 (not NaN) where ``v`` is 0.
-
-    ``torch.linalg.vector_norm`` has gradient ``v / |v|``, which is 0/0 at a cusp; every
-    speed in torcharc goes through this function so cusps and zero-length pieces stay finite.
-    """
+def _norm_forward(v: Tensor, dim: int) -> Tensor:
     size = v.shape[dim]
     if 1 <= size <= 4:
         # Curves live in 2-4 dimensions: one fused multiply-add per coordinate over long rows
@@ -47,6 +42,42 @@ def safe_norm(v: Tensor, dim: int = -1) -> Tensor:
         sq = (v * v).sum(dim)
     positive = sq > 0
     return torch.where(positive, torch.sqrt(torch.where(positive, sq, 1.0)), 0.0)
+
+
+class _SafeNorm(torch.autograd.Function):
+    """The norm with gradient ``v/|v|`` where ``|v| > 0`` and 0 where it is 0, in one
+    multiplication backwards (autograd through the forward's per-coordinate passes makes
+    a full-size temporary per coordinate)."""
+
+    generate_vmap_rule = True
+
+    @staticmethod
+    def forward(v: Tensor, dim: int) -> Tensor:
+        return _norm_forward(v, dim)
+
+    @staticmethod
+    def setup_context(ctx, inputs, output) -> None:
+        ctx.dim = inputs[1]
+        ctx.save_for_backward(inputs[0], output)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        v, norm = ctx.saved_tensors
+        positive = norm > 0
+        scale = torch.where(positive, grad / torch.where(positive, norm, 1.0), 0.0)
+        return v * scale.unsqueeze(ctx.dim), None
+
+
+def safe_norm(v: Tensor, dim: int = -1) -> Tensor:
+    """Euclidean norm along ``dim`` whose gradient is 0 (not NaN) where ``v`` is 0.
+
+    ``torch.linalg.vector_norm`` has gradient ``v / |v|``, which is 0/0 at a cusp; every
+    speed in torcharc goes through this function so cusps and zero-length pieces stay finite.
+    """
+    dim = dim % v.ndim if v.ndim else dim
+    if v.requires_grad and torch.is_grad_enabled():
+        return _SafeNorm.apply(v, dim)
+    return _norm_forward(v, dim)
 
 
 def bernstein_basis(t: Tensor, degree: int) -> Tensor:

@@ -87,5 +87,5 @@ def speed_at_intervals(curve, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor:
         nodes = torch.where(y == 1, inside(lo, hi).unsqueeze(-1), nodes)
         lead, (count, n) = nodes.shape[:-2], nodes.shape[-2:]
         v = curve.velocity(nodes.reshape(*lead, count * n))
-        v = v.reshape(*v.shape[:-2], count, n, v.shape[-1]).transpose(-1, -2)
-    return safe_norm(v, dim=-2)
+        v = v.reshape(*v.shape[:-2], count, n, v.shape[-1]).movedim(-1, 0)
+    return safe_norm(v, dim=0)

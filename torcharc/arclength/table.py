@@ -226,6 +226,8 @@ class ArcLengthTable(nn.Module):
         t: knots ``(*batch, K)``, from 0 to 1.
         s: arc length at the knots ``(*batch, K)``, from 0 to ``L``.
         speed: ``‖P'(t_k)‖`` ``(*batch, K)`` (at a joint, the speed of the piece to its right).
+        end_speed: ``‖P'‖`` at each interval's right end seen from inside the interval
+            ``(*batch, K - 1)`` (at a joint, the speed of the piece to its left).
         length: ``L`` ``(*batch,)``.
         resolution: ``½·eps·max|P|`` ``(*batch,)``, the distance the curve's coordinates
             resolve: no interval's error budget goes below it, and a curve within 64 times it
@@ -374,11 +376,28 @@ class ArcLengthTable(nn.Module):
                                  f"move the table with the curve (table.to(...)) or rebuild it")
 
     # ------------------------------------------------------------------ construction
-    def _coefficients(self, t, s, v) -> tuple[Tensor, Tensor]:
-        """Per-interval cubics; ``v = (v_start, v_end)``, the speeds inside each interval's ends."""
+    def _coefficients(self, t, s, v, form) -> Tensor:
+        """Per-interval cubics of ``form`` (`_hermite_t_of_s` or `_hermite_s_of_t`);
+        ``v = (v_start, v_end)``, the speeds inside each interval's ends."""
         linear = self.interpolation == "linear"
-        args = (s[..., :-1], s[..., 1:], t[..., :-1], t[..., 1:], v[0], v[1])
-        return _hermite_t_of_s(*args, linear), _hermite_s_of_t(*args, linear)
+        return form(s[..., :-1], s[..., 1:], t[..., :-1], t[..., 1:], v[0], v[1], linear)
+
+    @property
+    def _kept_columns(self) -> int:
+        return 3 if self.interpolation == "linear" else 5
+
+    def _s_columns(self) -> Tensor:
+        """The columns of ``s(t)``, made (and kept, as the buffer ``s_columns``) at first use;
+        a compiled call makes them without keeping them."""
+        if self.s_columns is not None:
+            return self.s_columns
+        with torch.no_grad():
+            ends = (self.speed[..., :-1].detach(), self.end_speed.detach())
+            coef = self._coefficients(self.t, self.s.detach(), ends, _hermite_s_of_t)
+            columns = torch.stack(_columns(self.t, coef)[:self._kept_columns])
+        if not torch.compiler.is_compiling():
+            self.s_columns = columns
+        return columns
 
     def _end_speeds(self, knots: Tensor) -> tuple[Tensor, Tensor]:
         """Speeds at both ends of every interval, each seen from inside the interval.
@@ -477,26 +496,32 @@ class ArcLengthTable(nn.Module):
             lengths = s[..., 1:] - s[..., :-1]
         else:
             s = _cumulative(lengths, self.curve.dtype)
-        L = s[..., -1:]
-        # t(u) is keyed by u = s/L: its columns are then free of the curve's scale (a float32
-        # curve 1e-20 long interpolates as well as one 1 long). A zero-length curve (answered
-        # by t = u) keys on t.
-        positive = L > 0
-        u = torch.where(positive, s / torch.where(positive, L, torch.ones_like(L)), t)
-        u = torch.cat([torch.zeros_like(u[..., :1]), u[..., 1:-1], torch.ones_like(u[..., :1])],
-                      -1)
-        t_coef, s_coef = self._coefficients(t, s, ends)
-        # Per-interval columns (start, c0, c1/w, c2/w², c3/w³) with w the interval's width, so a
-        # lookup is five small gathers, three for a linear table (each contiguous: faster than
-        # one gather of packed rows) and a Horner step in the offset from the interval's start.
-        keep = 3 if self.interpolation == "linear" else 5
+        # Gradients reach the curve through s_k, L and the speeds alone (see `_attach`), so the
+        # interpolants' columns are built without an autograd graph.
+        with torch.no_grad():
+            sd, ends_d = s.detach(), tuple(e.detach() for e in ends)
+            L = sd[..., -1:]
+            # t(u) is keyed by u = s/L: its columns are then free of the curve's scale (a
+            # float32 curve 1e-20 long interpolates as well as one 1 long). A zero-length
+            # curve (answered by t = u) keys on t.
+            positive = L > 0
+            u = torch.where(positive, sd / torch.where(positive, L, torch.ones_like(L)), t)
+            u = torch.cat([torch.zeros_like(u[..., :1]), u[..., 1:-1],
+                           torch.ones_like(u[..., :1])], -1)
+            t_coef = self._coefficients(t, sd, ends_d, _hermite_t_of_s)
+            # Per-interval columns (start, c0, c1/w, c2/w², c3/w³) with w the interval's width,
+            # so a lookup is five small gathers, three for a linear table (each contiguous:
+            # faster than one gather of packed rows) and a Horner step in the offset from the
+            # interval's start.
+            t_columns = torch.stack(_columns(u, t_coef)[:self._kept_columns])
         buffers = {
-            "t": t, "s": s, "speed": speed, "length": s[..., -1], "lengths": lengths,
-            # (columns, *batch, K - 1): each column t_columns[i] is contiguous.
-            "t_columns": torch.stack(_columns(u, t_coef)[:keep]),
-            "s_columns": torch.stack(_columns(t, s_coef)[:keep]),
-            "s_inner": s[..., 1:-1].detach().contiguous(),
-            "u_inner": u[..., 1:-1].detach().contiguous(),
+            "t": t, "s": s, "speed": speed, "end_speed": ends[1], "length": s[..., -1],
+            "lengths": lengths,
+            # (columns, *batch, K - 1): each column t_columns[i] is contiguous. Those of
+            # s(t) are made by the first `s_of_t` (most tables only ever answer t(s)).
+            "t_columns": t_columns, "s_columns": None,
+            "s_inner": sd[..., 1:-1].contiguous(),
+            "u_inner": u[..., 1:-1].contiguous(),
             "t_inner": t[..., 1:-1].contiguous(),
         }
         for name, value in buffers.items():
@@ -622,15 +647,11 @@ class ArcLengthTable(nn.Module):
         return bracket(self.s_inner, s.detach())
 
     def t_in_interval(self, k: Tensor, s: Tensor) -> Tensor:
-        """The interpolant ``t(s)`` of interval ``k`` at distances ``s``, both ``(*batch, N)``."""
+        """The interpolant ``t(s)`` of interval ``k`` at distances ``s``, both ``(*batch, N)``
+        (no gradient: a starting point for a solver, which attaches its own)."""
         L = self.length.unsqueeze(-1)
         return self._interpolate(k, s / torch.where(L > 0, L, torch.ones_like(L)),
                                  self.t_columns)
-
-    @staticmethod
-    def _lookup(inner: Tensor, x: Tensor, cols: Tensor, guide: Tensor | None = None,
-                scale: Tensor | None = None) -> Tensor:
-        return ArcLengthTable._interpolate(bracket(inner, x, guide, scale), x, cols)
 
     @staticmethod
     def _interpolate(idx: Tensor, x: Tensor, cols: Tensor) -> Tensor:
@@ -685,8 +706,65 @@ class ArcLengthTable(nn.Module):
             guides = guide.split(step) if guide is not None else [None] * len(us)
             parts = zip(us, guides, strict=True)
             return torch.cat([self._t_of_u(ub, gb, scale) for ub, gb in parts], -1)
-        t = self._lookup(self.u_inner, u, self.t_columns, guide, scale)
-        return t.masked_fill(u >= 1, 1.0).masked_fill(u <= 0, 0.0)
+        ud = u.detach()
+        k = bracket(self.u_inner, ud, guide, scale)
+        t = self._interpolate(k, ud, self.t_columns)
+        t = t.masked_fill(ud >= 1, 1.0).masked_fill(ud <= 0, 0.0)
+        return self._attach(t, k, u)
+
+    def _s_in_interval(self, k: Tensor, x: Tensor) -> Tensor:
+        """The table's ``s(t)`` on intervals ``k`` at parameters ``x`` (in them), both
+        ``(*batch, N)``, written in the knots' ``t``, ``s`` and speeds: differentiable in
+        the curve (through ``s_k`` and the speeds) and in ``x``, where the columns are not.
+        On each interval it is the cubic Hermite interpolant of the knots' ``s`` and speeds
+        (a line through the knots for a linear table)."""
+        def at(v, offset=0):
+            return torch.gather(v, -1, k + offset if offset else k)
+
+        t0 = at(self.t)
+        dt = at(self.t, 1) - t0
+        positive = dt > 0
+        y = torch.where(positive, (x - t0) / torch.where(positive, dt, torch.ones_like(dt)),
+                        torch.zeros_like(dt))
+        s0, s1 = at(self.s), at(self.s, 1)
+        h = s1 - s0
+        if self.interpolation == "linear":
+            return s0 + y * h
+        a, b = dt * at(self.speed), dt * at(self.end_speed)
+        return s0 + y * (a + y * ((3 * h - 2 * a - b) + y * (a + b - 2 * h)))
+
+    def _attach(self, t: Tensor, k: Tensor, u: Tensor) -> Tensor:
+        """``t`` (detached, from the lookup at fractions ``u``) carrying the gradient of the
+        same interpolant written in the knots' ``s``, ``L`` and speeds: one local cubic per
+        query, instead of differentiating every column of the table. The ends (``t = 0``,
+        ``t = 1``) stay constant."""
+        if not torch.is_grad_enabled() or not (u.requires_grad or self.s.requires_grad):
+            return t
+
+        def at(x, offset=0):
+            return torch.gather(x, -1, k + offset if offset else k)
+
+        one = torch.ones_like(t)
+        L = self.length.unsqueeze(-1)
+        positive = L > 0
+        L = torch.where(positive, L, torch.ones_like(L))
+        s0, s1 = at(self.s), at(self.s, 1)
+        t0 = at(self.t)
+        dt = at(self.t, 1) - t0
+        w = (s1 - s0) / L
+        with torch.no_grad():
+            live = (w > 0) & (u > 0) & (u < 1) & positive
+        x = (u - s0 / L) / torch.where(live, w, one)
+        if self.interpolation == "linear":
+            local = x
+        else:
+            # The Fritsch–Carlson ratios r = h·m/Δt of `_slope_ratios`, m = 1/max(v, secant/3).
+            secant = (s1 - s0) / torch.where(dt > 0, dt, one)
+            r0, r1 = (secant / torch.maximum(v, secant / 3).clamp_min(torch.finfo(t.dtype).tiny)
+                      for v in (at(self.speed), at(self.end_speed)))
+            local = x * (r0 + x * ((3 - 2 * r0 - r1) + x * (r0 + r1 - 2)))
+        change = torch.where(live, dt * local, torch.zeros_like(local))
+        return t + (change - change.detach())
 
     def _block(self, x: Tensor) -> int:
         """Queries per block of a lookup of ``x`` ``(*batch, N)``: a lookup makes about a dozen
@@ -699,9 +777,16 @@ class ArcLengthTable(nn.Module):
     def s_of_t(self, t) -> Tensor:
         """Arc length ``s(t)`` from the table's interpolant, shape ``(*batch, N)``."""
         x, guide = self._queries("t", t, torch.ones_like(self.length))
-        s = self._lookup(self.t_inner, x, self.s_columns, guide)
+        xd = x.detach()
+        k = bracket(self.t_inner, xd, guide)
+        s = self._interpolate(k, xd, self._s_columns())
+        if torch.is_grad_enabled() and (x.requires_grad or self.s.requires_grad):
+            # The value from the columns, the gradient (in the curve and in t) from the same
+            # cubic written in the knots' s and speeds.
+            local = self._s_in_interval(k, x)
+            s = s + (local - local.detach())
         L = self.length.unsqueeze(-1).expand_as(s)
-        return torch.where(x >= 1, L, s).masked_fill(x <= 0, 0.0)
+        return torch.where(xd >= 1, L, s).masked_fill(xd <= 0, 0.0)
 
     def extra_repr(self) -> str:
         return (f"batch_shape={tuple(self.t.shape[:-1])}, size={self.size}, "

@@ -157,7 +157,7 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         the nodes one by one when this returns ``None`` (the default).
 
         Shapes: ``lo``, ``hi`` ``(*batch, I)`` with the curve's batch, ``y`` ``(n,)`` in
-        ``[0, 1]``; returns ``(*batch, I, D, n)``.
+        ``[0, 1]``; returns ``(D, *batch, I, n)`` (coordinates first).
         """
         return None
 

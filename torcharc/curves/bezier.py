@@ -142,9 +142,11 @@ class PiecewiseBezier(ControlPointCurve):
         # The interval's end in the same segment's parameter (kept on [0, 1], as for a node).
         end = (hi - index.to(hi.dtype) / m) * m
         end = end + (end.detach().clamp(0.0, 1.0) - end.detach())
-        q = list(_gather_segments(coef, index).unbind(-2))        # each (*batch, I, D)
+        # Coordinates first: each coordinate's rows are then contiguous, which the speed's
+        # per-coordinate passes (and their gradients) stream through.
+        q = list(_gather_segments(coef, index).movedim(-1, 0).unbind(-1))   # (D, *batch, I)
         # p(a + x) by repeated synthetic division, then x = w·y.
-        w, a = (end - a).unsqueeze(-1), a.unsqueeze(-1)
+        w = end - a
         r = len(q)
         for k in range(r - 1):
             for j in range(r - 2, k - 1, -1):
@@ -154,7 +156,7 @@ class PiecewiseBezier(ControlPointCurve):
             scale = scale * w
             q[k] = q[k] * scale
         powers = torch.stack([y ** k for k in range(r)])           # (r, n)
-        return torch.matmul(torch.stack(q, -1), powers)            # (*batch, I, D, n)
+        return torch.matmul(torch.stack(q, -1), powers)            # (D, *batch, I, n)
 
     @staticmethod
     def _segment_derivative(segments: Tensor, t: Tensor, k: int) -> Tensor:

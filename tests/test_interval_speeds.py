@@ -1,0 +1,161 @@
+"""Speeds on table intervals: the piecewise families' one-polynomial-per-interval evaluation
+against evaluating every node through the curve's own ``velocity``; the norm's gradient; the
+table's gradients written in its knots against finite differences of its answers."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch.autograd import gradcheck
+
+import torcharc
+from torcharc._math import safe_norm
+from torcharc.arclength.gauss import gauss_legendre, inside, interval_lengths, speed_at_intervals
+from torcharc.arclength.pieces import piece_edges, piece_grid
+
+F64 = torch.float64
+
+
+def _families(dtype):
+    g = torch.Generator().manual_seed(11)
+
+    def r(*shape):
+        return torch.randn(*shape, generator=g, dtype=dtype)
+
+    return {
+        "bezier_spline_cubic": torcharc.BezierSpline(r(3, 13, 2), degree=3),
+        "bezier_spline_quartic_3d": torcharc.BezierSpline(r(2, 9, 3), degree=4),
+        "bezier_spline_quadratic_closed": torcharc.BezierSpline(r(2, 8, 2), degree=2,
+                                                                closed=True),
+        "catmull_rom_centripetal": torcharc.CatmullRom(r(2, 7, 2), alpha=0.5),
+        "hermite": torcharc.Hermite(r(2, 5, 3), r(2, 5, 3)),
+        "polyline": torcharc.Polyline(r(2, 6, 2)),
+    }
+
+
+def _by_nodes(curve, lo, hi, y):
+    """Every node through ``curve.velocity``; ``y = 1`` a few ulps inside the interval."""
+    nodes = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * y
+    nodes = torch.where(y == 1, inside(lo, hi).unsqueeze(-1), nodes)
+    v = curve.velocity(nodes.reshape(*nodes.shape[:-2], -1))
+    return v.norm(dim=-1).reshape(nodes.shape)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+@pytest.mark.parametrize("name", list(_families(F64)))
+def test_interval_speeds_match_node_by_node_evaluation(name, dtype):
+    curve = _families(dtype)[name]
+    assert curve._interval_velocity is not None
+    knots = piece_grid(piece_edges(curve), 3)
+    lo, hi = knots[..., :-1], knots[..., 1:]
+    x, _ = gauss_legendre(4, dtype, lo.device)
+    y = torch.cat([x.new_zeros(1), x, x.new_ones(1)])
+    fast = speed_at_intervals(curve, lo, hi, y)
+    assert fast.shape == (*curve.batch_shape, lo.shape[-1], y.numel())
+    assert fast.dtype == dtype
+    ref = _by_nodes(curve, lo, hi, y)
+    eps = torch.finfo(dtype).eps
+    scale = ref.amax(-1, keepdim=True).amax(-2, keepdim=True)
+    # The nodes differ by roundings of t (y = 1 is the exact end, not 4 ulps before it).
+    assert float(((fast - ref).abs() / scale).max()) <= 64 * eps
+
+
+def test_interval_speeds_at_a_joint_are_the_own_pieces():
+    """A polyline's speed jumps at its joints: y = 1 of an interval ending on a joint is the
+    speed of the segment it lies on, y = 0 of the next one the speed of the next segment."""
+    pts = torch.tensor([[0.0, 0.0], [1.0, 0.0], [1.0, 3.0]], dtype=F64)   # lengths 1 and 3
+    curve = torcharc.Polyline(pts)
+    lo = torch.tensor([0.0, 0.5], dtype=F64)
+    hi = torch.tensor([0.5, 1.0], dtype=F64)
+    v = speed_at_intervals(curve, lo, hi, torch.tensor([0.0, 1.0], dtype=F64))
+    torch.testing.assert_close(v, torch.tensor([[2.0, 2.0], [6.0, 6.0]], dtype=F64))
+
+
+def test_interval_speed_gradients_match_node_by_node():
+    curve = _families(F64)["bezier_spline_cubic"]
+    ctrl = curve.control_points.clone().requires_grad_(True)
+    knots = piece_grid(piece_edges(curve), 2)
+    lo, hi = knots[..., :-1], knots[..., 1:]
+    y = torch.tensor([0.0, 0.3, 1.0], dtype=F64)
+    weights = torch.randn(*lo.shape, 3, generator=torch.Generator().manual_seed(2), dtype=F64)
+    grads = []
+    for fn in (speed_at_intervals, _by_nodes):
+        (g,) = torch.autograd.grad((fn(torcharc.BezierSpline(ctrl), lo, hi, y) * weights).sum(),
+                                   ctrl)
+        grads.append(g)
+    torch.testing.assert_close(grads[0], grads[1], rtol=1e-9, atol=1e-12)
+
+
+def test_length_gradient_in_its_end_on_a_joint_matches_node_by_node(monkeypatch):
+    """d/dt of ∫_lo^t ‖P'‖ (by the rule) with t exactly on the segment's far joint: the
+    local parameter is clamped to [0, 1] there, which must not stop its gradient."""
+    curve = _families(F64)["bezier_spline_cubic"]
+    m = curve.num_segments
+    lo = torch.full((*curve.batch_shape, 1), 1 / m, dtype=F64)
+    grads = []
+    for _ in range(2):
+        t = torch.full((*curve.batch_shape, 1), 2 / m, dtype=F64, requires_grad=True)
+        (g,) = torch.autograd.grad(interval_lengths(curve, lo, t, 8).sum(), t)
+        grads.append(g)
+        monkeypatch.setattr(curve, "_interval_velocity", lambda lo, hi, y: None)
+    assert bool((grads[0] > 0).all())
+    torch.testing.assert_close(grads[0], grads[1], rtol=1e-12, atol=0)
+
+
+def test_safe_norm_gradient_is_finite_at_zero_and_matches_autograd_elsewhere():
+    v = torch.randn(4, 3, 2, dtype=F64, requires_grad=True)
+    assert gradcheck(lambda x: safe_norm(x, -1), (v,))
+    assert gradcheck(lambda x: safe_norm(x, 0), (v,))
+    assert torch.autograd.gradgradcheck(lambda x: safe_norm(x, -1), (v,))
+    z = torch.zeros(5, 2, dtype=F64, requires_grad=True)
+    (g,) = torch.autograd.grad(safe_norm(z).sum(), z)
+    assert torch.equal(g, torch.zeros_like(z))
+    batched = torch.func.vmap(lambda x: safe_norm(x))(v)
+    torch.testing.assert_close(batched, v.norm(dim=-1))
+
+
+@pytest.mark.parametrize("size", [None, 24])
+@pytest.mark.parametrize("interpolation", ["hermite", "linear"])
+def test_table_gradients_are_those_of_its_answers(size, interpolation):
+    """The table's t(u), t(s) and s(t) carry the gradients of their own values (written in
+    the knots' s, L and speeds rather than through the columns), in the curve and in the
+    queries, for refined and fixed-size tables."""
+    base = torch.tensor([[[0.0, 0.0], [1.0, 2.0], [2.5, -1.0], [4.0, 1.0],
+                          [5.0, 0.5], [6.0, 2.0], [7.0, 0.0]]], dtype=F64)
+    u = torch.tensor([0.02, 0.13, 0.5, 0.77, 0.99], dtype=F64, requires_grad=True)
+    t = torch.tensor([0.0613, 0.4137, 0.6871, 0.9377], dtype=F64, requires_grad=True)
+    tol = None if size else 1e-6
+    # The gradient is the table's at its knots (their layout carries none), so every call
+    # rebuilds on the knots of one layout: finite differences then see the same knots.
+    layout = torcharc.ArcLengthTable(torcharc.BezierSpline(base), size=size, tol=tol,
+                                     interpolation=interpolation)
+
+    def f(ctrl, u, t):
+        table = torcharc.ArcLengthTable(torcharc.BezierSpline(ctrl), size=size, tol=tol,
+                                        interpolation=interpolation)
+        table._build(layout.t)
+        return table.t_of_s(u, normalized=True), table.t_of_s(u * 3.0), table.s_of_t(t)
+
+    ctrl = base.clone().requires_grad_(True)
+    assert gradcheck(f, (ctrl, u, t), eps=1e-6, atol=1e-6, rtol=1e-5)
+
+
+def test_s_columns_are_made_at_first_use_on_the_tables_device_and_dtype():
+    curve = _families(F64)["bezier_spline_cubic"]
+    table = torcharc.ArcLengthTable(curve)
+    assert table.s_columns is None
+    t = torch.linspace(0, 1, 9, dtype=F64)
+    s64 = table.s_of_t(t)
+    assert table.s_columns is not None and table.s_columns.dtype == F64
+    # A table moved with its curve (before its first s(t)) makes them where it now is.
+    q = torcharc.reparametrize(torcharc.BezierSpline(curve.control_points.clone()))
+    q.to(torch.float32)
+    moved = q.table
+    assert moved.s_columns is None
+    s32 = moved.s_of_t(t.float())
+    assert moved.s_columns.dtype == torch.float32 and s32.dtype == torch.float32
+    torch.testing.assert_close(s32.double(), s64, rtol=1e-6, atol=1e-6)
+    # The answer equals the arc length by quadrature (an independent path) to the table's tol.
+    ref = torcharc.arc_length(curve, t, method="quadrature")
+    L = ref[..., -1:]
+    assert float(((s64 - ref).abs() / L).max()) <= 1e-9
