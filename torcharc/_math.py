@@ -40,8 +40,8 @@ def _norm_forward(v: Tensor, dim: int) -> Tensor:
             sq = torch.addcmul(sq, x, x)
     else:
         sq = (v * v).sum(dim)
-    positive = sq > 0
-    return torch.where(positive, torch.sqrt(torch.where(positive, sq, 1.0)), 0.0)
+    # (Called without autograd: the square root's infinite slope at 0 is `_SafeNorm`'s.)
+    return torch.sqrt(sq)
 
 
 class _SafeNorm(torch.autograd.Function):
@@ -53,7 +53,8 @@ class _SafeNorm(torch.autograd.Function):
 
     @staticmethod
     def forward(v: Tensor, dim: int) -> Tensor:
-        return _norm_forward(v, dim)
+        with torch.no_grad():
+            return _norm_forward(v, dim)
 
     @staticmethod
     def setup_context(ctx, inputs, output) -> None:
@@ -63,8 +64,8 @@ class _SafeNorm(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad: Tensor):
         v, norm = ctx.saved_tensors
-        positive = norm > 0
-        scale = torch.where(positive, grad / torch.where(positive, norm, 1.0), 0.0)
+        # grad/|v| is ±inf or NaN only where |v| = 0, where the gradient is 0.
+        scale = torch.nan_to_num(grad / norm, nan=0.0, posinf=0.0, neginf=0.0)
         return v * scale.unsqueeze(ctx.dim), None
 
 

@@ -67,7 +67,12 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
         weight = torch.where(flat, width, weight)
         weight = weight / weight.sum(-1, keepdim=True).clamp_min(torch.finfo(err.dtype).tiny)
         share = real + weight * (K - intervals)
-        parts = share.floor().clamp_min(1.0) * real
+        # Shares rounded cumulatively (running sums to the nearest integer): the counts add
+        # up to K exactly, and a share of at least 1 (every real interval's) keeps a part.
+        ends = torch.floor(torch.cumsum(share.to(torch.float64), -1) + 0.5).long()
+        ends = torch.cat([ends[..., :-1], torch.full_like(ends[..., -1:], K)], -1)
+        parts = torch.diff(ends, dim=-1, prepend=torch.zeros_like(ends[..., :1]))
+        return _split(knots, parts, ends, K)
     spare = K - parts.sum(-1, keepdim=True)                                    # >= 0
     # Spare parts go to the real intervals shortchanged most by the rounding.
     shortfall = torch.where(real, parts - share, torch.inf)
@@ -75,7 +80,12 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
     extra = torch.div(spare, intervals, rounding_mode="floor") + (
         rank < torch.remainder(spare, intervals))
     parts = (parts + extra * real).long()
-    ends = torch.cumsum(parts, -1)                                             # inclusive
+    return _split(knots, parts, torch.cumsum(parts, -1), K)
+
+
+def _split(knots: Tensor, parts: Tensor, ends: Tensor, K: int) -> Tensor:
+    """Knots ``(*batch, K + 1)`` splitting interval ``i`` into ``parts_i`` equal parts
+    (``ends``: the inclusive running sums of ``parts``, the last ``K``)."""
     j = torch.arange(K, device=knots.device).expand(*parts.shape[:-1], K)
     i = torch.searchsorted(ends, j.contiguous(), right=True)
     first = torch.gather(ends - parts, -1, i)

@@ -410,7 +410,7 @@ class ArcLengthTable(nn.Module):
         count = knots.shape[-1]
         return v[..., : count - 1], v[..., count:]
 
-    def _measure(self, lo: Tensor, hi: Tensor) -> tuple[Tensor, ...]:
+    def _measure(self, lo: Tensor, hi: Tensor, exact: bool = True) -> tuple[Tensor, ...]:
         """Length, estimated spacing error and both end speeds of every interval, each
         ``(*batch, I)`` from interval ends ``(*batch, I)``.
 
@@ -418,8 +418,8 @@ class ArcLengthTable(nn.Module):
         ``hi`` (see `_errors`), in blocks of a few MB
         along the intervals: the dozen temporaries per block then stay in cache.
         """
-        return self._sampled(lo, hi, lambda a, b, v: (*self._errors(a, b, v), v[..., 0],
-                                                      v[..., -1]))
+        return self._sampled(lo, hi, lambda a, b, v: (*self._errors(a, b, v, exact),
+                                                      v[..., 0], v[..., -1]))
 
     def _lengths_and_speeds(self, lo: Tensor, hi: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Length (6-point Gauss–Legendre) and both end speeds of every interval, each
@@ -444,7 +444,8 @@ class ArcLengthTable(nn.Module):
             return parts[0]
         return tuple(torch.cat(p, -1) for p in zip(*parts, strict=True))
 
-    def _errors(self, lo: Tensor, hi: Tensor, v: Tensor) -> tuple[Tensor, Tensor]:
+    def _errors(self, lo: Tensor, hi: Tensor, v: Tensor,
+                exact: bool = True) -> tuple[Tensor, Tensor]:
         """Length ``h`` (6-point Gauss–Legendre) and estimated spacing error of every interval.
 
         With ``p`` the degree-7 polynomial through the 8 speed samples (exact to rounding
@@ -457,7 +458,10 @@ class ArcLengthTable(nn.Module):
         resolve the speed). Two small matrix products and a few operations per point.
         Shapes: ``lo``, ``hi`` ``(*batch, I)``, ``v`` ``(*batch, I, 8)``.
         """
-        work = torch.float64 if v.dtype != torch.float64 else v.dtype
+        # The error is a difference of nearly equal fractions: float64 where it decides
+        # refinement to tolerances near float32's epsilon; a layout (``exact=False``) only
+        # compares errors of 1e-3..1e-6 with each other.
+        work = torch.float64 if exact else v.dtype
         _, w = gauss_legendre(_NODES, v.dtype, v.device)
         dt = hi - lo
         h = torch.matmul(v[..., 1:-1], w) * dt
@@ -597,7 +601,7 @@ class ArcLengthTable(nn.Module):
             return coarse
         # (A `with` block, not a decorator: torch.compile traces through it.)
         with torch.no_grad():
-            _, err, _, _ = self._measure(coarse[..., :-1], coarse[..., 1:])
+            _, err, _, _ = self._measure(coarse[..., :-1], coarse[..., 1:], exact=False)
             order = 2 if self.interpolation == "linear" else 4
             return subdivide(coarse, err, None, size, order, total=size)
 
