@@ -166,6 +166,18 @@ def _columns(keys: Tensor, coef: Tensor) -> tuple[Tensor, ...]:
 
 
 @functools.lru_cache(maxsize=8)
+def _length_picks(nodes: int, dtype: torch.dtype, device: torch.device) -> Tensor:
+    """``(nodes + 2, 3)``: an interval's samples (start, Gauss–Legendre nodes, end) times it
+    give its start speed, its length over the width, and its end speed. One product, whose
+    gradient is one product too (slices of the samples would each make a full-size one)."""
+    _, w = gauss_legendre(nodes, dtype, device)
+    picks = torch.zeros(nodes + 2, 3, dtype=dtype, device=device)
+    picks[0, 0] = picks[-1, 2] = 1.0
+    picks[1:-1, 1] = w
+    return picks
+
+
+@functools.lru_cache(maxsize=8)
 def _check_maps(dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor, Tensor]:
     """Linear maps from an interval's 8 speed samples to its error checks.
 
@@ -421,22 +433,28 @@ class ArcLengthTable(nn.Module):
         return self._sampled(lo, hi, lambda a, b, v: (*self._errors(a, b, v, exact),
                                                       v[..., 0], v[..., -1]))
 
-    def _lengths_and_speeds(self, lo: Tensor, hi: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """Length (6-point Gauss–Legendre) and both end speeds of every interval, each
-        ``(*batch, I)``: the same samples as `_measure` without the error estimate (the
+    def _lengths_and_speeds(self, lo: Tensor, hi: Tensor,
+                            nodes: int = _NODES) -> tuple[Tensor, Tensor, Tensor]:
+        """Length (``nodes``-point Gauss–Legendre) and both end speeds of every interval,
+        each ``(*batch, I)``: the same samples as `_measure` without the error estimate (the
         differentiable pass of a build)."""
-        _, w = gauss_legendre(_NODES, lo.dtype, lo.device)
-        return self._sampled(lo, hi, lambda a, b, v: (torch.matmul(v[..., 1:-1], w) * (b - a),
-                                                      v[..., 0], v[..., -1]))
+        picks = _length_picks(nodes, lo.dtype, lo.device)
 
-    def _sampled(self, lo: Tensor, hi: Tensor, reduce) -> tuple[Tensor, ...]:
-        """``reduce(lo, hi, v)`` over blocks of intervals, ``v`` ``(*block, 8)`` the speeds at
-        ``lo``, the 6 Gauss–Legendre nodes and just inside ``hi``; results concatenated."""
-        x, _ = gauss_legendre(_NODES, lo.dtype, lo.device)
+        def reduce(a, b, v):
+            v0, length, v1 = torch.matmul(v, picks).unbind(-1)
+            return length * (b - a), v0, v1
+
+        return self._sampled(lo, hi, reduce, nodes)
+
+    def _sampled(self, lo: Tensor, hi: Tensor, reduce, nodes: int = _NODES) -> tuple[Tensor, ...]:
+        """``reduce(lo, hi, v)`` over blocks of intervals, ``v`` ``(*block, nodes + 2)`` the
+        speeds at ``lo``, the Gauss–Legendre nodes and just inside ``hi``; results
+        concatenated."""
+        x, _ = gauss_legendre(nodes, lo.dtype, lo.device)
         y = torch.cat([x.new_zeros(1), x, x.new_ones(1)])
         count = lo.shape[-1]
         rows = lo.numel() // max(1, count)
-        step = blocks(count, rows, (_NODES + 2) * (self.curve.dim + 6) * 8)
+        step = blocks(count, rows, (nodes + 2) * (self.curve.dim + 6) * 8)
         parts = []
         for a, b in zip(lo.split(step, -1), hi.split(step, -1), strict=True):
             parts.append(reduce(a, b, speed_at_intervals(self.curve, a, b, y)))
