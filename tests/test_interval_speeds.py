@@ -159,3 +159,30 @@ def test_s_columns_are_made_at_first_use_on_the_tables_device_and_dtype():
     ref = torcharc.arc_length(curve, t, method="quadrature")
     L = ref[..., -1:]
     assert float(((s64 - ref).abs() / L).max()) <= 1e-9
+
+
+@pytest.mark.parametrize("batch", [(), (3,)])
+@pytest.mark.parametrize("degree", [1, 2, 3, 4])
+def test_single_bezier_interval_speeds_match_node_by_node(degree, batch):
+    g = torch.Generator().manual_seed(degree)
+    curve = torcharc.Bezier(torch.randn(*batch, degree + 1, 2, generator=g, dtype=F64))
+    assert curve._interval_velocity(torch.zeros(*batch, 1, dtype=F64),
+                                    torch.ones(*batch, 1, dtype=F64),
+                                    torch.zeros(1, dtype=F64)) is not None
+    knots = piece_grid(piece_edges(curve), 5)
+    lo, hi = knots[..., :-1], knots[..., 1:]
+    y = torch.tensor([0.0, 0.25, 0.8, 1.0], dtype=F64)
+    fast = speed_at_intervals(curve, lo, hi, y)
+    ref = _by_nodes(curve, lo, hi, y)
+    assert fast.shape == ref.shape == (*batch, lo.shape[-1], 4)
+    torch.testing.assert_close(fast, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_degree_5_bezier_falls_back_to_node_by_node():
+    """Above degree 4 the power basis is not used (its conversion loses digits): the
+    generic path evaluates every node."""
+    curve = torcharc.Bezier(torch.randn(2, 6, 2, dtype=F64))
+    lo, hi = torch.zeros(2, 1, dtype=F64), torch.ones(2, 1, dtype=F64)
+    assert curve._interval_velocity(lo, hi, torch.zeros(1, dtype=F64)) is None
+    y = torch.tensor([0.0, 0.5, 1.0], dtype=F64)
+    torch.testing.assert_close(speed_at_intervals(curve, lo, hi, y), _by_nodes(curve, lo, hi, y))

@@ -136,9 +136,15 @@ def power_coefficients(control: Tensor) -> Tensor:
 
     Shape: ``control`` ``(..., d+1, D)`` Bezier control points -> ``(..., d+1, D)``.
     """
-    degree = control.shape[-2] - 1
-    m = torch.tensor(_bernstein_to_power(degree), dtype=control.dtype, device=control.device)
-    return torch.matmul(m, control)
+    return torch.matmul(_power_matrix(control.shape[-2] - 1, control.dtype, control.device),
+                        control)
+
+
+@functools.lru_cache(maxsize=32)
+def _power_matrix(degree: int, dtype: torch.dtype, device: torch.device) -> Tensor:
+    # Made once per degree, dtype and device: a tensor from Python lists costs more than the
+    # product it serves on a small curve.
+    return torch.tensor(_bernstein_to_power(degree), dtype=dtype, device=device)
 
 
 def horner(coef: Tensor, u: Tensor) -> Tensor:

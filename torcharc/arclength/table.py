@@ -97,15 +97,12 @@ def _cumulative(lengths: Tensor, dtype: torch.dtype) -> Tensor:
 
 def _slope_ratios(h: Tensor, dt: Tensor, v0: Tensor, v1: Tensor) -> tuple[Tensor, Tensor]:
     """``r = h·m / Δt`` at both ends, ``m = 1 / max(v, secant/3)``: the Fritsch–Carlson-limited
-    slopes of ``t(s)`` relative to the secant (1 for an empty interval)."""
+    slopes of ``t(s)`` relative to the secant."""
     secant = h / torch.where(dt > 0, dt, torch.ones_like(dt))
-
-    def ratio(v):
-        den = torch.maximum(v, secant / 3)
-        return torch.where(den > 0, secant / torch.where(den > 0, den, torch.ones_like(den)),
-                           torch.ones_like(den))
-
-    return ratio(v0), ratio(v1)
+    floor = secant / 3
+    # (Where secant = 0 the ratio is 0; it is then multiplied by Δt = 0 or by h = 0.)
+    return tuple(secant / torch.maximum(v, floor).clamp_min(torch.finfo(h.dtype).tiny)
+                 for v in (v0, v1))
 
 
 def _hermite_t_of_s(s0, s1, t0, t1, v0, v1, linear: bool) -> Tensor:

@@ -87,6 +87,55 @@ class Bezier(ControlPointCurve):
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         return _bezier_derivative(self.control_points, t, k)
 
+    def _interval_velocity(self, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
+        if guarded(self):
+            return None
+        return _interval_velocity(self.control_points.unsqueeze(-3), lo, hi, y)
+
+
+def _interval_velocity(segments: Tensor, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
+    """Velocity at ``lo + (hi - lo)·y`` of intervals that each lie on one of the ``m``
+    uniform segments ``(*cb, m, d+1, D)``, ``(D, *batch, I, n)``; ``None`` where the power
+    basis does not apply (velocity of degree above 3) or the shapes do not fit.
+
+    The velocity on an interval is one polynomial of its segment: re-expanded in the
+    interval's own parameter ``y`` (a Taylor shift of the segment's power coefficients),
+    every interval's nodes are one matrix product with the shared powers of ``y``. A gather
+    and a Horner step per node (and a scatter per node backwards) cost several times more.
+    """
+    m, degree = segments.shape[-3], segments.shape[-2] - 1
+    batch = lo.shape[:-1]
+    if (degree < 1 or degree - 1 > POWER_BASIS_MAX_DEGREE or lo.dtype != segments.dtype
+            or torch.broadcast_shapes(segments.shape[:-3], batch) != batch):
+        return None
+    coef = power_coefficients(forward_differences(segments, 1)) * float(degree * m)
+    if m == 1:
+        # One segment: its coefficients broadcast over the intervals (no gather).
+        a, end = lo, hi
+        picked = coef.movedim(-1, 0)                              # (D, *cb, 1, r)
+    else:
+        index, a = locate_segments(lo, m)                         # a: lo's local parameter
+        # The interval's end in the same segment's parameter (kept on [0, 1], as a node's).
+        end = (hi - index.to(hi.dtype) / m) * m
+        end = end + (end.detach().clamp(0.0, 1.0) - end.detach())
+        # Coordinates first: each coordinate's rows are then contiguous, which the speed's
+        # per-coordinate passes (and their gradients) stream through.
+        picked = _gather_segments(coef, index).movedim(-1, 0)     # (D, *batch, I, r)
+    q = list(picked.unbind(-1))
+    # p(a + x) by repeated synthetic division, then x = w·y.
+    w = end - a
+    r = len(q)
+    for k in range(r - 1):
+        for j in range(r - 2, k - 1, -1):
+            q[j] = torch.addcmul(q[j], q[j + 1], a)
+    scale = torch.ones_like(w)
+    for k in range(1, r):
+        scale = scale * w
+        q[k] = q[k] * scale
+    q = torch.broadcast_tensors(*q, a.expand(segments.shape[-1], *a.shape))[:r]
+    powers = torch.stack([y ** k for k in range(r)])              # (r, n)
+    return torch.matmul(torch.stack(q, -1), powers)               # (D, *batch, I, n)
+
 
 def _checked(value, *, min_points: int, what: str) -> Tensor:
     return control_points("control_points", value, min_points=min_points, what=what)
@@ -126,37 +175,9 @@ class PiecewiseBezier(ControlPointCurve):
         return self._segment_derivative(self.segment_control_points(), t, k)
 
     def _interval_velocity(self, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
-        # The velocity on an interval is one polynomial of its segment: re-expanded in the
-        # interval's own parameter y (a Taylor shift of the segment's power coefficients),
-        # every interval's nodes are one matrix product with the shared powers of y. A gather
-        # and a Horner step per node (and a scatter per node backwards) cost several times more.
-        segments = self.segment_control_points()                   # (*cb, m, d+1, D)
-        m, degree = segments.shape[-3], segments.shape[-2] - 1
-        batch = lo.shape[:-1]
-        if (guarded(self) or degree < 1 or degree - 1 > POWER_BASIS_MAX_DEGREE
-                or lo.dtype != segments.dtype or not batch
-                or torch.broadcast_shapes(segments.shape[:-3], batch) != batch):
+        if guarded(self):
             return None
-        coef = power_coefficients(forward_differences(segments, 1)) * float(degree * m)
-        index, a = locate_segments(lo, m)                         # a: lo's local parameter
-        # The interval's end in the same segment's parameter (kept on [0, 1], as for a node).
-        end = (hi - index.to(hi.dtype) / m) * m
-        end = end + (end.detach().clamp(0.0, 1.0) - end.detach())
-        # Coordinates first: each coordinate's rows are then contiguous, which the speed's
-        # per-coordinate passes (and their gradients) stream through.
-        q = list(_gather_segments(coef, index).movedim(-1, 0).unbind(-1))   # (D, *batch, I)
-        # p(a + x) by repeated synthetic division, then x = w·y.
-        w = end - a
-        r = len(q)
-        for k in range(r - 1):
-            for j in range(r - 2, k - 1, -1):
-                q[j] = torch.addcmul(q[j], q[j + 1], a)
-        scale = torch.ones_like(w)
-        for k in range(1, r):
-            scale = scale * w
-            q[k] = q[k] * scale
-        powers = torch.stack([y ** k for k in range(r)])           # (r, n)
-        return torch.matmul(torch.stack(q, -1), powers)            # (D, *batch, I, n)
+        return _interval_velocity(self.segment_control_points(), lo, hi, y)
 
     @staticmethod
     def _segment_derivative(segments: Tensor, t: Tensor, k: int) -> Tensor:
