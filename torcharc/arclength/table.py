@@ -126,40 +126,32 @@ def _hermite_s_of_t(s0, s1, t0, t1, v0, v1, linear: bool) -> Tensor:
     return torch.stack([s0, a, 3 * h - 2 * a - b, a + b - 2 * h], dim=-1)
 
 
-def _columns(keys: Tensor, coef: Tensor) -> tuple[Tensor, ...]:
-    """Lookup columns ``(start, c0, c1/w, c2/w², c3/w³)`` from power-form coefficients in
-    ``y = (key - start)/w``.
+def _columns(keys: Tensor, coef: Tensor, linear: bool) -> Tensor:
+    """Lookup columns ``(start, c0, c1/w, c2/w², c3/w³)`` (``(start, c0, c1/w)`` when
+    ``linear``), stacked ``(columns, *batch, I)``, from power-form coefficients in
+    ``y = (key - start)/w``. Built without gradients (lookups take theirs elsewhere).
 
     An interval so narrow that ``c_k/w^k`` overflows (``w`` below ~1e-13 of the keys' scale
     in float32) is interpolated linearly, and one whose ``1/w`` overflows (or ``w = 0``)
-    gives the constant ``c0``: every column is finite, and no gradient meets ``0·inf``.
+    gives the constant ``c0``: every column is finite.
     """
-    w = keys[..., 1:] - keys[..., :-1]
-    c0, c1, c2, c3 = coef.unbind(-1)
-    dt = c1 + c2 + c3                                   # the change over the interval
-
-    def scaled(inv, *cs):
-        out, acc = [], torch.ones_like(inv)
-        for c in cs:
-            acc = acc * inv
-            out.append(c * acc)
-        return out
-
     with torch.no_grad():
-        wd = w.detach()
-        pos = wd > 0
-        inv = torch.where(pos, 1 / torch.where(pos, wd, torch.ones_like(wd)),
-                          torch.zeros_like(wd))
-        cubic = pos & torch.isfinite(inv)
-        for col in scaled(inv, c1.detach(), c2.detach(), c3.detach()):
-            cubic &= torch.isfinite(col)
-        line = pos & torch.isfinite(inv) & torch.isfinite(dt.detach() * inv) & ~cubic
-    one = torch.ones_like(w)
-    inv3 = torch.where(cubic, 1 / torch.where(cubic, w, one), torch.zeros_like(w))
-    inv1 = torch.where(line, 1 / torch.where(line, w, one), torch.zeros_like(w))
-    a1, a2, a3 = scaled(inv3, c1, c2, c3)
-    cols = (keys[..., :-1], c0, a1 + dt * inv1, a2, a3)
-    return tuple(c.contiguous() for c in cols)
+        w = keys[..., 1:] - keys[..., :-1]
+        c0, c1, c2, c3 = coef.unbind(-1)
+        inv = 1 / w
+        inv = torch.where((w > 0) & torch.isfinite(inv), inv, torch.zeros_like(inv))
+        a1 = c1 * inv
+        if linear:
+            a1 = torch.where(torch.isfinite(a1), a1, torch.zeros_like(a1))
+            return torch.stack([keys[..., :-1], c0, a1])
+        a2 = c2 * inv * inv
+        a3 = c3 * inv * inv * inv
+        cubic = torch.isfinite(a1) & torch.isfinite(a2) & torch.isfinite(a3)
+        line = (c1 + c2 + c3) * inv                     # the change over the interval, per w
+        line = torch.where(torch.isfinite(line), line, torch.zeros_like(line))
+        zero = torch.zeros_like(a1)
+        return torch.stack([keys[..., :-1], c0, torch.where(cubic, a1, line),
+                            torch.where(cubic, a2, zero), torch.where(cubic, a3, zero)])
 
 
 @functools.lru_cache(maxsize=8)
@@ -391,10 +383,6 @@ class ArcLengthTable(nn.Module):
         linear = self.interpolation == "linear"
         return form(s[..., :-1], s[..., 1:], t[..., :-1], t[..., 1:], v[0], v[1], linear)
 
-    @property
-    def _kept_columns(self) -> int:
-        return 3 if self.interpolation == "linear" else 5
-
     def _s_columns(self) -> Tensor:
         """The columns of ``s(t)``, made (and kept, as the buffer ``s_columns``) at first use;
         a compiled call makes them without keeping them."""
@@ -403,7 +391,7 @@ class ArcLengthTable(nn.Module):
         with torch.no_grad():
             ends = (self.speed[..., :-1].detach(), self.end_speed.detach())
             coef = self._coefficients(self.t, self.s.detach(), ends, _hermite_s_of_t)
-            columns = torch.stack(_columns(self.t, coef)[:self._kept_columns])
+            columns = _columns(self.t, coef, self.interpolation == "linear")
         if not torch.compiler.is_compiling():
             self.s_columns = columns
         return columns
@@ -532,7 +520,7 @@ class ArcLengthTable(nn.Module):
             # so a lookup is five small gathers, three for a linear table (each contiguous:
             # faster than one gather of packed rows) and a Horner step in the offset from the
             # interval's start.
-            t_columns = torch.stack(_columns(u, t_coef)[:self._kept_columns])
+            t_columns = _columns(u, t_coef, self.interpolation == "linear")
         buffers = {
             "t": t, "s": s, "speed": speed, "end_speed": ends[1], "length": s[..., -1],
             "lengths": lengths,
