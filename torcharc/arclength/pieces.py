@@ -10,6 +10,7 @@ from __future__ import annotations
 import torch
 
 from .._math import safe_norm
+from .gauss import inside
 
 Tensor = torch.Tensor
 
@@ -69,22 +70,13 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
     return edges
 
 
-def _inside(lo: Tensor, hi: Tensor) -> Tensor:
-    """A few units in the last place left of ``hi`` (not below ``lo``): still on the piece
-    (the curve evaluates a joint on the piece to its right)."""
-    inside = hi
-    for _ in range(4):
-        inside = torch.nextafter(inside, lo)
-    return torch.maximum(inside, lo)
-
-
 def _slow_points(curve, edges: Tensor) -> Tensor | None:
     """One split point per piece ``(*batch, P)`` (a piece's start where it needs none), or
     ``None`` if no piece of the batch needs one."""
     lo, hi = edges[..., :-1], edges[..., 1:]
     frac = torch.linspace(0.0, 1.0, _SAMPLES + 2, dtype=edges.dtype, device=edges.device)
     grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
-    grid = torch.cat([grid[..., :-1], _inside(lo, hi).unsqueeze(-1)], -1)
+    grid = torch.cat([grid[..., :-1], inside(lo, hi).unsqueeze(-1)], -1)
     lead = grid.shape[:-2]
     speed = safe_norm(curve.velocity(grid.reshape(*lead, -1))).reshape(grid.shape)
     # (1/2) d|P'|^2/dt = P'·P'' at both ends of every piece.
@@ -142,8 +134,8 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
     # Minima this close to a piece's end are that end (also the split of an earlier round,
     # up to its rounding: float32 resolves t to ~6e-8, far above 1e-9 of a piece).
     margin = (1e-9 * (hi3 - lo3)).clamp_min(16 * eps)
-    inside = (x - lo3 > margin) & (hi3 - x > margin)
-    slow = (v_x < SLOW_FRACTION * vmax) & search & inside
+    interior = (x - lo3 > margin) & (hi3 - x > margin)
+    slow = (v_x < SLOW_FRACTION * vmax) & search & interior
     if not bool(slow.any()):
         return None
     # The slowest of them splits the piece this round (the pieces are searched again).
