@@ -633,14 +633,15 @@ class ArcLengthTable(nn.Module):
                 raise ValueError(f"{name} has batch shape {tuple(x.shape[:-1])}; expected "
                                  f"(N,) or {tuple(batch)} + (N,)")
         shared = x.ndim == 1
-        x = x.clamp_min(0.0)
         # Shared sorted targets (the constant-speed case) guide a faster exact search; the
         # check that they are sorted reads back from the device, so a compiled call (which
         # would split its graph there) takes the plain search.
         guide = None
         if shared and x.shape[-1] > 1 and not torch.compiler.is_compiling():
-            guide = x if bool((x[1:] >= x[:-1]).all()) else None
-        return torch.minimum(x.expand(*batch, x.shape[-1]), hi.unsqueeze(-1)), guide
+            guide = x.clamp_min(0.0) if bool((x[1:] >= x[:-1]).all()) else None
+        # One pass: clamped to [0, hi] with the bounds broadcast per row.
+        hi = hi.unsqueeze(-1)
+        return torch.clamp(x.expand(*batch, x.shape[-1]), torch.zeros_like(hi), hi), guide
 
     def locate(self, s: Tensor) -> Tensor:
         """Index ``k`` of the interval ``[s_k, s_{k+1}]`` holding each distance.
@@ -697,6 +698,8 @@ class ArcLengthTable(nn.Module):
             if guide is not None and not bool(positive.all()):
                 guide = None                    # s -> u needs every L > 0
         t = self._t_of_u(u, guide, scale)
+        if not torch.compiler.is_compiling() and bool(positive.all()):
+            return t
         return torch.where(positive.unsqueeze(-1), t, u if normalized else u * 0)
 
     def _t_of_u(self, u: Tensor, guide: Tensor | None = None,
@@ -715,8 +718,9 @@ class ArcLengthTable(nn.Module):
             return torch.cat([self._t_of_u(ub, gb, scale) for ub, gb in parts], -1)
         ud = u.detach()
         k = bracket(self.u_inner, ud, guide, scale)
+        # (In place: the lookup's result is a fresh tensor without gradient.)
         t = self._interpolate(k, ud, self.t_columns)
-        t = t.masked_fill(ud >= 1, 1.0).masked_fill(ud <= 0, 0.0)
+        t = t.masked_fill_(ud >= 1, 1.0).masked_fill_(ud <= 0, 0.0)
         return self._attach(t, k, u)
 
     def _s_in_interval(self, k: Tensor, x: Tensor) -> Tensor:
