@@ -228,3 +228,32 @@ def test_glyph_inversion(glyphs, line, method):
             failures.append((m, int(i), float(err[i])))
     assert not failures, (f"{len(failures)} contours over {SPACING[method]:.0e}; worst "
                           f"{sorted(failures, key=lambda f: -f[2])[:5]}")
+
+
+@pytest.mark.parametrize("line", ["start", "mid"])
+@pytest.mark.parametrize("per_piece", [1.2, 2, 4])
+def test_fixed_size_layout_beats_uniform_knots(line, per_piece):
+    """A fixed-size table puts its intervals where its measurement says the error is: on
+    every group of contours its worst spacing error is below that of the same number of
+    intervals spread evenly over the pieces (the layout's whole point), also when only a few
+    intervals are spare (about one in six at 1.2 per piece)."""
+    from torcharc.arclength.pieces import piece_edges, piece_grid
+
+    u = torch.linspace(0.0, 1.0, 257, dtype=F64)
+    for m, curve, ref in _curves(GLYPHS, line):
+        size = max(m + 1, round(per_piece * m))
+        table = torcharc.ArcLengthTable(curve, size=size)
+        laid_out = np.abs(ref.s(table.t_of_s(u, normalized=True).numpy())
+                          - u.numpy() * ref.lengths[:, None]).max(-1) / ref.lengths
+        even = torcharc.ArcLengthTable(curve, size=size)
+        edges = piece_edges(curve, split_slow=False)
+        # The same count spread evenly: whole pieces' worth, the rest on the first pieces.
+        grid = piece_grid(edges, size // m)
+        if size % m:
+            extra = piece_grid(edges[..., : size % m + 1], 2)[..., 1::2]
+            grid = torch.sort(torch.cat([grid, extra], -1), -1).values
+        even._build(grid)
+        uniform = np.abs(ref.s(even.t_of_s(u, normalized=True).numpy())
+                         - u.numpy() * ref.lengths[:, None]).max(-1) / ref.lengths
+        assert even.size == table.size == size
+        assert laid_out.max() <= uniform.max() * (1 + 1e-9), (m, laid_out.max(), uniform.max())

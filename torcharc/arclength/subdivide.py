@@ -67,16 +67,14 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
         weight = torch.where(flat, width, weight)
         weight = weight / weight.sum(-1, keepdim=True).clamp_min(torch.finfo(err.dtype).tiny)
         share = real + weight * (K - intervals)
-        # Shares rounded cumulatively (running sums to the nearest integer): the counts add
-        # up to K exactly, and a share of at least 1 (every real interval's) keeps a part.
-        ends = torch.floor(torch.cumsum(share.to(torch.float64), -1) + 0.5).long()
-        ends = torch.cat([ends[..., :-1], torch.full_like(ends[..., -1:], K)], -1)
-        parts = torch.diff(ends, dim=-1, prepend=torch.zeros_like(ends[..., :1]))
-        return _split(knots, parts, ends, K)
+        parts = share.floor().clamp_min(1.0) * real
     spare = K - parts.sum(-1, keepdim=True)                                    # >= 0
-    # Spare parts go to the real intervals shortchanged most by the rounding.
+    # Spare parts go to the real intervals shortchanged most by the rounding (the largest
+    # remainders: a part more where the error is largest matters, its error falls as h^4).
     shortfall = torch.where(real, parts - share, torch.inf)
-    rank = torch.argsort(torch.argsort(shortfall, dim=-1), dim=-1)
+    order = torch.argsort(shortfall, dim=-1)
+    rank = torch.empty_like(order).scatter_(
+        -1, order, torch.arange(order.shape[-1], device=order.device).expand_as(order))
     extra = torch.div(spare, intervals, rounding_mode="floor") + (
         rank < torch.remainder(spare, intervals))
     parts = (parts + extra * real).long()
