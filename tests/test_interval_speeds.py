@@ -186,3 +186,18 @@ def test_degree_5_bezier_falls_back_to_node_by_node():
     assert curve._interval_velocity(lo, hi, torch.zeros(1, dtype=F64)) is None
     y = torch.tensor([0.0, 0.5, 1.0], dtype=F64)
     torch.testing.assert_close(speed_at_intervals(curve, lo, hi, y), _by_nodes(curve, lo, hi, y))
+
+
+def test_a_table_built_under_inference_mode_does_not_spoil_later_gradients():
+    """The small constant tensors torcharc caches (power-basis matrix, the table's sample
+    weights) must not be inference tensors when a later call differentiates through them."""
+    curve = _families(F64)["bezier_spline_cubic"]
+    with torch.inference_mode():
+        torcharc.sample_constant_speed(curve, 16, method=torcharc.methods.Table(size=32))
+        torcharc.ArcLengthTable(curve)
+    ctrl = curve.control_points.clone().requires_grad_(True)
+    for method in (torcharc.methods.Table(size=32), torcharc.methods.Table()):
+        pts = torcharc.sample_constant_speed(torcharc.BezierSpline(ctrl), 16,
+                                             method=method).points
+        (g,) = torch.autograd.grad(pts.sum(), ctrl)
+        assert bool(torch.isfinite(g).all()) and float(g.abs().sum()) > 0

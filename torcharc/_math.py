@@ -136,14 +136,17 @@ def power_coefficients(control: Tensor) -> Tensor:
 
     Shape: ``control`` ``(..., d+1, D)`` Bezier control points -> ``(..., d+1, D)``.
     """
-    return torch.matmul(_power_matrix(control.shape[-2] - 1, control.dtype, control.device),
-                        control)
+    m = _power_matrix(control.shape[-2] - 1, control.dtype, control.device,
+                      torch.is_inference_mode_enabled())
+    return torch.matmul(m, control)
 
 
 @functools.lru_cache(maxsize=32)
-def _power_matrix(degree: int, dtype: torch.dtype, device: torch.device) -> Tensor:
+def _power_matrix(degree: int, dtype: torch.dtype, device: torch.device,
+                  inference: bool) -> Tensor:
     # Made once per degree, dtype and device: a tensor from Python lists costs more than the
-    # product it serves on a small curve.
+    # product it serves on a small curve. One made under torch.inference_mode cannot take
+    # part in autograd later, hence `inference` in the key.
     return torch.tensor(_bernstein_to_power(degree), dtype=dtype, device=device)
 
 
