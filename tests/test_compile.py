@@ -71,6 +71,27 @@ def table_path(control: torch.Tensor, u: torch.Tensor, t: torch.Tensor):
     return table.s, table.length, t_of_u, table.s_of_t(t), curve(t_of_u)
 
 
+@pytest.mark.parametrize("grad", [True, False])
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_fixed_size_training_step_is_one_graph(dtype, grad):
+    """The training path (a fixed-size table rebuilt from the network's output, constant-
+    speed points, a loss) is one graph for dynamo: nothing in it reads a value back to the
+    host or calls what dynamo cannot trace (the promise of docs/learning.md)."""
+    import torch._dynamo as dynamo
+
+    control = _control().to(dtype).requires_grad_(grad)
+    target = torch.zeros(2, 16, 2, dtype=dtype)
+
+    def loss_of(control):
+        curve = torcharc.BezierSpline(control)
+        points = torcharc.sample_constant_speed(curve, 16, method=methods.Table(size=16)).points
+        return (points - target).square().sum()
+
+    explained = dynamo.explain(loss_of)(control)
+    reasons = [br.reason.splitlines()[0] for br in explained.break_reasons]
+    assert (explained.graph_count, explained.graph_break_count) == (1, 0), reasons
+
+
 @pytest.mark.slow
 def test_table_path_compiled_matches_eager():
     _skip_without_compiler()

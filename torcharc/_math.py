@@ -137,16 +137,18 @@ def power_coefficients(control: Tensor) -> Tensor:
     Shape: ``control`` ``(..., d+1, D)`` Bezier control points -> ``(..., d+1, D)``.
     """
     m = _power_matrix(control.shape[-2] - 1, control.dtype, control.device,
-                      torch.is_inference_mode_enabled())
+                      torch.is_grad_enabled())
     return torch.matmul(m, control)
 
 
 @functools.lru_cache(maxsize=32)
 def _power_matrix(degree: int, dtype: torch.dtype, device: torch.device,
-                  inference: bool) -> Tensor:
+                  grad: bool) -> Tensor:
     # Made once per degree, dtype and device: a tensor from Python lists costs more than the
-    # product it serves on a small curve. One made under torch.inference_mode cannot take
-    # part in autograd later, hence `inference` in the key.
+    # product it serves on a small curve. One made without gradients may be an inference
+    # tensor (under torch.inference_mode), which autograd cannot save: calls with gradients
+    # get their own (`grad` in the key; torch.compile traces is_grad_enabled, not
+    # is_inference_mode_enabled).
     return torch.tensor(_bernstein_to_power(degree), dtype=dtype, device=device)
 
 

@@ -156,11 +156,12 @@ def _columns(keys: Tensor, coef: Tensor, linear: bool) -> Tensor:
 
 @functools.lru_cache(maxsize=8)
 def _length_picks(nodes: int, dtype: torch.dtype, device: torch.device,
-                  inference: bool) -> Tensor:
+                  grad: bool) -> Tensor:
     """``(nodes + 2, 3)``: an interval's samples (start, Gauss–Legendre nodes, end) times it
     give its start speed, its length over the width, and its end speed. One product, whose
     gradient is one product too (slices of the samples would each make a full-size one).
-    (``inference``: made under ``torch.inference_mode``, which autograd cannot use later.)"""
+    (``grad``: whether the caller records gradients; one made without may be an inference
+    tensor, which autograd cannot save.)"""
     _, w = gauss_legendre(nodes, dtype, device)
     picks = torch.zeros(nodes + 2, 3, dtype=dtype, device=device)
     picks[0, 0] = picks[-1, 2] = 1.0
@@ -169,8 +170,7 @@ def _length_picks(nodes: int, dtype: torch.dtype, device: torch.device,
 
 
 @functools.lru_cache(maxsize=8)
-def _check_maps(dtype: torch.dtype, device: torch.device,
-                inference: bool) -> tuple[Tensor, Tensor, Tensor]:
+def _check_maps(dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor, Tensor]:
     """Linear maps from an interval's 8 speed samples to its error checks.
 
     The samples sit at ``y = 0``, the 6 Gauss–Legendre nodes and ``y = 1`` (``y`` the local
@@ -426,7 +426,7 @@ class ArcLengthTable(nn.Module):
         """Length (``nodes``-point Gauss–Legendre) and both end speeds of every interval,
         each ``(*batch, I)``: the same samples as `_measure` without the error estimate (the
         differentiable pass of a build)."""
-        picks = _length_picks(nodes, lo.dtype, lo.device, torch.is_inference_mode_enabled())
+        picks = _length_picks(nodes, lo.dtype, lo.device, torch.is_grad_enabled())
 
         def reduce(a, b, v):
             v0, length, v1 = torch.matmul(v, picks).unbind(-1)
@@ -471,7 +471,7 @@ class ArcLengthTable(nn.Module):
         _, w = gauss_legendre(_NODES, v.dtype, v.device)
         dt = hi - lo
         h = torch.matmul(v[..., 1:-1], w) * dt
-        y, S, V = _check_maps(work, v.device, torch.is_inference_mode_enabled())
+        y, S, V = _check_maps(work, v.device)
         vw, dtw, hw = v.to(work), dt.to(work).unsqueeze(-1), h.to(work).unsqueeze(-1)
         sj = torch.matmul(vw, S) * dtw                                    # (*batch, I, 8)
         pj = torch.matmul(vw, V)                                          # (*batch, I, 7)
