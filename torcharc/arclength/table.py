@@ -154,6 +154,11 @@ def _columns(keys: Tensor, coef: Tensor, linear: bool) -> Tensor:
                             torch.where(cubic, a2, zero), torch.where(cubic, a3, zero)])
 
 
+def _gathered(x: Tensor, k: Tensor, offset: int = 0) -> Tensor:
+    """``x`` at knots ``k + offset`` along its last axis (``k`` an interval index)."""
+    return torch.gather(x, -1, k + offset if offset else k)
+
+
 @functools.lru_cache(maxsize=8)
 def _length_picks(nodes: int, dtype: torch.dtype, device: torch.device,
                   grad: bool) -> Tensor:
@@ -421,28 +426,27 @@ class ArcLengthTable(nn.Module):
         return self._sampled(lo, hi, lambda a, b, v: (*self._errors(a, b, v, exact),
                                                       v[..., 0], v[..., -1]))
 
-    def _lengths_and_speeds(self, lo: Tensor, hi: Tensor,
-                            nodes: int = _NODES) -> tuple[Tensor, Tensor, Tensor]:
-        """Length (``nodes``-point Gauss–Legendre) and both end speeds of every interval,
-        each ``(*batch, I)``: the same samples as `_measure` without the error estimate (the
+    def _lengths_and_speeds(self, lo: Tensor, hi: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Length (6-point Gauss–Legendre) and both end speeds of every interval, each
+        ``(*batch, I)``: the same samples as `_measure` without the error estimate (the
         differentiable pass of a build)."""
-        picks = _length_picks(nodes, lo.dtype, lo.device, torch.is_grad_enabled())
+        picks = _length_picks(_NODES, lo.dtype, lo.device, torch.is_grad_enabled())
 
         def reduce(a, b, v):
             v0, length, v1 = torch.matmul(v, picks).unbind(-1)
             return length * (b - a), v0, v1
 
-        return self._sampled(lo, hi, reduce, nodes)
+        return self._sampled(lo, hi, reduce)
 
-    def _sampled(self, lo: Tensor, hi: Tensor, reduce, nodes: int = _NODES) -> tuple[Tensor, ...]:
-        """``reduce(lo, hi, v)`` over blocks of intervals, ``v`` ``(*block, nodes + 2)`` the
-        speeds at ``lo``, the Gauss–Legendre nodes and just inside ``hi``; results
+    def _sampled(self, lo: Tensor, hi: Tensor, reduce) -> tuple[Tensor, ...]:
+        """``reduce(lo, hi, v)`` over blocks of intervals, ``v`` ``(*block, 8)`` the speeds at
+        ``lo``, the 6 Gauss–Legendre nodes and at ``hi`` from inside the interval; results
         concatenated."""
-        x, _ = gauss_legendre(nodes, lo.dtype, lo.device)
+        x, _ = gauss_legendre(_NODES, lo.dtype, lo.device)
         y = torch.cat([x.new_zeros(1), x, x.new_ones(1)])
         count = lo.shape[-1]
         rows = lo.numel() // max(1, count)
-        step = blocks(count, rows, (nodes + 2) * (self.curve.dim + 6) * 8)
+        step = blocks(count, rows, (_NODES + 2) * (self.curve.dim + 6) * 8)
         parts = []
         for a, b in zip(lo.split(step, -1), hi.split(step, -1), strict=True):
             parts.append(reduce(a, b, speed_at_intervals(self.curve, a, b, y)))
@@ -732,19 +736,16 @@ class ArcLengthTable(nn.Module):
         the curve (through ``s_k`` and the speeds) and in ``x``, where the columns are not.
         On each interval it is the cubic Hermite interpolant of the knots' ``s`` and speeds
         (a line through the knots for a linear table)."""
-        def at(v, offset=0):
-            return torch.gather(v, -1, k + offset if offset else k)
-
-        t0 = at(self.t)
-        dt = at(self.t, 1) - t0
+        t0 = _gathered(self.t, k)
+        dt = _gathered(self.t, k, 1) - t0
         positive = dt > 0
         y = torch.where(positive, (x - t0) / torch.where(positive, dt, torch.ones_like(dt)),
                         torch.zeros_like(dt))
-        s0, s1 = at(self.s), at(self.s, 1)
+        s0, s1 = _gathered(self.s, k), _gathered(self.s, k, 1)
         h = s1 - s0
         if self.interpolation == "linear":
             return s0 + y * h
-        a, b = dt * at(self.speed), dt * at(self.end_speed)
+        a, b = dt * _gathered(self.speed, k), dt * _gathered(self.end_speed, k)
         return s0 + y * (a + y * ((3 * h - 2 * a - b) + y * (a + b - 2 * h)))
 
     def _attach(self, t: Tensor, k: Tensor, u: Tensor) -> Tensor:
@@ -755,16 +756,13 @@ class ArcLengthTable(nn.Module):
         if not torch.is_grad_enabled() or not (u.requires_grad or self.s.requires_grad):
             return t
 
-        def at(x, offset=0):
-            return torch.gather(x, -1, k + offset if offset else k)
-
         one = torch.ones_like(t)
         L = self.length.unsqueeze(-1)
         positive = L > 0
         L = torch.where(positive, L, torch.ones_like(L))
-        s0, s1 = at(self.s), at(self.s, 1)
-        t0 = at(self.t)
-        dt = at(self.t, 1) - t0
+        s0, s1 = _gathered(self.s, k), _gathered(self.s, k, 1)
+        t0 = _gathered(self.t, k)
+        dt = _gathered(self.t, k, 1) - t0
         w = (s1 - s0) / L
         with torch.no_grad():
             live = (w > 0) & (u > 0) & (u < 1) & positive
@@ -775,7 +773,7 @@ class ArcLengthTable(nn.Module):
             # The Fritsch–Carlson ratios r = h·m/Δt of `_slope_ratios`, m = 1/max(v, secant/3).
             secant = (s1 - s0) / torch.where(dt > 0, dt, one)
             r0, r1 = (secant / torch.maximum(v, secant / 3).clamp_min(torch.finfo(t.dtype).tiny)
-                      for v in (at(self.speed), at(self.end_speed)))
+                      for v in (_gathered(self.speed, k), _gathered(self.end_speed, k)))
             local = x * (r0 + x * ((3 - 2 * r0 - r1) + x * (r0 + r1 - 2)))
         change = torch.where(live, dt * local, torch.zeros_like(local))
         return t + (change - change.detach())
