@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 
 from .._math import safe_norm
-from .gauss import inside
+from .gauss import inside, speed_at_intervals
 
 Tensor = torch.Tensor
 
@@ -78,7 +78,8 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
     grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
     grid = torch.cat([grid[..., :-1], inside(lo, hi).unsqueeze(-1)], -1)
     lead = grid.shape[:-2]
-    speed = safe_norm(curve.velocity(grid.reshape(*lead, -1))).reshape(grid.shape)
+    # The speeds at the grid, each piece's last from inside it (as `grid` holds it).
+    speed = speed_at_intervals(curve, lo, hi, frac)
     # (1/2) d|P'|^2/dt = P'·P'' at both ends of every piece.
     ends = torch.stack([grid[..., 0], grid[..., -1]], -1)
     _, d1, d2 = curve.derivatives(ends.reshape(*lead, -1), 2)
