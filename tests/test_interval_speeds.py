@@ -201,3 +201,21 @@ def test_a_table_built_under_inference_mode_does_not_spoil_later_gradients():
                                              method=method).points
         (g,) = torch.autograd.grad(pts.sum(), ctrl)
         assert bool(torch.isfinite(g).all()) and float(g.abs().sum()) > 0
+
+
+@pytest.mark.parametrize("make", [
+    lambda g: torcharc.Bezier(torch.randn(4, 3, generator=g, dtype=F64)),
+    lambda g: torcharc.BezierSpline(torch.randn(10, 3, generator=g, dtype=F64)),
+])
+def test_one_curve_with_a_batch_of_intervals(make):
+    """A curve without batch dimensions and intervals with one (each row its own set, all on
+    one segment), with as many coordinates as rows: no broadcast may mix them up."""
+    g = torch.Generator().manual_seed(4)
+    curve = make(g)
+    lo = torch.rand(3, 5, generator=g, dtype=F64) * 0.05
+    hi = lo + 0.01
+    y = torch.tensor([0.0, 0.5, 1.0], dtype=F64)
+    fast = speed_at_intervals(curve, lo, hi, y)
+    nodes = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * y
+    ref = curve.speed(nodes.reshape(3, -1)).reshape(nodes.shape)
+    torch.testing.assert_close(fast, ref, rtol=1e-12, atol=1e-12)

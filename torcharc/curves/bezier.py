@@ -112,7 +112,7 @@ def _interval_velocity(segments: Tensor, lo: Tensor, hi: Tensor, y: Tensor) -> T
     if m == 1:
         # One segment: its coefficients broadcast over the intervals (no gather).
         a, end = lo, hi
-        picked = coef.movedim(-1, 0)                              # (D, *cb, 1, r)
+        picked = coef.expand(*batch, *coef.shape[-3:]).movedim(-1, 0)   # (D, *batch, 1, r)
     else:
         index, a = locate_segments(lo, m)                         # a: lo's local parameter
         # The interval's end in the same segment's parameter (kept on [0, 1], as a node's).
