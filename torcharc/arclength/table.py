@@ -705,7 +705,10 @@ class ArcLengthTable(nn.Module):
             if guide is not None and not bool(positive.all()):
                 guide = None                    # s -> u needs every L > 0
         t = self._t_of_u(u, guide, scale)
-        if not torch.compiler.is_compiling() and bool(positive.all()):
+        # Where every curve has a length (the rule) the zero-length branch is skipped: on the
+        # CPU, where reading the check back costs nothing (a GPU would wait for it).
+        if (t.device.type == "cpu" and not torch.compiler.is_compiling()
+                and bool(positive.all())):
             return t
         return torch.where(positive.unsqueeze(-1), t, u if normalized else u * 0)
 
