@@ -219,3 +219,17 @@ def test_one_curve_with_a_batch_of_intervals(make):
     nodes = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * y
     ref = curve.speed(nodes.reshape(3, -1)).reshape(nodes.shape)
     torch.testing.assert_close(fast, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_state_saved_after_an_s_lookup_loads_into_a_fresh_table():
+    """s(t)'s columns are a cache, not state: a reparametrised curve saved after an s(t)
+    lookup loads into a fresh one (strictly), which answers the same."""
+    curve = _families(F64)["bezier_spline_cubic"]
+    q = torcharc.reparametrize(curve)
+    t = torch.linspace(0, 1, 9, dtype=F64)
+    s = q.table.s_of_t(t)
+    state = q.state_dict()
+    assert not any("s_columns" in key for key in state)
+    fresh = torcharc.reparametrize(torcharc.BezierSpline(curve.control_points.clone()))
+    fresh.load_state_dict(state)
+    torch.testing.assert_close(fresh.table.s_of_t(t), s, rtol=0, atol=0)

@@ -533,13 +533,16 @@ class ArcLengthTable(nn.Module):
             "lengths": lengths,
             # (columns, *batch, K - 1): each column t_columns[i] is contiguous. Those of
             # s(t) are made by the first `s_of_t` (most tables only ever answer t(s)).
-            "t_columns": t_columns, "s_columns": None,
+            "t_columns": t_columns,
             "s_inner": sd[..., 1:-1].contiguous(),
             "u_inner": u[..., 1:-1].contiguous(),
             "t_inner": t[..., 1:-1].contiguous(),
         }
         for name, value in buffers.items():
             self.register_buffer(name, value)
+        # A cache made at first use: not part of the table's state (a state saved before
+        # and after an s(t) lookup must load into the same fresh table).
+        self.register_buffer("s_columns", None, persistent=False)
 
     @torch.no_grad()
     def _refine(self, knots: Tensor, tol: float,
