@@ -71,6 +71,29 @@ PROPERTY_PROFILE = os.environ.get("HYPOTHESIS_PROFILE") or (
 if os.environ.get("HYPOTHESIS_PROFILE"):
     settings.load_profile(PROPERTY_PROFILE)
 
+#: Examples per test, as a multiple of each test's count, by profile (``TORCHARC_EXAMPLES``
+#: overrides it).
+_EXAMPLES = {"properties": 1, "dev": 4, "slow": 30}
+_FACTOR = int(os.environ.get("TORCHARC_EXAMPLES", _EXAMPLES.get(PROPERTY_PROFILE, 1)))
+
+
+def examples(n: int) -> settings:
+    """Settings of the active profile with ``n`` examples per unit of its factor."""
+    return settings(settings.get_profile(PROPERTY_PROFILE), max_examples=max(1, n * _FACTOR))
+
+
+# ---------------------------------------------------------------------------- promises
+# What each method promises in float64, against an independent reference; the property
+# suites and the real-data (glyph) tests hold every method to these.
+from torcharc.arclength.table import default_table_tol  # noqa: E402
+
+#: Spacing error ``max |s_ref(t(u)) - u·L| / L`` of each inversion method.
+SPACING = {"table": default_table_tol(torch.float64), "newton": 1e-12, "ode": 1e-7}
+#: Relative length error of each length method.
+LENGTH = {"quadrature": 1e-12, "table": 1e-12, "ode": 1e-9}
+#: Relative error of ``s(t)`` (the table's comes from its interpolant).
+S_OF_T = {"quadrature": 1e-12, "table": 1e-9, "ode": 1e-9}
+
 
 # ---------------------------------------------------------------------------- hang guard
 import contextlib  # noqa: E402

@@ -28,11 +28,10 @@ import numpy as np
 import pytest
 import reference as R
 import torch
-from conftest import time_limit
+from conftest import LENGTH, SPACING, time_limit
 from problems import SLOW
 
 import torcharc
-from torcharc.arclength.table import default_table_tol
 
 fontTools = pytest.importorskip("fontTools")
 from fontTools.pens.basePen import decomposeQuadraticSegment  # noqa: E402
@@ -48,10 +47,6 @@ GLYPHS = "aegkmsBQRS8%&@"
 #: Cyrillic (accented letters are composite glyphs, read with their components placed).
 BLOCKS = ((0x21, 0x17F), (0x391, 0x3C9), (0x410, 0x44F))
 
-#: Spacing error ``max |s_ref(t(u)) - u·L| / L`` each method promises (float64).
-SPACING = {"table": default_table_tol(F64), "newton": 1e-12, "ode": 1e-7}
-#: Relative length error of each length method (float64).
-LENGTH = {"quadrature": 1e-12, "table": 1e-12, "ode": 1e-9}
 TARGETS = 1001
 #: Seconds one batch of contours may take per call before it counts as a hang.
 CALL_TIMEOUT = 3 * float(os.environ.get("TORCHARC_CALL_TIMEOUT", "20"))

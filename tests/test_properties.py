@@ -20,36 +20,24 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
 import reference as R
 import torch
-from conftest import PROPERTY_PROFILE, CallTimeout, time_limit
-from hypothesis import example, given, settings
+from conftest import LENGTH, S_OF_T, SPACING, CallTimeout, examples, time_limit
+from hypothesis import example, given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import torcharc
-from torcharc.arclength.table import default_table_tol
 
 F64 = torch.float64
 F32 = torch.float32
 
-#: Examples per test, as a multiple of each test's count, by profile (``TORCHARC_EXAMPLES``
-#: overrides it).
-_EXAMPLES = {"properties": 1, "dev": 4, "slow": 30}
-_FACTOR = int(os.environ.get("TORCHARC_EXAMPLES", _EXAMPLES.get(PROPERTY_PROFILE, 1)))
 
 
-#: Spacing error ``max |s_ref(t(u)) - u·L| / L`` each inversion method promises (float64).
-SPACING = {"table": default_table_tol(F64), "newton": 1e-12, "ode": 1e-7}
-#: Relative length error of each length method (float64).
-LENGTH = {"quadrature": 1e-12, "table": 1e-12, "ode": 1e-9}
-#: Relative error of ``s(t)`` (the table's comes from its interpolant: the suite's 1e-9).
-S_OF_T = {"quadrature": 1e-12, "table": 1e-9, "ode": 1e-9}
 #: float32: relative length and spacing error of every method on well-conditioned curves.
 FLOAT32 = 1e-5
 #: Uniform targets of every spacing measurement.
@@ -57,11 +45,6 @@ TARGETS = 1001
 
 INVERSIONS = ("table", "newton", "ode")
 LENGTHS = ("quadrature", "table", "ode")
-
-
-def examples(n: int) -> settings:
-    """Settings of the active profile with ``n`` examples per unit of its factor."""
-    return settings(settings.get_profile(PROPERTY_PROFILE), max_examples=max(1, n * _FACTOR))
 
 
 # ---------------------------------------------------------------------------- cases

@@ -22,44 +22,29 @@ Profiles as in ``test_properties.py`` (``conftest.py``): derandomised and small 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
 import pytest
 import reference as R
 import torch
-from conftest import PROPERTY_PROFILE, time_limit
-from hypothesis import example, given, settings
+from conftest import LENGTH, S_OF_T, SPACING, examples, time_limit
+from hypothesis import example, given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import torcharc
-from torcharc.arclength.table import default_table_tol
 from torcharc.curves.ragged import RaggedCurve
 
 F64 = torch.float64
 
-_EXAMPLES = {"properties": 1, "dev": 4, "slow": 30}
-_FACTOR = int(os.environ.get("TORCHARC_EXAMPLES", _EXAMPLES.get(PROPERTY_PROFILE, 1)))
 
-#: Spacing error ``max |s_ref(t(u)) - u·L| / L`` each inversion method promises (float64).
-SPACING = {"table": default_table_tol(F64), "newton": 1e-12, "ode": 1e-7}
-#: Relative length error of each length method (float64), against the reference.
-LENGTH = {"quadrature": 1e-12, "table": 1e-12, "ode": 1e-9}
-#: Relative error of ``s(t)`` against the reference (the table's comes from its interpolant).
-S_OF_T = {"quadrature": 1e-12, "table": 1e-9, "ode": 1e-9}
 #: Relative difference between a curve's answer in the ragged batch and alone: lengths are
 #: adaptive quadratures to 1e-13 either way; inversions are compared in arc length.
 ALONE_LENGTH = {"quadrature": 1e-13, "table": 1e-13, "ode": 1e-9}
 #: ... and of ``s(t)``: a table is sized for its whole bucket, so a curve's interpolant in
 #: the batch and alone differ by up to twice the table's ``s(t)`` error.
 ALONE_S_OF_T = {"quadrature": 1e-13, "table": 2 * S_OF_T["table"], "ode": 1e-9}
-
-
-def examples(n: int) -> settings:
-    """Settings of the active profile with ``n`` examples per unit of its factor."""
-    return settings(settings.get_profile(PROPERTY_PROFILE), max_examples=max(1, n * _FACTOR))
 
 
 # ---------------------------------------------------------------------------- the batches
