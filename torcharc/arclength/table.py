@@ -776,10 +776,8 @@ class ArcLengthTable(nn.Module):
         if self.interpolation == "linear":
             local = x
         else:
-            # The Fritsch–Carlson ratios r = h·m/Δt of `_slope_ratios`, m = 1/max(v, secant/3).
-            secant = (s1 - s0) / torch.where(dt > 0, dt, one)
-            r0, r1 = (secant / torch.maximum(v, secant / 3).clamp_min(torch.finfo(t.dtype).tiny)
-                      for v in (_gathered(self.speed, k), _gathered(self.end_speed, k)))
+            r0, r1 = _slope_ratios(s1 - s0, dt, _gathered(self.speed, k),
+                                   _gathered(self.end_speed, k))
             local = x * (r0 + x * ((3 - 2 * r0 - r1) + x * (r0 + r1 - 2)))
         change = torch.where(live, dt * local, torch.zeros_like(local))
         return t + (change - change.detach())
