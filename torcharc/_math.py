@@ -53,8 +53,7 @@ class _SafeNorm(torch.autograd.Function):
 
     @staticmethod
     def forward(v: Tensor, dim: int) -> Tensor:
-        with torch.no_grad():
-            return _norm_forward(v, dim)
+        return _norm_forward(v, dim)
 
     @staticmethod
     def setup_context(ctx, inputs, output) -> None:
