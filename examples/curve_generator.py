@@ -235,7 +235,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="where to save the figure ('' to skip)")
     p.add_argument("--device", default="auto", help="'auto', 'cpu', 'cuda', ...")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="hide the progress bar (shown only when stderr is a terminal)")
     p.add_argument("--quick", action="store_true",
                    help="a tiny run in seconds: " + " ".join(
                        f"--{k.replace('_', '-')} {v}" for k, v in QUICK.items()))
@@ -260,7 +261,8 @@ def main(argv=None) -> dict:
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=args.steps)
     before = evaluate(model, test)
     history: dict[str, list[float]] = {"total": [], "length": [], "obstacle": []}
-    for _ in (bar := tqdm(range(args.steps), disable=args.no_progress, desc="PathNet")):
+    for _ in (bar := tqdm(range(args.steps), disable=True if args.no_progress else None,
+                           desc="PathNet")):
         idx = torch.randint(0, args.train_size, (args.batch,), generator=gen)
         batch = rotate(train[idx.to(device)], gen)
         terms = losses(model, batch)

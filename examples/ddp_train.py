@@ -125,7 +125,8 @@ def main(argv=None) -> dict:
 
     history: list[float] = []
     first_batch = None
-    bar = tqdm(total=args.steps, disable=args.no_progress or rank != 0, desc=f"DDP x{world}")
+    bar = tqdm(total=args.steps, desc=f"DDP x{world}",
+               disable=True if args.no_progress or rank != 0 else None)
     step, epoch = 0, 0
     while step < args.steps:
         sampler.set_epoch(epoch)

@@ -86,7 +86,7 @@ def fit(model: torcharc.Curve, tau, y, steps: int, lr: float, regularise: float,
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
     history = []
-    bar = tqdm(range(steps), desc=label, disable=not progress, leave=False)
+    bar = tqdm(range(steps), desc=label, disable=True if not progress else None, leave=False)
     for _ in bar:
         opt.zero_grad(set_to_none=True)
         err = ((constant_speed_positions(model, tau) - y) ** 2).sum(-1).mean()
@@ -188,7 +188,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="where to save the figure ('' to skip)")
     p.add_argument("--device", default="auto", help="'auto', 'cpu', 'cuda', 'cuda:1', ...")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.add_argument("--no-progress", action="store_true",
+                   help="hide the progress bars (shown only when stderr is a terminal)")
     p.add_argument("--quick", action="store_true",
                    help="a tiny run in seconds: " + " ".join(
                        f"--{k.replace('_', '-')} {v}" for k, v in QUICK.items()))

@@ -163,3 +163,19 @@ def test_examples_on_cuda(tmp_path):
     assert fit["device"].startswith("cuda") and gen["device"].startswith("cuda")
     assert fit["spline_mse_final"] < fit["spline_mse_start"]
     assert gen["loss_final"] < gen["loss_start"]
+
+
+@pytest.mark.parametrize("on_terminal", [False, True])
+def test_progress_bars_only_on_a_terminal(tmp_path, capsys, monkeypatch, on_terminal):
+    """Without --no-progress the bars go to standard error only when it is a terminal: a
+    piped log (pytest's capture is one) holds none."""
+    pytest.importorskip("tqdm")
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: on_terminal, raising=False)
+    load("fit_trajectories").main(["--quick", "--steps", "2", "--device", "cpu",
+                                   "--output", ""])
+    load("curve_generator").main(["--quick", "--steps", "2", "--device", "cpu",
+                                  "--output", ""])
+    err = capsys.readouterr().err
+    assert ("B-splines" in err and "PathNet" in err) == on_terminal
+    if not on_terminal:
+        assert "it/s" not in err and "\r" not in err

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from . import __version__
+from ._progress import progress
 from .arclength import arc_length
 from .arclength.table import default_table_tol
 from .curves import BezierSpline, BSpline, CatmullRom, Curve, Polyline, RaggedCurve
@@ -455,8 +456,7 @@ def _run_animate(args: argparse.Namespace) -> None:
     with _outputs(args.output, *[args.gif] if args.gif else []) as temps:
         chunks = range(0, len(batch), args.chunk)
         if len(chunks) > 1:
-            from tqdm.auto import tqdm
-            chunks = tqdm(chunks, desc="animating", unit="batch", disable=None)
+            chunks = progress(chunks, desc="animating", unit="batch")
         meta = {"input": str(args.input), "curve": type(curve).__name__,
                 "profile": args.profile, "method": args.method}
         given = {k: getattr(args, k) for k in ("orientation", "up") if getattr(args, k)}

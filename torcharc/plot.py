@@ -27,6 +27,7 @@ from pathlib import Path
 
 import torch
 
+from ._progress import progress as _progress_bar
 from ._validation import check_positive_int
 from .curves.base import Curve
 from .diagnostics.speeds import compare_speeds
@@ -315,8 +316,7 @@ def _render(fig, canvas, markers: list, tracks: list[Tensor], dim: int, count: i
     frames = []
     steps = range(count)
     if progress:
-        from tqdm.auto import tqdm
-        steps = tqdm(steps, desc="rendering GIF", unit="frame", leave=False, disable=None)
+        steps = _progress_bar(steps, desc="rendering GIF", unit="frame", leave=False)
     for f in steps:
         canvas.restore_region(background)
         for marker, track in zip(markers, tracks, strict=True):
@@ -342,7 +342,8 @@ def save_glide_gif(curve: Curve, path: str | os.PathLike, *, num_frames: int = 6
         fps: playback rate.
         method, table, **options: inversion method for the constant-speed follower.
         dpi: resolution (the frames are about 8 in wide).
-        progress: show a progress bar (tqdm, on a terminal only) while rendering.
+        progress: show a progress bar while rendering (when tqdm is installed and standard
+            error is a terminal; otherwise the GIF is written without one).
 
     Returns:
         the path written.
@@ -387,7 +388,8 @@ def save_animation_gif(animation: Animation, path: str | os.PathLike, *,
         fps: playback rate (default the animation's).
         max_curves: draw at most this many curves of the batch.
         dpi: resolution of the 5×5 in frames.
-        progress: show a progress bar (tqdm, on a terminal only) while rendering.
+        progress: show a progress bar while rendering (when tqdm is installed and standard
+            error is a terminal; otherwise the GIF is written without one).
 
     Returns:
         the path written.
