@@ -154,3 +154,25 @@ def check_bool(name: str, value) -> bool:
     if not isinstance(value, bool):
         raise TypeError(f"{name} must be a bool, got {type(value).__name__}")
     return value
+
+
+def check_offsets(name: str, offsets, rows: int) -> Tensor:
+    """``offsets`` of ``B >= 1`` packed curves: an integer tensor ``(B + 1,)`` rising from 0
+    to ``rows``, the number of packed rows; returned as int64.
+
+    Raises:
+        TypeError: ``offsets`` is not an integer tensor.
+        ValueError: a shape other than ``(B + 1,)`` with ``B >= 1``, or values that do not
+            rise from 0 to ``rows``.
+    """
+    if not isinstance(offsets, Tensor) or offsets.dtype not in (torch.int32, torch.int64):
+        kind = offsets.dtype if isinstance(offsets, Tensor) else type(offsets).__name__
+        raise TypeError(f"{name} must be an integer tensor (B + 1,), got {kind}")
+    offsets = offsets.to(torch.int64)
+    if offsets.ndim != 1 or offsets.shape[0] < 2:
+        raise ValueError(f"{name} must have shape (B + 1,) with B >= 1, got "
+                         f"{tuple(offsets.shape)}")
+    if int(offsets[0]) != 0 or int(offsets[-1]) != rows or bool((offsets.diff() < 0).any()):
+        raise ValueError(f"{name} must rise from 0 to the number of rows {rows}, got "
+                         f"{offsets.tolist()[:8]}{'...' if len(offsets) > 8 else ''}")
+    return offsets

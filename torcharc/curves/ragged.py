@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._validation import as_float_tensor, check_device, check_finite
+from .._validation import as_float_tensor, check_device, check_finite, check_offsets
 from .base import Curve
 
 Tensor = torch.Tensor
@@ -64,19 +64,9 @@ def _check_packed(name: str, values, offsets, row_ndim: int) -> tuple[Tensor, Te
     if values.ndim != row_ndim:
         raise ValueError(f"packed {name} must have shape (total rows, ...) with {row_ndim} "
                          f"dimension(s), got {tuple(values.shape)}")
-    if not isinstance(offsets, Tensor) or offsets.dtype not in (torch.int32, torch.int64):
-        kind = offsets.dtype if isinstance(offsets, Tensor) else type(offsets).__name__
-        raise TypeError(f"offsets of {name} must be an integer tensor (B + 1,), got {kind}")
-    offsets = offsets.to(torch.int64)
-    check_device(f"offsets of {name}", offsets, values.device)
-    if offsets.ndim != 1 or offsets.shape[0] < 2:
-        raise ValueError(f"offsets of {name} must have shape (B + 1,) with B >= 1, got "
-                         f"{tuple(offsets.shape)}")
-    if int(offsets[0]) != 0 or int(offsets[-1]) != values.shape[0] or bool(
-            (offsets.diff() < 0).any()):
-        raise ValueError(f"offsets of {name} must rise from 0 to the number of rows "
-                         f"{values.shape[0]}, got {offsets.tolist()[:8]}...")
-    return values, offsets
+    if isinstance(offsets, Tensor):
+        check_device(f"offsets of {name}", offsets, values.device)
+    return values, check_offsets(f"offsets of {name}", offsets, values.shape[0])
 
 
 class RaggedCurve(Curve):
