@@ -2,6 +2,9 @@ site_name: torcharc
 site_description: Arc-length reparametrisation of parametric curves in PyTorch.
 docs_dir: docs
 site_dir: site
+# Pages as page.html, links to files: the site opened from disk (file://) navigates, where
+# folder URLs (page/) would show a folder listing instead of page/index.html.
+use_directory_urls: false
 strict: true
 # Python files beside the pages (the figure script, the build hook) are not part of the site.
 exclude_docs: |

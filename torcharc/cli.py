@@ -383,7 +383,7 @@ speed profiles (--profile):
 output: .npz or .json, schema torcharc.animation v1 (positions, tangents, normals,
 binormals, orientations as x, y, z, w quaternions, t, s, speed per frame), or .glb, a
 glTF 2.0 animation (a node per curve, translation and rotation keyframes, the path as a
-line; needs torcharc[gltf])"""
+line; needs torch-arclength[gltf])"""
     positive = _number(0)
     parser.add_argument("-o", "--output", type=Path, required=True,
                         help="output file: .npz, .json or .glb (glTF)")
@@ -511,7 +511,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
         the exit status: 0 on success (``--help`` and ``--version`` included), 1 for a file
-        that cannot be used, 2 for a wrong command line (see [`EXIT_STATUS`]).
+            that cannot be used, 2 for a wrong command line (see [`EXIT_STATUS`]).
     """
     parser = build_parser()
     try:

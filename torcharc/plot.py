@@ -1,7 +1,7 @@
 """Previews with matplotlib: the lurch of constant-``t`` motion and its cure, as pictures.
 
 matplotlib (and Pillow for GIFs) are imported when a function here is called, never when
-``torcharc`` is imported; install them with ``pip install torcharc[plot]``. Figures are
+``torcharc`` is imported; install them with ``pip install 'torch-arclength[plot]'``. Figures are
 built on matplotlib's object API (no ``pyplot``, no global backend change), so they work
 headless; save them with ``fig.savefig(path)``.
 
@@ -48,7 +48,7 @@ def _matplotlib():
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as err:                       # pragma: no cover - depends on the env
-        raise ImportError("torcharc.plot needs matplotlib: pip install 'torcharc[plot]'"
+        raise ImportError("torcharc.plot needs matplotlib: pip install 'torch-arclength[plot]'"
                           ) from err
     return Figure, FigureCanvasAgg
 
@@ -291,7 +291,7 @@ def _write_gif(frames: list, path: Path, fps: float) -> Path:
     try:
         from PIL import Image
     except ImportError as err:                       # pragma: no cover - depends on the env
-        raise ImportError("saving GIFs needs Pillow: pip install 'torcharc[plot]'") from err
+        raise ImportError("saving GIFs needs Pillow: pip install 'torch-arclength[plot]'") from err
     images = [Image.fromarray(f).convert("P", palette=Image.Palette.ADAPTIVE, colors=64)
               for f in frames]
     path.parent.mkdir(parents=True, exist_ok=True)

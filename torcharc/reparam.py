@@ -230,7 +230,7 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
 
     Returns:
         [`ConstantSpeedSamples`][torcharc.ConstantSpeedSamples] ``(points, t)``, or
-        [`PackedSamples`][torcharc.PackedSamples] for ``spacing=`` on a ragged batch.
+            [`PackedSamples`][torcharc.PackedSamples] for ``spacing=`` on a ragged batch.
 
     Raises:
         ValueError: both or neither of ``n`` and ``spacing``; ``n < 2``; ``spacing <= 0``;

@@ -41,8 +41,8 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
 
     Returns:
         the new knots ``(*batch, K + 1)``, the old ones among them. Counts are scaled so
-        every curve of the batch gets the same total, the largest any curve needs (or
-        ``total``), and the spare parts go to the intervals the rounding shortchanged most.
+            every curve of the batch gets the same total, the largest any curve needs (or
+            ``total``), and the spare parts go to the intervals the rounding shortchanged most.
     """
     # Zero-width intervals (the padding pieces of curves with fewer pieces than others in
     # the batch) get no parts: their knot survives as the next interval's start, and knots

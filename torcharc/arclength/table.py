@@ -691,9 +691,9 @@ class ArcLengthTable(nn.Module):
 
         Returns:
             ``t`` of shape ``(*batch, N)``, finite and non-decreasing in ``s``; ``t = 0`` at
-            ``s = 0`` and ``t = 1`` at ``s = L`` exactly (also when the first or last piece
-            has zero length). For a zero-length curve ``t = u`` (every ``t`` is the same
-            point; ``t = 0`` for distances).
+                ``s = 0`` and ``t = 1`` at ``s = L`` exactly (also when the first or last piece
+                has zero length). For a zero-length curve ``t = u`` (every ``t`` is the same
+                point; ``t = 0`` for distances).
         """
         L = self.length
         positive = L > 0

@@ -33,8 +33,8 @@ def compare_inversions(curve, n: int = 1001, methods=("table", "ode"), **options
 
     Returns:
         dict with ``"t"`` (method -> ``(*batch, n)``), ``"spacing_error"`` (method ->
-        ``max |s(t(s*)) - s*| / L`` per curve, ``(*batch,)``) and ``"divergence"``
-        ((a, b) -> ``max |t_a - t_b|`` per curve, ``(*batch,)``).
+            ``max |s(t(s*)) - s*| / L`` per curve, ``(*batch,)``) and ``"divergence"``
+            ((a, b) -> ``max |t_a - t_b|`` per curve, ``(*batch,)``).
     """
     n = check_positive_int("n", n, minimum=2)
     u = torch.linspace(0.0, 1.0, n, dtype=curve.dtype, device=curve.device)

@@ -34,10 +34,10 @@ def invert(curve, s, *, method="table", normalized: bool = False, table=None,
 
     Returns:
         ``t`` of shape ``(*batch, N)`` (``(*batch,)`` for a scalar ``s``), in ``[0, 1]``;
-        ``t = 0`` at ``s = 0`` and ``t = 1`` at ``s = L``. For a zero-length curve
-        ``t = u``. Gradients reach ``s`` and the curve's parameters (implicit-function
-        theorem for ``"newton"``, the table's interpolant for ``"table"``, the solver for
-        ``"ode"``).
+            ``t = 0`` at ``s = 0`` and ``t = 1`` at ``s = L``. For a zero-length curve
+            ``t = u``. Gradients reach ``s`` and the curve's parameters (implicit-function
+            theorem for ``"newton"``, the table's interpolant for ``"table"``, the solver for
+            ``"ode"``).
 
     A float16 or bfloat16 curve is inverted in float32, with the float32 defaults (autocast
     disabled inside), and ``t`` is rounded to its dtype.

@@ -2,9 +2,9 @@
 torcharc's own ``.npz``/JSON/CSV formats for animations, samples and control points.
 
 Each format's library is an optional extra imported only when its function is called:
-``torcharc[svg]`` (svgelements), ``torcharc[fonts]`` (fontTools), ``torcharc[gltf]``
-(pygltflib). Readers return one ragged batch with a curve per subpath or contour
-([`as_batch`][torcharc.io.as_batch]); the per-curve data
+``torch-arclength[svg]`` (svgelements), ``torch-arclength[fonts]`` (fontTools),
+``torch-arclength[gltf]`` (pygltflib). Readers return one ragged batch with a curve per
+subpath or contour ([`as_batch`][torcharc.io.as_batch]); the per-curve data
 ([`CurveData`][torcharc.io.CurveData]) is available from the ``*_segments`` and
 ``glyph_contours`` functions.
 """

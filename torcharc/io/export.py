@@ -455,9 +455,9 @@ def load_control_points(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
         path: the file.
 
     Returns:
-        the points as float64 (a list of ``(n_b, D)`` arrays when the curves of a ``.csv``
-        or ``.json`` file differ in size: a ragged batch) and the JSON object's options
-        (empty for other files).
+        points: the points as float64 (a list of ``(n_b, D)`` arrays when the curves of a
+            ``.csv`` or ``.json`` file differ in size: a ragged batch).
+        options: the JSON object's options (empty for other files).
 
     Raises:
         FileNotFoundError: no such file.

@@ -1,6 +1,6 @@
 """Font glyph outlines in: one closed Bezier path per contour, laid out by the advances.
 
-Outlines are read through fontTools (extra ``torcharc[fonts]``): TrueType ``glyf``
+Outlines are read through fontTools (extra ``torch-arclength[fonts]``): TrueType ``glyf``
 quadratics (implied on-curve points made explicit by fontTools' pen protocol, composite
 glyphs decomposed) and CFF/CFF2 cubics alike.
 """
@@ -24,7 +24,7 @@ def _fonttools():
         from fontTools.pens.basePen import BasePen
         from fontTools.ttLib import TTFont
     except ImportError as err:              # pragma: no cover - depends on the environment
-        raise ImportError("reading fonts needs fontTools: pip install 'torcharc[fonts]'"
+        raise ImportError("reading fonts needs fontTools: pip install 'torch-arclength[fonts]'"
                           ) from err
     return BasePen, TTFont
 
@@ -141,11 +141,11 @@ def read_glyphs(font: str | os.PathLike | IO, text: str, *, size: float | None =
 
     Returns:
         one ragged batch of closed [`BezierSpline`][torcharc.BezierSpline] curves (see
-        [`as_batch`][torcharc.io.as_batch]), character by character in the glyphs' contour
-        order; ``None`` when the text draws nothing.
+            [`as_batch`][torcharc.io.as_batch]), character by character in the glyphs' contour
+            order; ``None`` when the text draws nothing.
 
     Raises:
-        ImportError: fontTools is not installed (``pip install 'torcharc[fonts]'``).
+        ImportError: fontTools is not installed (``pip install 'torch-arclength[fonts]'``).
         TypeError: ``font`` or ``text`` of the wrong kind.
         ValueError: ``size`` not a finite number ``> 0``.
 

@@ -1,6 +1,6 @@
 """glTF 2.0 out: an [`Animation`][torcharc.Animation] as keyframed nodes in a ``.glb`` file.
 
-Written with pygltflib (extra ``torcharc[gltf]``) to the rules the Khronos glTF validator
+Written with pygltflib (extra ``torch-arclength[gltf]``) to the rules the Khronos glTF validator
 checks: float32 data, 4-byte aligned buffer views (vertex data with its ``ARRAY_BUFFER``
 target, animation data without one), ``min``/``max`` on every accessor, keyframe times
 ``>= 0`` and strictly increasing, unit quaternions.
@@ -26,7 +26,8 @@ def _pygltflib():
     try:
         import pygltflib
     except ImportError as err:              # pragma: no cover - depends on the environment
-        raise ImportError("writing glTF needs pygltflib: pip install 'torcharc[gltf]'") from err
+        raise ImportError("writing glTF needs pygltflib: "
+                          "pip install 'torch-arclength[gltf]'") from err
     return pygltflib
 
 
@@ -52,7 +53,7 @@ def save_gltf(animation, path: str | os.PathLike, *, path_mesh: bool = True) -> 
         the path written.
 
     Raises:
-        ImportError: pygltflib is not installed (``pip install 'torcharc[gltf]'``).
+        ImportError: pygltflib is not installed (``pip install 'torch-arclength[gltf]'``).
         TypeError: ``animation`` not an Animation, ``path_mesh`` not a bool.
         ValueError: a dimension other than 2 or 3, no frames, frame times that are negative
             or not strictly increasing in float32, non-finite positions or orientations, a

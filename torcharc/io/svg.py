@@ -1,6 +1,6 @@
 """SVG path data and documents in: one exact (rational) Bezier path per subpath.
 
-Parsing is svgelements' (extra ``torcharc[svg]``): absolute and relative commands, ``H``/
+Parsing is svgelements' (extra ``torch-arclength[svg]``): absolute and relative commands, ``H``/
 ``V``, smooth ``S``/``T`` and arc radii correction follow the SVG specification there. This
 module only converts the parsed segments, exactly: lines and quadratics are raised to the
 subpath's degree, and each elliptical arc becomes rational quadratics of at most 90°.
@@ -29,7 +29,8 @@ def _svgelements():
     try:
         import svgelements
     except ImportError as err:              # pragma: no cover - depends on the environment
-        raise ImportError("reading SVG needs svgelements: pip install 'torcharc[svg]'") from err
+        raise ImportError("reading SVG needs svgelements: "
+                          "pip install 'torch-arclength[svg]'") from err
     return svgelements
 
 
@@ -106,10 +107,10 @@ def svg_path(d: str, *, dtype: torch.dtype | None = None,
 
     Returns:
         one ragged batch of the curves, one per subpath, in order
-        (see [`as_batch`][torcharc.io.as_batch]), or ``None`` when there is none.
+            (see [`as_batch`][torcharc.io.as_batch]), or ``None`` when there is none.
 
     Raises:
-        ImportError: svgelements is not installed (``pip install 'torcharc[svg]'``).
+        ImportError: svgelements is not installed (``pip install 'torch-arclength[svg]'``).
         TypeError: ``d`` is not a string.
         ValueError: ``d`` is not valid path data.
 
@@ -170,10 +171,10 @@ def read_svg(file: str | os.PathLike | IO, *, transform: bool = True,
 
     Returns:
         one ragged batch of the curves in document order
-        (see [`as_batch`][torcharc.io.as_batch]), or ``None`` when there is none.
+            (see [`as_batch`][torcharc.io.as_batch]), or ``None`` when there is none.
 
     Raises:
-        ImportError: svgelements is not installed (``pip install 'torcharc[svg]'``).
+        ImportError: svgelements is not installed (``pip install 'torch-arclength[svg]'``).
         FileNotFoundError: no such file.
     """
     return as_batch(svg_file_segments(file, transform=transform, dtype=dtype, device=device))

@@ -34,8 +34,9 @@ def prepare(profile: SpeedProfile, tau) -> tuple[SpeedProfile, Tensor, bool]:
     dtype and device of ``tau``.
 
     Returns:
-        The profile to evaluate, ``tau`` as ``(N,)`` or ``(*batch, N)``, and whether ``tau``
-        was a scalar.
+        profile: the profile to evaluate.
+        tau: ``tau`` as ``(N,)`` or ``(*batch, N)``.
+        scalar: whether ``tau`` was a scalar.
     """
     if isinstance(tau, Tensor):
         tau = as_float_tensor("tau", tau)

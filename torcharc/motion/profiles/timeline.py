@@ -30,8 +30,8 @@ def wrap_distance(s: Tensor, length: Tensor, closed: bool) -> Tensor:
 
     Returns:
         ``(*batch, N)``: closed, ``s mod L`` taken in ``(0, L]`` for ``s > 0`` (so a
-        follower that stops after whole laps reads ``L``, not 0; ``L = 0`` gives 0); open,
-        ``clamp(s, 0, L)``.
+            follower that stops after whole laps reads ``L``, not 0; ``L = 0`` gives 0); open,
+            ``clamp(s, 0, L)``.
     """
     length = length[..., None]
     if closed:
