@@ -105,8 +105,8 @@ def test_other_curves_evaluate(dtype):
     circle = torcharc.Circle(torch.tensor(2.0, dtype=dtype))
     assert circle(t).dtype == dtype
     parts = [torch.randn(4, 2).to(dtype), torch.randn(7, 2).to(dtype)]
-    ragged = torcharc.BezierSpline(parts)
-    ragged32 = torcharc.BezierSpline([p.float() for p in parts])
+    ragged = torcharc.BezierSpline.ragged(parts)
+    ragged32 = torcharc.BezierSpline.ragged([p.float() for p in parts])
     assert ragged(t).dtype == dtype
     assert torch.equal(ragged(t), ragged32(t).to(dtype))
 
@@ -182,9 +182,9 @@ def test_sample_spacing_and_ragged(dtype):
     want = torcharc.sample_constant_speed(ref, spacing=0.5)
     assert got.points.dtype == dtype and torch.equal(got.points, want.points.to(dtype))
     parts = [torch.randn(4, 2).to(dtype), torch.randn(10, 2).to(dtype)]
-    packed = torcharc.sample_constant_speed(torcharc.BezierSpline(parts), spacing=0.25)
+    packed = torcharc.sample_constant_speed(torcharc.BezierSpline.ragged(parts), spacing=0.25)
     packed32 = torcharc.sample_constant_speed(
-        torcharc.BezierSpline([p.float() for p in parts]), spacing=0.25)
+        torcharc.BezierSpline.ragged([p.float() for p in parts]), spacing=0.25)
     assert isinstance(packed, torcharc.PackedSamples)
     assert packed.points.dtype == dtype and torch.equal(packed.offsets, packed32.offsets)
     assert _ulps(packed.points, packed32.points, dtype) <= 1.0

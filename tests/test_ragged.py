@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import inspect
+
 import pytest
 import torch
 
@@ -19,37 +21,38 @@ def _rand(*shape, seed):
 # name: build(per-curve list of point counts m) -> (ragged curve, [curve alone])
 def _bezier_spline(sizes, closed=False):
     data = [_rand(2 * m + (0 if closed else 1), 2, seed=i) for i, m in enumerate(sizes)]
-    return (torcharc.BezierSpline(data, degree=2, closed=closed),
+    return (torcharc.BezierSpline.ragged(data, degree=2, closed=closed),
             [torcharc.BezierSpline(d, degree=2, closed=closed) for d in data])
 
 
 def _catmull_rom(sizes):
     data = [_rand(m + 2, 3, seed=i) for i, m in enumerate(sizes)]
-    return (torcharc.CatmullRom(data, alpha=0.5),
+    return (torcharc.CatmullRom.ragged(data, alpha=0.5),
             [torcharc.CatmullRom(d, alpha=0.5) for d in data])
 
 
 def _polyline(sizes):
     data = [_rand(m + 1, 2, seed=i) for i, m in enumerate(sizes)]
-    return torcharc.Polyline(data, closed=True), [torcharc.Polyline(d, closed=True) for d in data]
+    return (torcharc.Polyline.ragged(data, closed=True),
+            [torcharc.Polyline(d, closed=True) for d in data])
 
 
 def _hermite(sizes):
     pts = [_rand(m + 1, 2, seed=i) for i, m in enumerate(sizes)]
     tan = [_rand(m + 1, 2, seed=100 + i) for i, m in enumerate(sizes)]
-    return (torcharc.Hermite(pts, tan),
+    return (torcharc.Hermite.ragged(pts, tan),
             [torcharc.Hermite(p, v) for p, v in zip(pts, tan, strict=True)])
 
 
 def _bspline(sizes):
     data = [_rand(m + 3, 2, seed=i) for i, m in enumerate(sizes)]
-    return torcharc.BSpline(data), [torcharc.BSpline(d) for d in data]
+    return torcharc.BSpline.ragged(data), [torcharc.BSpline(d) for d in data]
 
 
 def _rational(sizes):
     data = [_rand(2 * m + 1, 2, seed=i) for i, m in enumerate(sizes)]
     weights = [_rand(2 * m + 1, seed=50 + i).abs() + 0.5 for i, m in enumerate(sizes)]
-    return (torcharc.RationalBezierSpline(data, weights, degree=2),
+    return (torcharc.RationalBezierSpline.ragged(data, weights, degree=2),
             [torcharc.RationalBezierSpline(d, w, degree=2)
              for d, w in zip(data, weights, strict=True)])
 
@@ -108,8 +111,8 @@ def test_inversion_is_each_curve_alone_shared_and_per_curve(ragged, method, tol)
 
 def test_constant_speed_samples_table_and_gradients_reach_each_curves_own_points():
     data = [_rand(2 * m + 1, 2, seed=i).requires_grad_(True) for i, m in enumerate(SIZES)]
-    curve = torcharc.BezierSpline(data, degree=2)
-    table = torcharc.ArcLengthTable(curve)
+    curve = torcharc.BezierSpline.ragged(data, degree=2)
+    table = torcharc.RaggedArcLengthTable(curve)
     assert table.length.shape == (len(SIZES),) and table.size.shape == (len(SIZES),)
     points, t = torcharc.sample_constant_speed(curve, 16, table=table)
     assert points.shape == (len(SIZES), 16, 2)
@@ -128,7 +131,7 @@ def test_packed_form_equals_the_list_form():
     counts = torch.tensor([len(d) for d in data])
     offsets = torch.cat([torch.zeros(1, dtype=torch.int64), counts.cumsum(0)])
     packed = torcharc.BezierSpline.from_packed(torch.cat(data), offsets, degree=2)
-    listed = torcharc.BezierSpline(data, degree=2)
+    listed = torcharc.BezierSpline.ragged(data, degree=2)
     t = torch.linspace(0, 1, 9, dtype=F64)
     torch.testing.assert_close(packed(t), listed(t))
     torch.testing.assert_close(packed.curve(3)(t), torcharc.BezierSpline(data[3], degree=2)(t))
@@ -139,7 +142,7 @@ def test_per_curve_closed_flags_and_motion_on_a_ragged_batch():
             for i, (m, c) in enumerate(zip(SIZES, (True, False, True, True, False),
                                            strict=True))]
     flags = [len(d) % 2 == 0 for d in data]
-    curve = torcharc.BezierSpline(data, degree=2, closed=flags)
+    curve = torcharc.BezierSpline.ragged(data, degree=2, closed=flags)
     assert not curve.closed
     for i, flag in enumerate(flags):
         assert curve.curve(i).closed == flag
@@ -155,29 +158,29 @@ def test_per_curve_closed_flags_and_motion_on_a_ragged_batch():
 def test_ragged_errors():
     with pytest.raises(ValueError, match=r"control_points\[1\] has rows of shape \(3,\), but "
                                          r"control_points\[0\] has \(2,\)"):
-        torcharc.BezierSpline([torch.zeros(3, 2), torch.zeros(5, 3)], degree=2)
+        torcharc.BezierSpline.ragged([torch.zeros(3, 2), torch.zeros(5, 3)], degree=2)
     with pytest.raises(ValueError, match=r"control_points\[0\] must have 2 dimension"):
-        torcharc.BezierSpline([torch.zeros(2, 3, 2)], degree=2)
+        torcharc.BezierSpline.ragged([torch.zeros(2, 3, 2)], degree=2)
     with pytest.raises(ValueError, match="must number degree·m"):
-        torcharc.BezierSpline([torch.zeros(3, 2), torch.zeros(4, 2)], degree=2)
+        torcharc.BezierSpline.ragged([torch.zeros(3, 2), torch.zeros(4, 2)], degree=2)
     with pytest.raises(ValueError, match=r"offsets of control_points must rise from 0 to"):
         torcharc.BezierSpline.from_packed(torch.zeros(6, 2), torch.tensor([0, 3, 7]), degree=2)
     with pytest.raises(TypeError, match="offsets of control_points must be an integer tensor"):
         torcharc.BezierSpline.from_packed(torch.zeros(6, 2), [0, 3, 6], degree=2)
     with pytest.raises(ValueError, match=r"closed must be a bool or a list of 2 bools"):
-        torcharc.BezierSpline([torch.zeros(4, 2), torch.zeros(6, 2)], degree=2,
-                              closed=[True])
+        torcharc.BezierSpline.ragged([torch.zeros(4, 2), torch.zeros(6, 2)], degree=2,
+                                     closed=[True])
     with pytest.raises(TypeError, match="tangents must be a list of per-curve tensors"):
-        torcharc.Hermite([torch.zeros(3, 2), torch.zeros(4, 2)], torch.zeros(3, 2))
-    other = torcharc.BezierSpline([torch.rand(3, 2), torch.rand(5, 2)], degree=2)
-    curve = torcharc.BezierSpline([torch.rand(3, 2), torch.rand(5, 2)], degree=2)
+        torcharc.Hermite.ragged([torch.zeros(3, 2), torch.zeros(4, 2)], torch.zeros(3, 2))
+    other = torcharc.BezierSpline.ragged([torch.rand(3, 2), torch.rand(5, 2)], degree=2)
+    curve = torcharc.BezierSpline.ragged([torch.rand(3, 2), torch.rand(5, 2)], degree=2)
     with pytest.raises(ValueError, match="built for another curve"):
-        torcharc.invert(curve, [0.5], table=torcharc.ArcLengthTable(other))
+        torcharc.invert(curve, [0.5], table=torcharc.RaggedArcLengthTable(other))
 
 
 def test_spacing_on_a_ragged_batch_gives_each_curve_its_own_count_packed():
     data = [_rand(2 * m + 1, 2, seed=i) for i, m in enumerate(SIZES)]
-    curve = torcharc.BezierSpline(data, degree=2)
+    curve = torcharc.BezierSpline.ragged(data, degree=2)
     samples = torcharc.sample_constant_speed(curve, spacing=0.25, method="newton")
     assert isinstance(samples, torcharc.PackedSamples)
     L = torcharc.arc_length(curve)
@@ -201,7 +204,7 @@ def test_bspline_knots_per_curve_split_buckets_and_keep_closed_flags():
         [0, 0, 0, 0, .3, 1, 1, 1, 1], [0, 0, 0, 0, .2, .5, 1, 1, 1, 1],
         [0, 0, 0, 0, .6, 1, 1, 1, 1], [0, 0, 0, 0, .3, 1, 1, 1, 1])]
     for closed in (False, [False] * 4):
-        curve = torcharc.BSpline(pts, knots=knots, closed=closed)
+        curve = torcharc.BSpline.ragged(pts, knots=knots, closed=closed)
         assert len(curve.bucket_rows()) == 3            # curves 0 and 3 share their knots
         alone = [torcharc.BSpline(p, knots=k) for p, k in zip(pts, knots, strict=True)]
         t = torch.linspace(0, 1, 9, dtype=F64)
@@ -215,8 +218,8 @@ def test_bspline_knots_per_curve_split_buckets_and_keep_closed_flags():
                                           knots=(values, offsets))
     torch.testing.assert_close(packed(t), curve(t), rtol=0, atol=0)
     # per-curve flags with buckets split by value: each bucket keeps its own flag
-    mixed = torcharc.BSpline(pts, weights=[torch.ones(len(p), dtype=F64) for p in pts],
-                             closed=[True, False, True, False])
+    mixed = torcharc.BSpline.ragged(pts, weights=[torch.ones(len(p), dtype=F64) for p in pts],
+                                    closed=[True, False, True, False])
     assert [mixed[i].closed for i in range(4)] == [True, False, True, False]
     torch.testing.assert_close(mixed(t)[[0, 2], 0], mixed(t)[[0, 2], -1])   # closed: P(0) = P(1)
 
@@ -226,7 +229,7 @@ def test_wrap_on_per_curve_closed_flags_wraps_only_the_closed_curves(method):
     """wrap=True on a batch of closed and open curves: each curve as alone (the closed one
     takes targets modulo its length, the open one clamps), shared and per-curve targets."""
     pts = [_rand(4, 2, seed=0), _rand(5, 2, seed=1)]
-    curve = torcharc.Polyline(pts, closed=[True, False])
+    curve = torcharc.Polyline.ragged(pts, closed=[True, False])
     alone = [torcharc.Polyline(p, closed=c) for p, c in zip(pts, (True, False), strict=True)]
     u = torch.tensor([0.25, 1.25, -0.5], dtype=F64)
     t = torcharc.invert(curve, u, normalized=True, wrap=True, method=method)
@@ -249,9 +252,9 @@ def test_packed_samples_csv_rows_and_mismatched_offsets():
     import csv
     import io
 
-    from torcharc.io.export import write_samples_csv
+    from torcharc.io import write_samples_csv
 
-    curve = torcharc.Polyline([_rand(3, 2, seed=0), _rand(6, 2, seed=1)])
+    curve = torcharc.Polyline.ragged([_rand(3, 2, seed=0), _rand(6, 2, seed=1)])
     samples = torcharc.sample_constant_speed(curve, spacing=0.3, method="newton")
     out = io.StringIO()
     write_samples_csv(out, samples.points, samples.t, offsets=samples.offsets)
@@ -274,7 +277,7 @@ def test_ragged_indexing_takes_any_integer_scalar():
     import numpy as np
 
     pts = [_rand(3, 2, seed=0), _rand(5, 2, seed=1), _rand(4, 2, seed=2)]
-    curve = torcharc.Polyline(pts)
+    curve = torcharc.Polyline.ragged(pts)
     lengths = torcharc.arc_length(curve)
     for i in (np.int64(1), torch.tensor(1), lengths.argmax(), -2):
         torch.testing.assert_close(curve[i].points, pts[int(i)], rtol=0, atol=0)
@@ -310,7 +313,7 @@ def test_a_bucket_of_mixed_difficulty_is_split_and_each_curve_answers_as_alone(m
     groups: the easy curves get small tables (not the hardest curve's), and every answer is
     that of the curve alone to the method's tolerance."""
     data = _mixed_difficulty_quadratics()
-    curve = torcharc.BezierSpline(data, degree=2, closed=True)
+    curve = torcharc.BezierSpline.ragged(data, degree=2, closed=True)
     assert len(curve.bucket_rows()) == 1                       # one bucket of 12 curves
     table = torcharc.methods.NAMES[method]().table_for(curve)
     assert len(table.parts) > 1
@@ -332,3 +335,50 @@ def test_a_bucket_of_mixed_difficulty_is_split_and_each_curve_answers_as_alone(m
         assert float(t[i, 0]) == 0.0 and float(t[i, -1]) == 1.0
     # and the lengths are each curve's own, in the batch's order
     torch.testing.assert_close(table.length, L, rtol=1e-13, atol=0)
+
+
+def test_constructors_return_what_they_name_and_ragged_batches_come_from_classmethods():
+    """Regression: ``BezierSpline([c0, c1])`` returned a RaggedCurve from ``__new__`` (so
+    ``isinstance(..., BezierSpline)`` was False and pickle could not rebuild the family).
+    The constructor now always returns its family; a list of tensors there is a TypeError
+    that points to ``ragged``; ``ragged`` and ``from_packed`` return a RaggedCurve, and its
+    table is a RaggedArcLengthTable, picked by the method config."""
+    data = [_rand(5, 2, seed=0), _rand(7, 2, seed=1)]
+    for family, extra in ((torcharc.BezierSpline, {"degree": 2}), (torcharc.Polyline, {}),
+                          (torcharc.CatmullRom, {}), (torcharc.BSpline, {"degree": 2})):
+        assert type(family(data[0], **extra)) is family
+        with pytest.raises(TypeError, match=rf"{family.__name__}\.ragged\(\[\.\.\.\], \.\.\.\)"):
+            family(data, **extra)
+        batch = family.ragged(data, **extra)
+        assert isinstance(batch, torcharc.RaggedCurve) and batch.family is family
+    with pytest.raises(TypeError, match=r"control_points of BezierSpline\.ragged\(\.\.\.\) "
+                                        r"must be a list of per-curve tensors"):
+        torcharc.BezierSpline.ragged(data[0], degree=2)
+    with pytest.raises(TypeError, match="Bezier does not take ragged batches"):
+        torcharc.Bezier.ragged(data)
+    curve = torcharc.BezierSpline.ragged(data, degree=2)
+    with pytest.raises(TypeError, match=r"the table of a ragged batch \(a RaggedCurve\) is a "
+                                        r"torcharc.RaggedArcLengthTable"):
+        torcharc.ArcLengthTable(curve)
+    with pytest.raises(TypeError, match="RaggedArcLengthTable takes a ragged batch"):
+        torcharc.RaggedArcLengthTable(curve.curve(0))
+    table = torcharc.methods.Table().build(curve)
+    assert type(table) is torcharc.RaggedArcLengthTable
+    assert not isinstance(table, torcharc.ArcLengthTable)         # a sibling, not a subclass
+    assert type(torcharc.methods.Table().build(curve.curve(0))) is torcharc.ArcLengthTable
+    assert "curve" in inspect.signature(torcharc.ArcLengthTable).parameters
+    with pytest.raises(TypeError, match="table must be an ArcLengthTable"):
+        torcharc.invert(curve, [0.5], table=object())
+
+
+def test_one_loop_over_buckets():
+    """Every per-bucket computation goes through ``over_buckets`` (one helper)."""
+    from torcharc.curves.ragged import over_buckets
+
+    buckets = [(torch.tensor([0, 2]), "a"), (torch.tensor([1]), "b")]
+    x = torch.arange(6.0).reshape(3, 2)
+    assert [p.tolist() for p in over_buckets(buckets, lambda i, xk: xk, x)] == [
+        [[0.0, 1.0], [4.0, 5.0]], [[2.0, 3.0]]]
+    shared = torch.arange(2.0)
+    assert all(p is shared for p in over_buckets(buckets, lambda i, xk: xk, shared))
+    assert over_buckets(buckets, lambda i, xk: (i, xk)) == [("a", None), ("b", None)]

@@ -96,7 +96,7 @@ class Batch:
 
     def ragged(self) -> RaggedCurve:
         args = {k: [torch.as_tensor(d[k]) for d in self.data] for k in self.data[0]}
-        return self.cls(**args, **self._kwargs(self.closed))
+        return self.cls.ragged(**args, **self._kwargs(self.closed))
 
     def alone(self, i: int):
         args = {k: torch.as_tensor(v) for k, v in self.data[i].items()}
@@ -489,7 +489,7 @@ def test_spacing_on_zero_length_curves_gives_one_point_each():
     """A curve of length 0 gets ``floor(0 / spacing) + 1 = 1`` point, at ``t = 0``."""
     dot = torch.tensor([[1.0, 2.0]] * 3, dtype=F64)
     line = torch.tensor([[0.0, 0.0], [3.0, 0.0], [3.0, 0.0], [3.0, 4.0]], dtype=F64)
-    curve = torcharc.Polyline([dot, line, dot[:2]])
+    curve = torcharc.Polyline.ragged([dot, line, dot[:2]])
     points, t, offsets = torcharc.sample_constant_speed(curve, spacing=2.0, method="newton")
     assert offsets.tolist() == [0, 1, 5, 6]                      # 7 / 2 -> 4 points
     torch.testing.assert_close(points[[0, 5]], dot[:2])

@@ -14,7 +14,8 @@ rotations), ``torcharc.diagnostics`` (speed measurements, method comparisons),
 __version__ = "0.1.0"
 
 from . import diagnostics, geometry, io, losses, methods, motion
-from .arclength import ArcLengthTable, arc_length
+from .arclength import ArcLengthTable, RaggedArcLengthTable, arc_length
+from .collection import sample_collection
 from .curves import (
     Arc,
     Bezier,
@@ -70,6 +71,7 @@ __all__ = [
     "methods",
     "reparametrize",
     "sample_constant_speed",
+    "sample_collection",
     "Bezier",
     "BezierSpline",
     "BSpline",
@@ -83,6 +85,7 @@ __all__ = [
     "MLPCurve",
     "PiecewiseBezier",
     "Polyline",
+    "RaggedArcLengthTable",
     "RaggedCurve",
     "RationalBezierSpline",
     "Animation",

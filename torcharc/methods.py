@@ -25,13 +25,17 @@ from ._validation import check_choice, check_positive_int
 from .arclength.ode import ode_arc_length
 from .arclength.pieces import piece_edges
 from .arclength.quadrature import adaptive_intervals
+from .arclength.ragged import RaggedArcLengthTable
 from .arclength.table import INTERPOLATIONS, MODES, ArcLengthTable
-from .curves.ragged import is_ragged
+from .curves.ragged import is_ragged, over_buckets
 from .inverse.newton import newton_invert, newton_measure
 from .inverse.ode import GRIDS, ode_invert
 from .inverse.targets import distances, zero_length
 
 Tensor = torch.Tensor
+
+#: The table types a method accepts as ``table=``.
+TABLES = (ArcLengthTable, RaggedArcLengthTable)
 
 FIXED_STEP_SOLVERS = ("euler", "midpoint", "rk4", "explicit_adams", "implicit_adams",
                       "fixed_adams", "heun3")
@@ -86,9 +90,6 @@ class Method(abc.ABC):
         [`table_for`][torcharc.methods.Method.table_for] returned."""
         return table.length if table is not None else self.arc_length(curve)
 
-    def _table_config(self) -> Table | None:
-        return None
-
 
 def _per_bucket_length(method: Method, curve, t: Tensor | None) -> Tensor:
     """``method.arc_length`` bucket by bucket of a ragged batch."""
@@ -101,20 +102,23 @@ def _per_bucket_inversion(method: Method, curve, x: Tensor, shared: bool, normal
     """``method.invert`` bucket by bucket of a ragged batch (each with its part of the
     ragged table, when the method uses one)."""
     if table is not None:
-        pairs = zip(table.bucket_curves(), table.parts, strict=True)
+        buckets = [(rows, (sub, part)) for (rows, sub), part in
+                   zip(table.bucket_curves(), table.parts, strict=True)]
     else:
-        pairs = ((pair, None) for pair in curve.buckets())
-    parts = []
-    for (rows, sub), part in pairs:
-        xk = x if shared else x.index_select(-2, rows)
-        parts.append(method.invert(sub, xk, shared=shared, normalized=normalized, wrap=wrap,
-                                   table=part))
+        buckets = [(rows, (sub, None)) for rows, sub in curve.buckets()]
+    parts = over_buckets(buckets, lambda item, xk: method.invert(
+        item[0], xk, shared=shared, normalized=normalized, wrap=wrap, table=item[1]), x,
+        shared=shared)
     return (table if table is not None else curve).combine(parts, -2)
 
 
-def _checked_table(table, curve) -> ArcLengthTable:
-    if not isinstance(table, ArcLengthTable):
-        raise TypeError(f"table must be an ArcLengthTable, got {type(table).__name__}")
+def check_table(table, curve) -> ArcLengthTable | RaggedArcLengthTable:
+    """``table`` if it is a table ([`ArcLengthTable`][torcharc.ArcLengthTable], or
+    [`RaggedArcLengthTable`][torcharc.RaggedArcLengthTable] for a ragged batch) built for
+    ``curve`` as it is now (its ``check_for``), else TypeError/ValueError."""
+    if not isinstance(table, TABLES):
+        raise TypeError(f"table must be an ArcLengthTable (a RaggedArcLengthTable for a ragged "
+                        f"batch), got {type(table).__name__}")
     table.check_for(curve)
     return table
 
@@ -159,8 +163,11 @@ class Table(Method):
             ``torch.compile``: the training path).
         tol: target relative spacing error.
         mode: ``"integrated"`` or ``"chord"``.
-        interpolation: ``"hermite"`` or ``"linear"``.
-        max_size: cap on intervals per curve.
+        interpolation: ``"gauss"`` (an integrated ``s(t)`` per interval, inverted by
+            Newton), ``"hermite"`` or ``"linear"``; default ``None``: ``"gauss"`` for a
+            table sized by ``tol`` (the default table), ``"hermite"`` for a fixed-size or
+            chord table.
+        max_size: cap on intervals per curve; default ``None``: ``16384 + 64·pieces``.
     """
 
     name: ClassVar[str] = "table"
@@ -168,31 +175,31 @@ class Table(Method):
     size: int | None = None
     tol: float | None = None
     mode: str = "integrated"
-    interpolation: str = "hermite"
-    max_size: int = 1 << 14
+    interpolation: str | None = None
+    max_size: int | None = None
 
     def _validate(self) -> None:
         if self.size is not None:
             check_positive_int("size", self.size)
         _positive_number("tol", self.tol)
         check_choice("mode", self.mode, MODES)
-        check_choice("interpolation", self.interpolation, INTERPOLATIONS)
-        check_positive_int("max_size", self.max_size)
+        if self.interpolation is not None:
+            check_choice("interpolation", self.interpolation, INTERPOLATIONS)
+        if self.max_size is not None:
+            check_positive_int("max_size", self.max_size)
         if self.tol is not None and self.mode == "chord":
             raise ValueError("tol applies to mode='integrated' only; a chord table is sized by "
                              "size=")
 
-    def _table_config(self) -> Table:
-        return self
+    def build(self, curve) -> ArcLengthTable | RaggedArcLengthTable:
+        """A new table of ``curve`` with these options: an
+        [`ArcLengthTable`][torcharc.ArcLengthTable], or for a ragged batch a
+        [`RaggedArcLengthTable`][torcharc.RaggedArcLengthTable]."""
+        kind = RaggedArcLengthTable if is_ragged(curve) else ArcLengthTable
+        return kind(curve, **dataclasses.asdict(self))
 
-    def build(self, curve) -> ArcLengthTable:
-        """A new [`ArcLengthTable`][torcharc.ArcLengthTable] of ``curve`` with these options."""
-        return ArcLengthTable(curve, **dataclasses.asdict(self))
-
-    def table_for(self, curve, table=None) -> ArcLengthTable:
-        if table is None:
-            return self._table_config().build(curve)
-        return _checked_table(table, curve)
+    def table_for(self, curve, table=None) -> ArcLengthTable | RaggedArcLengthTable:
+        return self.build(curve) if table is None else check_table(table, curve)
 
     def arc_length(self, curve, t=None, *, table=None) -> Tensor:
         table = self.table_for(curve, table)
@@ -216,7 +223,13 @@ class Table(Method):
 
 @dataclass(frozen=True)
 class ODE(Method):
-    """Solve ODEs: ``ds/dt = ‖P'(t)‖`` for lengths, ``dt/ds = 1/‖P'(t)‖`` to invert.
+    """Solve ODEs: ``ds/dt = ‖P'(t)‖`` for lengths (and, inverted, to invert) or ``dt/ds =
+    1/‖P'(t)‖`` per target (``grid="per_query"``).
+
+    At its defaults an inversion promises a spacing error at most 1e-9·L (float64) and
+    1e-5·L (float32): ``max |s(t(u)) - u·L|`` against the exact ``s(t)`` (in float32 on
+    curves that rounding leaves whole: length at least 1/100 of the coordinates' size, speed
+    at most 100·L).
 
     Gradients of an inversion come from the implicit-function theorem
     (``∂t/∂s = 1/‖P'(t)‖``, ``∂t/∂θ = -(∂s/∂θ)/‖P'(t)‖`` with ``s(t; θ)`` from the
@@ -251,12 +264,12 @@ class ODE(Method):
         grid: inversion only. ``"per_query"`` gives every target its own state, integrated
             from an end of its piece in a pseudo-time ``w ∈ [0, 1]`` with ``s ∝ w²`` (state
             size ``B·N``; never crosses a joint or cusp). ``"shared"``: with ``"torcharc"``,
-            two solves per smooth piece (from each end to its middle), every target, shared
-            ``(N,)`` or per curve, read from their dense output (state ``2·B·P``, whatever
-            ``N``); with ``"torchdiffeq"`` one state per curve along the sorted shared
-            targets (steps across joints; dense output ~1e-8 relative). ``"auto"`` picks
-            ``"shared"`` for more than 64 targets (``"torchdiffeq"``: shared ones, on curves
-            of one smooth piece), else ``"per_query"``.
+            one solve of ``ds/dt`` per smooth piece, every target, shared ``(N,)`` or per
+            curve, found on its dense output (state ``B·P``, whatever ``N``); with
+            ``"torchdiffeq"`` one state per curve along the sorted shared targets (steps
+            across joints; dense output ~1e-8 relative). ``"auto"``: ``"shared"`` with
+            ``"torcharc"``; with ``"torchdiffeq"`` ``"shared"`` for more than 64 shared
+            targets on curves of one smooth piece, else ``"per_query"``.
         speed_floor: inversion only. ``dt/ds = 1 / max(‖P'‖, speed_floor · v̄)`` with ``v̄``
             the piece's mean speed, which keeps the right-hand side finite at cusps and
             zero-length pieces; on the torcharc backend the floor is at least ``res/width``
@@ -361,13 +374,8 @@ class Newton(Method):
             raise TypeError(f"table must be a methods.Table or a dict of its fields, got "
                             f"{type(self.table).__name__}")
 
-    def _table_config(self) -> Table:
-        return self.table
-
-    def table_for(self, curve, table=None) -> ArcLengthTable:
-        if table is None:
-            return self.table.build(curve)
-        return _checked_table(table, curve)
+    def table_for(self, curve, table=None) -> ArcLengthTable | RaggedArcLengthTable:
+        return self.table.build(curve) if table is None else check_table(table, curve)
 
     def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
         table = self.table_for(curve, table)

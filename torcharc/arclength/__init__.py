@@ -2,6 +2,7 @@
 
 from .api import arc_length
 from .pieces import piece_edges
+from .ragged import RaggedArcLengthTable
 from .table import ArcLengthTable
 
-__all__ = ["ArcLengthTable", "arc_length", "piece_edges"]
+__all__ = ["ArcLengthTable", "RaggedArcLengthTable", "arc_length", "piece_edges"]

@@ -15,14 +15,32 @@ import torch
 from torch import nn
 
 from .._queries import check_curve
+from ..curves.ragged import RaggedCurve, over_buckets
 from .table import ArcLengthTable
 
 Tensor = torch.Tensor
 
 
-class RaggedArcLengthTable(ArcLengthTable):
-    """[`ArcLengthTable`][torcharc.ArcLengthTable] of a ragged batch (made by
-    ``ArcLengthTable(ragged_curve, ...)``; the options are those of the table).
+class RaggedArcLengthTable(nn.Module):
+    """The arc-length table of a ragged batch ([`RaggedCurve`][torcharc.RaggedCurve]): a
+    sibling of [`ArcLengthTable`][torcharc.ArcLengthTable] with the same options and the same
+    public interface (``length``, ``size``, ``t_of_s``, ``s_of_t``, ``check_for``), holding
+    one [`ArcLengthTable`][torcharc.ArcLengthTable] per part of the batch.
+
+    ``methods.Table(...).build(curve)`` (what ``method="table"`` and ``"newton"`` use) picks
+    it for a ragged batch; ``ArcLengthTable(ragged_curve)`` is a TypeError that points here.
+
+    Args:
+        curve: a [`RaggedCurve`][torcharc.RaggedCurve].
+        **options: the options of [`ArcLengthTable`][torcharc.ArcLengthTable] (``size``,
+            ``tol``, ``mode``, ``interpolation``, ``max_size``), shared by every part.
+
+    Raises:
+        TypeError: ``curve`` is not a ragged batch.
+
+    Shape:
+        - ``length``, ``size``: ``(B,)``.
+        - ``t_of_s(s)``, ``s_of_t(t)``: queries ``(N,)`` or ``(B, N)``; returns ``(B, N)``.
 
     Attributes:
         parts: the part tables: the curve's buckets, each split into groups of curves of
@@ -31,8 +49,11 @@ class RaggedArcLengthTable(ArcLengthTable):
     """
 
     def __init__(self, curve, **options) -> None:
-        nn.Module.__init__(self)
+        super().__init__()
         check_curve(curve)
+        if not isinstance(curve, RaggedCurve):
+            raise TypeError(f"RaggedArcLengthTable takes a ragged batch (a RaggedCurve), got "
+                            f"{type(curve).__name__}; build ArcLengthTable(curve) for it")
         object.__setattr__(self, "curve", curve)
         rows, curves = [], []
         for k, (bucket_rows, bucket) in enumerate(curve.buckets()):
@@ -70,13 +91,14 @@ class RaggedArcLengthTable(ArcLengthTable):
                              f"its curve now has {curve.dtype} on {curve.device}; move the "
                              f"table with the curve (table.to(...)) or rebuild it")
 
+    def bucket_tables(self) -> list[tuple[Tensor, ArcLengthTable]]:
+        """``[(rows, part table)]``, in the order of
+        [`bucket_curves`][torcharc.RaggedArcLengthTable.bucket_curves]."""
+        return list(zip(self.part_rows.split(self._counts), self.parts, strict=True))
+
     def _each(self, fn, x: Tensor | None = None) -> Tensor:
-        """``fn(part, x_k)`` per bucket (``x`` split by rows unless it is shared ``(N,)``)."""
-        parts = []
-        for (rows, _), part in zip(self.bucket_curves(), self.parts, strict=True):
-            xk = x if x is None or x.ndim == 1 else x.index_select(-2, rows)
-            parts.append(fn(part, xk))
-        return self.combine(parts, -2)
+        """``fn(part, x_k)`` per part table (``x`` split by rows unless it is shared ``(N,)``)."""
+        return self.combine(over_buckets(self.bucket_tables(), fn, x), -2)
 
     @property
     def size(self) -> Tensor:
@@ -93,12 +115,6 @@ class RaggedArcLengthTable(ArcLengthTable):
         t = torch.as_tensor(t, dtype=self.length.dtype, device=self.length.device) \
             if not isinstance(t, Tensor) else t
         return self._each(lambda p, x: p.s_of_t(x), t)
-
-    def locate(self, s: Tensor) -> Tensor:
-        raise TypeError("a ragged table has no single knot array; locate in its parts")
-
-    def t_in_interval(self, k: Tensor, s: Tensor) -> Tensor:
-        raise TypeError("a ragged table has no single knot array; interpolate in its parts")
 
     def extra_repr(self) -> str:
         return (f"batch_shape={tuple(self.length.shape)}, buckets={len(self.parts)}, "

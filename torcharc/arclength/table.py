@@ -22,7 +22,6 @@ positions ``t_k`` and the search for the bracketing interval carry none.
 from __future__ import annotations
 
 import functools
-import inspect
 import math
 import warnings
 
@@ -33,6 +32,7 @@ from .._math import blocks, safe_norm
 from .._queries import check_curve
 from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
 from ..curves.float32 import float32_view
+from ..curves.ragged import is_ragged
 from .brackets import bracket
 from .gauss import gauss_legendre, inside, speed_at_intervals
 from .pieces import piece_edges, piece_grid
@@ -243,18 +243,10 @@ class ArcLengthTable(nn.Module):
             (such as a float32 curve collapsing far from the origin) keeps a coarse table.
 
     Raises:
-        TypeError: ``curve`` is not a Curve.
+        TypeError: ``curve`` is not a Curve, or is a ragged batch (its table is a
+            [`RaggedArcLengthTable`][torcharc.RaggedArcLengthTable]).
         ValueError: unknown ``mode``/``interpolation``, ``tol`` with ``mode="chord"``.
     """
-
-    def __new__(cls, curve=None, *args, **kwargs):
-        # A ragged batch gets a table per bucket of equal-size curves (see arclength.ragged).
-        from ..curves.ragged import is_ragged
-        from .ragged import RaggedArcLengthTable
-
-        if cls is ArcLengthTable and is_ragged(curve):
-            cls = RaggedArcLengthTable
-        return super().__new__(cls)
 
     lengths: Tensor
     quadrature_lo: Tensor | None
@@ -266,6 +258,10 @@ class ArcLengthTable(nn.Module):
                  max_size: int = 1 << 14) -> None:
         super().__init__()
         check_curve(curve)
+        if is_ragged(curve):
+            raise TypeError("ArcLengthTable measures a rectangular batch; the table of a ragged "
+                            "batch (a RaggedCurve) is a torcharc.RaggedArcLengthTable(curve, "
+                            "...), or methods.Table(...).build(curve), which picks it")
         # A half-precision curve is measured in float32 (its float32 view, which the curve
         # keeps, so this table also answers for the curve itself).
         curve = float32_view(curve)
@@ -807,9 +803,3 @@ class ArcLengthTable(nn.Module):
     def extra_repr(self) -> str:
         return (f"batch_shape={tuple(self.t.shape[:-1])}, size={self.size}, "
                 f"mode={self.mode!r}, interpolation={self.interpolation!r}")
-
-
-# `__new__` (which picks the ragged table) would otherwise be the signature that help() and
-# inspect show: the constructor's arguments are those of __init__.
-ArcLengthTable.__signature__ = inspect.signature(ArcLengthTable.__init__).replace(
-    parameters=list(inspect.signature(ArcLengthTable.__init__).parameters.values())[1:])

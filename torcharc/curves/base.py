@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -189,6 +190,52 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         # A half-precision curve's norm is taken in float32 (its squares overflow float16).
         return safe_norm(self._single(t, 1, rounded=False)).to(self.dtype)
 
+    # ------------------------------------------------------------------ by arc length
+    # Shortcuts to the library's functions, named after three.js's getLength, getPointAt and
+    # getSpacedPoints. Each call measures the curve afresh (no hidden cache: the curve's
+    # parameters may change between calls); to look up many times, build an ArcLengthTable
+    # once and pass it as ``table=``.
+    def arc_length(self, t=None, *, method="quadrature", table=None, **options) -> Tensor:
+        """The total length ``L``, or ``s(t)`` at parameters ``t``:
+        [`torcharc.arc_length`][torcharc.arc_length]``(self, t, ...)`` (three.js
+        ``getLength()``, ``getLengths()``).
+
+        Shape:
+            - ``t``: as [`torcharc.arc_length`][torcharc.arc_length]; ``None`` for ``L``.
+            - returns: ``(*batch,)`` for ``L``; ``(*batch, N)`` for ``s(t)``.
+        """
+        from .. import arc_length
+
+        return arc_length(self, t, method=method, table=table, **options)
+
+    def point_at(self, u, *, method="table", table=None, **options) -> Tensor:
+        """Points at normalised arc length ``u = s/L`` in ``[0, 1]``: ``self(t(u))``, with
+        ``t(u)`` from [`invert`][torcharc.invert]``(self, u, normalized=True, ...)``
+        (three.js ``getPointAt(u)``).
+
+        Shape:
+            - ``u``: ``(N,)`` shared, ``(*batch, N)``, or a scalar.
+            - returns: ``(*batch, N, D)`` (``(*batch, D)`` for a scalar ``u``).
+        """
+        from .. import invert
+
+        t = invert(self, u, normalized=True, method=method, table=table, **options)
+        scalar = not isinstance(u, (Tensor, list, tuple)) or (
+            isinstance(u, Tensor) and u.ndim == 0)
+        return self(t.unsqueeze(-1)).squeeze(-2) if scalar else self(t)
+
+    def spaced_points(self, n: int, *, method="table", table=None, **options) -> Tensor:
+        """``n`` points equally spaced in arc length from start to end (``u = k/(n-1)``):
+        the points of [`sample_constant_speed`][torcharc.sample_constant_speed]``(self, n,
+        ...)``. three.js ``getSpacedPoints(divisions)`` gives ``divisions + 1`` points.
+
+        Shape:
+            - returns: ``(*batch, n, D)``.
+        """
+        from .. import sample_constant_speed
+
+        return sample_constant_speed(self, n, method=method, table=table, **options).points
+
     def extra_repr(self) -> str:
         return f"batch_shape={tuple(self.batch_shape)}, dim={self.dim}"
 
@@ -199,19 +246,43 @@ class ControlPointCurve(Curve):
     The tensor is a learnable ``nn.Parameter`` when ``learnable=True`` and a buffer otherwise;
     either way ``.to(device, dtype)`` moves it and gradients flow to it when it requires them.
 
-    Families that list their per-curve arguments in ``RAGGED`` (``(name, row ndim)`` pairs)
-    also take a list of per-curve tensors of different sizes, or packed rows with offsets
-    ([`from_packed`][torcharc.ControlPointCurve.from_packed]): the call then returns one
-    ragged batch (a [`RaggedCurve`][torcharc.RaggedCurve]) of batch shape ``(B,)``.
+    A constructor returns an instance of its family, always. Curves of one family whose
+    control data differ in size form a *ragged batch*, made by a classmethod of the families
+    that list their per-curve arguments in ``RAGGED`` (``(name, row ndim)`` pairs): a list of
+    per-curve tensors through [`ragged`][torcharc.ControlPointCurve.ragged], or packed rows
+    with offsets through [`from_packed`][torcharc.ControlPointCurve.from_packed]. Either
+    returns a [`RaggedCurve`][torcharc.RaggedCurve] of batch shape ``(B,)``; the plain
+    constructor given a list of tensors raises TypeError pointing to them.
     """
 
     RAGGED: tuple[tuple[str, int], ...] = ()
 
-    def __new__(cls, *args, **kwargs):
+    @classmethod
+    def ragged(cls, *args, **kwargs):
+        """A ragged batch of ``B`` curves of this family, one per tensor of the per-curve lists.
+
+        Takes the constructor's arguments, with each per-curve argument (the control points,
+        and e.g. Hermite's ``tangents`` or a B-spline's ``knots`` and ``weights``) given as a
+        list of ``B`` tensors of different sizes; the other arguments are shared by the batch
+        (``closed`` may also be a list of ``B`` bools).
+
+        Returns:
+            a [`RaggedCurve`][torcharc.RaggedCurve] of batch shape ``(B,)``.
+
+        Raises:
+            TypeError: the family takes no ragged batches, or a per-curve argument is not a
+                list of tensors.
+
+        Example:
+            >>> import torch, torcharc
+            >>> batch = torcharc.BezierSpline.ragged(
+            ...     [torch.rand(4, 2), torch.rand(7, 2)], degree=3)
+            >>> batch.batch_shape, isinstance(batch, torcharc.RaggedCurve)
+            (torch.Size([2]), True)
+        """
         from .ragged import RaggedCurve
 
-        ragged = RaggedCurve.from_call(cls, args, kwargs) if cls.RAGGED else None
-        return ragged if ragged is not None else super().__new__(cls)
+        return RaggedCurve.from_call(cls, args, kwargs)
 
     @classmethod
     def from_packed(cls, values, offsets, **options):
@@ -230,6 +301,19 @@ class ControlPointCurve(Curve):
         from .ragged import RaggedCurve
 
         return RaggedCurve.from_packed(cls, values, offsets, **options)
+
+    @classmethod
+    def _one_batch(cls, name: str, value):
+        """``value`` unless it is a list of per-curve tensors (a ragged batch), which the
+        constructor does not take: that is an error that points to ``ragged``."""
+        if (isinstance(value, (list, tuple)) and value
+                and all(isinstance(v, (Tensor, np.ndarray)) for v in value)):
+            raise TypeError(
+                f"{name} of {cls.__name__}(...) must be one tensor (*batch, n, D), got a list "
+                f"of {len(value)} per-curve tensors; a batch of curves of different sizes is "
+                f"made by {cls.__name__}.ragged([...], ...) (or {cls.__name__}.from_packed), "
+                f"which returns a torcharc.RaggedCurve")
+        return value
 
     def _store(self, name: str, value: Tensor, learnable: bool) -> None:
         if learnable:

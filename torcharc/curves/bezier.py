@@ -120,7 +120,7 @@ def _interval_velocity(segments: Tensor, lo: Tensor, hi: Tensor, y: Tensor) -> T
         end = end + (end.detach().clamp(0.0, 1.0) - end.detach())
         # Coordinates first: each coordinate's rows are then contiguous, which the speed's
         # per-coordinate passes (and their gradients) stream through.
-        picked = _gather_segments(coef, index).movedim(-1, 0)     # (D, *batch, I, r)
+        picked = _gather_planes(coef, index)                      # (D, *batch, I, r)
     q = list(picked.unbind(-1))
     # p(a + x) by repeated synthetic division, then x = w·y.
     w = end - a
@@ -152,14 +152,34 @@ class PiecewiseBezier(ControlPointCurve):
     [`segment_control_points`][torcharc.PiecewiseBezier.segment_control_points].
     """
 
+    def __init__(self, *, degree: int, closed: bool, points_per_segment: int | None = None
+                 ) -> None:
+        super().__init__()
+        self._degree = check_positive_int("degree", degree)
+        self._closed = check_bool("closed", closed)
+        # Control rows each segment adds: ``degree`` for shared-end Bezier data, 1 for one
+        # row per joint (polylines, Hermite and Catmull-Rom points).
+        self._stride = self._degree if points_per_segment is None else points_per_segment
+
     @abc.abstractmethod
     def segment_control_points(self) -> Tensor:
         """Bezier control points of every segment, shape ``(*batch, m, degree + 1, D)``."""
 
     @property
-    @abc.abstractmethod
+    def degree(self) -> int:
+        """Degree of every segment."""
+        return self._degree
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
     def num_segments(self) -> int:
-        """Number of segments ``m``."""
+        """Number of segments ``m``: ``n/stride`` (closed) or ``(n - 1)/stride`` (open) of the
+        ``n`` control rows."""
+        n = self._reference.shape[-2]
+        return (n if self._closed else n - 1) // self._stride
 
     @property
     def breakpoints(self) -> Tensor:
@@ -248,6 +268,23 @@ def _horner_per_query(coef: Tensor, index: Tensor, u: Tensor) -> Tensor:
     return torch.stack(coords, -2).transpose(-1, -2)
 
 
+def _gather_planes(segments: Tensor, index: Tensor) -> Tensor:
+    """Each query's segment, coordinates first: ``(*cb, m, r, D)`` and ``index``
+    ``(*batch, I)`` -> ``(D, *batch, I, r)``.
+
+    Picks along the rows of ``(D, B·m, r)`` coordinate planes, so the gradient is an
+    ``index_add`` of a contiguous source. Gathering ``(r, D)`` blocks and moving ``D`` first
+    afterwards makes it an ``index_add`` of a permuted source, which inductor's multi-threaded
+    CPU code (torch 2.13) writes out of bounds: heap corruption (docs/learning.md).
+    """
+    m, r, D = segments.shape[-3:]
+    batch = index.shape[:-1]
+    planes = segments.movedim(-1, 0).expand(D, *batch, m, r).reshape(D, -1, r)
+    offsets = torch.arange(0, planes.shape[1], m, device=index.device).reshape(*batch, 1)
+    picked = planes.index_select(1, (index + offsets).reshape(-1))
+    return picked.reshape(D, *batch, index.shape[-1], r)
+
+
 def _gather_segments(segments: Tensor, index: Tensor) -> Tensor:
     """Each query's segment: ``(*cb, m, r, D)`` and ``index`` -> ``(*batch, N, r, D)``.
 
@@ -293,9 +330,9 @@ class BezierSpline(PiecewiseBezier):
 
     def __init__(self, control_points, degree: int = 3, *, closed: bool = False,
                  learnable: bool = False) -> None:
-        super().__init__()
-        self._degree = d = check_positive_int("degree", degree)
-        self._closed = check_bool("closed", closed)
+        control_points = self._one_batch("control_points", control_points)
+        super().__init__(degree=degree, closed=closed)
+        d, closed = self._degree, self._closed
         # A closed path needs a segment that is more than a point: d >= 2 points, and a
         # closed polyline (d = 1) needs two.
         pts = _checked(control_points, min_points=max(d, 2) if closed else d + 1,
@@ -307,19 +344,6 @@ class BezierSpline(PiecewiseBezier):
             raise ValueError(f"control_points of a degree-{d} BezierSpline must number {form}, "
                              f"got n = {n}")
         self._store("control_points", pts, learnable)
-
-    @property
-    def degree(self) -> int:
-        return self._degree
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
-    @property
-    def num_segments(self) -> int:
-        n = self.control_points.shape[-2]
-        return n // self._degree if self._closed else (n - 1) // self._degree
 
     def segment_control_points(self) -> Tensor:
         pts = self.control_points

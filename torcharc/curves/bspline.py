@@ -154,6 +154,7 @@ class BSpline(ControlPointCurve):
 
     def __init__(self, control_points, degree: int = 3, knots=None, weights=None, *,
                  closed: bool = False, learnable: bool = False) -> None:
+        control_points = self._one_batch("control_points", control_points)
         super().__init__()
         p = check_positive_int("degree", degree)
         pts = _checked_points(control_points, p)

@@ -8,7 +8,7 @@ import numbers
 import torch
 
 from .._math import safe_norm
-from .._validation import check_bool, control_points
+from .._validation import control_points
 from .bezier import PiecewiseBezier
 from .hermite import hermite_to_bezier
 
@@ -97,7 +97,8 @@ class CatmullRom(PiecewiseBezier):
 
     def __init__(self, points, alpha: float = 0.5, closed: bool = False, *,
                  learnable: bool = False) -> None:
-        super().__init__()
+        points = self._one_batch("points", points)
+        super().__init__(degree=3, closed=closed, points_per_segment=1)
         if isinstance(alpha, bool) or not isinstance(alpha, numbers.Real):
             raise TypeError(f"alpha must be a real number in [0, 1], got {type(alpha).__name__}")
         alpha = float(alpha)
@@ -106,7 +107,6 @@ class CatmullRom(PiecewiseBezier):
                 f"alpha must lie in [0, 1] (0 uniform, 0.5 centripetal, 1 chordal), got {alpha}"
             )
         self._alpha = alpha
-        self._closed = check_bool("closed", closed)
         minimum = 3 if self._closed else 2
         pts = control_points("points", points, min_points=minimum,
                              what="(closed spline)" if self._closed else "(one segment)")
@@ -120,20 +120,6 @@ class CatmullRom(PiecewiseBezier):
     def alpha(self) -> float:
         """Knot exponent: 0 uniform, 0.5 centripetal, 1 chordal."""
         return self._alpha
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
-    @property
-    def degree(self) -> int:
-        """Degree of every segment (3)."""
-        return 3
-
-    @property
-    def num_segments(self) -> int:
-        n = self.points.shape[-2]
-        return n if self._closed else n - 1
 
     def segment_control_points(self) -> Tensor:
         """Bezier control points of every segment, shape ``(*batch, m, 4, D)``."""

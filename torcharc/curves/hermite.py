@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from .._validation import as_float_tensor, check_bool, check_device, control_points
+from .._validation import as_float_tensor, check_device, control_points
 from .bezier import PiecewiseBezier
 
 Tensor = torch.Tensor
@@ -63,8 +63,8 @@ class Hermite(PiecewiseBezier):
 
     def __init__(self, points, tangents, *, closed: bool = False,
                  learnable: bool = False) -> None:
-        super().__init__()
-        self._closed = check_bool("closed", closed)
+        points = self._one_batch("points", points)
+        super().__init__(degree=3, closed=closed, points_per_segment=1)
         pts = control_points("points", points, min_points=2, what="(one segment)")
         tan = as_float_tensor("tangents", tangents)
         check_device("tangents", tan, pts.device)
@@ -81,20 +81,6 @@ class Hermite(PiecewiseBezier):
     @property
     def _reference(self) -> Tensor:
         return self.points
-
-    @property
-    def degree(self) -> int:
-        """Degree of every segment (3)."""
-        return 3
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
-    @property
-    def num_segments(self) -> int:
-        n = self.points.shape[-2]
-        return n if self._closed else n - 1
 
     def segment_control_points(self) -> Tensor:
         """Bezier control points of every segment, shape ``(*batch, m, 4, D)``."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from .._validation import check_bool, control_points
+from .._validation import control_points
 from .bezier import PiecewiseBezier
 
 Tensor = torch.Tensor
@@ -43,28 +43,14 @@ class Polyline(PiecewiseBezier):
     RAGGED = (("points", 2),)
 
     def __init__(self, points, closed: bool = False, *, learnable: bool = False) -> None:
-        super().__init__()
-        self._closed = check_bool("closed", closed)
+        points = self._one_batch("points", points)
+        super().__init__(degree=1, closed=closed, points_per_segment=1)
         pts = control_points("points", points, min_points=2, what="(one segment)")
         self._store("points", pts, learnable)
 
     @property
     def _reference(self) -> Tensor:
         return self.points
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
-    @property
-    def degree(self) -> int:
-        """Degree of every segment (1)."""
-        return 1
-
-    @property
-    def num_segments(self) -> int:
-        n = self.points.shape[-2]
-        return n if self._closed else n - 1
 
     def segment_control_points(self) -> Tensor:
         """End points of every segment, shape ``(*batch, m, 2, D)``."""

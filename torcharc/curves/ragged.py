@@ -1,8 +1,8 @@
 """Ragged batches: B curves of one family whose control data differ in size, stored packed.
 
 A font's contours, an SVG drawing's subpaths or a data set of pen strokes come in many sizes.
-``BezierSpline([ctrl_0, ctrl_1, ...])`` (any control-point family, with a list of per-curve
-tensors) or ``BezierSpline.from_packed(values, offsets)`` makes one batch of ``B`` curves,
+``BezierSpline.ragged([ctrl_0, ctrl_1, ...])`` (any control-point family, with a list of
+per-curve tensors) or ``BezierSpline.from_packed(values, offsets)`` makes one batch of ``B`` curves,
 ``batch_shape == (B,)``: the data are stored packed (every curve's rows one after another,
 as varlen kernels and graph libraries lay them out), so memory grows with the total amount
 of control data, never with ``B`` times the largest curve.
@@ -28,6 +28,21 @@ from .._validation import as_float_tensor, check_device, check_finite, check_off
 from .base import Curve
 
 Tensor = torch.Tensor
+
+
+def over_buckets(buckets, fn: Callable, x: Tensor | None = None, *, dim: int = -2,
+                 shared: bool | None = None) -> list:
+    """``[fn(item, x_k) for (rows, item) in buckets]``: the one loop over the buckets of a
+    ragged batch (its curves, or its tables' parts), never over curves.
+
+    ``x_k`` is ``x`` whole when it is ``None`` or ``shared`` (by default: when ``x`` is 1-D,
+    e.g. ``(N,)`` queries shared by the batch), else ``x``'s rows of the bucket along
+    ``dim``. The caller puts the parts back in the batch's order (``combine``).
+    """
+    if shared is None:
+        shared = x is None or x.ndim == 1
+    return [fn(item, x if shared or x is None else x.index_select(dim, rows))
+            for rows, item in buckets]
 
 
 def _is_ragged(value) -> bool:
@@ -72,8 +87,12 @@ def _check_packed(name: str, values, offsets, row_ndim: int) -> tuple[Tensor, Te
 class RaggedCurve(Curve):
     """A batch of ``B`` curves of one control-point family with different data sizes.
 
-    Made by a family's constructor given per-curve lists (``BezierSpline([c0, c1], degree=2)``,
-    ``Hermite([p0, p1], [v0, v1])``) or by ``Family.from_packed(values, offsets, ...)``;
+    Made by a family's classmethods: [`ragged`][torcharc.ControlPointCurve.ragged] given
+    per-curve lists (``BezierSpline.ragged([c0, c1], degree=2)``,
+    ``Hermite.ragged([p0, p1], [v0, v1])``) or
+    [`from_packed`][torcharc.ControlPointCurve.from_packed] given packed rows and offsets
+    (``BezierSpline.from_packed(values, offsets, degree=2)``); the family's constructor
+    itself always returns the family (a list of tensors there is a TypeError);
     every other argument (degree, ``alpha``…) is shared by the batch, and ``closed`` may
     also be a list of per-curve flags. It is a
     [`Curve`][torcharc.Curve] of batch shape ``(B,)``: arc length, tables, inversion,
@@ -151,16 +170,21 @@ class RaggedCurve(Curve):
         return getattr(family, "RAGGED", ())
 
     @classmethod
-    def from_call(cls, family: type, args: tuple, kwargs: dict) -> RaggedCurve | None:
-        """A ragged batch if the call ``family(*args, **kwargs)`` gives per-curve lists."""
+    def from_call(cls, family: type, args: tuple, kwargs: dict) -> RaggedCurve:
+        """The ragged batch of the call ``family.ragged(*args, **kwargs)``: the arguments of
+        ``family``'s constructor, with per-curve lists for its per-curve arguments."""
         spec = cls.per_curve_arguments(family)
         if not spec:
-            return None
+            raise TypeError(f"{family.__name__} does not take ragged batches")
         bound = inspect.signature(family.__init__).bind(None, *args, **kwargs)
         arguments = dict(bound.arguments)
         arguments.pop(next(iter(arguments)))                  # self
-        if not _is_ragged(arguments.get(spec[0][0])):
-            return None
+        first = arguments.get(spec[0][0])
+        if not _is_ragged(first):
+            raise TypeError(f"{spec[0][0]} of {family.__name__}.ragged(...) must be a list of "
+                            f"per-curve tensors (n_b, ...), got {type(first).__name__}; one "
+                            f"tensor (*batch, n, D) is a rectangular batch: "
+                            f"{family.__name__}(...)")
         packed = {}
         for name, ndim in spec:
             value = arguments.pop(name, None)
@@ -249,11 +273,7 @@ class RaggedCurve(Curve):
 
         ``x`` is passed whole when ``shared`` (e.g. ``(N,)`` targets) and else split by rows
         along ``dim``."""
-        parts = []
-        for rows, curve in self.buckets():
-            xk = x if (shared or x is None) else x.index_select(dim, rows)
-            parts.append(fn(curve, xk))
-        return self.combine(parts, dim)
+        return self.combine(over_buckets(self.buckets(), fn, x, dim=dim, shared=shared), dim)
 
     def curve(self, i: int) -> Curve:
         """Curve ``i`` of the batch alone, as its family (batch shape ``()``)."""
@@ -345,10 +365,7 @@ class RaggedCurve(Curve):
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
         # t is (N,) shared, or (..., B, N); results are (..., B, N, D).
-        parts = []
-        for rows, curve in self.buckets():
-            tk = t if t.ndim == 1 else t.index_select(-2, rows)
-            parts.append(curve.derivatives(tk, order))
+        parts = over_buckets(self.buckets(), lambda c, tk: c.derivatives(tk, order), t)
         return [self.combine([p[j] for p in parts], -3) for j in range(order + 1)]
 
     def extra_repr(self) -> str:

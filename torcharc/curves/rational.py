@@ -68,6 +68,7 @@ class RationalBezierSpline(ControlPointCurve):
 
     def __init__(self, control_points, weights, degree: int = 3, *, closed: bool = False,
                  learnable: bool = False) -> None:
+        control_points = self._one_batch("control_points", control_points)
         super().__init__()
         self._degree = check_positive_int("degree", degree)
         self._closed = check_bool("closed", closed)

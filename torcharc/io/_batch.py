@@ -88,5 +88,5 @@ def as_batch(curves: Sequence[CurveData]):
     flags = [c.closed for c in curves]
     closed = flags[0] if len(set(flags)) == 1 else flags
     if rational:
-        return RationalBezierSpline(points, [w for _, w in raised], degree, closed=closed)
-    return BezierSpline(points, degree, closed=closed)
+        return RationalBezierSpline.ragged(points, [w for _, w in raised], degree, closed=closed)
+    return BezierSpline.ragged(points, degree, closed=closed)
