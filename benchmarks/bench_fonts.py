@@ -8,7 +8,7 @@ times only the sampling of every contour at 64 points equally spaced in arc leng
 (``u = k/63``):
 
 - ``ragged table`` / ``ragged newton``: one call, ``sample_constant_speed(batch, 64)`` on
-  the ragged batch ``BezierSpline([ctrl_0, ctrl_1, ...], degree=2, closed=True)``, with the
+  the ragged batch ``BezierSpline.ragged([ctrl_0, ctrl_1, ...], degree=2, closed=True)``, with the
   default table or Newton method (default accuracy);
 - ``python loop``: ``sample_constant_speed`` on each contour alone, timed on an evenly
   spread subset of ``--loop-contours`` contours and extrapolated to the whole font;
@@ -321,7 +321,8 @@ def main(argv=None) -> list[dict]:
     sizes = np.array([d.num_segments for d in data])
     M = int(sizes.max())
     start = time.perf_counter()
-    curve = torcharc.BezierSpline([d.control_points for d in data], degree=2, closed=True)
+    curve = torcharc.BezierSpline.ragged([d.control_points for d in data], degree=2,
+                                         closed=True)
     build_s = time.perf_counter() - start
     chars = len(text) - text.count("\n")
     print(f"font: {font_path().name}, {chars} characters, {total} contours "
