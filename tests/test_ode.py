@@ -11,8 +11,13 @@ import math
 import signal
 
 import mpmath
+import numpy as np
 import pytest
 import torch
+from conftest import examples
+from hypothesis import given
+from hypothesis import strategies as st
+from test_properties import FAMILIES, _well_conditioned, cases, spacing_errors
 
 import torcharc
 from torcharc import methods
@@ -469,3 +474,36 @@ def test_torchdiffeq_shared_grid_needs_shared_targets():
     # the torcharc backend reads per-curve targets from the same dense output
     t = torcharc.invert(curve, u, normalized=True, method="ode", grid="shared")
     assert spacing(curve, t, u) <= 1e-7
+
+
+# ---------------------------------------------------------------------------- the promise
+#: The default ODE inversion's promised spacing error ``max |s_ref(t(u)) - u·L| / L`` per
+#: dtype, as stated in methods.ODE's docstring.
+ODE_PROMISE = {torch.float64: 1e-9, torch.float32: 1e-5}
+
+
+def test_promise_is_the_documented_one():
+    doc = " ".join(methods.ODE.__doc__.split())
+    assert "spacing error at most 1e-9·L (float64) and 1e-5·L (float32)" in doc
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@examples(2)
+@given(data=st.data(), dtype=st.sampled_from([torch.float64, torch.float32]))
+def test_default_inversion_keeps_its_promise(family, data, dtype):
+    """On fuzzed curves of every family, the default ODE inversion keeps its promise against
+    the independent reference of tests/reference.py (mpmath-checked)."""
+    case = data.draw(cases(families=(family,), max_batch=2))
+    u = torch.linspace(0.0, 1.0, 257, dtype=F64)
+    curve = case.curve(dtype)
+    with torch.no_grad(), time_limit(120):
+        t = torcharc.invert(curve, u.to(dtype), normalized=True, method="ode")
+    assert t.dtype == dtype
+    rows = case.flat(t.double())
+    assert (np.diff(rows, axis=-1) >= 0).all() and (rows[:, [0, -1]] == [0, 1]).all()
+    err = spacing_errors(case, t.double(), u.numpy(), dtype)
+    if dtype == torch.float32:          # the promise holds where rounding leaves a curve
+        err = err[_well_conditioned(case, case.references(dtype))]
+    err = err[~np.isnan(err)]
+    worst = float(err.max()) if err.size else 0.0
+    assert worst <= ODE_PROMISE[dtype], (family, str(dtype), worst)

@@ -263,12 +263,53 @@ class DenseSolution:
             out = out * x + c[j]
         return out.reshape(tau.shape).to(self.dtype)
 
+    def ends(self) -> Tensor:
+        """The solution at the end of every attempted step, ``(*S, I)`` (a rejected step's
+        is its start)."""
+        if self.lo is None:
+            raise ValueError("this solution was computed without dense=True")
+        return torch.where(self.hi > self.lo, self.coef.sum(0), self.coef[0])
 
-def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOptions, *,
+    def crossing(self, value: Tensor, pos: Tensor, iterations: int = 12) -> Tensor:
+        """The pseudo-time at which step ``pos`` reaches ``value``, for an increasing
+        solution: a root of the step's quartic on the step, by Newton's method kept inside a
+        bracket (bisection where a Newton step leaves it).
+
+        ``pos`` indexes the flattened ``(*S, I)`` steps; ``value`` has its shape (state
+        units). A value outside the step's range gives the nearer end.
+        """
+        if self.lo is None:
+            raise ValueError("this solution was computed without dense=True")
+        flat = pos.reshape(-1)
+        lo = self.lo.reshape(-1).index_select(0, flat)
+        hi = self.hi.reshape(-1).index_select(0, flat)
+        c = self.coef.reshape(5, -1).index_select(1, flat)
+        v = value.reshape(-1).to(c.dtype)
+        q0, q1 = c[0], c.sum(0)
+        rise = q1 - q0
+        x = torch.where(rise > 0, (v - q0) / torch.where(rise > 0, rise, 1.0), 0.0)
+        x = x.clamp(0.0, 1.0)
+        left, right = torch.zeros_like(x), torch.ones_like(x)
+        d1, d2, d3, d4 = c[1], 2 * c[2], 3 * c[3], 4 * c[4]
+        for _ in range(iterations):
+            f = (((c[4] * x + c[3]) * x + c[2]) * x + c[1]) * x + c[0] - v
+            df = ((d4 * x + d3) * x + d2) * x + d1
+            below = f < 0
+            left = torch.where(below, x, left)
+            right = torch.where(below, right, x)
+            step = x - f / df
+            ok = (step >= left) & (step <= right)
+            x = torch.where(ok, step, 0.5 * (left + right))
+        tau = lo + x * (hi - lo)
+        return tau.reshape(pos.shape).to(self.dtype)
+
+
+def integrate(func: Callable[[Tensor, Tensor], Tensor] | None, y0: Tensor, opts: ODEOptions, *,
               dense: bool = False, label: Callable[[tuple[int, ...]], str] | None = None,
               bounds: tuple[float, float] | None = None,
               min_step: Tensor | None = None,
               floor: Tensor | Callable[..., Tensor] | None = None,
+              rate: Callable[[Tensor], Tensor] | None = None,
               ) -> DenseSolution:
     """Solve ``dy/dτ = func(τ, y)`` from ``τ = 0`` to ``1`` for every element of ``y0`` at once.
 
@@ -279,7 +320,8 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
     by the implicit-function theorem. A float32 state is carried in float64.
 
     Args:
-        func: the right-hand side, ``(τ, y) -> dy/dτ``, all of the state's shape.
+        func: the right-hand side, ``(τ, y) -> dy/dτ``, all of the state's shape (``None``
+            when ``rate`` is given).
         y0: the initial state ``(*S,)``.
         opts: tolerances and ``max_steps`` (attempted steps per element).
         dense: keep every step's quartic interpolant (``DenseSolution.__call__``).
@@ -302,6 +344,9 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
             derivatives ``k`` (stage ``i`` at ``τ + c_i h``, the last at the step's end)
             and its increment ``dy``, for a floor that depends on the step (one that
             scales with the step lets the floors of a solve add up to a fixed amount).
+        rate: a right-hand side of ``τ`` alone (a quadrature, ``dy/dτ = f(τ)``), called on
+            the stage times of a step all at once: ``(*S, 5) -> (*S, 5)``. Its stages do not
+            wait for each other, so a step costs one evaluation, not six.
 
     Returns:
         A [DenseSolution][torcharc._odeint.DenseSolution]; ``y1`` is in ``y0``'s dtype.
@@ -312,6 +357,8 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
     """
     rtol, atol = opts.tolerances(y0.dtype)
     dtype = y0.dtype
+    if rate is not None:
+        return _quadrature(rate, y0, opts, dense, label, min_step, floor)
     with torch.no_grad():
         y = y0.detach().to(torch.float64)
         if isinstance(floor, Tensor):
@@ -357,14 +404,9 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
             last = last | (tau + h >= 1)
             tau_new = torch.where(last, one, tau + h)
             if dense:
-                y_mid = _combine(y, h, _MID, k)
-                e0, d = y, h * f0
-                a = 2 * h * (k[6] - f0) - 8 * (y_new + y) + 16 * y_mid
-                b = h * (5 * f0 - 3 * k[6]) + 18 * y + 14 * y_new - 32 * y_mid
-                c = h * (k[6] - 4 * f0) - 11 * y - 5 * y_new + 16 * y_mid
                 los.append(tau)
                 his.append(torch.where(accept, tau_new, tau))
-                coefs.append(torch.stack([e0, d, c, b, a]))
+                coefs.append(_dense_coefficients(y, y_new, h, k))
             tau = torch.where(accept, tau_new, tau)
             y = torch.where(accept, y_new, y)
             f0 = torch.where(accept, k[6], f0)
@@ -385,6 +427,91 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor], y0: Tensor, opts: ODEOpt
     lo = torch.stack(los, -1)
     hi = torch.stack(his, -1)
     coef = torch.stack(coefs, -1)
+    return DenseSolution(y.to(dtype), steps, lo, hi, coef, dtype)
+
+
+def _dense_coefficients(y: Tensor, y_new: Tensor, h: Tensor, k: list[Tensor]) -> Tensor:
+    """The quartic of every step, ``(5, *shape)``: Dormand–Prince's dense output (its
+    midpoint value and the end derivatives), in powers of the step's fraction."""
+    f0, f1 = k[0], k[6]
+    y_mid = _combine(y, h, _MID, k)
+    a = 2 * h * (f1 - f0) - 8 * (y_new + y) + 16 * y_mid
+    b = h * (5 * f0 - 3 * f1) + 18 * y + 14 * y_new - 32 * y_mid
+    c = h * (f1 - 4 * f0) - 11 * y - 5 * y_new + 16 * y_mid
+    return torch.stack([y, h * f0, c, b, a])
+
+
+def _quadrature(rate: Callable[[Tensor], Tensor], y0: Tensor, opts: ODEOptions, dense: bool,
+                label, min_step: Tensor | None, floor) -> DenseSolution:
+    """[integrate][torcharc._odeint.integrate] for a right-hand side of ``τ`` alone.
+
+    The same steps, error test and controller, with what that allows: a step's stages in one
+    call of ``rate`` (stages 5 and 6 coincide), finished elements held by a zero step
+    (``τ = 1`` leaves no room) instead of masks, and the dense output made once from the
+    recorded stages after the loop.
+    """
+    rtol, atol = opts.tolerances(y0.dtype)
+    dtype = y0.dtype
+    with torch.no_grad():
+        y = y0.detach().to(torch.float64)
+        device = y.device
+        stage_times = torch.tensor(_C[1:6], dtype=torch.float64, device=device)
+        weights = torch.tensor(_A[6][1:6], dtype=torch.float64, device=device)
+        errors = torch.tensor(_E[1:5] + (_E[5] + _E[6],), dtype=torch.float64, device=device)
+        if isinstance(floor, Tensor):
+            floor = floor.detach().to(torch.float64).expand_as(y)
+        if min_step is not None:
+            min_step = min_step.detach().to(torch.float64).expand_as(y)
+        tau = torch.zeros_like(y)
+        h = torch.full_like(y, 1e-2)
+        steps = torch.zeros(y.shape, dtype=torch.int64, device=device)
+        f0 = rate(tau.unsqueeze(-1)).squeeze(-1).to(torch.float64)
+        record = []
+        iteration = 0
+        while True:
+            alive = tau < 1
+            if not bool(alive.any()):
+                break
+            if iteration >= opts.max_steps:
+                _fail(alive, steps, tau, opts, rtol, label)
+            rest = 1 - tau
+            last = h >= rest
+            h = torch.where(last, rest, h)                      # 0 once an element is done
+            fs = rate(tau.unsqueeze(-1) + h.unsqueeze(-1) * stage_times).to(torch.float64)
+            y_new = y + h * (fs @ weights + _A[6][0] * f0)
+            err = h * (fs @ errors + _E[0] * f0)
+            scale = atol + rtol * torch.maximum(y.abs(), y_new.abs())
+            if floor is not None:
+                k = [f0, *fs.unbind(-1), fs[..., 4]] if callable(floor) else None
+                scale = torch.maximum(scale, floor(tau, h, k, y_new - y) if callable(floor)
+                                      else floor)
+            ratio = err.abs() / scale
+            finite = torch.isfinite(y_new)
+            small_enough = ratio <= 1
+            if min_step is not None:
+                small_enough = small_enough | (h <= min_step)
+            accept = small_enough & finite
+            tau_new = torch.where(last, 1.0, (tau + h).clamp_max(1.0))
+            if dense:
+                record.append((tau, torch.where(accept, tau_new, tau), y, y_new, h, f0, fs))
+            tau = torch.where(accept, tau_new, tau)
+            y = torch.where(accept, y_new, y)
+            f0 = torch.where(accept, fs[..., 4], f0)
+            steps = steps + alive
+            factor = (_SAFETY * ratio.pow(-0.2)).nan_to_num(nan=_SHRINK).clamp(_SHRINK, _GROW)
+            factor = torch.where(accept, factor, factor.clamp_max(1.0))
+            h = h * factor
+            if min_step is not None:
+                h = torch.where(finite, torch.maximum(h, min_step), h)
+            iteration += 1
+            stuck = (tau + h == tau) & (tau < 1)
+            if bool(stuck.any()):
+                _fail(stuck, steps, tau, opts, rtol, label)
+    if not dense:
+        return DenseSolution(y.to(dtype), steps)
+    lo, hi, ys, ys_new, hs, f0s, fss = (torch.stack(z, -1) for z in zip(*record, strict=True))
+    k = [f0s, *fss.unbind(-2), fss[..., 4, :]]
+    coef = _dense_coefficients(ys, ys_new, hs, k)
     return DenseSolution(y.to(dtype), steps, lo, hi, coef, dtype)
 
 

@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from .._math import safe_norm
-from .._odeint import ODEOptions, curve_name, integrate, solve
+from .._odeint import DenseSolution, ODEOptions, curve_name, integrate, solve
 from .gauss import interval_lengths
 from .quadrature import adaptive_intervals, lost, resolution
 
@@ -66,8 +66,16 @@ class _SpeedAlongSegments(nn.Module):
         self.lo, self.hi = strictly_inside(start, start + width)
 
     def forward(self, sigma: Tensor, y: Tensor) -> Tensor:
-        t = torch.minimum(torch.maximum(self.start + sigma * self.width, self.lo), self.hi)
-        return self.width * safe_norm(self.curve.velocity(t)) / self.scale
+        return self.rate(sigma.unsqueeze(-1)).squeeze(-1)
+
+    def rate(self, sigma: Tensor) -> Tensor:
+        """The right-hand side at pseudo-times ``(*batch, M, n)`` (``n`` per segment), in one
+        evaluation of the curve."""
+        t = self.start.unsqueeze(-1) + sigma * self.width.unsqueeze(-1)
+        t = torch.minimum(torch.maximum(t, self.lo.unsqueeze(-1)), self.hi.unsqueeze(-1))
+        lead, (m, n) = t.shape[:-2], t.shape[-2:]
+        v = safe_norm(self.curve.velocity(t.reshape(*lead, m * n))).reshape(t.shape)
+        return v * (self.width / self.scale).unsqueeze(-1)
 
 
 def rounding(curve, edges: Tensor) -> tuple[Tensor, Tensor]:
@@ -157,25 +165,13 @@ def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions,
     rounding noise, near a zero of the speed or on a segment only a few resolutions long,
     cost a few steps instead of the step budget. A lost curve's steps all pass.
     """
+    if opts.resolved_backend == "torcharc":
+        sol, scale = ode_segment_solution(curve, start, width, opts, pieces, rounded)
+        return sol.y1 * scale
     start = start.detach()
-    scale, vmax = segment_scale(curve, start, width.detach())
+    scale, _ = segment_scale(curve, start, width.detach())
     func = _SpeedAlongSegments(curve, start, width.detach(), scale)
     y0 = torch.zeros_like(start)
-    if opts.resolved_backend == "torcharc":
-        label = _label(start.shape[-1] if pieces is None else pieces)
-        floor = None
-        if rounded is not None:
-            res, gone = rounded
-            # Per unit of pseudo-time (σ ∈ [0, 1] spans the segment), in state units.
-            per_step = torch.where(gone, math.inf, noise_floor(curve, res, width, vmax)
-                                   * width.detach() / scale).to(torch.float64)
-
-            def floor(tau, h, k, dy):
-                return h * per_step
-
-        return integrate(func, y0, opts, label=label,
-                         min_step=resolution_step(start, start + width.detach()),
-                         floor=floor).y1 * scale
     grid = torch.tensor([0.0, 1.0], dtype=start.dtype, device=start.device)
     y1 = solve(func, y0, grid, opts, adjoint_params=curve_tensors(curve))[-1] * scale
     if width.requires_grad and torch.is_grad_enabled():
@@ -183,6 +179,34 @@ def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions,
             v_end = safe_norm(curve.velocity(start + width))
         y1 = y1 + (width - width.detach()) * v_end
     return y1
+
+
+def ode_segment_solution(curve, start: Tensor, width: Tensor, opts: ODEOptions,
+                         pieces: int | None = None,
+                         rounded: tuple[Tensor, Tensor] | None = None, *,
+                         dense: bool = False) -> tuple[DenseSolution, Tensor]:
+    """The ``"torcharc"`` solve of `ode_segment_lengths`, without gradient: its solution
+    (``dense``: with every step's interpolant of ``s`` along the segment) in state units,
+    and the units, ``(*batch, M)``; ``s`` along segment ``m`` is ``scale_m · y_m(σ)`` at
+    ``t = start_m + σ·width_m``."""
+    start, width = start.detach(), width.detach()
+    scale, vmax = segment_scale(curve, start, width)
+    func = _SpeedAlongSegments(curve, start, width, scale)
+    label = _label(start.shape[-1] if pieces is None else pieces)
+    floor = None
+    if rounded is not None:
+        res, gone = rounded
+        # Per unit of pseudo-time (σ ∈ [0, 1] spans the segment), in state units.
+        per_step = torch.where(gone, math.inf, noise_floor(curve, res, width, vmax)
+                               * width / scale).to(torch.float64)
+
+        def floor(tau, h, k, dy):
+            return h * per_step
+
+    sol = integrate(None, torch.zeros_like(start), opts, dense=dense, label=label,
+                    min_step=resolution_step(start, start + width), floor=floor,
+                    rate=func.rate)
+    return sol, scale
 
 
 def _needs_grad(curve, edges: Tensor, t: Tensor | None) -> bool:

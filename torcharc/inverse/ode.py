@@ -8,22 +8,25 @@ or a kink, no memory for the solver's steps), and costs one quadrature of the cu
 
 Layouts with the ``"torcharc"`` backend (a step size per state element):
 
-- ``"shared"``: every smooth piece ``[a_j, b_j]`` of every curve is solved twice, from each
-  end towards its middle in arc length (half length ``H_j``), in the time ``w ∈ [0, 1]``
-  with ``s = H_j w²``: ``dx/dw = 2 w H_j / (‖P'(t)‖ (b_j - a_j))``, ``t = a_j + x (b_j - a_j)``
-  (or ``b_j - …``). A piece edge may be a cusp (``‖P'‖ ~ |t - a|``, ``t - a ~ √s``), which
-  ``w`` makes regular, and the solver never steps across a joint. Every target, shared
-  ``(N,)`` or per curve ``(*batch, N)``, is read from the dense output of its half: state
-  ``2·B·P`` elements, whatever ``N``.
-- ``"per_query"``: each target gets its own state, solved the same way from the nearer end
-  of its piece (state ``B·N``; no interpolation).
+- ``"shared"`` (and ``"auto"``): one solve of ``ds/dσ = (b_j - a_j) ‖P'(t)‖`` along every
+  smooth piece ``[a_j, b_j]`` of every curve (``t = a_j + σ (b_j - a_j)``; state ``B·P``
+  elements, whatever ``N``), which gives the lengths and, from the solver's dense output,
+  ``s`` along each step. Its right-hand side depends on ``σ`` alone, so a step's stages
+  are one evaluation of the curve. Every target, shared ``(N,)`` or per curve
+  ``(*batch, N)``, is found in the sorted step ends and solved for on its step's quartic
+  (the inverse of the solution, exact up to the solve's own error in ``s``). The solver
+  never steps across a joint; a cusp inside a piece costs a few rejected steps.
+- ``"per_query"``: each target gets its own state, a solve of ``dt/ds = 1/‖P'‖`` from the
+  nearer end of its piece over an arc length ``H`` in the time ``w ∈ [0, 1]`` with
+  ``s = H w²`` (``dx/dw = 2 w H / (‖P'(t)‖ (b_j - a_j))``, ``t = a_j + x (b_j - a_j)``, or
+  from ``b_j``), which makes a cusp at the piece's end regular (state ``B·N``; no
+  interpolation).
 
 Rounding noise (``"torcharc"``): each step's error test has an absolute floor, what the
 rounding of the speed makes of the step (`_HalfRate.error_floor`; over a piece the floors
 add up to a length below the rounding of its length and coordinates); the speed floor is at
 least ``res / width`` (slower speeds cover less than the resolution ``res`` over the
-piece); a piece no longer than ``res`` is crossed evenly; the two halves of a piece are
-made to meet at one point, so ``t`` stays monotone; and a curve lost in rounding (see
+piece); a piece no longer than ``res`` is crossed evenly; and a curve lost in rounding (see
 [lost][torcharc.arclength.quadrature.lost]) answers ``t = u``, as one of length 0 does.
 
 With the ``"torchdiffeq"`` backend (one step size for the whole state): ``"per_query"`` as
@@ -46,6 +49,7 @@ from .._queries import expand_shared
 from ..arclength.ode import (
     noise_floor,
     ode_piece_lengths,
+    ode_segment_solution,
     resolution_step,
     rounding,
     segment_scale,
@@ -161,14 +165,12 @@ def piece_lengths(curve, edges: Tensor, config,
 
 
 def _choose_grid(config, opts, count: int, shared: bool, pieces: int) -> str:
-    grid = config.grid
-    if grid not in GRIDS:
-        raise ValueError(f"unknown grid {grid!r}; valid choices are {list(GRIDS)}")
+    grid = config.grid                      # checked by the config (methods.ODE)
     own = opts.resolved_backend == "torcharc"
     if grid == "auto":
+        if own:                             # one solve of the pieces, whatever the targets
+            return "shared"
         many = count > SHARED_GRID_MIN_TARGETS
-        if own:
-            return "shared" if many else "per_query"
         return "shared" if shared and many and pieces == 1 else "per_query"
     if grid == "shared" and not own and not shared:
         raise ValueError("grid='shared' with backend='torchdiffeq' needs targets of shape (N,) "
@@ -211,12 +213,18 @@ def ode_invert(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool, con
     own = opts.resolved_backend == "torcharc"
     with torch.no_grad():
         res, gone = rounding(curve, edges)                              # (*batch, 1)
-        lengths = piece_lengths(curve, edges, config, (res, gone) if own else None)
+        if own and grid == "shared":
+            sol, scale = ode_segment_solution(curve, edges[..., :-1], edges.diff(dim=-1),
+                                              opts, rounded=(res, gone), dense=True)
+            lengths = sol.y1 * scale
+        else:
+            lengths = piece_lengths(curve, edges, config, (res, gone) if own else None)
         L = lengths.sum(-1, keepdim=True)
         target = distances(xs.detach(), L, normalized, wrap and curve.closed)
-        if own:
-            t = _own_invert(curve, target, edges, lengths, res, gone, config,
-                            dense=grid == "shared")
+        if own and grid == "shared":
+            t = _invert_lengths(target, edges, lengths, sol, scale, res, gone)
+        elif own:
+            t = _own_invert(curve, target, edges, lengths, res, gone, config)
         elif grid == "shared" and not (wrap and curve.closed):
             x_d = x.detach()
             t = _torchdiffeq_shared(curve, x_d.clamp(0.0, 1.0) if normalized
@@ -247,10 +255,41 @@ def _lost_in_rounding(t: Tensor, x: Tensor, target: Tensor, L: Tensor, gone: Ten
     return torch.where(gone, u, t)
 
 
+def _invert_lengths(target: Tensor, edges: Tensor, lengths: Tensor, sol, scale: Tensor,
+                    res: Tensor, gone: Tensor) -> Tensor:
+    """The torcharc backend's shared layout: ``t`` where the solve of ``ds/dt`` along the
+    pieces (its dense output) reaches each target.
+
+    The ends of the solve's steps, in arc length from the curve's start, are one sorted
+    sequence per curve ``(*batch, P·I)``: a search finds each target's step, and the step's
+    quartic is solved for it (`DenseSolution.crossing`). A piece no longer than the
+    resolution ``res``, and every piece of a curve lost in rounding (``gone``), is crossed
+    evenly (``t`` linear in ``s``: its speeds are rounding noise)."""
+    lo, width = edges[..., :-1], edges.diff(dim=-1)
+    pieces = lo.shape[-1]
+    start_s = torch.cumsum(lengths, -1) - lengths
+    ends = sol.ends()                                              # (*batch, P, I)
+    steps = ends.shape[-1]
+    keys = (start_s.unsqueeze(-1) + scale.unsqueeze(-1) * ends.to(scale.dtype))
+    keys = keys.flatten(-2).cummax(-1).values.contiguous()         # (*batch, P·I)
+    pos = torch.searchsorted(keys, target.contiguous()).clamp_max(pieces * steps - 1)
+    j = torch.div(pos, steps, rounding_mode="floor")
+    rows = torch.arange(keys.numel() // keys.shape[-1], device=pos.device)
+    flat = rows.reshape(*keys.shape[:-1], 1) * (pieces * steps) + pos
+    local = target - torch.gather(start_s, -1, j)
+    sigma = sol.crossing(local / torch.gather(scale, -1, j), flat)
+    piece_len = torch.gather(lengths, -1, j)
+    chord = torch.gather(lengths <= res, -1, j) | gone
+    even = torch.where(piece_len > 0, local / torch.where(piece_len > 0, piece_len, 1.0), 0.0)
+    sigma = torch.where(chord, even, sigma).clamp(0.0, 1.0)
+    a, w = torch.gather(lo, -1, j), torch.gather(width, -1, j)
+    return torch.minimum(a + sigma * w, a + w)
+
+
 def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, res: Tensor,
-                gone: Tensor, config, dense: bool) -> Tensor:
-    """The torcharc backend: solves from the piece ends (``dense``: two per piece, targets
-    from the dense output; else one per target from the nearer end).
+                gone: Tensor, config) -> Tensor:
+    """The torcharc backend's per-query layout: one solve per target from the nearer end
+    of its piece.
 
     Error control in ``x`` (the fraction of the piece's width) has an absolute floor of
     ``res / length``: an error in ``x`` moves ``s`` by about ``length`` times it, and errors
@@ -258,7 +297,6 @@ def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, res: Tens
     than ``res``, and every piece of a curve lost in rounding (``gone``, ``(*batch, 1)``), is
     crossed evenly (``t`` linear in ``s``, its speeds being rounding noise)."""
     lo, hi = edges[..., :-1], edges[..., 1:]
-    pieces = lo.shape[-1]
     start_s = torch.cumsum(lengths, -1) - lengths
     j = torch.searchsorted(start_s[..., 1:].contiguous(), target.contiguous(), right=True)
     width = hi - lo
@@ -276,36 +314,16 @@ def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, res: Tens
     behind = torch.gather(start_s + lengths, -1, j) - target
     forward = ahead <= torch.gather(half, -1, j)
     opts = config.ode_options()
-    if dense:
-        one = torch.ones_like(lo)
-        func = _HalfRate(curve, torch.cat([lo, hi], -1), torch.cat([one, -one], -1),
-                         torch.cat([width, width], -1), torch.cat([half, half], -1),
-                         torch.cat([floor, floor], -1), torch.cat([lo, lo], -1),
-                         torch.cat([hi, hi], -1), torch.cat([mean, mean], -1),
-                         torch.cat([chord, chord], -1), torch.cat([noise, noise], -1))
-        sol = integrate(func, torch.zeros_like(func.start), opts, dense=True,
-                        label=_label(curve, pieces), bounds=(0.0, 1.0),
-                        min_step=resolution_step(func.lo, func.hi), floor=func.error_floor)
-        h = torch.gather(half, -1, j)
-        dist = torch.where(forward, ahead, behind).clamp_min(0.0)
-        w = torch.where(h > 0, (dist / torch.where(h > 0, h, 1.0)).clamp(0.0, 1.0).sqrt(), 0.0)
-        x = sol(w, torch.where(forward, j, j + pieces))
-        # The two halves meet at one point: each ends where the other does (x_f + x_b = 1 to
-        # the tolerance), so t stays monotone across a piece's middle whatever the error.
-        meet = (0.5 * (1.0 + sol.y1[..., :pieces] - sol.y1[..., pieces:])).clamp(0.0, 1.0)
-        meet = torch.gather(meet, -1, j)
-        x = torch.where(forward, torch.minimum(x, meet), torch.minimum(x, 1.0 - meet))
-    else:
-        dist = torch.where(forward, ahead, behind).clamp_min(0.0)
-        start = torch.where(forward, torch.gather(lo, -1, j), torch.gather(hi, -1, j))
-        sign = torch.where(forward, 1.0, -1.0).to(target.dtype)
-        func = _HalfRate(curve, start, sign, torch.gather(width, -1, j), dist,
-                         torch.gather(floor, -1, j), torch.gather(lo, -1, j),
-                         torch.gather(hi, -1, j), torch.gather(mean, -1, j),
-                         torch.gather(chord, -1, j), torch.gather(noise, -1, j))
-        x = integrate(func, torch.zeros_like(target), opts, label=_label(curve, None),
-                      bounds=(0.0, 1.0), min_step=resolution_step(func.lo, func.hi),
-                      floor=func.error_floor).y1
+    dist = torch.where(forward, ahead, behind).clamp_min(0.0)
+    start = torch.where(forward, torch.gather(lo, -1, j), torch.gather(hi, -1, j))
+    sign = torch.where(forward, 1.0, -1.0).to(target.dtype)
+    func = _HalfRate(curve, start, sign, torch.gather(width, -1, j), dist,
+                     torch.gather(floor, -1, j), torch.gather(lo, -1, j),
+                     torch.gather(hi, -1, j), torch.gather(mean, -1, j),
+                     torch.gather(chord, -1, j), torch.gather(noise, -1, j))
+    x = integrate(func, torch.zeros_like(target), opts, label=_label(curve, None),
+                  bounds=(0.0, 1.0), min_step=resolution_step(func.lo, func.hi),
+                  floor=func.error_floor).y1
     a, b = torch.gather(lo, -1, j), torch.gather(hi, -1, j)
     wj = b - a
     t = torch.where(forward, a + x.clamp(0.0, 1.0) * wj, b - x.clamp(0.0, 1.0) * wj)
