@@ -1,9 +1,20 @@
-"""Gradients of an inversion by the implicit-function theorem.
+"""Gradients of an inversion by the implicit-function theorem, to second order.
 
-If ``t*`` solves ``s(t*; θ) = s*``, then ``∂t*/∂s* = 1/‖P'(t*)‖`` and
+If ``t*`` solves ``F(t*; θ) = s(t*; θ) - s* = 0``, then ``∂t*/∂s* = 1/‖P'(t*)‖`` and
 ``∂t*/∂θ = -(∂s(t*; θ)/∂θ) / ‖P'(t*)‖``. The solve itself runs on detached values; here the
 result is re-attached through one differentiable evaluation of the residual, so the
 backward pass costs one local integral instead of unrolling the iterations.
+
+The attached expression is itself differentiable, so double backward (Hessians,
+Hessian-vector products, gradient penalties) gives the implicit function's second
+derivatives too. With ``r = s* - s(t*; θ)`` (zero in value, not in its derivatives),
+``v = ‖P'(t*; θ)‖`` and ``v_t = ∂v/∂t = P'·P''/v`` at the detached ``t*``,
+
+``t = t* + q - (v_t / 2v) q²``, ``q = r / v``,
+
+has ``t' = r'/v`` and ``t'' = r''/v - 2 r' v'/v² - v_t r'²/v³``: the first and second
+derivatives of ``t(θ, s*)`` from differentiating ``F(t(θ), θ) = 0`` twice (derivatives of
+third and higher order are not those of the implicit function).
 """
 
 from __future__ import annotations
@@ -17,23 +28,66 @@ from .._math import safe_norm
 Tensor = torch.Tensor
 
 
+class _Step(torch.autograd.Function):
+    """``q = r / v`` for a residual ``r`` that is exactly 0 in value (``r - r.detach()``).
+
+    Its gradient in ``v``, ``-r/v² · grad``, is then exactly 0 whenever this backward runs;
+    only its derivative (the ``-2 r' v'/v²`` of ``t''``) is not. So the gradient in ``v`` is
+    formed only in a differentiable backward (``create_graph=True``), and a first-order
+    backward never visits the speed's graph.
+    """
+
+    @staticmethod
+    def forward(r: Tensor, v: Tensor) -> Tensor:
+        return r / v
+
+    @staticmethod
+    def setup_context(ctx, inputs, output) -> None:
+        ctx.save_for_backward(*inputs)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        r, v = ctx.saved_tensors
+        grad_r = grad / v
+        grad_v = None
+        if ctx.needs_input_grad[1] and torch.is_grad_enabled():
+            grad_v = -(r * grad_r) / v
+        return grad_r, grad_v
+
+
 def attach_implicit_gradient(curve, t_star: Tensor, s_target: Tensor,
                              s_of_t: Callable[[Tensor], Tensor], speed_floor: Tensor) -> Tensor:
-    """Return ``t_star`` (same values) carrying the implicit-function-theorem gradient.
+    """Return ``t_star`` (same values) carrying the implicit function's first and second
+    derivatives in the curve's tensors and in ``s_target``.
 
     Args:
+        curve: the curve.
         t_star: detached solution ``(*batch, N)``.
         s_target: the targets ``s*`` ``(*batch, N)`` (may require grad).
         s_of_t: differentiable ``t -> s(t; θ)`` (the same relation the solve satisfied).
-        speed_floor: lower bound for ``‖P'(t*)‖`` ``(*batch, 1)`` (cusps give finite slopes).
+        speed_floor: lower bound for ``‖P'(t*)‖`` ``(*batch, 1)`` (cusps give finite slopes;
+            where the speed is below it, the speed's own derivatives are not taken).
+
+    Returns:
+        ``t`` ``(*batch, N)``, equal to ``t_star``; see the module for the expression
+            attached.
     """
     if not torch.is_grad_enabled():
         return t_star
     s_theta = s_of_t(t_star)
     if not (s_theta.requires_grad or s_target.requires_grad):
         return t_star
+    _, d1, d2 = curve.derivatives(t_star, 2)
     with torch.no_grad():
-        v = safe_norm(curve.velocity(t_star))
-        v = torch.maximum(v, speed_floor.expand_as(v))
+        floor = speed_floor.expand(d1.shape[:-1])
+        speed = safe_norm(d1.detach())
+        slow = speed <= floor
+        # v_t / 2v, the curvature of t(s) at t*: finite (the speed is at least the floor),
+        # and 0 where the floor holds (there v is a constant).
+        v = torch.maximum(speed, floor)
+        bend = ((d1 / v.unsqueeze(-1)) * d2).sum(-1) / (2 * v)
+        bend = bend.masked_fill_(slow | ~torch.isfinite(bend), 0.0)
+    v = torch.where(slow, floor, safe_norm(d1)) if d1.requires_grad else v
     residual = s_target - s_theta
-    return t_star + (residual - residual.detach()) / v
+    q = _Step.apply(residual - residual.detach(), v)
+    return t_star + (q - bend * (q * q))
