@@ -1,0 +1,155 @@
+"""Points spread evenly over a whole collection of curves: one spacing for all of them.
+
+``sample_collection(curves, n)`` shares ``n`` points among the curves of a batch by their
+lengths, so a long contour gets many points and a short one few, at (nearly) the same
+distance apart everywhere: 200 dots along the outlines of a word, say. A curve whose end
+point is its start point (a closed contour) does not get a dot at its end on top of the
+one at its start.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from . import methods as M
+from ._precision import guarded
+from ._queries import check_curve
+from ._validation import check_positive_int
+from .curves.base import Curve
+from .curves.float32 import in_float32
+from .inverse.api import invert
+from .reparam import PackedSamples
+
+Tensor = torch.Tensor
+
+__all__ = ["sample_collection"]
+
+
+def sample_collection(curve: Curve, n: int, *, closed=None, method="table", table=None,
+                      **options) -> PackedSamples:
+    """``n`` points spread over all the curves of a batch at one spacing, packed.
+
+    The curves share ``h = (Σ_b L_b) / (number of intervals)``: curve ``b`` gets ``k_b``
+    intervals, ``k_b ≈ L_b / h`` (largest remainders, so the counts add up exactly), and
+    its points at ``s = j · L_b / k_b``. An open curve gets ``k_b + 1`` points, its two
+    ends included; a closed one ``k_b`` (its end point, which repeats its start, is
+    dropped), so the closing gap is a spacing like the others. Every curve gets at least
+    one interval. Spacings then differ between curves only by the rounding of ``k_b``
+    (at most a factor ``1 ± 1/k_b`` from ``h``), and within a curve by the inversion's
+    accuracy.
+
+    Curves are taken in the order of the batch (row-major for several batch dimensions);
+    a ragged batch ([`RaggedCurve`][torcharc.RaggedCurve]) and a single curve (one curve
+    of the collection) work too.
+
+    Args:
+        curve: any [`Curve`][torcharc.Curve], usually a batch (a font's contours, an SVG's
+            subpaths).
+        n: the total number of points, at least the number of curves plus the number of
+            open ones.
+        closed: which curves are closed: ``None`` (default) for each curve whose end point
+            is its start point (to ``1024·eps`` of its length and position; curves built
+            ``closed=True`` always), or a bool for all, or a sequence or tensor of
+            ``(*batch,)`` bools.
+        method, table, **options: the inversion, as [`invert`][torcharc.invert].
+
+    Returns:
+        [`PackedSamples`][torcharc.PackedSamples] ``(points, t, offsets)``: curve ``b``'s
+            points are rows ``offsets[b]:offsets[b + 1]``, ``n`` rows in all.
+
+    Raises:
+        TypeError: ``curve`` is not a Curve; ``n`` is not an int.
+        ValueError: ``n`` is below the minimum above; ``closed`` has the wrong shape.
+
+    Shape:
+        - ``curve``: batch ``(*batch,)``, ``B`` curves (``B = 1`` without batch dimensions).
+        - returns: ``points`` ``(n, D)``, ``t`` ``(n,)``, ``offsets`` ``(B + 1,)`` int64.
+
+    Example:
+        >>> import torch, torcharc
+        >>> squares = torch.tensor([[0., 0], [1, 0], [1, 1], [0, 1], [0, 0]])
+        >>> curves = torcharc.Polyline(torch.stack([squares, 2 * squares]))  # perimeters 4, 8
+        >>> samples = torcharc.sample_collection(curves, 12)
+        >>> samples.offsets.tolist()                               # 4 and 8 points
+        [0, 4, 12]
+    """
+    check_curve(curve)
+    n = check_positive_int("n", n)
+    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
+        return in_float32(_sample_collection, curve, n, closed, method, options, table=table)
+    return _sample_collection(curve, n, closed, method, options, table=table)
+
+
+def _sample_collection(curve: Curve, n: int, closed, method, options: dict, *,
+                       table) -> PackedSamples:
+    config = M.resolve(method, M.INVERSION_METHODS, options, table)
+    table = config.table_for(curve, table)
+    L = config.total_length(curve, table)                                  # (*batch,)
+    batch = curve.batch_shape
+    count = batch.numel()
+    lengths = L.detach().reshape(count).to(torch.float64).cpu()
+    loops = _closed_flags(curve, closed, lengths, batch).cpu()
+    open_count = int((~loops).sum())
+    if n < count + open_count:
+        raise ValueError(f"n must be at least {count + open_count} for these {count} curves "
+                         f"({open_count} open: one interval each, and an open curve has a "
+                         f"point at each end), got {n}")
+    k = _apportion(lengths, n - open_count)                                # (B,) int64
+    counts = k + (~loops).long()
+    offsets = torch.cat([counts.new_zeros(1), counts.cumsum(0)])
+    owner = torch.repeat_interleave(torch.arange(count), counts)           # (n,)
+    j = torch.arange(n) - offsets[owner]
+    width = int(counts.max())
+    u = torch.ones(count, width, dtype=torch.float64)
+    u[owner, j] = j.double() / k[owner].double()
+    u = u.to(dtype=curve.dtype, device=curve.device).reshape(*batch, width)
+    t = invert(curve, u, method=config, table=table, normalized=True)
+    points = curve(t).reshape(count, width, -1)
+    keep = (torch.arange(width) < counts.unsqueeze(-1)).to(curve.device)
+    return PackedSamples(points[keep], t.reshape(count, width)[keep],
+                         offsets.to(curve.device))
+
+
+def _closed_flags(curve: Curve, closed, lengths: Tensor, batch: torch.Size) -> Tensor:
+    """``(B,)`` bools: which curves' end point repeats their start."""
+    count = batch.numel()
+    if closed is None:
+        if curve.closed:
+            return torch.ones(count, dtype=torch.bool)
+        with torch.no_grad():
+            ends = curve(torch.tensor([0.0, 1.0], dtype=curve.dtype, device=curve.device))
+        ends = ends.detach().reshape(count, 2, -1).to(torch.float64).cpu()
+        gap = (ends[:, 1] - ends[:, 0]).norm(dim=-1)
+        scale = lengths + ends[:, 0].abs().amax(-1)
+        return gap <= 1024 * torch.finfo(curve.dtype).eps * scale
+    if isinstance(closed, bool):
+        return torch.full((count,), closed, dtype=torch.bool)
+    flags = torch.as_tensor(closed)
+    if flags.dtype != torch.bool or flags.shape not in (batch, torch.Size([count])):
+        raise ValueError(f"closed must be None, a bool or {tuple(batch)} bools (one per "
+                         f"curve), got {closed!r}")
+    return flags.reshape(count).cpu()
+
+
+def _apportion(lengths: Tensor, intervals: int) -> Tensor:
+    """``(B,)`` int64 counts ``k_b >= 1`` summing to ``intervals``, ``k_b ≈ intervals · L_b /
+    Σ L``: the curves whose share is below one get one, the others share what is left in
+    proportion to their lengths, with the spare ones to the largest remainders."""
+    count = lengths.numel()
+    fixed = torch.zeros(count, dtype=torch.bool)
+    while True:                                     # a few rounds: each fixes more curves
+        free = torch.where(fixed, 0.0, lengths)
+        left = intervals - int(fixed.sum())
+        total = float(free.sum())
+        quota = (free * (left / total) if total > 0
+                 else (~fixed).double() * (left / max(int((~fixed).sum()), 1)))
+        short = ~fixed & (quota < 1)
+        if not bool(short.any()):
+            break
+        fixed |= short
+    quota = torch.where(fixed, 1.0, quota)
+    k = quota.floor().clamp_min(1.0)
+    spare = intervals - int(k.sum())
+    order = torch.argsort(quota - k, descending=True, stable=True)
+    k[order[:spare]] += 1
+    return k.long()
