@@ -236,52 +236,6 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
 
         return sample_constant_speed(self, n, method=method, table=table, **options).points
 
-    # ------------------------------------------------------------------ by arc length
-    # Shortcuts to the library's functions, named after three.js's getLength, getPointAt and
-    # getSpacedPoints. Each call measures the curve afresh (no hidden cache: the curve's
-    # parameters may change between calls); to look up many times, build an ArcLengthTable
-    # once and pass it as ``table=``.
-    def arc_length(self, t=None, *, method="quadrature", table=None, **options) -> Tensor:
-        """The total length ``L``, or ``s(t)`` at parameters ``t``:
-        [`torcharc.arc_length`][torcharc.arc_length]``(self, t, ...)`` (three.js
-        ``getLength()``, ``getLengths()``).
-
-        Shape:
-            - ``t``: as [`torcharc.arc_length`][torcharc.arc_length]; ``None`` for ``L``.
-            - returns: ``(*batch,)`` for ``L``; ``(*batch, N)`` for ``s(t)``.
-        """
-        from .. import arc_length
-
-        return arc_length(self, t, method=method, table=table, **options)
-
-    def point_at(self, u, *, method="table", table=None, **options) -> Tensor:
-        """Points at normalised arc length ``u = s/L`` in ``[0, 1]``: ``self(t(u))``, with
-        ``t(u)`` from [`invert`][torcharc.invert]``(self, u, normalized=True, ...)``
-        (three.js ``getPointAt(u)``).
-
-        Shape:
-            - ``u``: ``(N,)`` shared, ``(*batch, N)``, or a scalar.
-            - returns: ``(*batch, N, D)`` (``(*batch, D)`` for a scalar ``u``).
-        """
-        from .. import invert
-
-        t = invert(self, u, normalized=True, method=method, table=table, **options)
-        scalar = not isinstance(u, (Tensor, list, tuple)) or (
-            isinstance(u, Tensor) and u.ndim == 0)
-        return self(t.unsqueeze(-1)).squeeze(-2) if scalar else self(t)
-
-    def spaced_points(self, n: int, *, method="table", table=None, **options) -> Tensor:
-        """``n`` points equally spaced in arc length from start to end (``u = k/(n-1)``):
-        the points of [`sample_constant_speed`][torcharc.sample_constant_speed]``(self, n,
-        ...)``. three.js ``getSpacedPoints(divisions)`` gives ``divisions + 1`` points.
-
-        Shape:
-            - returns: ``(*batch, n, D)``.
-        """
-        from .. import sample_constant_speed
-
-        return sample_constant_speed(self, n, method=method, table=table, **options).points
-
     def extra_repr(self) -> str:
         return f"batch_shape={tuple(self.batch_shape)}, dim={self.dim}"
 
