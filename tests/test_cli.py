@@ -252,10 +252,10 @@ def test_docs_give_the_exit_status_of_the_help():
     from pathlib import Path
 
     text = (Path(__file__).resolve().parent.parent / "docs" / "motion.md").read_text()
-    rows = dict(re.findall(r"^\| (\d) \| (.+?) \|$", text, re.M))
-    codes = re.split(r"\n  (\d)  ", cli.EXIT_STATUS.split("\nevery error")[0])[1:]
+    rows = dict(re.findall(r"^\| (\d+) \| (.+?) \|$", text, re.M))
+    codes = re.split(r"\n  ?(\d+)  ", cli.EXIT_STATUS.split("\nevery error")[0])[1:]
     helps = dict(zip(codes[::2], codes[1::2], strict=True))
-    assert sorted(rows) == sorted(helps) == ["0", "1", "2"]
+    assert sorted(rows) == sorted(helps) == ["0", "1", "130", "2"]
     for code, meaning in helps.items():
         assert rows[code].replace("`", "") == " ".join(meaning.split()), code
     assert "`torcharc COMMAND: FILE or OPTION: problem`" in text

@@ -146,7 +146,7 @@ def test_samples_round_trip_and_csv(tmp_path):
 def test_csv_writer_is_what_save_samples_writes(tmp_path):
     import io
 
-    from torcharc.io.export import write_samples_csv
+    from torcharc.io import write_samples_csv
 
     points = torch.randn(2, 3, 4, 5, dtype=torch.float32)            # batch (2, 3), D = 5
     t = torch.rand(2, 3, 4, dtype=torch.float32)
@@ -165,7 +165,7 @@ def test_csv_writer_is_what_save_samples_writes(tmp_path):
 
 # ---------------------------------------------------------------------------- control points
 def test_load_control_points_formats(tmp_path):
-    from torcharc.io.export import load_control_points
+    from torcharc.io import load_control_points
 
     pts = np.arange(12.0).reshape(2, 3, 2)
     np.save(tmp_path / "p.npy", pts.astype(np.int32))
@@ -194,7 +194,7 @@ def test_load_control_points_formats(tmp_path):
     ("x.txt", "0,0\n", ValueError, r"unknown extension '\.txt'"),
 ])
 def test_load_control_points_errors_name_the_file(tmp_path, name, content, error, match):
-    from torcharc.io.export import load_control_points
+    from torcharc.io import load_control_points
 
     if content is not None:
         (tmp_path / name).write_text(content)
@@ -204,7 +204,7 @@ def test_load_control_points_errors_name_the_file(tmp_path, name, content, error
 
 
 def test_load_control_points_rejects_a_folder(tmp_path):
-    from torcharc.io.export import load_control_points
+    from torcharc.io import load_control_points
 
     (tmp_path / "d.npy").mkdir()
     with pytest.raises(IsADirectoryError, match="d.npy: is a directory"):
@@ -217,7 +217,7 @@ def _tree(folder):
 
 
 def test_staged_outputs_rename_all_at_the_end(tmp_path, animation):
-    from torcharc.io.export import staged_outputs
+    from torcharc.io import staged_outputs
 
     (tmp_path / "b.npz").write_text("old")
     with staged_outputs(tmp_path / "new" / "a.json", tmp_path / "b.npz") as (a, b):
@@ -231,7 +231,7 @@ def test_staged_outputs_rename_all_at_the_end(tmp_path, animation):
 
 
 def test_staged_outputs_leave_nothing_when_the_block_fails(tmp_path):
-    from torcharc.io.export import staged_outputs
+    from torcharc.io import staged_outputs
 
     (tmp_path / "keep.txt").write_text("old")
     with pytest.raises(RuntimeError, match="boom"), \
@@ -243,7 +243,7 @@ def test_staged_outputs_leave_nothing_when_the_block_fails(tmp_path):
 
 
 def test_staged_outputs_fail_before_the_work(tmp_path):
-    from torcharc.io.export import staged_outputs
+    from torcharc.io import staged_outputs
 
     (tmp_path / "file").write_text("")
     (tmp_path / "folder").mkdir()

@@ -102,7 +102,7 @@ def test_plot_errors(tmp_path):
 def _ragged():
     g = torch.Generator().manual_seed(3)
     data = [torch.randn(2 * m + 1, 2, dtype=F64, generator=g) for m in (1, 4, 2)]
-    return torcharc.BezierSpline(data, degree=2), data
+    return torcharc.BezierSpline.ragged(data, degree=2), data
 
 
 def _xy(line) -> np.ndarray:
@@ -138,7 +138,7 @@ def test_plot_speeds_draws_each_ragged_curve_at_its_own_constant_speed():
 def test_plot_samples_draws_packed_samples_and_their_gaps():
     curve, data = _ragged()
     dot = torch.tensor([[0.5, 0.5]] * 3, dtype=F64)            # a point: one sample
-    curve = torcharc.BezierSpline(data + [dot], degree=2)
+    curve = torcharc.BezierSpline.ragged(data + [dot], degree=2)
     samples = torcharc.sample_constant_speed(curve, spacing=0.25, method="newton")
     counts = samples.offsets.diff().tolist()
     assert counts[-1] == 1

@@ -18,28 +18,37 @@ import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from . import __version__
-from ._progress import progress
 from .arclength import arc_length
 from .arclength.table import default_table_tol
-from .curves import BezierSpline, BSpline, CatmullRom, Curve, Polyline, RaggedCurve
-from .curves.bezier import Bezier
+from .curves import CatmullRom, RaggedCurve
 from .diagnostics import compare_speeds
-from .io import export as _export
+from .io import (
+    ANIMATION_SCHEMA,
+    SCHEMA_VERSION,
+    load_control_points,
+    save_animation,
+    save_samples,
+    staged_outputs,
+    write_samples_csv,
+)
+from .io.control_points import CURVE_FAMILIES, POINTS_EXTENSIONS, POINTS_OPTIONS
+from .io.curve_file import FONT_EXTENSIONS, SVG_EXTENSIONS, CurveFile, file_kind
+from .io.samples import sample_distances
 from .motion import animation as _anim
 from .motion import profiles as _profiles
 from .reparam import sample_constant_speed
 
-OK, DATA_ERROR, USAGE_ERROR = 0, 1, 2
+OK, DATA_ERROR, USAGE_ERROR, INTERRUPTED = 0, 1, 2, 130
 EXIT_STATUS = """exit status:
   0  success
   1  a file cannot be used: an input that is missing, unreadable or invalid, or an
      output that cannot be written (no output of the run is left behind)
   2  the command line is wrong: an unknown or invalid option, an option that does not
      apply, or a request for results larger than --max-gib (or than the memory)
+  130  interrupted (Ctrl-C); no output of the run is left behind
 every error is one line on standard error: torcharc COMMAND: FILE or OPTION: problem"""
 
 # The demo's waypoints: two close together on the left, one far to the right. With uniform
@@ -53,25 +62,25 @@ GIF_FRAME_BYTES = 400 * 400 * 3
 # Values held per frame by the demo's two motions: parameters, points and speeds of each and
 # the quadrature between frames that measures the speeds.
 DEMO_VALUES_PER_FRAME = 16
-FAMILIES: dict[str, type[Curve]] = {"catmull-rom": CatmullRom, "polyline": Polyline,
-                                    "bezier": Bezier, "bezier-spline": BezierSpline,
-                                    "bspline": BSpline}
-# The curve options a JSON input may set, and the families each one applies to.
-APPLIES = {"curve": tuple(FAMILIES), "alpha": ("catmull-rom",),
-           "closed": ("catmull-rom", "polyline", "bspline"), "degree": ("bezier-spline", "bspline")}
 
 INPUT_FORMATS = """\
-input formats (control points of one curve, or of a batch of curves with equal counts):
-  .npy   a real array of shape (n, D) for one curve or (B, n, D) for B curves
+input formats (one curve, or a batch of curves; the curves may differ in size):
+  .npy   control points, a real array of shape (n, D) for one curve or (B, n, D)
+  .npz   an array "points" (n, D) or (B, n, D), or packed points (sum of n_b, D) with
+         integer "offsets" (B + 1,) for curves of different sizes
   .csv   one point per row, comma-separated numbers, optional header row naming every
          column; a column named "curve" (integer ids) splits the rows into curves
-  .json  [[x, y], ...] or [[[x, y], ...], ...], or an object
-         {"points": ..., "curve": "catmull-rom", "alpha": 0.5, "closed": false,
-          "degree": 3} whose options are defaults for the command-line flags
-curve families (--curve): catmull-rom (through the points, default), polyline,
-  bezier (one curve of degree n-1), bezier-spline (segments of --degree), bspline;
-  --alpha applies to catmull-rom, --closed to catmull-rom, polyline and bspline, --degree
-  to bezier-spline and bspline"""
+  .json  [[x, y], ...] or [[[x, y], ...], ...] (the curves' lists may differ in length),
+         or an object {"points": ..., "curve": "catmull-rom", "alpha": 0.5,
+         "closed": false, "degree": 3} whose options are defaults for the flags
+  .svg   every path and shape of the drawing, a curve per subpath (exact Bezier and
+         arc pieces); --flip-y turns SVG's downward y up
+  .ttf, .otf, .woff, .woff2
+         the glyph outlines of --text in the font, a closed curve per contour
+curve families of control points (--curve): catmull-rom (through the points, default),
+  polyline, bezier (one curve of degree n-1), bezier-spline (segments of --degree),
+  bspline; --alpha applies to catmull-rom, --closed to catmull-rom, polyline and bspline,
+  --degree to bezier-spline and bspline"""
 
 
 class UsageError(Exception):
@@ -139,18 +148,11 @@ def _check_extension(path: Path, allowed: tuple[str, ...]) -> None:
 
 
 # ---------------------------------------------------------------------------- input files
-def _load(path: Path) -> tuple[np.ndarray, dict]:
-    try:
-        return _export.load_control_points(path)
-    except (OSError, ValueError) as err:
-        raise DataError(err) from None
-
-
 @contextlib.contextmanager
 def _outputs(*paths: Path):
-    """All-or-nothing outputs ([`staged_outputs`][torcharc.io.export.staged_outputs])."""
+    """All-or-nothing outputs ([`staged_outputs`][torcharc.io.staged_outputs])."""
     try:
-        with _export.staged_outputs(*paths) as temps:
+        with staged_outputs(*paths) as temps:
             yield temps
     except OSError as err:
         named = str(err).startswith(tuple(f"{p}: " for p in paths))
@@ -158,22 +160,46 @@ def _outputs(*paths: Path):
                                           f"{err.strerror or err}") from None
 
 
-def _curve_of(args: argparse.Namespace, points: np.ndarray, options: dict) -> Curve:
-    """The curve family of ``--curve`` or the file, with the options of both (flags win)."""
-    given = {k: (getattr(args, k), f"--{k}") for k in APPLIES if getattr(args, k) is not None}
-    settings = {k: (v, f'{args.input}: "{k}"') for k, v in options.items()} | given
-    family = settings.get("curve", ("catmull-rom",))[0]
-    if family not in FAMILIES:
-        raise DataError(f'{args.input}: "curve" must be one of {list(FAMILIES)}, got {family!r}')
-    for key, (_, source) in settings.items():
-        if family not in APPLIES[key]:
-            error = UsageError if source.startswith("--") else DataError
-            raise error(f"{source} applies only to {_either(APPLIES[key])} curves, not {family}")
+def _read_curves(args: argparse.Namespace) -> CurveFile:
+    """The input file's curves, with the options of the command line and of the file."""
+    try:
+        kind = file_kind(args.input)
+    except ValueError as err:
+        raise DataError(err) from None
+    given = {k: (getattr(args, k), f"--{k}") for k in POINTS_OPTIONS
+             if getattr(args, k) is not None}
+    points_files = _either(POINTS_EXTENSIONS)
+    _applies(args, [("text", kind == "font", f"to font files ({_either(FONT_EXTENSIONS)})"),
+                    ("flip_y", kind == "svg", f"to {_either(SVG_EXTENSIONS)} drawings")]
+             + [(k, kind == "points", f"to files of control points ({points_files})")
+                for k in given])
+    if kind == "font" and args.text is None:
+        raise UsageError(f"{args.input}: a font file needs --text, the characters to draw")
     dtype = torch.float32 if args.dtype == "float32" else torch.float64
     try:
-        data = ([torch.as_tensor(p, dtype=dtype) for p in points] if isinstance(points, list)
-                else torch.as_tensor(points, dtype=dtype))     # a list: a ragged batch
-        return FAMILIES[family](data, **{k: v for k, (v, _) in settings.items() if k != "curve"})
+        if kind == "svg":
+            return CurveFile.of_svg(args.input, flip_y=bool(args.flip_y), dtype=dtype)
+        if kind == "font":
+            return CurveFile.of_glyphs(args.input, args.text, dtype=dtype)
+        points, options = load_control_points(args.input)
+    except (OSError, ValueError, ImportError) as err:
+        named = str(err).startswith(f"{args.input}: ")
+        raise DataError(err if named else f"{args.input}: {err}") from None
+    except Exception as err:        # the format's own parser: a file it cannot read
+        raise DataError(f"{args.input}: cannot read it: {err}") from None
+    settings = {k: (v, f'{args.input}: "{k}"') for k, v in options.items()} | given
+    family = settings.pop("curve", ("catmull-rom",))[0]
+    if family not in CURVE_FAMILIES:
+        raise DataError(f'{args.input}: "curve" must be one of {list(CURVE_FAMILIES)}, got '
+                        f'{family!r}')
+    for key, (_, source) in settings.items():
+        families = POINTS_OPTIONS[key].families
+        if family not in families:
+            error = UsageError if source.startswith("--") else DataError
+            raise error(f"{source} applies only to {_either(families)} curves, not {family}")
+    try:
+        return CurveFile.of_points(points, family, dtype=dtype,
+                                   **{k: v for k, (v, _) in settings.items()})
     except (TypeError, ValueError) as err:     # blame a flag if the library names it first
         flag = next((f"--{k}" for k in given if str(err).startswith(k)), None)
         raise (UsageError(f"{flag}: {err}") if flag else DataError(f"{args.input}: {err}")) \
@@ -183,9 +209,16 @@ def _curve_of(args: argparse.Namespace, points: np.ndarray, options: dict) -> Cu
 def _add_common(parser: argparse.ArgumentParser, curves: bool = True) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     if curves:
-        parser.add_argument("input", type=Path, help="control points: .npy, .csv or .json")
-        parser.add_argument("--curve", choices=tuple(FAMILIES), default=None,
-                            help="curve family (default: the file's, else catmull-rom)")
+        parser.add_argument("input", type=Path,
+                            help="control points (.npy, .npz, .csv, .json), an SVG drawing "
+                                 "or a font file with --text")
+        parser.add_argument("--text", default=None,
+                            help="the characters whose glyph outlines a font input gives")
+        parser.add_argument("--flip-y", action="store_const", const=True, default=None,
+                            help="SVG input: map y to -y (SVG's y axis points down)")
+        parser.add_argument("--curve", choices=tuple(CURVE_FAMILIES), default=None,
+                            help="curve family of control points (default: the file's, else "
+                                 "catmull-rom)")
         parser.add_argument("--alpha", type=float, default=None,
                             help="Catmull-Rom knot exponent: 0 uniform, 0.5 centripetal "
                                  "(default)")
@@ -320,7 +353,7 @@ def _run_sample(args: argparse.Namespace) -> None:
     if args.output is not None:
         _check_extension(args.output, (".npz", ".json", ".csv"))
     opts = _method_options(args)
-    curve = _curve_of(args, *_load(args.input))
+    curve = _read_curves(args).curve()
     count = args.count or 100
     if args.spacing is not None:
         count = float(arc_length(curve).max()) / args.spacing + 1
@@ -335,30 +368,28 @@ def _run_sample(args: argparse.Namespace) -> None:
         samples = sample_constant_speed(curve, None if args.spacing else count,
                                         spacing=args.spacing, method=args.method, **opts)
         offsets = samples.offsets if packed else None
-        s = _distances(curve, samples.t, offsets)
+        s = sample_distances(curve, samples.t, offsets)
         meta = {"input": str(args.input), "curve": type(curve).__name__, "method": args.method}
         if temps and packed:
             with open(temps[0], "w", newline="", encoding="utf-8") as fh:
-                _export.write_samples_csv(fh, samples.points, samples.t, s, offsets=offsets)
+                write_samples_csv(fh, samples.points, samples.t, s, offsets=offsets)
         elif temps:
-            _export.save_samples(temps[0], samples.points, samples.t, s, metadata=meta)
+            save_samples(temps[0], samples.points, samples.t, s, metadata=meta)
     if not temps:
-        _export.write_samples_csv(sys.stdout, samples.points, samples.t, s, offsets=offsets)
+        write_samples_csv(sys.stdout, samples.points, samples.t, s, offsets=offsets)
         return
-    print(f"wrote {samples.points.shape[-2]} points per curve for {curves} curve(s) to "
-          f"{args.output}")
+    counts = (offsets.diff().tolist() if packed else [samples.points.shape[-2]] * curves)
+    print(f"wrote {_counts(counts)} for {curves} curve(s) to {args.output}")
 
 
-def _distances(curve: Curve, t, offsets):
-    """``s(t)``, for packed ``t`` of a ragged batch too (then ``(Σ n_b,)``)."""
-    if offsets is None:
-        return arc_length(curve, t)
-    counts = offsets.diff()
-    rows = torch.repeat_interleave(torch.arange(len(counts)), counts)
-    index = torch.arange(len(t)) - offsets[:-1][rows]
-    padded = t.new_ones(len(counts), int(counts.max()))
-    padded[rows, index] = t
-    return arc_length(curve, padded)[rows, index]
+def _counts(counts: list[int]) -> str:
+    """``"100 points per curve"``, ``"15 and 21 points"`` or ``"3 to 40 points per curve
+    (812 in all)"``: the points each curve got."""
+    if len(set(counts)) == 1:
+        return f"{counts[0]} points per curve"
+    if len(counts) <= 3:
+        return f"{_either([str(c) for c in counts]).replace(' or ', ' and ')} points"
+    return f"{min(counts)} to {max(counts)} points per curve ({sum(counts)} in all)"
 
 
 # --------------------------------------------------------------------------------- animate
@@ -438,44 +469,45 @@ def _run_animate(args: argparse.Namespace) -> None:
         _check_extension(args.gif, (".gif",))
     opts = _method_options(args)
     profile = _profile_from(args)
-    points, options = _load(args.input)
-    single = not isinstance(points, list) and points.ndim == 2
-    batch = points[None] if single else points          # a list: curves of different sizes
-    curve = _curve_of(args, batch, options)
-    three_d = curve.dim == 3 and args.frame != "none"
+    source = _read_curves(args)
+    whole = source.curves(0, len(source))
+    three_d = whole.dim == 3 and args.frame != "none"
     _applies(args, [(name, three_d, "to 3-D curves with --frame rmf, frenet or up")
                     for name in ("up", "orientation")])
-    frames = args.frames
-    if frames is None:       # one playback cycle of the longest curve, the same for all chunks
-        bound = profile.to(dtype=curve.dtype).bind(arc_length(curve))
-        frames = _profiles.Timeline(bound, mode=args.mode, fps=args.fps).frame_count()
+    try:             # one playback cycle of the longest curve, the same for every chunk
+        bound = profile.to(dtype=whole.dtype).bind(arc_length(whole))
+    except ValueError as err:
+        raise UsageError(f"--profile {args.profile}: {err}") from None
+    frames = args.frames or _profiles.Timeline(bound, mode=args.mode,
+                                               fps=args.fps).frame_count()
     # Per frame and curve: t, s, s_unwrapped, speed, a quaternion and four D-vectors.
     _check_size(args, "--frames" if args.frames else "--fps and --duration",
-                frames * len(batch) * (8 + 4 * curve.dim), curve.dtype.itemsize,
+                frames * len(source) * (8 + 4 * whole.dim), whole.dtype.itemsize,
                 extra=frames * GIF_FRAME_BYTES * bool(args.gif))
+    meta = {"input": str(args.input), "curve": type(whole).__name__,
+            "profile": args.profile, "method": args.method}
+    given = {k: getattr(args, k) for k in ("orientation", "up") if getattr(args, k)}
     with _outputs(args.output, *[args.gif] if args.gif else []) as temps:
-        chunks = range(0, len(batch), args.chunk)
-        if len(chunks) > 1:
-            chunks = progress(chunks, desc="animating", unit="batch")
-        meta = {"input": str(args.input), "curve": type(curve).__name__,
-                "profile": args.profile, "method": args.method}
-        given = {k: getattr(args, k) for k in ("orientation", "up") if getattr(args, k)}
-        anim = _anim.Animation.concat([_anim.animate(
-            _curve_of(args, batch[i:i + args.chunk], options), profile, fps=args.fps,
-            num_frames=frames, mode=args.mode, method=args.method, frame=args.frame,
-            metadata=meta, **given, **opts) for i in chunks])
-        anim = anim[0] if single else anim
+        try:
+            anim = source.animate(profile, chunk=args.chunk, progress=True, fps=args.fps,
+                                  num_frames=frames, mode=args.mode, method=args.method,
+                                  frame=args.frame, metadata=meta, **given, **opts)
+        except ValueError as err:   # an option the library names first is to blame
+            flag = next((f"--{k}" for k in ("up", "orientation", "frame", "mode", "fps")
+                         if str(err).startswith(k)), None)
+            raise (UsageError(f"{flag}: {err}") if flag else
+                   DataError(f"{args.input}: {err}")) from None
         if args.output.suffix.lower() == ".glb":
             from .io import save_gltf
             save_gltf(anim, temps[0])
         else:
-            _export.save_animation(anim, temps[0])
+            save_animation(anim, temps[0])
         if args.gif is not None:
             from . import plot
             plot.save_animation_gif(anim, temps[1], progress=True)
     kind = ("glTF 2.0" if args.output.suffix.lower() == ".glb" else
-            f"schema {_export.ANIMATION_SCHEMA} v{_export.SCHEMA_VERSION}")
-    print(f"wrote {anim.num_frames} frames of {len(batch)} curve(s) at {args.fps:g} fps to "
+            f"schema {ANIMATION_SCHEMA} v{SCHEMA_VERSION}")
+    print(f"wrote {anim.num_frames} frames of {len(source)} curve(s) at {args.fps:g} fps to "
           f"{args.output} ({kind})"
           + ("" if args.gif is None else f"; preview: {args.gif}"))
 
@@ -531,6 +563,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         with contextlib.suppress(OSError, ValueError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return DATA_ERROR
+    except KeyboardInterrupt:             # Ctrl-C: the outputs were staged, none is left
+        print(f"torcharc {args.command}: interrupted; no output written", file=sys.stderr)
+        return INTERRUPTED
     except (MemoryError, torch.OutOfMemoryError):
         print(f"torcharc {args.command}: out of memory; ask for fewer points, frames or curves "
               f"per --chunk", file=sys.stderr)

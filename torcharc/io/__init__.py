@@ -10,20 +10,12 @@ subpath or contour ([`as_batch`][torcharc.io.as_batch]); the per-curve data
 """
 
 from ._batch import CurveData, as_batch
-from .export import (
-    ANIMATION_SCHEMA,
-    SAMPLES_SCHEMA,
-    SCHEMA_VERSION,
-    load_animation,
-    load_control_points,
-    load_samples,
-    save_animation,
-    save_samples,
-    staged_outputs,
-    write_samples_csv,
-)
+from .control_points import curve_from_points, load_control_points
 from .fonts import glyph_contours, read_glyphs
 from .gltf import save_gltf
+from .samples import SAMPLES_SCHEMA, load_samples, save_samples, write_samples_csv
+from .schema import ANIMATION_SCHEMA, SCHEMA_VERSION, load_animation, save_animation
+from .staging import staged_outputs
 from .svg import read_svg, svg_file_segments, svg_path, svg_segments
 
 __all__ = [
@@ -39,6 +31,7 @@ __all__ = [
     "write_samples_csv",
     "CurveData",
     "as_batch",
+    "curve_from_points",
     "glyph_contours",
     "read_glyphs",
     "read_svg",

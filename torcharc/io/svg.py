@@ -8,6 +8,7 @@ subpath's degree, and each elliptical arc becomes rational quadratics of at most
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import os
@@ -16,6 +17,7 @@ from typing import IO
 import numpy as np
 import torch
 
+from .._validation import check_bool
 from ._batch import CurveData, as_batch
 from ._pieces import assemble, conic_arc, polynomial
 
@@ -123,12 +125,13 @@ def svg_path(d: str, *, dtype: torch.dtype | None = None,
 
 
 def svg_file_segments(file: str | os.PathLike | IO, *, transform: bool = True,
-                      dtype: torch.dtype | None = None,
+                      flip_y: bool = False, dtype: torch.dtype | None = None,
                       device: torch.device | str | None = None) -> list[CurveData]:
     """The subpaths of every path and basic shape of an SVG document, as per-curve data.
 
     See [`read_svg`][torcharc.io.read_svg] for the arguments.
     """
+    check_bool("flip_y", flip_y)
     se = _svgelements()
     source = os.fspath(file) if isinstance(file, (str, os.PathLike)) else file
     # reify=False keeps every element in its own coordinates with its full transform (its
@@ -147,10 +150,14 @@ def svg_file_segments(file: str | os.PathLike | IO, *, transform: bool = True,
             segments = list(element.segments(transformed=False))
         matrix = _matrix(element.transform) if transform else None
         out.extend(_subpaths(se, segments, matrix, dtype, device))
+    if flip_y:                           # y -> -y: lengths kept, the drawing now y up
+        out = [dataclasses.replace(c, control_points=c.control_points * torch.tensor(
+            [1.0, -1.0], dtype=c.control_points.dtype, device=c.control_points.device))
+            for c in out]
     return out
 
 
-def read_svg(file: str | os.PathLike | IO, *, transform: bool = True,
+def read_svg(file: str | os.PathLike | IO, *, transform: bool = True, flip_y: bool = False,
              dtype: torch.dtype | None = None, device: torch.device | str | None = None):
     """Curves of every path and basic shape of an SVG document, one per subpath.
 
@@ -167,6 +174,9 @@ def read_svg(file: str | os.PathLike | IO, *, transform: bool = True,
     Args:
         file: a path to an ``.svg`` file or an open file object.
         transform: apply the elements' transforms.
+        flip_y: map ``y`` to ``-y`` (after the transforms): SVG's ``y`` axis points down,
+            so this gives the drawing the right way up in ``y``-up coordinates (lengths
+            unchanged).
         dtype, device: of the curves (default ``torch.get_default_dtype()``, CPU).
 
     Returns:
@@ -177,7 +187,8 @@ def read_svg(file: str | os.PathLike | IO, *, transform: bool = True,
         ImportError: svgelements is not installed (``pip install 'torch-arclength[svg]'``).
         FileNotFoundError: no such file.
     """
-    return as_batch(svg_file_segments(file, transform=transform, dtype=dtype, device=device))
+    return as_batch(svg_file_segments(file, transform=transform, flip_y=flip_y, dtype=dtype,
+                                      device=device))
 
 
 # ---------------------------------------------------------------------------- conversion
