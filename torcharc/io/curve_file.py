@@ -17,9 +17,9 @@ import torch
 
 from .._progress import progress as progress_bar
 from .._validation import check_positive_int
-from ..arclength import arc_length
 from ..curves.base import Curve
-from ._batch import as_batch
+from ..entry import arc_length
+from ._batch import CurveData, as_batch
 from .control_points import POINTS_EXTENSIONS, curve_from_points
 
 __all__ = ["FONT_EXTENSIONS", "SVG_EXTENSIONS", "CurveFile", "file_kind"]
@@ -151,9 +151,23 @@ class CurveFile:
             options["num_frames"] = Timeline(bound, mode=options.get("mode", "once"),
                                              fps=options.get("fps", 30.0)).frame_count()
         starts = range(0, len(self), chunk)
+        items = self.items
+        if len(starts) > 1 and len({getattr(c, "closed", False) for c in items}) > 1:
+            # A batch of open and closed paths animates as open (Animation.closed is one
+            # flag): each closed path joins the chunks as the same path, drawn open.
+            items = [_opened(c) for c in items]
         if progress and len(starts) > 1:
             starts = progress_bar(starts, desc="animating", unit="batch")
-        anim = Animation.concat([animate(self.curves(i, i + chunk), profile, **options)
+        anim = Animation.concat([animate(self.build(items[i:i + chunk]), profile, **options)
                                  for i in starts])
         return anim[0] if self.single else anim
+
+
+def _opened(c: CurveData) -> CurveData:
+    """A closed path as the same path, open: its first point repeated at the end."""
+    if not c.closed:
+        return c
+    points = torch.cat([c.control_points, c.control_points[:1]])
+    weights = None if c.weights is None else torch.cat([c.weights, c.weights[:1]])
+    return CurveData(points, weights, c.degree, False)
 
