@@ -143,3 +143,95 @@ def test_an_ode_arc_length_curve_has_no_table():
     q = torcharc.reparametrize(_bezier(), method="ode")
     assert q.table is None and q.length.shape == ()
     torch.testing.assert_close(q.length, torcharc.arc_length(_bezier()))
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """Module-level imports between torcharc's modules (function-level ones are lazy and
+    not counted): ``{module: {modules it imports}}``."""
+    import ast
+    from pathlib import Path
+
+    root = Path(torcharc.__file__).parent
+    names = {}
+    for path in root.rglob("*.py"):
+        parts = path.relative_to(root.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        names[name] = (path, parts[-1] == "__init__")
+    graph = {}
+    for name, (path, is_package) in names.items():
+        package = name if is_package else name.rpartition(".")[0]
+        edges = set()
+        for node in ast.parse(path.read_text()).body:        # top level only
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                    target = f"{base}.{node.module}" if node.module else base
+                else:
+                    target = node.module or ""
+                for alias in node.names:
+                    full = f"{target}.{alias.name}"
+                    edges.add(full if full in names else target)
+            elif isinstance(node, ast.Import):
+                edges.update(a.name for a in node.names)
+        graph[name] = {e for e in edges if e in names and e != name}
+    return graph
+
+
+def test_no_import_cycles_and_entry_points_above_the_method_configs():
+    """Regression: ``arc_length`` and ``invert`` lived below ``methods.py`` and imported it
+    back (``invert``'s import only worked because it met a half-loaded module). The public
+    entry points are in ``torcharc.entry``, above the configs; no module-level import
+    cycle is left, and no module below ``entry`` imports it."""
+    graph = _import_graph()
+    state: dict[str, int] = {}
+    cycles = []
+
+    def visit(node, path):
+        state[node] = 1
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == 1:
+                cycles.append(path[path.index(nxt):] + [nxt] if nxt in path else [node, nxt])
+            elif nxt not in state:
+                visit(nxt, [*path, nxt])
+        state[node] = 2
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    # The package namespaces re-export; only modules (not __init__ files) form the layers.
+    real = [c for c in cycles if not any(m in ("torcharc",) for m in c)]
+    assert not real, f"import cycles: {real}"
+
+    def below(module):
+        seen, todo = set(), [module]
+        while todo:
+            for nxt in graph[todo.pop()]:
+                if nxt not in seen:
+                    seen.add(nxt)
+                    todo.append(nxt)
+        return seen
+
+    assert "torcharc.methods" in below("torcharc.entry")
+    assert "torcharc.entry" not in below("torcharc.methods")
+    for module in ("torcharc.arclength.table", "torcharc.inverse.newton",
+                   "torcharc.inverse.ode", "torcharc.arclength.ode", "torcharc.curves.base"):
+        assert "torcharc.entry" not in below(module), module
+        assert "torcharc.methods" not in below(module), module
+
+
+@pytest.mark.slow
+def test_every_module_imports_first_in_a_fresh_interpreter():
+    """Each module imported before any other (where a cycle would meet a half-loaded
+    module), all in one fresh interpreter per ordering: sorted, then reversed."""
+    import subprocess
+    import sys
+
+    modules = sorted(_import_graph())
+    script = ("import importlib, sys\n"
+              "for name in sys.argv[1:]:\n"
+              "    for m in [k for k in sys.modules if k.startswith('torcharc')]:\n"
+              "        del sys.modules[m]\n"
+              "    importlib.import_module(name)\n")
+    out = subprocess.run([sys.executable, "-c", script, *modules], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]

@@ -14,7 +14,7 @@ rotations), ``torcharc.diagnostics`` (speed measurements, method comparisons),
 __version__ = "0.1.0"
 
 from . import diagnostics, geometry, io, losses, methods, motion
-from .arclength import ArcLengthTable, RaggedArcLengthTable, arc_length
+from .arclength import ArcLengthTable, RaggedArcLengthTable
 from .collection import sample_collection
 from .curves import (
     Arc,
@@ -34,7 +34,7 @@ from .curves import (
     RaggedCurve,
     RationalBezierSpline,
 )
-from .inverse import invert
+from .entry import arc_length, invert
 from .motion import (
     Animation,
     Checkpoints,

@@ -13,7 +13,7 @@ def check_curve(curve) -> None:
     from .curves.base import Curve
 
     if not isinstance(curve, Curve):
-        raise TypeError(f"curve must be a torcharc.Curve, got {type(curve).__name__}")
+        raise TypeError(f"curve must be a torcharc Curve, got {type(curve).__name__}")
     for name, tensor in (*curve.named_parameters(), *curve.named_buffers()):
         reject_vmap(f"the curve's {name}", tensor)
 

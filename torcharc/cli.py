@@ -21,10 +21,10 @@ from pathlib import Path
 import torch
 
 from . import __version__
-from .arclength import arc_length
 from .arclength.table import default_table_tol
-from .curves import CatmullRom, RaggedCurve
-from .diagnostics import compare_speeds
+from .curves import RaggedCurve
+from .demo import DEMO_WAYPOINTS, demo_report
+from .entry import arc_length
 from .io import (
     ANIMATION_SCHEMA,
     SCHEMA_VERSION,
@@ -51,9 +51,6 @@ EXIT_STATUS = """exit status:
   130  interrupted (Ctrl-C); no output of the run is left behind
 every error is one line on standard error: torcharc COMMAND: FILE or OPTION: problem"""
 
-# The demo's waypoints: two close together on the left, one far to the right. With uniform
-# parameter spacing each of the two segments gets half of t although the first is short.
-DEMO_WAYPOINTS: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.5, 0.2), (10.0, 0.0))
 # Seconds of motion for the duration and ease profiles when --duration is not given.
 DEFAULT_DURATION = 5.0
 # Memory of one GIF frame while it is held for writing: an RGB image of about 400 x 400
@@ -272,52 +269,37 @@ def _run_demo(args: argparse.Namespace) -> None:
     gif_frames = args.gif_frames or 40
     _check_size(args, "--frames", DEMO_VALUES_PER_FRAME * args.frames)
     _check_size(args, "--gif-frames", 0, extra=gif_frames * GIF_FRAME_BYTES)
-    curve = CatmullRom(torch.tensor(DEMO_WAYPOINTS, dtype=torch.float64), alpha=0.0)
-    knots = curve.breakpoints                                    # (m + 1,)
-    ends = curve(knots)                                          # (m + 1, 2)
-    lengths = arc_length(curve, knots).diff(dim=-1)              # (m,)
-    total, t_share = lengths.sum(), knots.diff(dim=-1)
-    s_share = lengths / total
-    t = torch.linspace(0.0, 1.0, 10_001, dtype=torch.float64)   # speed at constant t
-    speed = curve.speed(t)
-    i_min, i_max = int(speed.argmin()), int(speed.argmax())
-    v_min, v_max = float(speed[i_min]), float(speed[i_max])
-    # Frames of an animation on each segment, stepping t and at constant speed (equal steps
-    # of arc length); a frame on a joint counts for the later segment.
-    counts = [torch.bincount(torch.bucketize(x, knots[1:-1], right=True),
-                             minlength=len(lengths)).tolist()
-              for x in (torch.linspace(0.0, 1.0, args.frames, dtype=torch.float64),
-                        sample_constant_speed(curve, args.frames, method=args.method,
-                                              **opts).t)]
+    report = demo_report(args.frames, method=args.method, **opts)
+    lengths, t_share, s_share, total = (report.lengths, report.t_share, report.s_share,
+                                        report.total)
     print(f"torcharc demo: uniform Catmull-Rom spline (alpha = 0) through "
           f"{', '.join(map(_fmt_point, DEMO_WAYPOINTS))}\n")
-    starts, stops = ([_fmt_point(p) for p in x.tolist()] for x in (ends[:-1], ends[1:]))
+    starts, stops = ([_fmt_point(p) for p in x.tolist()]
+                     for x in (report.ends[:-1], report.ends[1:]))
     w = max(len(x) for x in starts + stops) + 2
-    chords = torch.linalg.vector_norm(torch.diff(ends, dim=-2), dim=-1)
     print(f"{'segment':>7}  {'from':<{w}}{'to':<{w}}{'chord':>8}{'length':>9}  "
           f"{'share of t':>10}  {'share of length':>15}")
     for k in range(len(lengths)):
-        print(f"{k + 1:>7}  {starts[k]:<{w}}{stops[k]:<{w}}{float(chords[k]):>8.4f}"
+        print(f"{k + 1:>7}  {starts[k]:<{w}}{stops[k]:<{w}}{float(report.chords[k]):>8.4f}"
               f"{float(lengths[k]):>9.4f}  {float(t_share[k]):>10.4f}  "
               f"{float(s_share[k]):>15.4f}")
-    print(f"{'total':>7}  {'':<{2 * w + 8}}{float(total):>9.4f}  {float(t_share.sum()):>10.4f}  "
+    print(f"{'total':>7}  {'':<{2 * w + 8}}{total:>9.4f}  {float(t_share.sum()):>10.4f}  "
           f"{float(s_share.sum()):>15.4f}\n")
-    print(f"speed |dP/dt| at constant t: min {v_min:.4g} at t = {float(t[i_min]):.4f}, "
-          f"max {v_max:.4g} at t = {float(t[i_max]):.4f}, max/min = "
-          f"{v_max / v_min if v_min > 0 else math.inf:.4g}")
     print(f"frames of a {args.frames}-frame animation per segment: at constant t "
-          f"{', '.join(map(str, counts[0]))}; at constant speed {', '.join(map(str, counts[1]))}")
+          f"{', '.join(map(str, report.frames_at_t))}; at constant speed "
+          f"{', '.join(map(str, report.frames_at_speed))}")
     k = int(torch.argmin(s_share / t_share))
+    low, high = report.speed_range
     print(textwrap.fill(
         f"Stepping t at a constant rate spends {float(t_share[k]):.0%} of the animation on "
-        f"segment {k + 1}, {float(s_share[k]):.1%} of the path, then surges. Moving at "
+        f"segment {k + 1}, {float(s_share[k]):.1%} of the path, then surges: its speed "
+        f"goes from {low:.2f} to {high:.2f}, {report.surge:.0f} times faster. Moving at "
         f"constant arc length (u = s/L) gives each segment its share of the length instead, "
-        f"at the constant speed L = {float(total):.4g}.", width=88))
-    comparison = compare_speeds(curve, args.frames, method=args.method, **opts)
+        f"at the constant speed L = {total:.4g}.", width=88))
     print(f"\nsurge ratio (max/min speed over {args.frames} frames, speeds measured by "
-          f"quadrature between frames): at constant t {float(comparison.surge_constant_t):.4g}, "
-          f"at constant speed {float(comparison.surge_constant_speed):.6f} "
-          f"(method {comparison.method!r})")
+          f"quadrature between frames): at constant t {report.surge:.4g}, "
+          f"at constant speed {report.surge_constant_speed:.6f} "
+          f"(method {report.speeds.method!r})")
     if args.no_images:
         return
     from . import plot
@@ -325,9 +307,12 @@ def _run_demo(args: argparse.Namespace) -> None:
     written = [out / "sampling.png", out / "speed.png", out / "glide.gif"]
     kw = {"method": args.method, **opts}
     with _outputs(*written) as temps:
-        plot.plot_sampling(curve, 21, **kw).savefig(temps[0], dpi=100)
-        plot.plot_speeds(curve, args.frames, **kw).savefig(temps[1], dpi=100)
-        plot.save_glide_gif(curve, temps[2], num_frames=gif_frames, dpi=60, progress=True, **kw)
+        # The ratios of speed.png are the report's (the same frames); sampling.png's 21 dots
+        # show the spacing only, so that one figure is shown for the surge.
+        plot.plot_sampling(report.curve, 21, surge=False, **kw).savefig(temps[0], dpi=100)
+        plot.plot_speeds(report.curve, args.frames, **kw).savefig(temps[1], dpi=100)
+        plot.save_glide_gif(report.curve, temps[2], num_frames=gif_frames, dpi=60,
+                            progress=True, **kw)
     print("pictures: " + ", ".join(map(str, written)))
 
 

@@ -14,13 +14,11 @@ import math
 
 import torch
 
-from ._precision import cast, guarded, no_autocast
-from ._queries import check_curve
+from . import methods as M
 from ._validation import as_float_tensor, check_device, check_positive_int
-from .arclength.api import arc_length
 from .arclength.gauss import gauss_legendre
 from .arclength.pieces import curve_breakpoints
-from .inverse.api import invert
+from .entry import inverse, measure, prepare
 
 Tensor = torch.Tensor
 
@@ -80,14 +78,14 @@ def constant_speed_loss(curve, *, nodes: int = 8, intervals: int = 4,
         >>> float(torcharc.losses.constant_speed_loss(line)) < 1e-12
         True
     """
-    check_curve(curve)
-    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
-        from .curves.float32 import in_float32
-
-        return in_float32(constant_speed_loss, curve, nodes=nodes, intervals=intervals,
-                          normalized=normalized)
+    p = prepare(curve)
     nodes = check_positive_int("nodes", nodes)
     intervals = check_positive_int("intervals", intervals)
+    with p.computing():
+        return p.answer(_constant_speed_loss(p.work, nodes, intervals, normalized))
+
+
+def _constant_speed_loss(curve, nodes: int, intervals: int, normalized: bool) -> Tensor:
     edges = curve_breakpoints(curve).detach()                        # (*batch, K + 1)
     x, w = gauss_legendre(nodes, curve.dtype, curve.device)
     frac = torch.arange(intervals + 1, dtype=curve.dtype, device=curve.device) / intervals
@@ -139,13 +137,13 @@ def length_loss(curve, target=None, *, relative: bool = False, method="quadratur
         >>> torcharc.losses.length_loss(seg, 4.0)
         tensor(1.)
     """
-    check_curve(curve)
-    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
-        from .curves.float32 import in_float32
+    p = prepare(curve, method, M.LENGTH_METHODS, options)
+    with p.computing():
+        return p.answer(_length_loss(p.work, target, relative, p.config))
 
-        return in_float32(length_loss, curve, target, relative=relative, method=method,
-                          **options)
-    length = arc_length(curve, method=method, **options)
+
+def _length_loss(curve, target, relative: bool, config: M.Method) -> Tensor:
+    length = measure(curve, None, config)
     if target is None:
         return length
     if isinstance(target, (int, float)) and not isinstance(target, bool):
@@ -209,8 +207,8 @@ def arc_length_distance(curve_a, curve_b, n: int = 64, *, squared: bool = True,
         >>> float(torcharc.losses.arc_length_distance(even, eager)) < 1e-10
         True
     """
-    check_curve(curve_a)
-    check_curve(curve_b)
+    a = prepare(curve_a, method, M.INVERSION_METHODS, options)
+    b = prepare(curve_b)
     n = check_positive_int("n", n, minimum=2)
     if curve_a.dim != curve_b.dim:
         raise ValueError(f"curve_a and curve_b must live in the same space, got dim "
@@ -227,17 +225,15 @@ def arc_length_distance(curve_a, curve_b, n: int = 64, *, squared: bool = True,
         raise ValueError(f"batch shapes do not broadcast: curve_a has batch shape "
                          f"{tuple(curve_a.batch_shape)} and curve_b "
                          f"{tuple(curve_b.batch_shape)}") from err
-    if guarded(curve_a):          # float16/bfloat16, or autocast: computed in float32
-        from .curves.float32 import float32_view
+    with a.computing():
+        return a.answer(_arc_length_distance(a.work, b.work, n, squared, a.config))
 
-        with no_autocast(curve_a.device):
-            d = arc_length_distance(float32_view(curve_a), float32_view(curve_b), n,
-                                    squared=squared, method=method, **options)
-        return cast(d, curve_a.dtype)
+
+def _arc_length_distance(curve_a, curve_b, n: int, squared: bool, config: M.Method) -> Tensor:
     u = torch.linspace(0.0, 1.0, n, dtype=curve_a.dtype, device=curve_a.device)
     points = []
     for curve in (curve_a, curve_b):
-        t = invert(curve, u, method=method, normalized=True, **options)
+        t = inverse(curve, u, config, normalized=True)
         points.append(curve(t))                                      # (*batch, n, D)
     gap = points[0] - points[1]
     sq = (gap * gap).sum(-1)                                         # (*batch, n)

@@ -9,14 +9,11 @@ import torch
 
 from . import methods as M
 from ._math import safe_norm
-from ._precision import guarded, no_autocast
-from ._queries import check_curve
+from ._precision import no_autocast
 from ._validation import as_float_tensor, check_positive_int
-from .arclength.api import arc_length
 from .curves.base import Curve
-from .curves.float32 import float32_view, in_float32
 from .curves.ragged import is_ragged
-from .inverse.api import invert
+from .entry import inverse, measure, prepare
 
 Tensor = torch.Tensor
 
@@ -49,15 +46,16 @@ class ArcLengthCurve(Curve):
 
     def __init__(self, base: Curve, method="table", **options) -> None:
         super().__init__()
-        check_curve(base)
+        prepared = prepare(base, method, M.INVERSION_METHODS, options)
         self.base = base
-        self.config = M.resolve(method, M.INVERSION_METHODS, options)
-        # What is measured and inverted: the base, or the float32 view of a half-precision base
-        # (referenced, not registered: the view owns no tensors).
-        measured = float32_view(base)
+        self.config = prepared.config
+        # What is measured and inverted: the base, or the float32 view of a half-precision base,
+        # held here explicitly (referenced, not registered: the view owns no tensors), so that
+        # the table built on it answers for the base.
+        measured = prepared.work
         object.__setattr__(self, "_measured", measured)
         # The table is a submodule and the length a buffer, so .to() moves them with the base.
-        with no_autocast(base.device):
+        with prepared.computing():
             self.table = self.config.table_for(measured)
             self.register_buffer("length", self.config.total_length(measured, self.table))
 
@@ -89,7 +87,8 @@ class ArcLengthCurve(Curve):
             b = self._measured.breakpoints
             b = b.expand(*self.batch_shape, b.shape[-1]) if b.ndim == 1 else b
             L = self.length.detach().unsqueeze(-1)
-            s = arc_length(self._measured, b) if self.table is None else self.table.s_of_t(b)
+            s = (measure(self._measured, b, M.Quadrature()) if self.table is None
+                 else self.table.s_of_t(b))
             u = torch.where(L > 0, s.detach() / torch.where(L > 0, L, torch.ones_like(L)), b)
             u = u.clamp(0.0, 1.0)
             u[..., 0], u[..., -1] = 0.0, 1.0
@@ -105,13 +104,15 @@ class ArcLengthCurve(Curve):
             t = self.parameter_at(folded.reshape(*rest[:-1], -1))
             t = t.reshape(*rest[:-1], *lead, rest[-1])
             return t.movedim(tuple(range(-extra - 1, -1)), tuple(range(extra)))
-        t = invert(self._measured, u, method=self.config, normalized=True, table=self.table)
+        with no_autocast(self.device):
+            t = inverse(self._measured, u, self.config, normalized=True, table=self.table)
         return t.to(self.dtype)
 
     def at_distance(self, s) -> Tensor:
         """Points at absolute distances ``s`` ``(N,)`` or ``(*batch, N)``: ``(*batch, N, D)``."""
         # The float32 t of a half-precision base is used as it is (the base evaluates in float32).
-        t = invert(self._measured, s, method=self.config, table=self.table)
+        with no_autocast(self.device):
+            t = inverse(self._measured, s, self.config, table=self.table)
         return self.base(t)
 
     def _derivatives(self, u: Tensor, order: int) -> list[Tensor]:
@@ -236,35 +237,34 @@ def sample_constant_speed(curve: Curve, n: int | None = None, *, spacing=None,
         ValueError: both or neither of ``n`` and ``spacing``; ``n < 2``; ``spacing <= 0``;
             a ``spacing`` that would need more than ``MAX_SPACING_POINTS`` points per curve.
     """
-    check_curve(curve)
+    p = prepare(curve, method, M.INVERSION_METHODS, options, table)
     if (n is None) == (spacing is None):
         raise ValueError("give exactly one of n (a point count) and spacing (a distance)")
-    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
-        return in_float32(_sample, curve, n, spacing, method, options, table=table,
-                          packed=is_ragged(curve))
-    return _sample(curve, n, spacing, method, options, table=table, packed=is_ragged(curve))
+    with p.computing():
+        return p.answer(_sample(p.work, n, spacing, p.config, table=table,
+                                packed=is_ragged(curve)))
 
 
-def _sample(curve: Curve, n, spacing, method, options: dict, *, table,
+def _sample(curve: Curve, n, spacing, config: M.Method, *, table,
             packed: bool) -> ConstantSpeedSamples | PackedSamples:
-    """The body of `sample_constant_speed`; ``packed``: the curve is a ragged batch (whose
-    ``spacing=`` samples are packed), decided on the caller's curve, not its float32 view."""
+    """The body of `sample_constant_speed` on a prepared curve; ``packed``: the curve is a
+    ragged batch (whose ``spacing=`` samples are packed), decided on the caller's curve, not
+    its float32 view."""
     if n is not None:
         n = check_positive_int("n", n, minimum=2)
         u = torch.linspace(0.0, 1.0, n, dtype=curve.dtype, device=curve.device)
-        t = invert(curve, u, method=method, normalized=True, table=table, **options)
+        t = inverse(curve, u, config, normalized=True, table=table)
     else:
         step = as_float_tensor("spacing", spacing, dtype=curve.dtype, device=curve.device)
         if not bool((step > 0).all()) or not bool(torch.isfinite(step).all()):
             raise ValueError(f"spacing must be positive and finite, got {spacing!r}")
-        config = M.resolve(method, M.INVERSION_METHODS, options, table)
         table = config.table_for(curve, table)
         L = config.total_length(curve, table)
         step = step.expand(curve.batch_shape) if step.ndim else step
         count = _spacing_count(L, step)
         k = torch.arange(count, dtype=curve.dtype, device=curve.device)
         s = k * step.unsqueeze(-1) if step.ndim else k * step
-        t = invert(curve, s, method=config, table=table)
+        t = inverse(curve, s, config, table=table)
         if packed:
             return _packed(curve(t), t, L, step)
     return ConstantSpeedSamples(curve(t), t)

@@ -1,8 +1,12 @@
-"""Arc length ``s(t)``: adaptive Gauss–Legendre quadrature, torchdiffeq, and lookup tables."""
+"""Arc length ``s(t)``: adaptive Gauss–Legendre quadrature, ODE solves and lookup tables.
 
-from .api import arc_length
+The ODE measurement (``method="ode"``) runs torcharc's own batched per-element
+Dormand–Prince by default (``backend="torchdiffeq"`` for torchdiffeq's solvers). The public
+``torcharc.arc_length`` lives above the method configs, in ``torcharc.entry``.
+"""
+
 from .pieces import piece_edges
 from .ragged import RaggedArcLengthTable
 from .table import ArcLengthTable
 
-__all__ = ["ArcLengthTable", "RaggedArcLengthTable", "arc_length", "piece_edges"]
+__all__ = ["ArcLengthTable", "RaggedArcLengthTable", "piece_edges"]

@@ -262,8 +262,8 @@ class ArcLengthTable(nn.Module):
             raise TypeError("ArcLengthTable measures a rectangular batch; the table of a ragged "
                             "batch (a RaggedCurve) is a torcharc.RaggedArcLengthTable(curve, "
                             "...), or methods.Table(...).build(curve), which picks it")
-        # A half-precision curve is measured in float32 (its float32 view, which the curve
-        # keeps, so this table also answers for the curve itself).
+        # A half-precision curve is measured in float32: on a float32 view, which this table
+        # holds as its curve and through which it answers for the curve itself.
         curve = float32_view(curve)
         self.mode = check_choice("mode", mode, MODES)
         self.interpolation = check_choice("interpolation", interpolation, INTERPOLATIONS)
@@ -366,7 +366,7 @@ class ArcLengthTable(nn.Module):
         family and shape), or this one moved to another dtype or device, gets an error
         rather than wrong distances.
         """
-        curve = float32_view(curve)
+        curve = float32_view(curve, reuse=self.curve)
         if curve is not self.curve:
             raise ValueError(f"table= was built for another curve ({type(self.curve).__name__} "
                              f"with batch shape {tuple(self.curve.batch_shape)}), not for this "

@@ -2,8 +2,9 @@
 
 See ``torcharc._precision`` for the rules: a half curve stores its tensors as given; its
 evaluation ([`Curve`][torcharc.Curve]'s position, velocity and derivatives, through
-``evaluate``) and the arc-length entry points (through ``in_float32``) compute on its
-``Float32View`` and round the results to its dtype.
+``evaluate``) and the arc-length entry points (through the preparation step,
+``torcharc.entry.prepare``) compute on a ``Float32View`` and round the results to its
+dtype.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
-from .._precision import COMPUTE_DTYPE, HALF_DTYPES, cast, compute_dtype, is_half, no_autocast
+from .._precision import COMPUTE_DTYPE, HALF_DTYPES, cast, compute_dtype, no_autocast
 from .base import Curve
 
 Tensor = torch.Tensor
@@ -45,8 +46,9 @@ class Float32View(Curve):
     tensors) and runs the family's own evaluation on them, with autocast disabled. The
     base curve is referenced, not registered: the view owns no tensors.
 
-    Get it with ``float32_view``, which keeps one view per curve, so a table built on the
-    view of a curve answers for that curve later. The swap is per call and in place on the
+    Get it with ``float32_view``; a table (or an ``ArcLengthCurve``) built on a view holds
+    it, and answers for the curve through it (``float32_view(curve, reuse=table.curve)``
+    gives that view back). The swap is per call and in place on the
     base module (as `torch.func.functional_call` does): one curve must not be evaluated from
     two threads at once.
     """
@@ -103,17 +105,17 @@ class Float32View(Curve):
         return f"{type(self.base).__name__} in {self.base.dtype} computed in {self.dtype}"
 
 
-def float32_view(curve: Curve) -> Curve:
+def float32_view(curve: Curve, reuse: Curve | None = None) -> Curve:
     """The curve the arc-length machinery works on: ``curve`` itself, or for a float16 or
-    bfloat16 curve its ``Float32View`` (one per curve, kept on it, so its identity is
-    stable: tables built on it answer for the curve)."""
+    bfloat16 curve a ``Float32View`` of it: ``reuse`` when that is already a view of this
+    very curve (the view a table or an ``ArcLengthCurve`` holds, so that it answers for
+    the curve), else a new one. Nothing is stored on ``curve``: whoever needs the view's
+    identity to last holds the view."""
     if curve.dtype not in HALF_DTYPES:
         return curve
-    view = curve.__dict__.get("_float32_view")
-    if view is None:
-        view = Float32View(curve)
-        object.__setattr__(curve, "_float32_view", view)
-    return view
+    if isinstance(reuse, Float32View) and reuse.base is curve:
+        return reuse
+    return Float32View(curve)
 
 
 def evaluate(curve: Curve, name: str, t: Tensor, k: int, *,
@@ -125,23 +127,3 @@ def evaluate(curve: Curve, name: str, t: Tensor, k: int, *,
     with no_autocast(curve.device):
         out = getattr(work, name)(t, k)
     return cast(out, curve.dtype) if rounded else out
-
-
-def check_table(table, curve: Curve) -> None:
-    """A table built on a half curve itself (in half precision) cannot serve its float32
-    view: say so, rather than 'built for another curve'."""
-    if table is not None and getattr(table, "curve", None) is curve and is_half(curve.dtype):
-        raise ValueError(
-            f"table= was built on the {curve.dtype} curve itself; the arc length of a half "
-            f"precision curve is computed in float32, so reuse the table of its float32 view "
-            f"(e.g. reparametrize(curve).table, whose table answers for the curve)"
-        )
-
-
-def in_float32(fn: Callable, curve: Curve, *args, **kwargs):
-    """``fn(curve, *args, **kwargs)`` on the curve's float32 view with autocast off, its
-    floating outputs cast back to the curve's dtype (a no-op cast for other curves)."""
-    check_table(kwargs.get("table"), curve)
-    with no_autocast(curve.device):
-        out = fn(float32_view(curve), *args, **kwargs)
-    return cast(out, curve.dtype)

@@ -7,7 +7,7 @@ import torch
 from .._validation import check_positive_int
 from ..arclength.pieces import piece_edges
 from ..arclength.quadrature import adaptive_intervals
-from ..inverse.api import invert
+from ..entry import invert
 
 Tensor = torch.Tensor
 

@@ -15,10 +15,9 @@ import torch
 from .. import methods as M
 from .._math import safe_norm
 from .._validation import check_positive_int
-from ..arclength.api import arc_length
 from ..arclength.table import ArcLengthTable
 from ..curves.base import Curve
-from ..inverse.api import invert
+from ..entry import inverse, measure, prepare
 
 Tensor = torch.Tensor
 
@@ -58,7 +57,13 @@ def apparent_speed(curve: Curve, t: Tensor, tau: Tensor) -> Tensor:
     Returns:
         ``(*batch, F - 1)`` mean speeds of the frame intervals.
     """
-    s = arc_length(curve, t)
+    p = prepare(curve)
+    with p.computing():
+        return p.answer(_apparent_speed(p.work, t, tau))
+
+
+def _apparent_speed(curve: Curve, t: Tensor, tau: Tensor) -> Tensor:
+    s = measure(curve, t, M.Quadrature())
     return torch.diff(s, dim=-1).abs() / torch.diff(tau.to(s.dtype), dim=-1)
 
 
@@ -116,15 +121,17 @@ def compare_speeds(curve: Curve, num_frames: int = 100, *, duration: float = 1.0
     Raises:
         ValueError: ``num_frames < 2`` or ``duration <= 0``.
     """
+    p = prepare(curve, method, M.INVERSION_METHODS, options, table)
     num_frames = check_positive_int("num_frames", num_frames, minimum=2)
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a finite number > 0, got {duration!r}")
-    like = {"dtype": curve.dtype, "device": curve.device}
-    u = torch.linspace(0.0, 1.0, num_frames, **like)
-    tau = u * float(duration)
-    config = M.resolve(method, M.INVERSION_METHODS, dict(options), table)
-    t_s = invert(curve, u, method=config, normalized=True, table=table)
-    t_t = u.expand_as(t_s)
-    v_t, v_s = apparent_speed(curve, t_t, tau), apparent_speed(curve, t_s, tau)
     name = method if isinstance(method, str) else type(method).__name__.lower()
-    return SpeedComparison(tau, t_t, t_s, v_t, v_s, surge_ratio(v_t), surge_ratio(v_s), name)
+    with p.computing():
+        work = p.work
+        u = torch.linspace(0.0, 1.0, num_frames, dtype=work.dtype, device=work.device)
+        tau = u * float(duration)
+        t_s = inverse(work, u, p.config, normalized=True, table=table)
+        t_t = u.expand_as(t_s)
+        v_t, v_s = _apparent_speed(work, t_t, tau), _apparent_speed(work, t_s, tau)
+        return p.answer(SpeedComparison(tau, t_t, t_s, v_t, v_s, surge_ratio(v_t),
+                                        surge_ratio(v_s), name))

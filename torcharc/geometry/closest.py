@@ -8,10 +8,10 @@ import torch
 
 from .._math import safe_norm
 from .._validation import as_float_tensor, check_finite, check_positive_int
-from ..arclength.api import arc_length
 from ..arclength.pieces import piece_grid
 from ..arclength.table import ArcLengthTable
 from ..curves.base import Curve
+from ..entry import arc_length
 
 Tensor = torch.Tensor
 

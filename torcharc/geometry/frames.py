@@ -136,11 +136,6 @@ class Frame(NamedTuple):
         [`look_along`][torcharc.geometry.look_along])."""
         return look_along(self.tangent, self.normal)
 
-    def camera_quaternion(self) -> Tensor:
-        """Quaternions ``(x, y, z, w)`` of [`camera_matrix`][torcharc.geometry.Frame.camera_matrix],
-        continuous along ``N``."""
-        return quaternion_continuity(matrix_to_quaternion(self.camera_matrix()))
-
     def rolled(self, roll) -> Frame:
         """The frame turned about the tangent by ``roll`` radians (``(*batch, N)`` or scalar):
         ``normal' = cos φ·normal + sin φ·binormal``."""

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from .._validation import check_offsets
-from ..arclength import arc_length
+from ..entry import arc_length
 from .schema import (
     DTYPES,
     SCHEMA_VERSION,

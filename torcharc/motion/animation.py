@@ -10,14 +10,13 @@ import torch
 
 from .. import methods as M
 from .._math import safe_norm
-from .._precision import cast, guarded, no_autocast
 from .._validation import as_float_tensor, check_choice, check_positive_int
 from ..arclength.table import ArcLengthTable
 from ..curves.base import Curve
 from ..curves.catmull_rom import CatmullRom
+from ..entry import inverse, prepare
 from ..geometry.frames import Frame, frenet_frame, rotation_minimizing_frame, up_frame
 from ..geometry.rotations import matrix_to_quaternion, quaternion_continuity, quaternion_to_matrix
-from ..inverse.api import invert
 from .keyed import DistanceKeyed, Markers
 from .profiles import SpeedProfile, Timeline, wrap_distance
 
@@ -293,26 +292,28 @@ def animate(curve: Curve, profile: SpeedProfile, *, fps: float = 30.0,
         >>> anim.positions.shape, anim.orientations.shape
         (torch.Size([4, 21, 3]), torch.Size([4, 21, 4]))
     """
-    if not isinstance(curve, Curve):
-        raise TypeError(f"curve must be a torcharc Curve, got {type(curve).__name__}")
+    p = prepare(curve, method, M.INVERSION_METHODS, options, table)
     if not isinstance(profile, SpeedProfile):
         raise TypeError(f"profile must be a SpeedProfile (e.g. torcharc.ConstantSpeed), got "
                         f"{type(profile).__name__}")
     frame = check_choice("frame", frame, FRAMES)
     orientation = check_choice("orientation", orientation, ORIENTATIONS)
-    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
-        from ..curves.float32 import check_table, float32_view
+    with p.computing():
+        anim = _animate(p.work, profile, p.config, fps=fps, num_frames=num_frames, tau=tau,
+                        mode=mode, table=table, frame=frame, up=up, roll=roll,
+                        orientation=orientation, frame_samples=frame_samples, markers=markers,
+                        metadata=metadata)
+    if not p.guarded:
+        return anim
+    return replace(anim, **{name: p.answer(getattr(anim, name)) for name in (
+        "tau", "t", "s", "s_unwrapped", "speed", "positions", "tangents", "normals",
+        "binormals", "orientations", "length")})
 
-        check_table(table, curve)
-        with no_autocast(curve.device):
-            anim = animate(float32_view(curve), profile, fps=fps, num_frames=num_frames,
-                           tau=tau, mode=mode, method=method, table=table, frame=frame, up=up,
-                           roll=roll, orientation=orientation, frame_samples=frame_samples,
-                           markers=markers, metadata=metadata, **options)
-        return replace(anim, **{name: cast(getattr(anim, name), curve.dtype) for name in (
-            "tau", "t", "s", "s_unwrapped", "speed", "positions", "tangents", "normals",
-            "binormals", "orientations", "length")})
-    config = M.resolve(method, M.INVERSION_METHODS, dict(options), table)
+
+def _animate(curve: Curve, profile: SpeedProfile, config: M.Method, *, fps, num_frames, tau,
+             mode, table, frame, up, roll, orientation, frame_samples, markers,
+             metadata) -> Animation:
+    """The body of `animate` on a prepared curve and config."""
     table = config.table_for(curve, table)
     length = config.total_length(curve, table)
 
@@ -337,7 +338,7 @@ def animate(curve: Curve, profile: SpeedProfile, *, fps: float = 30.0,
     s_unwrapped = timeline.unwrapped_distance(tau).expand(*batch, tau.shape[-1])
     s_local = timeline.distance(tau).expand(*batch, tau.shape[-1])
     s = wrap_distance(s_unwrapped if closed else s_local, length, closed)
-    t = invert(curve, s, method=config, table=table)
+    t = inverse(curve, s, config, table=table)
     positions, velocity = curve.derivatives(t, 1)
     tangents = velocity / safe_norm(velocity).clamp(min=torch.finfo(curve.dtype).tiny)[..., None]
     roll_values = roll(s) if isinstance(roll, DistanceKeyed) else roll

@@ -117,10 +117,6 @@ class Timeline:
         sign = torch.where(back, -1.0, 1.0).to(r.dtype)
         return torch.where(back, 2.0 * T - r, r), laps, sign, p
 
-    def local_time(self, tau) -> Tensor:
-        """Profile time after the loop mode, in ``[0, T]``, ``(*batch, N)``."""
-        return self._cycle(tau)[0]
-
     def distance(self, tau) -> Tensor:
         """Distance along the path at playback time ``τ``, ``(*batch, N)``."""
         local, _, _, p = self._cycle(tau)
