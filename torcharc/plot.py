@@ -28,7 +28,7 @@ from pathlib import Path
 import torch
 
 from ._progress import progress as _progress_bar
-from ._validation import check_positive_int
+from ._validation import check_bool, check_positive_int
 from .curves.base import Curve
 from .diagnostics.speeds import compare_speeds
 from .motion.animation import Animation
@@ -103,12 +103,12 @@ def _samples(curve: Curve, num: int, method, table, options):
 
 
 def plot_sampling(curve: Curve, num: int = 21, *, method="table", table=None, fig=None,
-                  **options):
+                  surge: bool = True, **options):
     """The path with ``num`` equal-time dots: constant ``t`` (left) and constant speed (right).
 
     Dots that bunch up on the left are frames where a constant-``t`` animation crawls; the
-    right panel's dots are equally spaced along the path. Titles give the surge ratio
-    (max/min apparent speed) of each.
+    right panel's dots are equally spaced along the path. With ``surge`` the titles give
+    the surge ratio (max/min apparent speed over the ``num`` frames) of each.
 
     Args:
         curve: any [`Curve`][torcharc.Curve] (``D >= 2``).
@@ -117,16 +117,18 @@ def plot_sampling(curve: Curve, num: int = 21, *, method="table", table=None, fi
         fig: a matplotlib ``Figure`` to draw into (default: a new one; the panels are
             side by side and to scale, or stacked and stretched vertically when the path
             is more than four times as wide as high).
+        surge: give the surge ratios in the titles.
 
     Returns:
         the ``matplotlib.figure.Figure``.
 
     Raises:
-        TypeError: ``curve`` is not a Curve.
+        TypeError: ``curve`` is not a Curve; ``surge`` is not a bool.
         ValueError: a curve with ``D < 2``, ``num < 2``.
         ImportError: matplotlib is not installed.
     """
     _check_curve(curve)
+    check_bool("surge", surge)
     if curve.dim < 2:
         raise ValueError(f"plot_sampling needs a curve with D >= 2, got dim = {curve.dim}")
     Figure, _ = _matplotlib()
@@ -134,14 +136,16 @@ def plot_sampling(curve: Curve, num: int = 21, *, method="table", table=None, fi
     path = _flat(dense, 2)
     rows, cols, size, to_scale = _layout(path, curve.dim)
     fig = fig if fig is not None else Figure(figsize=size, layout="constrained")
-    for i, (dots, surge) in enumerate(((dots_t, comparison.surge_constant_t),
+    for i, (dots, ratio) in enumerate(((dots_t, comparison.surge_constant_t),
                                        (dots_s, comparison.surge_constant_speed))):
         ax = _axes(fig, (rows, cols, i + 1), curve.dim, to_scale)
         _draw_path(ax, path, curve.dim)
         for d in _flat(dots, 2):
             ax.plot(*_coords(d, curve.dim), "o", color=_COLOURS[i], ms=5, alpha=0.8)
-        worst = float(surge.detach().max())
-        ax.set_title(f"{_LABELS[i]}: {num} frames, speed max/min = {worst:.2f}")
+        title = f"{_LABELS[i]}: {num} frames"
+        if surge:
+            title += f", speed max/min = {float(ratio.detach().max()):.2f}"
+        ax.set_title(title)
     fig.suptitle("equal time steps along the path")
     return fig
 
