@@ -465,15 +465,38 @@ def test_bad_options(kwargs, error, match):
         methods.ODE(**kwargs)
 
 
-def test_torchdiffeq_shared_grid_needs_shared_targets():
+def test_torchdiffeq_shared_grid_takes_per_curve_targets():
+    """torchdiffeq's shared layout (pieces in spans, then each target from its span) answers
+    per-curve targets too (it used to need targets shared by the batch)."""
     curve = random_cubics(2)
-    u = torch.rand(2, 100, dtype=F64)
-    with pytest.raises(ValueError, match="grid='shared' with backend='torchdiffeq' needs"):
-        torcharc.invert(curve, u, normalized=True, method="ode", grid="shared",
-                        backend="torchdiffeq")
-    # the torcharc backend reads per-curve targets from the same dense output
-    t = torcharc.invert(curve, u, normalized=True, method="ode", grid="shared")
-    assert spacing(curve, t, u) <= 1e-7
+    u = torch.rand(2, 100, dtype=F64, generator=torch.Generator().manual_seed(0))
+    for backend in ("torcharc", "torchdiffeq"):
+        t = torcharc.invert(curve, u, normalized=True, method="ode", grid="shared",
+                            backend=backend)
+        assert spacing(curve, t, u) <= 1e-9
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@examples(1)
+@given(data=st.data())
+def test_backends_agree_on_every_family(family, data):
+    """The two engines at the same tolerance answer the same t(u) to their tolerances: each
+    spacing error against the independent reference below 1e-8 (rtol 1e-10), and the two
+    within that of each other in arc length."""
+    case = data.draw(cases(families=(family,), max_batch=2))
+    curve = case.curve(F64)
+    u = torch.linspace(0.0, 1.0, 129, dtype=F64)
+    with torch.no_grad(), time_limit(120):
+        ts = {b: torcharc.invert(curve, u, normalized=True, method="ode", rtol=1e-10,
+                                 backend=b) for b in ("torcharc", "torchdiffeq")}
+    for backend, t in ts.items():
+        err = spacing_errors(case, t, u.numpy())
+        err = err[~np.isnan(err)]
+        assert (float(err.max()) if err.size else 0.0) <= 1e-8, (backend, err.tolist())
+    L = torcharc.arc_length(curve, method="quadrature").unsqueeze(-1)
+    s = {b: torcharc.arc_length(curve, t, method="quadrature") for b, t in ts.items()}
+    gap = ((s["torcharc"] - s["torchdiffeq"]).abs() / L.clamp_min(1e-300)).nan_to_num()
+    assert float(gap.max()) <= 2e-8
 
 
 # ---------------------------------------------------------------------------- the promise

@@ -141,12 +141,15 @@ class ODEOptions:
         return rtol, atol
 
 
-def solve(func, y0: Tensor, grid: Tensor, opts: ODEOptions, adjoint_params=()) -> Tensor:
+def solve(func, y0: Tensor, grid: Tensor, opts: ODEOptions, adjoint_params=(), *,
+          land: bool = False) -> Tensor:
     """Integrate ``dy/dτ = func(τ, y)`` with torchdiffeq; ``y`` at ``grid``, ``(len(grid), *y0)``.
 
     Tolerances and solver follow ``y0``'s dtype; a float32 state is carried in float64
     (hundreds of steps of float32 rounding would otherwise add up to more than the
     tolerance) while the curve still evaluates in its own dtype.
+
+    ``land``: adaptive solvers step onto every grid point instead of interpolating there.
 
     Raises:
         StepBudgetError: an adaptive solver took ``opts.max_steps`` steps.
@@ -163,7 +166,9 @@ def solve(func, y0: Tensor, grid: Tensor, opts: ODEOptions, adjoint_params=()) -
         # Land exactly on the end of the interval. Left free, the solver may step past it
         # into a region where the curve is clamped (its speed frozen at t = 1) and return the
         # end value by dense interpolation across that kink, far less accurate than a step.
-        options.setdefault("step_t", grid[-1:])
+        # ``land``: on every point of the grid (where its dense interpolant is not accurate
+        # enough: dopri8's is ~1e-8 relative).
+        options.setdefault("step_t", grid if land else grid[-1:])
     try:
         if opts.adjoint:
             out = torchdiffeq.odeint_adjoint(func, y0, grid, rtol=rtol, atol=atol,

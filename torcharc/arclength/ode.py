@@ -209,6 +209,26 @@ def ode_segment_solution(curve, start: Tensor, width: Tensor, opts: ODEOptions,
     return sol, scale
 
 
+def ode_sub_lengths(curve, edges: Tensor, opts: ODEOptions, parts: int
+                    ) -> tuple[Tensor, Tensor]:
+    """Every piece cut into ``parts`` equal parameter spans, and their lengths, by one solve
+    of the pieces (no gradient): ``(*batch, P·parts + 1)`` edges and ``(*batch, P·parts)``
+    lengths.
+
+    With ``"torchdiffeq"`` the pieces are stacked in one state, each in its own pseudo-time,
+    and the solution is read at the ``parts + 1`` span ends (steps land on them)."""
+    with torch.no_grad():
+        lo, width = edges[..., :-1].detach(), edges.diff(dim=-1).detach()
+        frac = torch.linspace(0.0, 1.0, parts + 1, dtype=lo.dtype, device=lo.device)
+        scale, _ = segment_scale(curve, lo, width)
+        func = _SpeedAlongSegments(curve, lo, width, scale)
+        path = solve(func, torch.zeros_like(lo), frac, opts, land=True)  # (parts+1, *b, P)
+        spans = (path.diff(dim=0) * scale).movedim(0, -1)                  # (*b, P, parts)
+        nodes = lo.unsqueeze(-1) + width.unsqueeze(-1) * frac[:-1]
+        sub = torch.cat([nodes.flatten(-2), edges[..., -1:].detach()], -1)
+        return sub, spans.flatten(-2).clamp_min(0.0)
+
+
 def _needs_grad(curve, edges: Tensor, t: Tensor | None) -> bool:
     if not torch.is_grad_enabled():
         return False

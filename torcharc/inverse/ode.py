@@ -30,9 +30,10 @@ piece); a piece no longer than ``res`` is crossed evenly; and a curve lost in ro
 [lost][torcharc.arclength.quadrature.lost]) answers ``t = u``, as one of length 0 does.
 
 With the ``"torchdiffeq"`` backend (one step size for the whole state): ``"per_query"`` as
-above but from the slower end of the piece; ``"shared"`` (shared targets only) solves one
-state per curve along the sorted targets and reads them from torchdiffeq's dense output,
-stepping across joints.
+above but in ``dt/ds`` from the slower end of the piece; ``"shared"`` first solves the
+pieces, stacked in one state, read at 16 equal spans of each, then each target from the
+slower end of its span (a second call; short spans keep the one step size from being set
+by the longest solve).
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ from ..arclength.ode import (
     noise_floor,
     ode_piece_lengths,
     ode_segment_solution,
+    ode_sub_lengths,
     resolution_step,
     rounding,
     segment_scale,
@@ -66,6 +68,9 @@ GRIDS = ("auto", "shared", "per_query")
 #: With grid="auto", targets use the shared layout from this many on: below it a state per
 #: target costs little and needs no dense interpolant.
 SHARED_GRID_MIN_TARGETS = 64
+#: torchdiffeq's shared layout: each piece's solve is read at this many equal spans, and
+#: each target is solved for from the slower end of its span.
+SUB_SPANS = 16
 
 
 class _HalfRate(nn.Module):
@@ -164,18 +169,13 @@ def piece_lengths(curve, edges: Tensor, config,
     return ode_piece_lengths(curve, edges, config.ode_options(), rounded)
 
 
-def _choose_grid(config, opts, count: int, shared: bool, pieces: int) -> str:
+def _choose_grid(config, opts, count: int) -> str:
     grid = config.grid                      # checked by the config (methods.ODE)
-    own = opts.resolved_backend == "torcharc"
-    if grid == "auto":
-        if own:                             # one solve of the pieces, whatever the targets
-            return "shared"
-        many = count > SHARED_GRID_MIN_TARGETS
-        return "shared" if shared and many and pieces == 1 else "per_query"
-    if grid == "shared" and not own and not shared:
-        raise ValueError("grid='shared' with backend='torchdiffeq' needs targets of shape (N,) "
-                         "shared by the batch; use grid='per_query' or backend='torcharc'")
-    return grid
+    if grid != "auto":
+        return grid
+    if opts.resolved_backend == "torcharc":  # one solve of the pieces, whatever the targets
+        return "shared"
+    return "shared" if count > SHARED_GRID_MIN_TARGETS else "per_query"
 
 
 def _needs_grad(curve, edges: Tensor, x: Tensor) -> bool:
@@ -201,13 +201,11 @@ def ode_invert(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool, con
         ``t`` ``(*batch, N)``.
 
     Raises:
-        ValueError: an unknown ``grid``; ``grid="shared"`` with per-curve targets on the
-            torchdiffeq backend.
         StepBudgetError: a solve used up ``max_steps`` (a ``RuntimeError``).
     """
     opts = config.ode_options()
     edges = piece_edges(curve)
-    grid = _choose_grid(config, opts, x.shape[-1], shared, edges.shape[-1] - 1)
+    grid = _choose_grid(config, opts, x.shape[-1])
     grad = _needs_grad(curve, edges, x)
     xs = expand_shared(x, curve)
     own = opts.resolved_backend == "torcharc"
@@ -217,6 +215,9 @@ def ode_invert(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool, con
             sol, scale = ode_segment_solution(curve, edges[..., :-1], edges.diff(dim=-1),
                                               opts, rounded=(res, gone), dense=True)
             lengths = sol.y1 * scale
+        elif grid == "shared":
+            sub_edges, sub_lengths = ode_sub_lengths(curve, edges, opts, SUB_SPANS)
+            lengths = sub_lengths.unflatten(-1, (-1, SUB_SPANS)).sum(-1)
         else:
             lengths = piece_lengths(curve, edges, config, (res, gone) if own else None)
         L = lengths.sum(-1, keepdim=True)
@@ -225,10 +226,8 @@ def ode_invert(curve, x: Tensor, shared: bool, normalized: bool, wrap: bool, con
             t = _invert_lengths(target, edges, lengths, sol, scale, res, gone)
         elif own:
             t = _own_invert(curve, target, edges, lengths, res, gone, config)
-        elif grid == "shared" and not (wrap and curve.closed):
-            x_d = x.detach()
-            t = _torchdiffeq_shared(curve, x_d.clamp(0.0, 1.0) if normalized
-                                    else x_d.clamp_min(0.0), L.squeeze(-1), normalized, config)
+        elif grid == "shared":
+            t = _torchdiffeq_per_query(curve, target, sub_edges, sub_lengths, config)
         else:
             t = _torchdiffeq_per_query(curve, target, edges, lengths, config)
         t = torch.where(target >= L, torch.ones_like(t), t)
@@ -355,26 +354,3 @@ def _torchdiffeq_per_query(curve, s: Tensor, edges: Tensor, lengths: Tensor,
     grid = torch.tensor([0.0, 1.0], dtype=s.dtype, device=s.device)
     t = solve(func, start, grid, config.ode_options())[-1]
     return torch.minimum(torch.maximum(t, a), b)
-
-
-def _torchdiffeq_shared(curve, s: Tensor, L: Tensor, normalized: bool, config) -> Tensor:
-    """torchdiffeq, 1-D targets ``(N,)`` shared by the batch: one state per curve.
-
-    ``s`` are absolute distances (``dt/ds = 1/‖P'‖``) or, with ``normalized``, fractions
-    ``u`` (``dt/du = L/‖P'‖``); ``L`` is ``(*batch,)``.
-    """
-    grid, inverse = torch.unique(s, sorted=True, return_inverse=True)
-    zero = torch.zeros(1, dtype=s.dtype, device=s.device)
-    if not bool(grid[0] == 0):
-        grid = torch.cat([zero, grid])
-        inverse = inverse + 1
-    batch = curve.batch_shape
-    floor = (config.speed_floor * L).clamp_min(torch.finfo(s.dtype).tiny)
-    rate = L if normalized else torch.ones(batch, dtype=s.dtype, device=s.device)
-    func = _InverseSpeed(curve, rate, floor)
-    t0 = torch.zeros(batch, dtype=s.dtype, device=s.device)
-    # Targets between steps come from the solver's dense interpolant (dopri8's: ~1e-8 of L);
-    # solver_options={"step_t": targets} lands on each of them, at a cost of N steps or more.
-    path = solve(func, t0, grid, config.ode_options())
-    t = path.movedim(0, -1).index_select(-1, inverse)            # (*batch, N)
-    return t.clamp(0.0, 1.0)
