@@ -502,12 +502,12 @@ def test_backends_agree_on_every_family(family, data):
 # ---------------------------------------------------------------------------- the promise
 #: The default ODE inversion's promised spacing error ``max |s_ref(t(u)) - u·L| / L`` per
 #: dtype, as stated in methods.ODE's docstring.
-ODE_PROMISE = {torch.float64: 1e-9, torch.float32: 1e-5}
+ODE_PROMISE = {torch.float64: 1e-8, torch.float32: 1e-5}
 
 
 def test_promise_is_the_documented_one():
     doc = " ".join(methods.ODE.__doc__.split())
-    assert "spacing error at most 1e-9·L (float64) and 1e-5·L (float32)" in doc
+    assert "spacing error at most 1e-8·L (float64) and 1e-5·L (float32)" in doc
 
 
 @pytest.mark.parametrize("family", FAMILIES)

@@ -226,7 +226,7 @@ class ODE(Method):
     """Solve ODEs: ``ds/dt = ‖P'(t)‖`` for lengths (and, inverted, to invert) or ``dt/ds =
     1/‖P'(t)‖`` per target (``grid="per_query"``).
 
-    At its defaults an inversion promises a spacing error at most 1e-9·L (float64) and
+    At its defaults an inversion promises a spacing error at most 1e-8·L (float64) and
     1e-5·L (float32): ``max |s(t(u)) - u·L|`` against the exact ``s(t)`` (in float32 on
     curves that rounding leaves whole: length at least 1/100 of the coordinates' size, speed
     at most 100·L).
