@@ -16,6 +16,7 @@ hooks:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - Coming from three.js or Godot: coming-from-other-libraries.md
   - Conventions (shapes & symbols): conventions.md
   - How it works (arc length): how-it-works.md
   - Motion and animation: motion.md

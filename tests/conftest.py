@@ -23,6 +23,25 @@ DEVICES = [
 ]
 
 
+# ---------------------------------------------------------------------------- quick selection
+#: Suites left out of the quick selection, ``python -m pytest -m "not heavy"``: the property
+#: and real-data suites (hypothesis, fonts), the benchmark, example and documentation runs,
+#: the command line in subprocesses, compiled and multi-process training. The full run
+#: (``python -m pytest``) still runs all of them.
+HEAVY_MODULES = frozenset({
+    "test_properties", "test_ragged_properties", "test_glyphs", "test_exactness",
+    "test_benchmarks", "test_examples", "test_docs_code", "test_docs_figures",
+    "test_cli", "test_cli_motion", "test_readme", "test_compile", "test_ddp",
+})
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark every test of the ``HEAVY_MODULES`` suites ``heavy``."""
+    for item in items:
+        if item.path.stem in HEAVY_MODULES:
+            item.add_marker(pytest.mark.heavy)
+
+
 @pytest.fixture(params=DTYPES)
 def dtype(request) -> torch.dtype:
     """Each floating dtype torcharc supports."""

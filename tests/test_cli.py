@@ -16,7 +16,8 @@ from scipy.integrate import quad
 
 import torcharc
 from torcharc import cli
-from torcharc.cli import DEMO_WAYPOINTS, main
+from torcharc.cli import main
+from torcharc.demo import DEMO_WAYPOINTS
 
 ROW = re.compile(
     r"^\s*(?P<k>\d+)\s+(?P<a>\([^)]*\))\s+(?P<b>\([^)]*\))\s+(?P<chord>[\d.]+)\s+"
@@ -25,8 +26,10 @@ ROW = re.compile(
 TOTAL = re.compile(r"^\s*total\s+(?P<length>[\d.]+)\s+(?P<t>[\d.]+)\s+(?P<s>[\d.]+)\s*$")
 FRAMES = re.compile(r"frames of a (?P<n>\d+)-frame animation per segment: at constant t "
                     r"(?P<t>[\d, ]+); at constant speed (?P<s>[\d, ]+)$", re.M)
-SPEED = re.compile(r"min (?P<min>[\d.e+-]+) at t = [\d.]+, max (?P<max>[\d.e+-]+) at t = "
-                   r"[\d.]+, max/min = (?P<ratio>[\d.e+-]+|inf)")
+SPEED = re.compile(r"its speed\s+goes\s+from\s+(?P<min>[\d.]+)\s+to\s+(?P<max>[\d.]+),\s+"
+                   r"(?P<times>\d+)\s+times\s+faster")
+SURGE = re.compile(r"surge ratio \(max/min speed over (?P<n>\d+) frames.*\): at constant t "
+                   r"(?P<ratio>[\d.e+]+), at constant speed (?P<s>[\d.]+)")
 
 
 # --------------------------------------------------------------------- independent reference
@@ -63,10 +66,27 @@ def _reference():
     return lengths, speed.max() / speed.min()
 
 
+def _reference_surge(frames: int) -> float:
+    """Max/min of the distances between consecutive frames at constant t (t_k = k/(F-1)),
+    each distance by scipy quadrature of the Bezier pieces' speed."""
+    segs = _uniform_catmull_rom_segments(np.array(DEMO_WAYPOINTS, dtype=np.float64))
+    m = len(segs)
+
+    def s_of(t):
+        k = min(int(np.floor(t * m)), m - 1)
+        done = sum(quad(lambda u, b=b: float(_bezier_speed(b, u)), 0, 1, epsabs=1e-13,
+                        epsrel=1e-13)[0] for b in segs[:k])
+        return done + quad(lambda u: float(_bezier_speed(segs[k], u)), 0, t * m - k,
+                           epsabs=1e-13, epsrel=1e-13)[0]
+
+    steps = np.diff([s_of(t) for t in np.linspace(0.0, 1.0, frames)])
+    return steps.max() / steps.min()
+
+
 def _parse(out):
     rows = [m.groupdict() for line in out.splitlines() if (m := ROW.match(line))]
     total = next(m.groupdict() for line in out.splitlines() if (m := TOTAL.match(line)))
-    speed = SPEED.search(out).groupdict()
+    speed = SPEED.search(out).groupdict() | SURGE.search(out).groupdict()
     return out, rows, total, speed
 
 
@@ -120,20 +140,22 @@ def test_demo_prints_consistent_shares(demo):
     np.testing.assert_allclose(s_share, lengths / lengths.sum(), atol=2e-4)
     # The short first segment takes half of t but a much smaller share of the length.
     assert s_share[0] < t_share[0] / 3
-    # The lurch: the speed at constant t varies a lot.
-    assert float(speed["ratio"]) > 1.0
-    assert float(speed["max"]) / float(speed["min"]) == pytest.approx(
-        float(speed["ratio"]), rel=2e-3)
+    # The lurch: the speed at constant t varies a lot, and the demo gives one figure for it
+    # (its range, the "times faster" and the surge ratio agree to their rounding).
+    ratio = float(speed["ratio"])
+    assert ratio > 10 and int(speed["times"]) == round(ratio) and int(speed["n"]) == 100
+    assert float(speed["max"]) / float(speed["min"]) == pytest.approx(ratio, rel=1.2e-2)
+    assert abs(float(speed["s"]) - 1) < 1e-4
+    assert len(re.findall(r"max/min", out)) == 1
 
 
 def test_demo_numbers_match_an_independent_reference(demo, reference):
     _, rows, _, speed = demo
-    ref_lengths, ref_ratio = reference
+    ref_lengths, _ = reference
     np.testing.assert_allclose([float(r["length"]) for r in rows], ref_lengths, atol=1.5e-4)
     chords = np.linalg.norm(np.diff(np.array(DEMO_WAYPOINTS), axis=0), axis=-1)
     np.testing.assert_allclose([float(r["chord"]) for r in rows], chords, atol=1.5e-4)
-    assert float(speed["ratio"]) == pytest.approx(ref_ratio, rel=1e-3)
-    assert ref_ratio > 10
+    assert float(speed["ratio"]) == pytest.approx(_reference_surge(100), rel=1e-3)
 
 
 @pytest.mark.parametrize("frames", [None, 7, 1000])
@@ -259,3 +281,23 @@ def test_docs_give_the_exit_status_of_the_help():
     for code, meaning in helps.items():
         assert rows[code].replace("`", "") == " ".join(meaning.split()), code
     assert "`torcharc COMMAND: FILE or OPTION: problem`" in text
+
+
+def test_readme_states_the_figures_the_demo_prints(demo):
+    """README.md's demo paragraph and the speed picture's caption give the demo's own
+    numbers: half of t on the first segment, its share of the path, the surge, the speed's
+    range and L."""
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    out, rows, total, speed = demo
+    paragraph = re.search(r"The demo moves along.*?torcharc-demo/`:", readme, re.S)[0]
+    text = " ".join(paragraph.split())
+    first = rows[0]
+    assert f"({float(first['s']):.0%} of the path)".replace("%", " %") in text
+    assert f"{round(float(first['t']) * 100)} % of the animation" in text or (
+        float(first["t"]) == 0.5 and "half the animation" in text)
+    assert f"surges, {speed['times']} times faster" in text
+    caption = " ".join(re.search(r"!\[Speed over animation time:.*?\]", readme, re.S)[0].split())
+    assert f"from {speed['min']} to {speed['max']}" in caption
+    assert f"L = {float(total['length']):.2f}" in caption

@@ -187,9 +187,12 @@ def _rendered_objects():
         if obj.path in seen or not obj.path.startswith("torcharc"):
             return
         seen[obj.path] = obj
+        exports = set(obj.exports or ()) if obj.is_module else None
         for name, member in obj.members.items():
             if name.startswith("_") and not name.startswith("__") and name != "_derivatives":
                 continue
+            if exports is not None and member.is_alias and name not in exports:
+                continue                            # an import the module does not export
             with contextlib.suppress(Exception):    # an alias to outside the package
                 visit(member)
 

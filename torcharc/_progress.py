@@ -34,7 +34,7 @@ def progress(iterable: Iterable, *, desc: str, unit: str = "it", leave: bool = T
 
     Returns:
         a ``tqdm`` wrapper of ``iterable`` when tqdm is installed and standard error is a
-        terminal; otherwise ``iterable`` unchanged.
+            terminal; otherwise ``iterable`` unchanged.
     """
     if not on_terminal():
         return iterable

@@ -11,13 +11,9 @@ from __future__ import annotations
 
 import torch
 
-from . import methods as M
-from ._precision import guarded
 from ._queries import check_curve
 from ._validation import check_positive_int
 from .curves.base import Curve
-from .curves.float32 import in_float32
-from .inverse.api import invert
 from .reparam import PackedSamples
 
 Tensor = torch.Tensor
@@ -73,21 +69,16 @@ def sample_collection(curve: Curve, n: int, *, closed=None, method="table", tabl
         >>> samples.offsets.tolist()                               # 4 and 8 points
         [0, 4, 12]
     """
+    # The public functions do the rest (precision, the method config, the table's check):
+    # imported from the package when called, wherever they live inside it.
+    from . import arc_length, invert
+
     check_curve(curve)
     n = check_positive_int("n", n)
-    if guarded(curve):            # float16/bfloat16, or autocast: computed in float32
-        return in_float32(_sample_collection, curve, n, closed, method, options, table=table)
-    return _sample_collection(curve, n, closed, method, options, table=table)
-
-
-def _sample_collection(curve: Curve, n: int, closed, method, options: dict, *,
-                       table) -> PackedSamples:
-    config = M.resolve(method, M.INVERSION_METHODS, options, table)
-    table = config.table_for(curve, table)
-    L = config.total_length(curve, table)                                  # (*batch,)
     batch = curve.batch_shape
     count = batch.numel()
-    lengths = L.detach().reshape(count).to(torch.float64).cpu()
+    # The counts need the lengths only to share n out: the quadrature's, whatever the method.
+    lengths = arc_length(curve).detach().reshape(count).to(torch.float64).cpu()
     loops = _closed_flags(curve, closed, lengths, batch).cpu()
     open_count = int((~loops).sum())
     if n < count + open_count:
@@ -103,7 +94,7 @@ def _sample_collection(curve: Curve, n: int, closed, method, options: dict, *,
     u = torch.ones(count, width, dtype=torch.float64)
     u[owner, j] = j.double() / k[owner].double()
     u = u.to(dtype=curve.dtype, device=curve.device).reshape(*batch, width)
-    t = invert(curve, u, method=config, table=table, normalized=True)
+    t = invert(curve, u, normalized=True, method=method, table=table, **options)
     points = curve(t).reshape(count, width, -1)
     keep = (torch.arange(width) < counts.unsqueeze(-1)).to(curve.device)
     return PackedSamples(points[keep], t.reshape(count, width)[keep],
