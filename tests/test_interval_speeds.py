@@ -142,13 +142,15 @@ def test_table_gradients_are_those_of_its_answers(size, interpolation):
 
 def test_s_columns_are_made_at_first_use_on_the_tables_device_and_dtype():
     curve = _families(F64)["bezier_spline_cubic"]
-    table = torcharc.ArcLengthTable(curve)
+    # (The Hermite table's s(t) columns; a "gauss" table evaluates its series directly.)
+    table = torcharc.ArcLengthTable(curve, interpolation="hermite")
     assert table.s_columns is None
     t = torch.linspace(0, 1, 9, dtype=F64)
     s64 = table.s_of_t(t)
     assert table.s_columns is not None and table.s_columns.dtype == F64
     # A table moved with its curve (before its first s(t)) makes them where it now is.
-    q = torcharc.reparametrize(torcharc.BezierSpline(curve.control_points.clone()))
+    q = torcharc.reparametrize(torcharc.BezierSpline(curve.control_points.clone()),
+                               interpolation="hermite")
     q.to(torch.float32)
     moved = q.table
     assert moved.s_columns is None

@@ -34,6 +34,7 @@ from .._validation import as_float_tensor, check_choice, check_device, check_pos
 from ..curves.float32 import float32_view
 from ..curves.ragged import is_ragged
 from .brackets import bracket
+from . import interpolant as gauss_series
 from .gauss import gauss_legendre, inside, speed_at_intervals
 from .pieces import piece_edges, piece_grid
 from .quadrature import Intervals, adaptive_intervals, lost, resolution
@@ -43,7 +44,7 @@ from .subdivide import parts_needed, subdivide
 Tensor = torch.Tensor
 
 MODES = ("integrated", "chord")
-INTERPOLATIONS = ("hermite", "linear")
+INTERPOLATIONS = ("gauss", "hermite", "linear")
 # Gauss–Legendre points per table interval. Refined intervals are short next to the speed's
 # variation, where 6 points (exact for degree 11) integrate to rounding level.
 _NODES = 6
@@ -72,6 +73,21 @@ def default_table_tol(dtype: torch.dtype, interpolation: str = "hermite") -> flo
     if interpolation == "linear":
         return 1e-7 if dtype == torch.float64 else 1e-6
     return 1e-10 if dtype == torch.float64 else 2e-7
+
+
+def default_interpolation(mode: str, size: int | None, tol: float | None) -> str:
+    """The interpolation a table gets when none is named: ``"gauss"`` for an integrated
+    table sized by its tolerance (the default table), ``"hermite"`` for a chord table and
+    for a fixed-size one (``size`` without ``tol``)."""
+    if mode == "integrated" and (size is None or tol is not None):
+        return "gauss"
+    return "hermite"
+
+
+def default_max_size(pieces: int) -> int:
+    """The cap on intervals per curve when none is given: ``16384 + 64·pieces``, so a long
+    spline gets the same accuracy per piece as a short one."""
+    return (1 << 14) + 64 * pieces
 
 
 def _budget(lengths: Tensor, tol: float, res: Tensor) -> Tensor:
@@ -254,8 +270,8 @@ class ArcLengthTable(nn.Module):
     quadrature_length: Tensor | None
 
     def __init__(self, curve, *, size: int | None = None, tol: float | None = None,
-                 mode: str = "integrated", interpolation: str = "hermite",
-                 max_size: int = 1 << 14) -> None:
+                 mode: str = "integrated", interpolation: str | None = None,
+                 max_size: int | None = None) -> None:
         super().__init__()
         check_curve(curve)
         if is_ragged(curve):
@@ -266,10 +282,16 @@ class ArcLengthTable(nn.Module):
         # holds as its curve and through which it answers for the curve itself.
         curve = float32_view(curve)
         self.mode = check_choice("mode", mode, MODES)
+        if interpolation is None:
+            interpolation = default_interpolation(mode, size, tol)
         self.interpolation = check_choice("interpolation", interpolation, INTERPOLATIONS)
+        if interpolation == "gauss" and mode == "chord":
+            raise ValueError("interpolation='gauss' integrates the speed; a chord table "
+                             "(mode='chord') takes 'hermite' or 'linear'")
         if size is not None:
             size = check_positive_int("size", size)
-        max_size = check_positive_int("max_size", max_size)
+        if max_size is not None:
+            max_size = check_positive_int("max_size", max_size)
         if tol is not None:
             if mode == "chord":
                 raise ValueError("tol applies to mode='integrated' only; a chord table is "
@@ -287,9 +309,11 @@ class ArcLengthTable(nn.Module):
         # from the device, and its layout already puts knots where the speed turns).
         edges = piece_edges(curve, split_slow=(mode == "integrated" and tol is not None))
         pieces = edges.shape[-1] - 1
+        if max_size is None:
+            max_size = default_max_size(pieces)
         self.register_buffer("resolution", resolution(curve, edges).squeeze(-1))
         if size is None:
-            size = 8 * pieces if mode == "integrated" else 200
+            size = self._start_size(pieces) if mode == "integrated" else 200
         measured = None
         if mode == "chord" or not edges.numel():
             knots = piece_grid(edges, max(1, math.ceil(size / pieces)))
@@ -314,10 +338,22 @@ class ArcLengthTable(nn.Module):
                                  None if quadrature is None else getattr(quadrature, name))
         self._build(knots, measured, quadrature)
 
+    def _start_size(self, pieces: int) -> int:
+        """Intervals a tolerance-driven table starts from: 8 per piece (Hermite, linear), one
+        per piece for ``"gauss"`` (whose intervals resolve a smooth piece whole)."""
+        return pieces if self.interpolation == "gauss" else 8 * pieces
+
+    def _order(self) -> int:
+        """The error falls about as ``h^order`` when an interval is split."""
+        if self.interpolation == "gauss":
+            return gauss_series.order(gauss_series.nodes_for(self.curve.dtype))
+        return 2 if self.interpolation == "linear" else 4
+
     @classmethod
     @torch.no_grad()
     def predicted_sizes(cls, curve, *, size: int | None = None, tol: float | None = None,
-                        interpolation: str = "hermite", **_) -> Tensor | None:
+                        interpolation: str | None = None, mode: str = "integrated",
+                        **_) -> Tensor | None:
         """Intervals each curve's tolerance-driven table is predicted to need, ``(*batch,)``
         (int64), from the first measurement of its refinement (the one whose ``h^4``
         prediction lays out the knots); ``None`` for a fixed-size table. A ragged table uses
@@ -328,14 +364,17 @@ class ArcLengthTable(nn.Module):
         probe = cls.__new__(ArcLengthTable)
         nn.Module.__init__(probe)
         object.__setattr__(probe, "curve", float32_view(curve))
+        if interpolation is None:
+            interpolation = default_interpolation(mode, size, tol)
         probe.interpolation = interpolation
         tol = default_table_tol(probe.curve.dtype, interpolation) if tol is None else tol
         edges = piece_edges(probe.curve)
         pieces = edges.shape[-1] - 1
-        knots = piece_grid(edges, max(1, math.ceil((size or 8 * pieces) / pieces)))
+        knots = piece_grid(edges, max(1, math.ceil((size or probe._start_size(pieces))
+                                                    / pieces)))
         h, err, _, _ = probe._measure(knots[..., :-1], knots[..., 1:])
         budget = _budget(h, tol, resolution(probe.curve, edges))
-        parts = parts_needed(err, budget, 2 if interpolation == "linear" else 4)
+        parts = parts_needed(err, budget, probe._order())
         real = knots[..., 1:] > knots[..., :-1]
         return (parts * real).sum(-1).to(torch.int64)
 
@@ -356,8 +395,10 @@ class ArcLengthTable(nn.Module):
                              torch.zeros_like(self.quadrature_length), _QUADRATURE_NODES)
         if self.mode != "integrated" or self.tol is None:
             return None
+        nodes = (gauss_series.nodes_for(self.t.dtype) // 2 if self.interpolation == "gauss"
+                 else _QUADRATURE_NODES)
         return Intervals(self.t[..., :-1], self.t[..., 1:], self.lengths,
-                         torch.zeros_like(self.lengths), _QUADRATURE_NODES)
+                         torch.zeros_like(self.lengths), nodes)
 
     def check_for(self, curve) -> None:
         """Raise ValueError unless this table was built for ``curve``, as it is now.
@@ -419,6 +460,12 @@ class ArcLengthTable(nn.Module):
         ``hi`` (see `_errors`), in blocks of a few MB
         along the intervals: the dozen temporaries per block then stay in cache.
         """
+        if self.interpolation == "gauss":
+            n = gauss_series.nodes_for(self.curve.dtype)
+            x, _ = gauss_legendre(n, lo.dtype, lo.device)
+            h, err = gauss_series.lengths_and_errors(
+                speed_at_intervals(self.curve, lo, hi, x), hi - lo)
+            return h, err, h, h               # (no end speeds: a build samples again)
         return self._sampled(lo, hi, lambda a, b, v: (*self._errors(a, b, v, exact),
                                                       v[..., 0], v[..., -1]))
 
@@ -491,6 +538,8 @@ class ArcLengthTable(nn.Module):
         refinement done without gradients (measured again when gradients are on); the
         ``quadrature``, if any, gives ``s_k``."""
         t = knots.detach()
+        if self.interpolation == "gauss":
+            return self._build_gauss(t, quadrature)
         integrated = self.mode == "integrated"
         if measured is not None and not torch.is_grad_enabled():
             _, lengths, *ends = measured
@@ -540,6 +589,104 @@ class ArcLengthTable(nn.Module):
         # and after an s(t) lookup must load into the same fresh table).
         self.register_buffer("s_columns", None, persistent=False)
 
+    def _build_gauss(self, t: Tensor, quadrature: Intervals | None) -> None:
+        """Buffers of a ``"gauss"`` table from its knots ``(*batch, K + 1)``: the speed
+        samples at every interval's Gauss–Legendre nodes (differentiable: gradients reach
+        the curve through them, ``s_k`` and ``L``), the lengths, and the packed series
+        columns of every interval (see `interpolant.columns`)."""
+        lo, hi = t[..., :-1], t[..., 1:]
+        n = gauss_series.nodes_for(self.curve.dtype)
+        x, w = gauss_legendre(n, lo.dtype, lo.device)
+        v = speed_at_intervals(self.curve, lo, hi, x)                   # (*batch, K, n)
+        dt = hi - lo
+        lengths = torch.matmul(v, w) * dt
+        if quadrature is not None:
+            s = quadrature.s_at(self.curve, t)
+            s = torch.cat([torch.zeros_like(s[..., :1]), s[..., 1:]], -1)
+            lengths = s[..., 1:] - s[..., :-1]
+        else:
+            s = _cumulative(lengths, self.curve.dtype)
+        with torch.no_grad():
+            # The speeds at both ends of every interval, seen from inside it (attributes:
+            # the lookups do not use them).
+            ends = speed_at_intervals(self.curve, lo, hi, x.new_tensor([0.0, 1.0]))
+            start, end = ends.unbind(-1)
+            sd = s.detach()
+            L = sd[..., -1:]
+            positive = L > 0
+            u = torch.where(positive, sd / torch.where(positive, L, torch.ones_like(L)), t)
+            u = torch.cat([torch.zeros_like(u[..., :1]), u[..., 1:-1],
+                           torch.ones_like(u[..., :1])], -1)
+            cols = gauss_series.columns(v.detach())
+        buffers = {
+            "t": t, "s": s, "speed": torch.cat([start, end[..., -1:]], -1), "end_speed": end,
+            "length": s[..., -1], "lengths": lengths, "node_speed": v,
+            "series_columns": cols, "t_columns": None,
+            "s_inner": sd[..., 1:-1].contiguous(),
+            "u_inner": u[..., 1:-1].contiguous(),
+            "t_inner": t[..., 1:-1].contiguous(),
+            "u_knots": u,
+        }
+        for name, value in buffers.items():
+            self.register_buffer(name, value)
+        self.register_buffer("s_columns", None, persistent=False)
+
+    def _gauss_t(self, k: Tensor, ud: Tensor) -> tuple[Tensor, Tensor]:
+        """``t`` (detached) and the local ``y`` of a ``"gauss"`` table at detached fractions
+        ``ud`` in intervals ``k``, both ``(*batch, N)``."""
+        u0, u1 = _gathered(self.u_knots, k), _gathered(self.u_knots, k, 1)
+        w = u1 - u0
+        x = torch.where(w > 0, (ud - u0) / torch.where(w > 0, w, torch.ones_like(w)),
+                        torch.zeros_like(w)).clamp(0.0, 1.0)
+        cols = self.series_columns
+        c = torch.gather(cols, -2, k.unsqueeze(-1).expand(*k.shape, cols.shape[-1]))
+        y = gauss_series.invert(c, x, gauss_series.nodes_for(self.t.dtype))
+        t0 = _gathered(self.t, k)
+        return t0 + (_gathered(self.t, k, 1) - t0) * y, y
+
+    def _gauss_s(self, k: Tensor, t: Tensor) -> Tensor:
+        """The ``"gauss"`` table's ``s(t)`` on intervals ``k`` at parameters ``t`` (in
+        them), both ``(*batch, N)``: ``s_k + Δt·Q(y)``, differentiable in the curve (speed
+        samples, ``s_k``) and in ``t``."""
+        t0 = _gathered(self.t, k)
+        dt = _gathered(self.t, k, 1) - t0
+        positive = dt > 0
+        y = torch.where(positive, (t - t0) / torch.where(positive, dt, torch.ones_like(dt)),
+                        torch.zeros_like(dt))
+        v = self.node_speed
+        vk = torch.gather(v, -2, k.unsqueeze(-1).expand(*k.shape, v.shape[-1]))
+        return _gathered(self.s, k) + dt * gauss_series.s_local(vk, y)
+
+    def _attach_gauss(self, t: Tensor, k: Tensor, u: Tensor) -> Tensor:
+        """``t`` (detached) carrying the implicit gradient of ``s(t; θ) = u·L(θ)`` through
+        the table's ``s(t)``: two Newton steps from ``t`` written differentiably (the
+        speed in them held at its value), so first and second derivatives are exact."""
+        if not torch.is_grad_enabled() or not (u.requires_grad or self.s.requires_grad):
+            return t
+        L = self.length.unsqueeze(-1)
+        with torch.no_grad():
+            positive = L > 0
+            t0 = _gathered(self.t, k)
+            dt = _gathered(self.t, k, 1) - t0
+            live = (dt > 0) & (u > 0) & (u < 1) & positive
+            # The speed of the table's s(t) at t: Δt·p(y) with p the interval's series.
+            one = torch.ones_like(t)
+            eps = torch.finfo(t.dtype).eps
+            y = torch.where(dt > 0, (t - t0) / torch.where(dt > 0, dt, one), 0 * one)
+            cols = self.series_columns
+            n = gauss_series.nodes_for(self.t.dtype)
+            c = torch.gather(cols, -2, k.unsqueeze(-1).expand(*k.shape, cols.shape[-1]))
+            _, dF = gauss_series._value_and_slope(c, y, n)
+            h = _gathered(self.s, k, 1).detach() - _gathered(self.s, k).detach()
+            v = dF * h / torch.where(dt > 0, dt, one)
+            floor = (eps * L.detach().abs()).clamp_min(torch.finfo(t.dtype).tiny).expand_as(v)
+            v = torch.where(live, torch.where(v > floor, v, floor), one)
+        target = u * L
+        t1 = t - (self._gauss_s(k, t) - target) / v
+        t2 = t1 - (self._gauss_s(k, t1) - target) / v
+        change = torch.where(live, t2 - t, torch.zeros_like(t))
+        return t + (change - change.detach())
+
     @torch.no_grad()
     def _refine(self, knots: Tensor, tol: float,
                 max_size: int) -> tuple[Tensor, tuple[Tensor, Tensor]]:
@@ -554,7 +701,7 @@ class ArcLengthTable(nn.Module):
         Returns the knots, and the lengths and both end speeds of their intervals (for the
         build), each ``(*batch, K)``.
         """
-        order = 2 if self.interpolation == "linear" else 4
+        order = self._order()
         lo, hi = knots[..., :-1], knots[..., 1:]
         h, err, v0, v1 = self._measure(lo, hi)
         resized = False
@@ -611,8 +758,7 @@ class ArcLengthTable(nn.Module):
         # (A `with` block, not a decorator: torch.compile traces through it.)
         with torch.no_grad():
             _, err, _, _ = self._measure(coarse[..., :-1], coarse[..., 1:], exact=False)
-            order = 2 if self.interpolation == "linear" else 4
-            return subdivide(coarse, err, None, size, order, total=size)
+            return subdivide(coarse, err, None, size, self._order(), total=size)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -664,8 +810,11 @@ class ArcLengthTable(nn.Module):
         """The interpolant ``t(s)`` of interval ``k`` at distances ``s``, both ``(*batch, N)``
         (no gradient: a starting point for a solver, which attaches its own)."""
         L = self.length.unsqueeze(-1)
-        return self._interpolate(k, s / torch.where(L > 0, L, torch.ones_like(L)),
-                                 self.t_columns)
+        u = s / torch.where(L > 0, L, torch.ones_like(L))
+        if self.interpolation == "gauss":
+            with torch.no_grad():
+                return self._gauss_t(k, u.detach())[0]
+        return self._interpolate(k, u, self.t_columns)
 
     @staticmethod
     def _interpolate(idx: Tensor, x: Tensor, cols: Tensor) -> Tensor:
@@ -727,6 +876,11 @@ class ArcLengthTable(nn.Module):
             return torch.cat([self._t_of_u(ub, gb, scale) for ub, gb in parts], -1)
         ud = u.detach()
         k = bracket(self.u_inner, ud, guide, scale)
+        if self.interpolation == "gauss":
+            with torch.no_grad():
+                t, _ = self._gauss_t(k, ud)
+            t = t.masked_fill_(ud >= 1, 1.0).masked_fill_(ud <= 0, 0.0)
+            return self._attach_gauss(t, k, u)
         # (In place: the lookup's result is a fresh tensor without gradient.)
         t = self._interpolate(k, ud, self.t_columns)
         t = t.masked_fill_(ud >= 1, 1.0).masked_fill_(ud <= 0, 0.0)
@@ -791,6 +945,14 @@ class ArcLengthTable(nn.Module):
         x, guide = self._queries("t", t, torch.ones_like(self.length))
         xd = x.detach()
         k = bracket(self.t_inner, xd, guide)
+        if self.interpolation == "gauss":
+            if torch.is_grad_enabled() and (x.requires_grad or self.s.requires_grad):
+                s = self._gauss_s(k, x)
+            else:
+                with torch.no_grad():
+                    s = self._gauss_s(k, xd)
+            L = self.length.unsqueeze(-1).expand_as(s)
+            return torch.where(xd >= 1, L, s).masked_fill(xd <= 0, 0.0)
         s = self._interpolate(k, xd, self._s_columns())
         if torch.is_grad_enabled() and (x.requires_grad or self.s.requires_grad):
             # The value from the columns, the gradient (in the curve and in t) from the same
