@@ -205,3 +205,18 @@ def test_glide_gif_of_a_ragged_batch(tmp_path):
     path = plot.save_glide_gif(curve, tmp_path / "ragged.gif", num_frames=4, dpi=30)
     with PIL.open(path) as im:
         assert im.n_frames == 4
+
+
+def test_demo_pictures_show_the_printed_surge_only():
+    """speed.png's title gives the demo's one surge figure (the report's, over the same
+    frames); sampling.png's titles, with surge=False, give none."""
+    from torcharc.demo import demo_report
+
+    report = demo_report(100)
+    speeds = plot.plot_speeds(report.curve, 100)
+    assert f"constant t {report.surge:.2f}," in speeds.axes[0].get_title()
+    dots = plot.plot_sampling(report.curve, 21, surge=False)
+    assert all("max/min" not in ax.get_title() for ax in dots.axes)
+    assert "max/min" in plot.plot_sampling(report.curve, 21).axes[0].get_title()
+    with pytest.raises(TypeError, match="surge must be a bool"):
+        plot.plot_sampling(report.curve, 21, surge="no")
