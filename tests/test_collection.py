@@ -161,3 +161,11 @@ def test_bad_input():
         torcharc.sample_collection(torch.zeros(3, 2), 10)
     with pytest.raises(ValueError, match=r"closed must be None, a bool or \(2,\) bools"):
         torcharc.sample_collection(curves, 10, closed=[True, False, True])
+
+
+def test_half_precision_curves_answer_in_their_dtype():
+    circles = torcharc.Circle(radius=torch.tensor([1.0, 2.0])).to(torch.float16)
+    samples = torcharc.sample_collection(circles, 30)
+    assert samples.points.dtype == torch.float16 and samples.offsets.tolist() == [0, 10, 30]
+    radii = samples.points.float().norm(dim=-1)
+    torch.testing.assert_close(radii, torch.tensor([1.0] * 10 + [2.0] * 20), atol=4e-3, rtol=0)
