@@ -211,3 +211,16 @@ def test_animate_reads_an_svg_in_chunks(drawing, tmp_path):
     torch.testing.assert_close(anim.length, torch.tensor([20.0, 10 * math.pi],
                                                          dtype=torch.float64))
     assert float(anim.s[1, -1]) == pytest.approx(10 * math.pi)
+
+
+def test_animate_writes_gltf_json_with_cameras(helix, tmp_path):
+    """``-o x.gltf``: one self-contained JSON file (buffer embedded, all or nothing), with a
+    camera on the follower for --orientation camera."""
+    pygltflib = pytest.importorskip("pygltflib")
+    code, out, err = run("animate", helix, "-o", tmp_path / "a.gltf", "--frames", 6,
+                         "--orientation", "camera", "--up", "0,0,1")
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gltf", "helix.npy"]
+    gltf = pygltflib.GLTF2().load(str(tmp_path / "a.gltf"))
+    assert gltf.buffers[0].uri.startswith("data:") and len(gltf.cameras) == 1
+    assert gltf.nodes[0].camera == 0 and "glTF 2.0" in out

@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import textwrap
+import warnings
 
 import numpy as np
 import pytest
@@ -146,8 +147,18 @@ def test_errors(tmp_path):
         save_gltf({}, tmp_path / "a.glb")
     with pytest.raises(TypeError, match=r"path_mesh must be a bool"):
         save_gltf(anim, tmp_path / "a.glb", path_mesh=1)
-    with pytest.raises(ValueError, match=r"ending in \.glb, got '.*a\.gltf'"):
-        save_gltf(anim, tmp_path / "a.gltf")
+    with pytest.raises(ValueError, match=r"ending in \.glb \(binary\) or \.gltf \(JSON\), got "
+                                         r"'.*a\.obj'"):
+        save_gltf(anim, tmp_path / "a.obj")
+    with pytest.raises(ValueError, match=r"embed applies to \.gltf files only"):
+        save_gltf(anim, tmp_path / "a.glb", embed=True)
+    with pytest.raises(TypeError, match=r"embed must be a bool"):
+        save_gltf(anim, tmp_path / "a.gltf", embed=1)
+    with pytest.raises(ValueError, match=r"yfov must be in \(0, π\) radians, got 4"):
+        save_gltf(anim, tmp_path / "a.glb", yfov=4.0)
+    with pytest.raises(TypeError, match=r"yfov must be a number"):
+        save_gltf(anim, tmp_path / "a.glb", yfov="wide")
+    assert not list(tmp_path.iterdir())
     from dataclasses import replace
     with pytest.raises(ValueError, match=r"strictly increasing in float32, but tau\[1\]"):
         save_gltf(replace(anim, tau=anim.tau.clone().index_fill_(0, torch.tensor([2]), 0.1)),
@@ -216,3 +227,61 @@ def test_khronos_validator_reports_nothing(tmp_path):
         issues = json.loads(run.stdout)
         assert (issues["numErrors"], issues["numWarnings"], issues["numInfos"],
                 issues["numHints"]) == (0, 0, 0, 0), issues["messages"]
+
+
+# ------------------------------------------------------------------- .gltf and cameras
+def load(path):
+    """A glTF file read back by pygltflib, its buffer loaded (from the .bin or data URI)."""
+    gltf = pygltflib.GLTF2().load(str(path))
+    if gltf.binary_blob() is None:
+        with warnings.catch_warnings():          # "the .bin file is left orphaned": kept
+            warnings.simplefilter("ignore", UserWarning)
+            gltf.convert_buffers(pygltflib.BufferFormat.BINARYBLOB)
+    return gltf
+
+
+def test_gltf_json_with_a_bin_file_or_embedded_holds_the_glb_data(tmp_path):
+    anim = animation_3d()
+    glb = load(save_gltf(anim, tmp_path / "a.glb"))
+    split = save_gltf(anim, tmp_path / "b.gltf")
+    embedded = save_gltf(anim, tmp_path / "c.gltf", embed=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.glb", "b.bin", "b.gltf", "c.gltf"]
+    doc = json.loads(split.read_text())
+    assert doc["buffers"][0]["uri"] == "b.bin"
+    assert json.loads(embedded.read_text())["buffers"][0]["uri"].startswith(
+        "data:application/octet-stream;base64,")
+    for path in (split, embedded):
+        gltf = load(path)
+        check_structure(gltf)
+        assert len(gltf.accessors) == len(glb.accessors)
+        for k in range(len(glb.accessors)):
+            np.testing.assert_array_equal(accessor_array(gltf, k), accessor_array(glb, k))
+        # translation keyframes are the animation's positions (float32)
+        sampler = gltf.animations[0].samplers[gltf.animations[0].channels[0].sampler]
+        np.testing.assert_array_equal(accessor_array(gltf, sampler.output),
+                                      anim.positions[0].numpy().astype(np.float32))
+
+
+def test_camera_animations_get_a_camera_on_each_follower(tmp_path):
+    """orientation="camera": each follower node carries a perspective camera, and its
+    rotation keyframes turn the camera's -Z onto the path's tangent (checked with scipy's
+    quaternion rotation, x, y, z, w order)."""
+    from scipy.spatial.transform import Rotation
+
+    anim = animation_3d(orientation="camera")
+    gltf = load(save_gltf(anim, tmp_path / "cam.gltf", yfov=0.7))
+    followers = [n for n in gltf.nodes if n.name.startswith("curve ")]
+    assert len(gltf.cameras) == len(followers) == 3
+    for b, node in enumerate(followers):
+        camera = gltf.cameras[node.camera]
+        assert camera.type == "perspective" and camera.name == f"camera {b}"
+        assert camera.perspective.yfov == pytest.approx(0.7) and camera.perspective.znear > 0
+    channels = {(c.target.node, c.target.path): c.sampler
+                for c in gltf.animations[0].channels}
+    node = gltf.nodes.index(followers[1])
+    q = accessor_array(gltf, gltf.animations[0].samplers[channels[node, "rotation"]].output)
+    forward = Rotation.from_quat(q.astype(np.float64)).apply([0.0, 0.0, -1.0])
+    np.testing.assert_allclose(forward, anim.tangents[1].numpy(), atol=1e-6)
+    # a frame animation has no camera
+    plain = load(save_gltf(animation_3d(), tmp_path / "plain.glb"))
+    assert not plain.cameras and all(n.camera is None for n in plain.nodes)

@@ -397,12 +397,13 @@ speed profiles (--profile):
   trapezoid  accelerate at --a-max to --v-max (or fit --duration), cruise, decelerate
 
 output: .npz or .json, schema torcharc.animation v1 (positions, tangents, normals,
-binormals, orientations as x, y, z, w quaternions, t, s, speed per frame), or .glb, a
-glTF 2.0 animation (a node per curve, translation and rotation keyframes, the path as a
-line; needs torch-arclength[gltf])"""
+binormals, orientations as x, y, z, w quaternions, t, s, speed per frame), or .glb /
+.gltf, a glTF 2.0 animation (binary, or JSON with its buffer embedded: a node per curve,
+translation and rotation keyframes, a camera per node with --orientation camera, the path
+as a line; needs torch-arclength[gltf])"""
     positive = _number(0)
     parser.add_argument("-o", "--output", type=Path, required=True,
-                        help="output file: .npz, .json or .glb (glTF)")
+                        help="output file: .npz, .json, .glb or .gltf (glTF)")
     parser.add_argument("--profile", choices=tuple(PROFILES), default="duration",
                         help="speed profile (default %(default)s)")
     parser.add_argument("--duration", type=positive, default=None, metavar="T",
@@ -449,7 +450,7 @@ def _profile_from(args: argparse.Namespace) -> _profiles.SpeedProfile:
 
 
 def _run_animate(args: argparse.Namespace) -> None:
-    _check_extension(args.output, (".npz", ".json", ".glb"))
+    _check_extension(args.output, (".npz", ".json", ".glb", ".gltf"))
     if args.gif is not None:
         _check_extension(args.gif, (".gif",))
     opts = _method_options(args)
@@ -482,15 +483,16 @@ def _run_animate(args: argparse.Namespace) -> None:
                          if str(err).startswith(k)), None)
             raise (UsageError(f"{flag}: {err}") if flag else
                    DataError(f"{args.input}: {err}")) from None
-        if args.output.suffix.lower() == ".glb":
+        gltf = args.output.suffix.lower() in (".glb", ".gltf")
+        if gltf:                 # a .gltf embeds its buffer: one file, all or nothing
             from .io import save_gltf
-            save_gltf(anim, temps[0])
+            save_gltf(anim, temps[0], embed=args.output.suffix.lower() == ".gltf")
         else:
             save_animation(anim, temps[0])
         if args.gif is not None:
             from . import plot
             plot.save_animation_gif(anim, temps[1], progress=True)
-    kind = ("glTF 2.0" if args.output.suffix.lower() == ".glb" else
+    kind = ("glTF 2.0" if gltf else
             f"schema {ANIMATION_SCHEMA} v{SCHEMA_VERSION}")
     print(f"wrote {anim.num_frames} frames of {len(source)} curve(s) at {args.fps:g} fps to "
           f"{args.output} ({kind})"

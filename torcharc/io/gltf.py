@@ -1,4 +1,5 @@
-"""glTF 2.0 out: an [`Animation`][torcharc.Animation] as keyframed nodes in a ``.glb`` file.
+"""glTF 2.0 out: an [`Animation`][torcharc.Animation] as keyframed nodes in a ``.glb`` file,
+or a ``.gltf`` JSON file with its buffer beside it or embedded.
 
 Written with pygltflib (extra ``torch-arclength[gltf]``) to the rules the Khronos glTF validator
 checks: float32 data, 4-byte aligned buffer views (vertex data with its ``ARRAY_BUFFER``
@@ -8,6 +9,8 @@ target, animation data without one), ``min``/``max`` on every accessor, keyframe
 
 from __future__ import annotations
 
+import base64
+import math
 import os
 from pathlib import Path
 
@@ -31,8 +34,10 @@ def _pygltflib():
     return pygltflib
 
 
-def save_gltf(animation, path: str | os.PathLike, *, path_mesh: bool = True) -> Path:
-    """Write an animation as a binary glTF 2.0 file (``.glb``) that engines and Blender load.
+def save_gltf(animation, path: str | os.PathLike, *, path_mesh: bool = True,
+              embed: bool = False, yfov: float = math.radians(50.0)) -> Path:
+    """Write an animation as a glTF 2.0 file that engines and Blender load: binary
+    (``.glb``) or JSON (``.gltf``), chosen by the extension.
 
     Each curve of the batch becomes a node ``"curve {i}"`` (the batch flattened in row-major
     order) whose ``translation`` follows the animation's positions and, when it has
@@ -42,22 +47,34 @@ def save_gltf(animation, path: str | os.PathLike, *, path_mesh: bool = True) -> 
     nodes rest at their first frame. With ``path_mesh`` each curve's path, its positions in
     frame order, is also a ``LINE_STRIP`` mesh on its own static node ``"path {i}"``.
     The node's ``extras`` hold the curve's length; the animation's hold ``fps``, ``mode``
-    and the batch shape.
+    and the batch shape. An animation made with ``orientation="camera"`` (its quaternions
+    turn a glTF camera, local ``-Z`` forward and ``+Y`` up, to look along the path) also
+    gets a perspective camera ``"camera {i}"`` on each follower node, so a viewer can look
+    through it.
+
+    A ``.gltf`` file is JSON; its buffer is a file beside it (the same name ending in
+    ``.bin``, referenced by that relative name), or with ``embed`` a base64 data URI in the
+    JSON itself (one self-contained file).
 
     Args:
         animation: an [`Animation`][torcharc.Animation] of ``D = 2`` or ``3``.
-        path: the file to write; its name must end in ``.glb``.
+        path: the file to write, ending in ``.glb`` or ``.gltf``.
         path_mesh: add the paths as line meshes.
+        embed: for ``.gltf``, hold the buffer in the JSON as a data URI instead of a
+            ``.bin`` file (not for ``.glb``, whose buffer is always inside).
+        yfov: vertical field of view of the cameras, radians in ``(0, π)``.
 
     Returns:
-        the path written.
+        the path written (the ``.gltf`` or ``.glb`` file).
 
     Raises:
         ImportError: pygltflib is not installed (``pip install 'torch-arclength[gltf]'``).
-        TypeError: ``animation`` not an Animation, ``path_mesh`` not a bool.
+        TypeError: ``animation`` not an Animation, ``path_mesh`` or ``embed`` not a bool,
+            ``yfov`` not a number.
         ValueError: a dimension other than 2 or 3, no frames, frame times that are negative
             or not strictly increasing in float32, non-finite positions or orientations, a
-            zero quaternion, a file name not ending in ``.glb``.
+            zero quaternion, a file name not ending in ``.glb`` or ``.gltf``, ``embed`` with
+            ``.glb``, ``yfov`` outside ``(0, π)``.
 
     Shape:
         - ``animation.positions``: ``(*batch, F, D)``; ``animation.orientations``:
@@ -67,11 +84,20 @@ def save_gltf(animation, path: str | os.PathLike, *, path_mesh: bool = True) -> 
 
     if not isinstance(animation, Animation):
         raise TypeError(f"animation must be a torcharc Animation, got {type(animation).__name__}")
-    if not isinstance(path_mesh, bool):
-        raise TypeError(f"path_mesh must be a bool, got {type(path_mesh).__name__}")
+    for name, flag in (("path_mesh", path_mesh), ("embed", embed)):
+        if not isinstance(flag, bool):
+            raise TypeError(f"{name} must be a bool, got {type(flag).__name__}")
+    if isinstance(yfov, bool) or not isinstance(yfov, (int, float)):
+        raise TypeError(f"yfov must be a number (radians), got {type(yfov).__name__}")
+    if not 0.0 < yfov < math.pi:
+        raise ValueError(f"yfov must be in (0, π) radians, got {yfov}")
     path = Path(path)
-    if path.suffix.lower() != ".glb":
-        raise ValueError(f"path must name a binary glTF file ending in .glb, got {str(path)!r}")
+    binary = path.suffix.lower() == ".glb"
+    if not binary and path.suffix.lower() != ".gltf":
+        raise ValueError(f"path must name a glTF file ending in .glb (binary) or .gltf (JSON), "
+                         f"got {str(path)!r}")
+    if embed and binary:
+        raise ValueError("embed applies to .gltf files only; a .glb holds its buffer inside")
     g = _pygltflib()
 
     batch = tuple(animation.batch_shape)
@@ -96,11 +122,18 @@ def save_gltf(animation, path: str | os.PathLike, *, path_mesh: bool = True) -> 
 
     writer = _Writer()
     time_accessor = writer.accessor(times[:, None], animation=True)
-    nodes, meshes, samplers, channels = [], [], [], []
+    nodes, meshes, samplers, channels, cameras = [], [], [], [], []
+    with_cameras = animation.orientation == "camera" and rotations is not None
+    extent = float(np.ptp(translations.reshape(-1, 3), axis=0).max()) if F else 0.0
     for b in range(B):
         node = len(nodes)
+        if with_cameras:
+            cameras.append(g.Camera(name=f"camera {b}", type="perspective",
+                                    perspective=g.Perspective(
+                                        yfov=float(yfov), znear=max(1e-3 * extent, 1e-6))))
         nodes.append(g.Node(name=f"curve {b}", translation=translations[b, 0].tolist(),
                             rotation=None if rotations is None else rotations[b, 0].tolist(),
+                            camera=b if with_cameras else None,
                             extras={"length": float(lengths[b])}))
         outputs = [("translation", translations[b])]
         if rotations is not None:
@@ -126,15 +159,26 @@ def save_gltf(animation, path: str | os.PathLike, *, path_mesh: bool = True) -> 
         meshes=meshes,
         accessors=writer.accessors,
         bufferViews=writer.views,
+        cameras=cameras,
         buffers=[g.Buffer(byteLength=len(blob))],
         animations=[g.Animation(name="torcharc", samplers=samplers, channels=channels,
                                 extras={"fps": float(animation.fps), "mode": animation.mode,
                                         "closed": bool(animation.closed),
                                         "batch_shape": list(batch)})],
     )
-    gltf.set_binary_blob(blob)
     path.parent.mkdir(parents=True, exist_ok=True)
-    gltf.save_binary(str(path))
+    if binary:
+        gltf.set_binary_blob(blob)
+        gltf.save_binary(str(path))
+    elif embed:
+        gltf.buffers[0].uri = ("data:application/octet-stream;base64,"
+                               + base64.b64encode(blob).decode("ascii"))
+        gltf.save_json(str(path))
+    else:
+        buffer = path.with_suffix(".bin")
+        buffer.write_bytes(blob)
+        gltf.buffers[0].uri = buffer.name
+        gltf.save_json(str(path))
     return path
 
 
