@@ -23,6 +23,7 @@ nav:
   - Text and drawings: text-and-drawings.md
   - Learning with torcharc: learning.md
   - Performance: performance.md
+  - ODE against table: comparison.md
   - API reference:
       - api/index.md
       - Curves: api/curves.md
