@@ -87,8 +87,10 @@ CHECKS = [
      lambda: quadrature.default_tol(torch.float64)),
     ("how-it-works.md", r"\(default \$n = (?P<x>\d+)\$\)", lambda: quadrature.DEFAULT_NODES),
     ("how-it-works.md", r"after at most (?P<x>\d+) rounds", lambda: quadrature.MAX_ROUNDS),
-    ("how-it-works.md", r"reaching `max_intervals` \((?P<x>[\d ]+) per curve\)",
-     lambda: default(quadrature.adaptive_intervals, "max_intervals")),
+    ("how-it-works.md", r"reaching `max_intervals` \(by default (?P<x>[\d ]+) per curve",
+     lambda: quadrature.default_max_intervals(0)),
+    ("how-it-works.md", r"per curve plus (?P<x>\d+) per piece, so a long",
+     lambda: quadrature.default_max_intervals(1) - quadrature.default_max_intervals(0)),
     ("how-it-works.md", r"`max_size`, (?P<x>[\d ]+) intervals",
      lambda: default(torcharc.ArcLengthTable, "max_size")),
     # Newton: its table and its iterations.

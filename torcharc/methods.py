@@ -130,18 +130,21 @@ class Quadrature(Method):
     Attributes:
         tol: relative tolerance on each curve's length (default 1e-13 float64, 1e-6 float32).
         nodes: ``n``; the ``2n``-point value is returned.
-        max_intervals: cap on intervals per curve (reaching it warns).
+        max_intervals: cap on intervals per curve (reaching it warns); default
+            ``16384 + 64·pieces``, growing with the curve's number of pieces so that a long
+            spline meets ``tol`` as a short one does.
     """
 
     name: ClassVar[str] = "quadrature"
     tol: float | None = None
     nodes: int = 8
-    max_intervals: int = 1 << 14
+    max_intervals: int | None = None
 
     def _validate(self) -> None:
         _positive_number("tol", self.tol)
         check_positive_int("nodes", self.nodes)
-        check_positive_int("max_intervals", self.max_intervals)
+        if self.max_intervals is not None:
+            check_positive_int("max_intervals", self.max_intervals)
 
     def arc_length(self, curve, t=None, *, table=None) -> Tensor:
         self.table_for(curve, table)

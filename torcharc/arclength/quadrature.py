@@ -47,6 +47,12 @@ def lost(length: Tensor, res: Tensor) -> Tensor:
     return (length.abs() <= _LOST_RESOLUTIONS * res) | (length.abs() < 4 * math.sqrt(tiny))
 
 
+def default_max_intervals(pieces: int) -> int:
+    """The default cap on quadrature intervals per curve, ``16384 + 64·pieces``: it grows
+    with the number of pieces, so a long spline is measured as accurately as a short one."""
+    return (1 << 14) + 64 * pieces
+
+
 def default_tol(dtype: torch.dtype) -> float:
     """Default relative tolerance: near rounding level for the dtype."""
     return 1e-13 if dtype == torch.float64 else 1e-6
@@ -84,7 +90,7 @@ def _rule_pair(curve, lo: Tensor, hi: Tensor, n: int) -> tuple[Tensor, Tensor]:
 
 
 def adaptive_intervals(curve, edges: Tensor, *, tol: float | None = None,
-                       nodes: int = DEFAULT_NODES, max_intervals: int = 1 << 14) -> Intervals:
+                       nodes: int = DEFAULT_NODES, max_intervals: int | None = None) -> Intervals:
     """Refine ``edges`` until the estimated error of every curve's length is ``<= tol·L``.
 
     Args:
@@ -95,9 +101,12 @@ def adaptive_intervals(curve, edges: Tensor, *, tol: float | None = None,
             `resolution`, and a curve
             `lost` in rounding is not refined.
         nodes: ``n`` of the ``n``/``2n`` Gauss–Legendre pair.
-        max_intervals: cap on intervals per curve; reaching it warns.
+        max_intervals: cap on intervals per curve; reaching it warns (default
+            `default_max_intervals` of the curve's number of pieces).
     """
     tol = default_tol(curve.dtype) if tol is None else float(tol)
+    if max_intervals is None:
+        max_intervals = default_max_intervals(edges.shape[-1] - 1)
     lo, hi = edges[..., :-1].detach(), edges[..., 1:].detach()
     floor = resolution(curve, edges)
     length, error = _rule_pair(curve, lo, hi, nodes)
