@@ -194,7 +194,8 @@ def test_animate_trapezoid_and_profile_errors(tmp_path, zigzag):
     assert code == 2 and "--profile trapezoid: " in err
     assert "exactly two of a_max, v_max, duration" in err
     code, _, err = run("animate", tmp_path / "pts.npy", "-o", tmp_path / "x.txt")
-    assert code == 2 and "x.txt: unknown output extension '.txt'; use .npz, .json or .glb" in err
+    assert code == 2
+    assert "x.txt: unknown output extension '.txt'; use .npz, .json, .glb or .gltf" in err
     code, _, err = run("animate", tmp_path / "pts.npy", "-o", out, "--up", "north")
     assert code == 2 and "argument --up: expected three numbers like 0,0,1, got 'north'" in err
 
@@ -367,7 +368,7 @@ def test_an_empty_npy_in_a_real_process(tmp_path):
     (["animate", "-o", "{tmp}/a.npz", "--orientation", "camera"],
      "--orientation applies only to 3-D curves"),
     (["animate", "-o", "{tmp}/a.gif"], "{tmp}/a.gif: unknown output extension '.gif'; use .npz"
-                                       ", .json or .glb"),
+                                       ", .json, .glb or .gltf"),
     (["animate", "-o", "{tmp}/a.npz", "--gif", "{tmp}/a.png"],
      "{tmp}/a.png: unknown output extension '.png'; use .gif"),
     (["sample", "-o", "{tmp}/a.txt"], "{tmp}/a.txt: unknown output extension '.txt'; use .npz, "
