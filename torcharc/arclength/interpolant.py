@@ -13,7 +13,7 @@ last two Chebyshev coefficients of ``p`` estimate that error. ``t(s)`` is ``s(y)
 solved by safeguarded Newton on ``F = Q/Q(1)`` from a monotone cubic start; every step is
 one evaluation of the two series (no evaluation of the curve).
 
-Shapes: speed samples ``v`` ``(*batch, I, n)``; packed columns ``(*batch, I, 2n + 3)``.
+Shapes: speed samples ``v`` ``(*batch, I, n)``; lookup columns ``(2n + 3, *batch, I)``.
 """
 
 from __future__ import annotations
@@ -67,9 +67,15 @@ def gauss_legendre_np(n: int):
     return (x + 1) / 2, w / 2
 
 
-@functools.lru_cache(maxsize=16)
 def maps(n: int, dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor]:
-    """``(A, M)`` of `_maps_f64` as tensors of ``dtype`` on ``device``."""
+    """``(A, M)`` of `_maps_f64` as tensors of ``dtype`` on ``device`` (cached per grad
+    mode: one made without gradients may be an inference tensor, which autograd cannot
+    save)."""
+    return _maps(n, dtype, device, torch.is_grad_enabled())
+
+
+@functools.lru_cache(maxsize=16)
+def _maps(n: int, dtype: torch.dtype, device: torch.device, grad: bool) -> tuple[Tensor, Tensor]:
     A, M = _maps_f64(n)
     return (torch.tensor(A, dtype=dtype, device=device),
             torch.tensor(M, dtype=dtype, device=device))
@@ -89,9 +95,9 @@ def lengths_and_errors(v: Tensor, dt: Tensor) -> tuple[Tensor, Tensor]:
 
 
 def columns(v: Tensor) -> Tensor:
-    """Packed lookup columns ``(*batch, I, 2n + 3)`` from detached speed samples:
-    ``F``'s Chebyshev coefficients (``n + 1``, ``F = Q/Q(1)``: 0 at ``y = 0``, 1 at
-    ``y = 1``), those of ``F' = p/Q(1)`` (``n``), and the slope ratios ``r0, r1`` of the
+    """Lookup columns ``(2n + 3, *batch, I)`` (each contiguous) from detached speed
+    samples: ``F``'s Chebyshev coefficients (``n + 1``, ``F = Q/Q(1)``: 0 at ``y = 0``, 1
+    at ``y = 1``), those of ``F' = p/Q(1)`` (``n``), and the slope ratios ``r0, r1`` of the
     monotone cubic start (``1/F'`` at the ends, Fritsch–Carlson-limited to ``[0, 3]``).
     An interval of zero length gets ``F = y``."""
     n = v.shape[-1]
@@ -112,65 +118,69 @@ def columns(v: Tensor) -> Tensor:
     d1 = torch.where(live, a.sum(-1, keepdim=True), torch.ones_like(q1))
     r = [torch.where(d > 1 / 3, 1 / torch.where(d > 1 / 3, d, torch.ones_like(d)),
                      torch.full_like(d, 3.0)) for d in (d0, d1)]
-    return torch.cat([b, a, *r], -1)
+    return torch.cat([b, a, *r], -1).movedim(-1, 0).contiguous()
 
 
-def chebyshev_stack(z: Tensor, count: int) -> Tensor:
-    """``T_0(z), ..., T_{count-1}(z)`` stacked on a new last axis."""
-    T = [torch.ones_like(z), z]
+def series(v: Tensor) -> Tensor:
+    """``Q``'s Chebyshev coefficients ``(n + 1, *batch, I)`` from speed samples ``v``
+    ``(*batch, I, n)``, differentiable in them: the table's ``s(y) = s_k + Δt·Q(y)``."""
+    _, M = maps(v.shape[-1], v.dtype, v.device)
+    return torch.matmul(v, M).movedim(-1, 0)
+
+
+def gathered(cols: Tensor, k: Tensor) -> list[Tensor]:
+    """Each column of ``cols`` ``(C, *batch, I)`` at intervals ``k`` ``(*batch, N)``."""
+    return [torch.gather(c, -1, k) for c in cols.unbind(0)]
+
+
+def clenshaw(cs: list[Tensor], z: Tensor) -> Tensor:
+    """``Σ_k c_k T_k(z)`` by Clenshaw's recurrence (stable for ``|z| <= 1``)."""
+    b1 = torch.zeros_like(z)
+    b2 = torch.zeros_like(z)
     two_z = 2 * z
-    for _ in range(count - 2):
-        T.append(torch.addcmul(-T[-2], two_z, T[-1]))
-    return torch.stack(T[:count], -1)
+    for c in reversed(cs[1:]):
+        b1, b2 = torch.addcmul(c - b2, two_z, b1), b1
+    return torch.addcmul(cs[0] - b2, z, b1)
 
 
-def _value_and_slope(c: Tensor, y: Tensor, n: int) -> tuple[Tensor, Tensor]:
-    """``F(y)`` and ``dF/dy`` from gathered columns ``c`` ``(*batch, N, 2n + 3)``."""
-    T = chebyshev_stack(2 * y - 1, n + 1)
-    F = torch.linalg.vecdot(T, c[..., : n + 1])
-    dF = torch.linalg.vecdot(T[..., :n], c[..., n + 1: 2 * n + 1])
-    return F, dF
+def slope(cs: list[Tensor], y: Tensor, n: int) -> Tensor:
+    """``dF/dy`` at ``y`` from the gathered columns ``cs``."""
+    return clenshaw(cs[n + 1: 2 * n + 1], 2 * y - 1)
 
 
-def invert(c: Tensor, x: Tensor, n: int, *, iterations: int | None = None) -> Tensor:
-    """``y`` in ``[0, 1]`` with ``F(y) = x`` per query, from gathered columns ``c``
-    ``(*batch, N, 2n + 3)`` and fractions ``x`` ``(*batch, N)`` of the interval's length.
+def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None) -> Tensor:
+    """``y`` in ``[0, 1]`` with ``F(y) = x`` per query, from the gathered columns ``cs``
+    (see `columns`) and fractions ``x`` ``(*batch, N)`` of the interval's length.
 
     Starts from the monotone cubic through the ends with the end slopes ``1/F'``, then
     Newton steps on ``F``, each kept inside the bracket that the signs of ``F - x`` leave
-    (a step that leaves it, or meets ``F' <= 0``, is a bisection). It stops when every
-    step is down to a few units in the last place, or after ``iterations`` steps (a fixed
-    count, as under ``torch.compile``, where nothing is read back; default: until done,
-    at most 12).
+    (a step that leaves it, or meets ``F' <= 0``, is a bisection). Newton converges
+    quadratically, so once every step is below ``sqrt(eps)/10`` the next error is at
+    rounding level and it stops; ``iterations`` fixes the count instead (as under
+    ``torch.compile``, where nothing is read back; default: until done, at most 12).
     """
-    r0, r1 = c[..., -2], c[..., -1]
+    r0, r1 = cs[-2], cs[-1]
     y = x * (r0 + x * ((3 - 2 * r0 - r1) + x * (r0 + r1 - 2)))
     y = y.clamp(0.0, 1.0)
     lo, hi = torch.zeros_like(y), torch.ones_like(y)
-    eps = torch.finfo(y.dtype).eps
-    steps = 12 if iterations is None else iterations
+    small = 0.1 * torch.finfo(y.dtype).eps ** 0.5
+    fixed = iterations is not None or torch.compiler.is_compiling()
+    steps = (4 if iterations is None else iterations) if fixed else 12
     for _ in range(steps):
-        F, dF = _value_and_slope(c, y, n)
-        f = F - x
+        z = 2 * y - 1
+        f = clenshaw(cs[: n + 1], z) - x
+        dF = clenshaw(cs[n + 1: 2 * n + 1], z)
         lo = torch.where(f <= 0, y, lo)
         hi = torch.where(f >= 0, y, hi)
         ok = dF > 0
         newton = y - f / torch.where(ok, dF, torch.ones_like(dF))
-        inside = ok & (newton >= lo) & (newton <= hi)
-        new = torch.where(inside, newton, 0.5 * (lo + hi))
-        step = (new - y).abs()
+        # A step past the bracket goes halfway from y to the bracket's end instead; one
+        # where F' <= 0 bisects the bracket.
+        new = torch.where(newton > hi, 0.5 * (y + hi), torch.where(newton < lo, 0.5 * (y + lo),
+                                                                   newton))
+        new = torch.where(ok, new, 0.5 * (lo + hi))
+        done = not fixed and bool(((new - y).abs() <= small).all())
         y = new
-        if iterations is None and not torch.compiler.is_compiling() and bool(
-                (step <= 4 * eps).all()):
+        if done:
             break
     return y
-
-
-def s_local(v: Tensor, y: Tensor) -> Tensor:
-    """``Q(y) = ∫_0^y p`` from (gathered, differentiable) speed samples ``v``
-    ``(*batch, N, n)`` at ``y`` ``(*batch, N)``: the differentiable form of ``s(y)``
-    (``s = s_k + Δt·Q``)."""
-    n = v.shape[-1]
-    _, M = maps(n, v.dtype, v.device)
-    T = chebyshev_stack(2 * y - 1, n + 1)
-    return torch.linalg.vecdot(torch.matmul(T, M.T), v)

@@ -33,8 +33,8 @@ from .._queries import check_curve
 from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
 from ..curves.float32 import float32_view
 from ..curves.ragged import is_ragged
-from .brackets import bracket
 from . import interpolant as gauss_series
+from .brackets import bracket
 from .gauss import gauss_legendre, inside, speed_at_intervals
 from .pieces import piece_edges, piece_grid
 from .quadrature import Intervals, adaptive_intervals, lost, resolution
@@ -620,8 +620,8 @@ class ArcLengthTable(nn.Module):
             cols = gauss_series.columns(v.detach())
         buffers = {
             "t": t, "s": s, "speed": torch.cat([start, end[..., -1:]], -1), "end_speed": end,
-            "length": s[..., -1], "lengths": lengths, "node_speed": v,
-            "series_columns": cols, "t_columns": None,
+            "length": s[..., -1], "lengths": lengths, "series": gauss_series.series(v),
+            "lookup_columns": cols, "t_columns": None,
             "s_inner": sd[..., 1:-1].contiguous(),
             "u_inner": u[..., 1:-1].contiguous(),
             "t_inner": t[..., 1:-1].contiguous(),
@@ -631,18 +631,17 @@ class ArcLengthTable(nn.Module):
             self.register_buffer(name, value)
         self.register_buffer("s_columns", None, persistent=False)
 
-    def _gauss_t(self, k: Tensor, ud: Tensor) -> tuple[Tensor, Tensor]:
-        """``t`` (detached) and the local ``y`` of a ``"gauss"`` table at detached fractions
-        ``ud`` in intervals ``k``, both ``(*batch, N)``."""
+    def _gauss_t(self, k: Tensor, ud: Tensor) -> tuple[Tensor, Tensor, list[Tensor]]:
+        """``t`` (detached), the local ``y`` and the gathered lookup columns of a ``"gauss"``
+        table at detached fractions ``ud`` in intervals ``k``, both ``(*batch, N)``."""
         u0, u1 = _gathered(self.u_knots, k), _gathered(self.u_knots, k, 1)
         w = u1 - u0
         x = torch.where(w > 0, (ud - u0) / torch.where(w > 0, w, torch.ones_like(w)),
                         torch.zeros_like(w)).clamp(0.0, 1.0)
-        cols = self.series_columns
-        c = torch.gather(cols, -2, k.unsqueeze(-1).expand(*k.shape, cols.shape[-1]))
-        y = gauss_series.invert(c, x, gauss_series.nodes_for(self.t.dtype))
+        cs = gauss_series.gathered(self.lookup_columns, k)
+        y = gauss_series.invert(cs, x, gauss_series.nodes_for(self.t.dtype))
         t0 = _gathered(self.t, k)
-        return t0 + (_gathered(self.t, k, 1) - t0) * y, y
+        return t0 + (_gathered(self.t, k, 1) - t0) * y, y, cs
 
     def _gauss_s(self, k: Tensor, t: Tensor) -> Tensor:
         """The ``"gauss"`` table's ``s(t)`` on intervals ``k`` at parameters ``t`` (in
@@ -653,37 +652,40 @@ class ArcLengthTable(nn.Module):
         positive = dt > 0
         y = torch.where(positive, (t - t0) / torch.where(positive, dt, torch.ones_like(dt)),
                         torch.zeros_like(dt))
-        v = self.node_speed
-        vk = torch.gather(v, -2, k.unsqueeze(-1).expand(*k.shape, v.shape[-1]))
-        return _gathered(self.s, k) + dt * gauss_series.s_local(vk, y)
+        return _gathered(self.s, k) + dt * gauss_series.clenshaw(
+            gauss_series.gathered(self.series, k), 2 * y - 1)
 
-    def _attach_gauss(self, t: Tensor, k: Tensor, u: Tensor) -> Tensor:
-        """``t`` (detached) carrying the implicit gradient of ``s(t; θ) = u·L(θ)`` through
-        the table's ``s(t)``: two Newton steps from ``t`` written differentiably (the
-        speed in them held at its value), so first and second derivatives are exact."""
+    def _attach_gauss(self, t: Tensor, k: Tensor, u: Tensor, y: Tensor,
+                      cs: list[Tensor]) -> Tensor:
+        """``t`` (detached, at local ``y`` of intervals ``k``, found with the gathered
+        columns ``cs``) carrying the implicit gradient of ``s(t; θ) = u·L(θ)`` through the
+        table's ``s(t)``: two Newton steps from ``t`` written differentiably (the speed in
+        them held at its value), so first and second derivatives are exact."""
         if not torch.is_grad_enabled() or not (u.requires_grad or self.s.requires_grad):
             return t
         L = self.length.unsqueeze(-1)
+        t0 = _gathered(self.t, k)
+        dt = _gathered(self.t, k, 1) - t0
         with torch.no_grad():
-            positive = L > 0
-            t0 = _gathered(self.t, k)
-            dt = _gathered(self.t, k, 1) - t0
-            live = (dt > 0) & (u > 0) & (u < 1) & positive
-            # The speed of the table's s(t) at t: Δt·p(y) with p the interval's series.
             one = torch.ones_like(t)
-            eps = torch.finfo(t.dtype).eps
-            y = torch.where(dt > 0, (t - t0) / torch.where(dt > 0, dt, one), 0 * one)
-            cols = self.series_columns
+            live = (dt > 0) & (u > 0) & (u < 1) & (L > 0)
+            # The speed of the table's s(t) at t: h·F'(y)/Δt.
             n = gauss_series.nodes_for(self.t.dtype)
-            c = torch.gather(cols, -2, k.unsqueeze(-1).expand(*k.shape, cols.shape[-1]))
-            _, dF = gauss_series._value_and_slope(c, y, n)
             h = _gathered(self.s, k, 1).detach() - _gathered(self.s, k).detach()
-            v = dF * h / torch.where(dt > 0, dt, one)
-            floor = (eps * L.detach().abs()).clamp_min(torch.finfo(t.dtype).tiny).expand_as(v)
+            v = gauss_series.slope(cs, y, n) * h / torch.where(dt > 0, dt, one)
+            floor = (torch.finfo(t.dtype).eps * L.detach().abs()).clamp_min(
+                torch.finfo(t.dtype).tiny).expand_as(v)
             v = torch.where(live, torch.where(v > floor, v, floor), one)
+            inv_dt = torch.where(dt > 0, 1 / torch.where(dt > 0, dt, one), 0 * one)
+        s0 = _gathered(self.s, k)
+        coef = gauss_series.gathered(self.series, k)
         target = u * L
-        t1 = t - (self._gauss_s(k, t) - target) / v
-        t2 = t1 - (self._gauss_s(k, t1) - target) / v
+
+        def s_at(x):
+            return s0 + dt * gauss_series.clenshaw(coef, 2 * ((x - t0) * inv_dt) - 1)
+
+        t1 = t - (s_at(t) - target) / v
+        t2 = t1 - (s_at(t1) - target) / v
         change = torch.where(live, t2 - t, torch.zeros_like(t))
         return t + (change - change.detach())
 
@@ -878,9 +880,9 @@ class ArcLengthTable(nn.Module):
         k = bracket(self.u_inner, ud, guide, scale)
         if self.interpolation == "gauss":
             with torch.no_grad():
-                t, _ = self._gauss_t(k, ud)
+                t, y, cs = self._gauss_t(k, ud)
             t = t.masked_fill_(ud >= 1, 1.0).masked_fill_(ud <= 0, 0.0)
-            return self._attach_gauss(t, k, u)
+            return self._attach_gauss(t, k, u, y, cs)
         # (In place: the lookup's result is a fresh tensor without gradient.)
         t = self._interpolate(k, ud, self.t_columns)
         t = t.masked_fill_(ud >= 1, 1.0).masked_fill_(ud <= 0, 0.0)
@@ -938,7 +940,10 @@ class ArcLengthTable(nn.Module):
         faster. Blocks hold at least four queries per knot: the merge visits every knot."""
         count = x.shape[-1]
         rows = x.numel() // max(1, count)
-        return max(blocks(count, rows, x.element_size()), 4 * self.t.shape[-1])
+        # A "gauss" lookup gathers 2n + 3 columns per query and iterates on them.
+        width = (2 * gauss_series.nodes_for(x.dtype) + 3 if self.interpolation == "gauss"
+                 else 1)
+        return max(blocks(count, rows, x.element_size() * width), 4 * self.t.shape[-1])
 
     def s_of_t(self, t) -> Tensor:
         """Arc length ``s(t)`` from the table's interpolant, shape ``(*batch, N)``."""

@@ -1,0 +1,161 @@
+"""The default table's interpolant (``interpolation="gauss"``): an integrated ``s(t)`` per
+interval inverted by Newton. Accuracy against the SciPy references of ``tests/reference.py``
+(independent of torcharc), gradients by gradcheck and by finite differences of the gradient,
+and the limits that grow with the number of pieces."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import reference
+import torch
+from torch.autograd import gradcheck
+
+import torcharc
+from torcharc import methods
+from torcharc.arclength import interpolant
+from torcharc.arclength.table import default_interpolation, default_max_size
+
+F64 = torch.float64
+NEAR_CUSP = [[0.0, 0.0, 0.0], [1.0, 1e-3, 0.0], [-1.0, 1e-3, 0.0], [0.0, 1e-6, 0.0]]
+
+
+def _spacing(ref, t: torch.Tensor) -> float:
+    """``max |s(t_k) - u_k L| / L`` against the reference."""
+    t = t.detach().double().numpy()
+    u = np.linspace(0.0, 1.0, t.shape[-1])
+    return float(np.abs(ref.s(t) - u * ref.length).max() / ref.length)
+
+
+def test_the_default_table_is_gauss_and_fixed_size_or_chord_tables_hermite():
+    assert default_interpolation("integrated", None, None) == "gauss"
+    assert default_interpolation("integrated", 64, None) == "hermite"
+    assert default_interpolation("integrated", 64, 1e-8) == "gauss"
+    assert default_interpolation("chord", 200, None) == "hermite"
+    curve = torcharc.Bezier(torch.tensor([[0.0, 0], [1, 2], [3, -1], [4, 1]], dtype=F64))
+    assert torcharc.ArcLengthTable(curve).interpolation == "gauss"
+    assert torcharc.ArcLengthTable(curve, size=16).interpolation == "hermite"
+    assert torcharc.ArcLengthTable(curve, mode="chord").interpolation == "hermite"
+
+
+def test_gauss_with_a_chord_table_is_an_error():
+    curve = torcharc.Bezier(torch.tensor([[0.0, 0], [1, 2], [3, -1]], dtype=F64))
+    with pytest.raises(ValueError, match="interpolation='gauss' integrates"):
+        torcharc.ArcLengthTable(curve, mode="chord", interpolation="gauss")
+
+
+@pytest.mark.parametrize("dtype, bound", [(torch.float64, 1e-10), (torch.float32, 1e-6)])
+def test_default_table_meets_its_tolerance_on_random_splines(dtype, bound):
+    g = torch.Generator().manual_seed(3)
+    ctrl = torch.randn(6, 25, 2, generator=g, dtype=F64).cumsum(-2) * 0.3
+    curve = torcharc.BezierSpline(ctrl.to(dtype))
+    t = torcharc.sample_constant_speed(curve, 257).t
+    for b in range(ctrl.shape[0]):
+        assert _spacing(reference.bezier_spline(ctrl[b].numpy(), 3), t[b]) <= bound
+
+
+def test_near_cusp_cubic_alone_meets_the_tolerance_without_a_warning():
+    """Issue 16, target 4: the near-cusp cubic made the Hermite table stop at max_size."""
+    ctrl = torch.tensor(NEAR_CUSP, dtype=F64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        t = torcharc.sample_constant_speed(torcharc.Bezier(ctrl), 1001).t
+    assert _spacing(reference.bezier(ctrl.numpy()), t) <= 1e-10
+
+
+def test_a_near_cusp_cubic_does_not_widen_an_easy_batch_much():
+    g = torch.Generator().manual_seed(0)
+    easy = torch.randn(64, 4, 3, generator=g, dtype=F64)
+    both = torch.cat([easy[:-1], torch.tensor(NEAR_CUSP, dtype=F64)[None]])
+    alone = torcharc.ArcLengthTable(torcharc.Bezier(easy)).size
+    with_hard = torcharc.ArcLengthTable(torcharc.Bezier(both)).size
+    assert with_hard <= 4 * alone
+
+
+def test_max_size_grows_with_the_pieces_so_long_splines_stay_accurate():
+    """Issue 16, target 5: a long spline is as accurate as a short one, with no warning
+    (its table needs more than the old fixed cap of 16,384 intervals)."""
+    assert default_max_size(100_000) > 100_000 * 8
+    g = torch.Generator().manual_seed(1)
+    ctrl = torch.randn(3 * 6000 + 1, 2, generator=g, dtype=F64).cumsum(0)
+    curve = torcharc.BezierSpline(ctrl)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        table = torcharc.ArcLengthTable(curve)
+    assert table.size > 1 << 14
+    t = table.t_of_s(torch.linspace(0, 1, 2001, dtype=F64), normalized=True)
+    # Reference on a few hundred segments around the queries (the whole path is slow).
+    ref = reference.bezier_spline(ctrl.numpy(), 3)
+    pick = np.arange(0, 2001, 97)
+    s = ref.s(t.numpy()[pick])
+    u = np.linspace(0.0, 1.0, 2001)[pick]
+    assert float(np.abs(s - u * ref.length).max() / ref.length) <= 1e-10
+
+
+def test_s_of_t_matches_the_reference():
+    ctrl = torch.tensor([[0.0, 0.0], [1.0, 2.0], [3.0, -1.0], [4.0, 1.0]], dtype=F64)
+    table = torcharc.ArcLengthTable(torcharc.Bezier(ctrl))
+    t = torch.linspace(0, 1, 41, dtype=F64)
+    ref = reference.bezier(ctrl.numpy())
+    np.testing.assert_allclose(table.s_of_t(t).numpy(), ref.s(t.numpy()), rtol=0,
+                               atol=1e-11 * ref.length)
+
+
+def test_newton_on_the_series_inverts_it_to_rounding():
+    g = torch.Generator().manual_seed(2)
+    v = torch.rand(50, 12, generator=g, dtype=F64) + 0.05
+    cols = interpolant.columns(v)
+    k = torch.arange(50)
+    cs = [c[k] for c in cols.unbind(0)]
+    x = torch.rand(50, generator=g, dtype=F64)
+    y = interpolant.invert([c.unsqueeze(-1) for c in cs], x.unsqueeze(-1), 12).squeeze(-1)
+    F = interpolant.clenshaw([c for c in cs[:13]], 2 * y - 1)
+    assert float((F - x).abs().max()) <= 1e-15
+
+
+def _gauss_points(ctrl, u):
+    curve = torcharc.Bezier(ctrl)
+    return torcharc.ArcLengthTable(curve).t_of_s(u, normalized=True)
+
+
+def test_gradcheck_through_the_gauss_table():
+    ctrl = torch.tensor([[0.0, 0.0], [1.0, 2.0], [3.0, -1.0], [4.0, 1.0]], dtype=F64,
+                        requires_grad=True)
+    u = torch.tensor([0.1, 0.35, 0.6, 0.9], dtype=F64, requires_grad=True)
+    assert gradcheck(_gauss_points, (ctrl, u), eps=1e-6, atol=1e-6, rtol=1e-5)
+    s = torch.tensor([0.5, 2.0, 4.0], dtype=F64, requires_grad=True)
+    assert gradcheck(lambda c, x: torcharc.ArcLengthTable(torcharc.Bezier(c)).s_of_t(x),
+                     (ctrl, torch.tensor([0.2, 0.5, 0.8], dtype=F64, requires_grad=True)),
+                     eps=1e-6, atol=1e-6, rtol=1e-5)
+    del s
+
+
+def test_second_derivatives_through_the_gauss_table_match_finite_differences():
+    """The Hessian of f(P) = w · points(P) (the double backward of the lookup) against
+    central differences of the gradient."""
+    P = torch.tensor([[0.0, 0.0], [1.0, 2.0], [3.0, -1.0], [4.0, 1.0]], dtype=F64)
+    w = torch.randn(9, 2, generator=torch.Generator().manual_seed(0), dtype=F64)
+
+    def f(flat):
+        curve = torcharc.Bezier(flat.view(4, 2))
+        return (torcharc.sample_constant_speed(curve, 9).points * w).sum()
+
+    def grad(flat):
+        x = flat.clone().requires_grad_(True)
+        return torch.autograd.grad(f(x), x)[0]
+
+    x0 = P.flatten()
+    H = torch.autograd.functional.hessian(f, x0)
+    eps = 1e-5
+    fd = torch.stack([(grad(x0 + eps * e) - grad(x0 - eps * e)) / (2 * eps)
+                      for e in torch.eye(8, dtype=F64)])
+    torch.testing.assert_close(H, fd, rtol=1e-5, atol=1e-6)
+
+
+def test_table_config_defaults_leave_interpolation_and_max_size_to_the_table():
+    config = methods.Table()
+    assert config.interpolation is None and config.max_size is None
+    with pytest.raises(ValueError, match="interpolation"):
+        methods.Table(interpolation="cubic")
