@@ -530,3 +530,31 @@ def test_default_inversion_keeps_its_promise(family, data, dtype):
     err = err[~np.isnan(err)]
     worst = float(err.max()) if err.size else 0.0
     assert worst <= ODE_PROMISE[dtype], (family, str(dtype), worst)
+
+
+def test_ode_modules_share_their_plumbing_through_public_names():
+    """Regression (seam): inverse/ode.py imported ``_odeint._C`` and six helpers of
+    arclength/ode.py. The shared ODE plumbing lives in ``torcharc._ode_pieces`` under public
+    names; the ODE modules and the diagnostics import no leading-underscore name of another
+    module, and the inversion takes none of that plumbing from the measurement module."""
+    import ast
+    from pathlib import Path
+
+    import torcharc._ode_pieces as pieces
+
+    root = Path(torcharc.__file__).parent
+    shared = set(pieces.__all__)
+    for rel in ("inverse/ode.py", "arclength/ode.py", "diagnostics/inversions.py",
+                "_ode_pieces.py"):
+        tree = ast.parse((root / rel).read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+                private = [a.name for a in node.names if a.name.startswith("_")]
+                assert not private, f"{rel} imports {private} from {node.module}"
+                if rel == "inverse/ode.py" and node.module == "arclength.ode":
+                    assert not shared & {a.name for a in node.names}, node.module
+    for name in ("STAGE_TIMES", "resolution_step", "strictly_inside", "rounding",
+                 "noise_floor", "segment_scale", "ode_segment_solution"):
+        assert hasattr(pieces, name) and name in shared
+    from torcharc._odeint import STAGE_TIMES
+    assert pieces.STAGE_TIMES is STAGE_TIMES and STAGE_TIMES[-1] == 1.0

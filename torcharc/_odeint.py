@@ -189,7 +189,9 @@ def solve(func, y0: Tensor, grid: Tensor, opts: ODEOptions, adjoint_params=(), *
 
 # ------------------------------------------------------------------ the batched solver
 # Dormand–Prince 5(4) (Shampine's coefficients, as in torchdiffeq), FSAL.
-_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
+#: The stage times ``c_i`` of a step, as fractions of its size (the seventh is the FSAL
+#: stage, the next step's first).
+STAGE_TIMES = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
 _A = (
     (),
     (1 / 5,),
@@ -392,7 +394,7 @@ def integrate(func: Callable[[Tensor, Tensor], Tensor] | None, y0: Tensor, opts:
                 yi = _combine(y, h, _A[i], k)
                 if bounds is not None:
                     inside = inside & (yi >= lower) & (yi <= upper)
-                k.append(func(tau + _C[i] * h, yi).to(torch.float64))
+                k.append(func(tau + STAGE_TIMES[i] * h, yi).to(torch.float64))
             y_new = _combine(y, h, _A[6], k)                  # 5th order (row 6 = weights)
             err = h * sum(e * ki for e, ki in zip(_E, k, strict=True) if e != 0.0)
             scale = atol + rtol * torch.maximum(y.abs(), y_new.abs())
@@ -460,7 +462,7 @@ def _quadrature(rate: Callable[[Tensor], Tensor], y0: Tensor, opts: ODEOptions, 
     with torch.no_grad():
         y = y0.detach().to(torch.float64)
         device = y.device
-        stage_times = torch.tensor(_C[1:6], dtype=torch.float64, device=device)
+        stage_times = torch.tensor(STAGE_TIMES[1:6], dtype=torch.float64, device=device)
         weights = torch.tensor(_A[6][1:6], dtype=torch.float64, device=device)
         errors = torch.tensor(_E[1:5] + (_E[5] + _E[6],), dtype=torch.float64, device=device)
         if isinstance(floor, Tensor):

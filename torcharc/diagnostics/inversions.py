@@ -6,8 +6,8 @@ import time
 
 import torch
 
+from .._ode_pieces import ode_segment_solution, rounding
 from .._validation import check_positive_int
-from ..arclength.ode import ode_segment_solution, rounding
 from ..arclength.pieces import piece_edges
 from ..arclength.quadrature import adaptive_intervals
 from ..entry import invert

@@ -44,19 +44,18 @@ import torch
 from torch import nn
 
 from .._math import safe_norm
-from .._odeint import _C as _STAGE_TIMES
-from .._odeint import curve_name, integrate, solve
-from .._queries import expand_shared
-from ..arclength.ode import (
+from .._ode_pieces import (
+    STAGE_TIMES,
     noise_floor,
-    ode_piece_lengths,
     ode_segment_solution,
-    ode_sub_lengths,
     resolution_step,
     rounding,
     segment_scale,
     strictly_inside,
 )
+from .._odeint import curve_name, integrate, solve
+from .._queries import expand_shared
+from ..arclength.ode import ode_piece_lengths, ode_sub_lengths
 from ..arclength.pieces import piece_edges
 from ..arclength.quadrature import adaptive_intervals, lost
 from .implicit import attach_implicit_gradient
@@ -83,7 +82,7 @@ class _HalfRate(nn.Module):
     rounding noise) the speed is the piece's mean ``mean = length / width`` instead: ``t``
     moves evenly along it, ``dx/dw = 2 w H / length`` (``x = w²/2`` on a half piece).
     ``noise`` is the speed error rounding leaves on the piece
-    ([noise_floor][torcharc.arclength.ode.noise_floor]), for `error_floor`.
+    (``_ode_pieces.noise_floor``), for `error_floor`.
     """
 
     def __init__(self, curve, start: Tensor, sign: Tensor, width: Tensor, dist: Tensor,
@@ -126,7 +125,7 @@ class _HalfRate(nn.Module):
         size resolves ``x`` to ``rtol``; there the floor lets the steps through.
         """
         rate = None
-        for c, ki in zip(_STAGE_TIMES, k, strict=True):
+        for c, ki in zip(STAGE_TIMES, k, strict=True):
             w = tau + c * h
             r = torch.where(w > 0, ki / torch.where(w > 0, w, 1.0), math.inf)
             rate = r if rate is None else torch.minimum(rate, r)
@@ -165,7 +164,7 @@ def _label(curve, pieces: int | None):
 def piece_lengths(curve, edges: Tensor, config,
                   rounded: tuple[Tensor, Tensor] | None = None) -> Tensor:
     """The lengths of the pieces ``(*batch, P)`` by one ODE solve (``rounded``: see
-    [rounding][torcharc.arclength.ode.rounding])."""
+    ``_ode_pieces.rounding``)."""
     return ode_piece_lengths(curve, edges, config.ode_options(), rounded)
 
 
