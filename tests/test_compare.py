@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+import pytest
 import torch
 
 import torcharc
@@ -48,3 +50,146 @@ def test_ode_steps_tile_each_piece():
     edges = piece_edges(curve)
     assert torch.allclose(width, edges.diff(dim=-1), atol=1e-12)
     assert int(steps["accepted"]) >= int(((steps["hi"] - steps["lo"]) > 0).sum())
+
+
+# ------------------------------------------------------------------ the comparison report
+def _rows(markdown: str) -> list[list[str]]:
+    """The body rows of report.md's table, as cells."""
+    lines = [ln for ln in markdown.splitlines() if ln.startswith("| ")]
+    return [[c.strip() for c in ln.strip("|").split(" | ")] for ln in lines[1:]]
+
+
+def _check_report(out, curves: int, methods=("table", "newton", "ode"), plots=True):
+    import struct
+
+    text = (out / "report.md").read_text(encoding="utf-8")
+    rows = _rows(text)
+    assert [(r[0], r[1]) for r in rows] == [(str(k), m) for k in range(curves)
+                                             for m in methods]
+    for r in rows:
+        spacing, divergence, ms = map(float, r[2:5])
+        assert all(math.isfinite(x) and x >= 0 for x in (spacing, divergence, ms))
+        assert spacing < 1e-7
+    for name in ("error.png", "steps.png", "speed.png"):
+        path = out / name
+        if not plots:
+            assert not path.exists()
+            continue
+        head = path.read_bytes()[:24]
+        assert head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR"
+        width, height = struct.unpack(">II", head[16:24])
+        assert width > 100 and height > 100
+    return rows
+
+
+def test_compare_command_writes_a_report(tmp_path, capsys):
+    from torcharc.cli import main
+
+    pts = np.random.default_rng(0).normal(size=(3, 5, 2))
+    np.save(tmp_path / "c.npy", pts)
+    out = tmp_path / "report"
+    assert main(["compare", str(tmp_path / "c.npy"), "-o", str(out), "-n", "65"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    rows = _check_report(out, 3)
+    # The cost column carries the counters: table intervals, the ODE's steps.
+    assert "table intervals" in rows[0][5] and "steps accepted" in rows[2][5]
+
+
+def test_compare_command_on_a_ragged_file(tmp_path):
+    import json
+
+    from torcharc.cli import main
+
+    rng = np.random.default_rng(1)
+    doc = {"curve": "bezier-spline", "degree": 3,
+           "points": [rng.normal(size=(4, 2)).tolist(), rng.normal(size=(7, 2)).tolist()]}
+    (tmp_path / "rag.json").write_text(json.dumps(doc))
+    out = tmp_path / "r"
+    assert main(["compare", str(tmp_path / "rag.json"), "-o", str(out), "-n", "33",
+                 "--methods", "ode", "table"]) == 0
+    _check_report(out, 2, methods=("ode", "table"))
+
+
+def test_report_spacing_errors_are_compare_inversions_figures(tmp_path):
+    """The library function: its rows are compare_inversions' numbers, on a ragged batch
+    measured curve by curve, and each curve alone gives the same spacing errors."""
+    from torcharc.diagnostics import write_comparison_report
+
+    g = torch.Generator().manual_seed(4)
+    parts = [torch.randn(4, 2, dtype=F64, generator=g), torch.randn(7, 2, dtype=F64, generator=g)]
+    rag = torcharc.BezierSpline.ragged(parts, degree=3)
+    r = write_comparison_report(rag, tmp_path / "r", n=33, methods=("newton",), plots=False)
+    assert [p.name for p in r["files"]] == ["report.md"]
+    _check_report(tmp_path / "r", 2, methods=("newton",), plots=False)
+    for k, p in enumerate(parts):
+        alone = compare_inversions(torcharc.BezierSpline(p, degree=3), 33, methods=("newton",))
+        assert r["rows"][k]["spacing_error"] == pytest.approx(
+            float(alone["spacing_error"]["newton"]), abs=1e-15)
+
+
+def test_an_error_mid_run_leaves_no_partial_output(tmp_path, monkeypatch):
+    import torcharc.diagnostics.report as report
+    from torcharc.cli import main
+
+    pts = np.random.default_rng(2).normal(size=(3, 5, 2))
+    np.save(tmp_path / "c.npy", pts)
+    calls = []
+    real = report.compare_inversions
+
+    def failing(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(report, "compare_inversions", failing)
+    out = tmp_path / "deep" / "report"
+    assert main(["compare", str(tmp_path / "c.npy"), "-o", str(out), "-n", "17"]) == 130
+    assert not (tmp_path / "deep").exists()
+    # Into an existing folder: nothing is added to it.
+    out.mkdir(parents=True)
+    (out / "keep.txt").write_text("x")
+    calls.clear()
+    with pytest.raises(RuntimeError, match="boom"):
+        monkeypatch.setattr(report, "compare_inversions",
+                            lambda *a, **k: (_ for _ in ()).throw(RuntimeError("boom")))
+        report.write_comparison_report(torcharc.Bezier(torch.randn(4, 2, dtype=F64)), out,
+                                       n=9)
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+
+
+def test_compare_command_errors_are_one_line(tmp_path, capsys, monkeypatch):
+    from torcharc.cli import main
+
+    np.save(tmp_path / "c.npy", np.random.default_rng(3).normal(size=(2, 4, 2)))
+    src = str(tmp_path / "c.npy")
+    assert main(["compare", str(tmp_path / "missing.npy"), "-o", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("torcharc compare: ")
+    assert main(["compare", src, "-o", str(tmp_path / "o"), "--method", "ode"]) == 2
+    assert "--method applies only" in capsys.readouterr().err
+    assert main(["compare", src, "-o", str(tmp_path / "o"), "--methods", "ode",
+                 "--tol", "1e-6"]) == 2
+    assert "--tol applies only when --methods includes table" in capsys.readouterr().err
+    (tmp_path / "file").write_text("x")
+    assert main(["compare", src, "-o", str(tmp_path / "file" / "o"), "-n", "9"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot write" in err
+    # Without matplotlib: one line, exit 2, nothing written; --no-plots writes report.md.
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_matplotlib(name, *args, **kwargs):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError(f"No module named {name!r}")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_matplotlib)
+    out = tmp_path / "np"
+    assert main(["compare", src, "-o", str(out), "-n", "9"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "pip install 'torch-arclength[plot]'" in err
+    assert not out.exists()
+    assert main(["compare", src, "-o", str(out), "-n", "9", "--no-plots"]) == 0
+    _check_report(out, 2, plots=False)
