@@ -499,6 +499,57 @@ def _run_animate(args: argparse.Namespace) -> None:
           + ("" if args.gif is None else f"; preview: {args.gif}"))
 
 
+# --------------------------------------------------------------------------------- compare
+def _configure_compare(parser: argparse.ArgumentParser) -> None:
+    _add_common(parser)
+    parser.set_defaults(method=None)      # compare runs --methods, not one --method
+    parser.epilog = INPUT_FORMATS + """
+
+output (in --output DIR, all or nothing): report.md, a table with one row per curve and
+method (spacing error, largest |dt| to the other methods, time, cost counters), and the
+plots error.png (error along the curve per method), steps.png (the ODE's step sizes) and
+speed.png (each curve's speed), which need torch-arclength[plot] (or --no-plots)"""
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="DIR",
+                        help="folder for report.md and the plots")
+    parser.add_argument("--methods", nargs="+", choices=("table", "newton", "ode"),
+                        default=None, help="inversion methods to compare (default: all three)")
+    parser.add_argument("-n", "--count", type=_number(2, integer=True, strict=False),
+                        default=1001, metavar="N", help="targets per curve (default 1001)")
+    parser.add_argument("--plotted", type=_number(1, integer=True, strict=False), default=8,
+                        metavar="K", help="curves the plots draw, the first ones (default 8)")
+    parser.add_argument("--no-plots", action="store_true", help="write report.md only")
+
+
+def _run_compare(args: argparse.Namespace) -> None:
+    from .diagnostics import write_comparison_report
+
+    _applies(args, [("method", False, "to sample and animate; compare takes --methods")])
+    chosen = tuple(dict.fromkeys(args.methods or ("table", "newton", "ode")))
+    _applies(args, [("tol", "table" in chosen, "when --methods includes table")])
+    if not args.no_plots:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise UsageError("the plots need matplotlib: pip install 'torch-arclength[plot]', "
+                             "or --no-plots for report.md alone") from None
+    source = _read_curves(args)
+    _check_size(args, "--count", len(source) * args.count * (2 * len(chosen) + 2))
+    options = {} if args.tol is None else {"table": {"tol": args.tol}}
+    curves = [source.curves(i, i + 1) for i in range(len(source))]
+    try:
+        report = write_comparison_report(curves, args.output, n=args.count, methods=chosen,
+                                         plots=not args.no_plots, plotted=args.plotted,
+                                         progress=True, **options)
+    except OSError as err:
+        raise DataError(err if str(err).startswith(f"{args.output}") else
+                        f"{args.output}: cannot write: {err.strerror or err}") from None
+    worst = {m: max(r["spacing_error"] for r in report["rows"] if r["method"] == m)
+             for m in chosen}
+    print(f"compared {', '.join(chosen)} on {len(source)} curve(s); largest spacing error / L: "
+          + ", ".join(f"{m} {e:.2e}" for m, e in worst.items()))
+    print("wrote " + ", ".join(map(str, report["files"])))
+
+
 # ---------------------------------------------------------------------------------- parser
 _COMMANDS: dict[str, tuple[str, Callable, Callable]] = {
     "demo": ("show the lurch of constant-t motion on a built-in Catmull-Rom spline",
@@ -507,6 +558,8 @@ _COMMANDS: dict[str, tuple[str, Callable, Callable]] = {
                _configure_sample, _run_sample),
     "animate": ("write the frames of a speed profile along curves read from a file",
                 _configure_animate, _run_animate),
+    "compare": ("compare the inversion methods on curves read from a file: a report",
+                _configure_compare, _run_compare),
 }
 
 
