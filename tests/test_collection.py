@@ -161,6 +161,17 @@ def test_bad_input():
         torcharc.sample_collection(torch.zeros(3, 2), 10)
     with pytest.raises(ValueError, match=r"closed must be None, a bool or \(2,\) bools"):
         torcharc.sample_collection(curves, 10, closed=[True, False, True])
+    with pytest.raises(ValueError, match="empty batch"):
+        torcharc.sample_collection(torcharc.Bezier(torch.zeros(0, 3, 2)), 10)
+
+
+def test_an_open_half_precision_curve_keeps_its_end_point():
+    # The closed-curve test uses float32's eps for a float16 curve (float16's would call a
+    # gap of the whole length "closed").
+    hook = torcharc.Polyline(torch.tensor([[0.0, 0], [1, 0], [1, 1], [0.5, 1]]).half())
+    samples = torcharc.sample_collection(hook, 6)
+    assert samples.offsets.tolist() == [0, 6]
+    torch.testing.assert_close(samples.points[-1].float(), torch.tensor([0.5, 1.0]))
 
 
 def test_half_precision_curves_answer_in_their_dtype():

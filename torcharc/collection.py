@@ -44,9 +44,9 @@ def sample_collection(curve: Curve, n: int, *, closed=None, method="table", tabl
         n: the total number of points, at least the number of curves plus the number of
             open ones.
         closed: which curves are closed: ``None`` (default) for each curve whose end point
-            is its start point (to ``1024·eps`` of its length and position; curves built
-            ``closed=True`` always), or a bool for all, or a sequence or tensor of
-            ``(*batch,)`` bools.
+            is its start point (to ``1024·eps`` of its length and position, ``eps`` of
+            float32 for half curves; curves built ``closed=True`` always), or a bool for
+            all, or a sequence or tensor of ``(*batch,)`` bools.
         method, table, **options: the inversion, as [`invert`][torcharc.invert].
 
     Returns:
@@ -55,7 +55,8 @@ def sample_collection(curve: Curve, n: int, *, closed=None, method="table", tabl
 
     Raises:
         TypeError: ``curve`` is not a Curve; ``n`` is not an int.
-        ValueError: ``n`` is below the minimum above; ``closed`` has the wrong shape.
+        ValueError: ``n`` is below the minimum above; ``closed`` has the wrong shape; an
+            empty batch.
 
     Shape:
         - ``curve``: batch ``(*batch,)``, ``B`` curves (``B = 1`` without batch dimensions).
@@ -77,6 +78,9 @@ def sample_collection(curve: Curve, n: int, *, closed=None, method="table", tabl
     n = check_positive_int("n", n)
     batch = curve.batch_shape
     count = batch.numel()
+    if count == 0:
+        raise ValueError(f"curve is an empty batch (batch_shape {tuple(batch)}): no curves to "
+                         f"spread n points over")
     # The counts need the lengths only to share n out: the quadrature's, whatever the method.
     lengths = arc_length(curve).detach().reshape(count).to(torch.float64).cpu()
     loops = _closed_flags(curve, closed, lengths, batch).cpu()
@@ -112,7 +116,8 @@ def _closed_flags(curve: Curve, closed, lengths: Tensor, batch: torch.Size) -> T
         ends = ends.detach().reshape(count, 2, -1).to(torch.float64).cpu()
         gap = (ends[:, 1] - ends[:, 0]).norm(dim=-1)
         scale = lengths + ends[:, 0].abs().amax(-1)
-        return gap <= 1024 * torch.finfo(curve.dtype).eps * scale
+        eps = torch.finfo(torch.promote_types(curve.dtype, torch.float32)).eps
+        return gap <= 1024 * eps * scale
     if isinstance(closed, bool):
         return torch.full((count,), closed, dtype=torch.bool)
     flags = torch.as_tensor(closed)
