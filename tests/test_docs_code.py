@@ -56,8 +56,8 @@ PAGES_WITH_CODE = [p for p in PAGES if python_blocks((DOCS / p).read_text())]
 
 
 def test_the_pages_have_code_to_run():
-    assert {"getting-started.md", "conventions.md", "motion.md", "learning.md"} <= set(
-        PAGES_WITH_CODE)
+    assert {"getting-started.md", "conventions.md", "motion.md", "learning.md",
+            "coming-from-other-libraries.md", "text-and-drawings.md"} <= set(PAGES_WITH_CODE)
 
 
 @pytest.mark.parametrize("page", PAGES_WITH_CODE)
