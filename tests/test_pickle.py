@@ -152,12 +152,26 @@ def test_arc_length_curves_survive(name, method):
     fresh = torcharc.reparametrize(CURVES[name](10), method, **options)
     q = torcharc.reparametrize(CURVES[name](0), method, **options)
     fresh.load_state_dict(q.state_dict())
-    if name.startswith("ragged") and method == "newton":
-        # A ragged table's parts measure gathered copies of the buckets, made when it was
-        # built (a table is a snapshot of its curve): Newton reads those, not the loaded data.
-        _same([fresh.length], [q.length])
-    else:
-        _same([fresh(u), fresh.length], [q(u), q.length])
+    # Regression: a ragged table's parts kept copies of the buckets' curves, made when it was
+    # built, so Newton in the fresh one refined its t on the old data. They are gathered from
+    # the ragged curve's packed tensors at use.
+    _same([fresh.parameter_at(u), fresh(u), fresh.length], [q.parameter_at(u), q(u), q.length])
+
+
+@pytest.mark.parametrize("method", ["table", "newton"])
+def test_a_ragged_arc_length_curve_moves_with_to(method):
+    """Regression: ``.to(float32)`` moved a ragged table's parts but not the copies of their
+    curves, so Newton's parts refused the moved curve (a dtype mismatch)."""
+    q = torcharc.reparametrize(CURVES["ragged-BezierSpline"](0), method)
+    u = torch.linspace(0.0, 1.0, 9, dtype=F64)
+    want = [q.parameter_at(u), q(u)]
+    moved = copy.deepcopy(q).to(torch.float32)
+    got = [moved.parameter_at(u.float()), moved(u.float())]
+    for g, w in zip(got, want, strict=True):       # float32 answers of the float64 table
+        assert g.dtype == torch.float32
+        torch.testing.assert_close(g.double(), w, rtol=0.0, atol=1e-4)
+    back = moved.to(F64)                                  # and back again
+    assert back.parameter_at(u).dtype == F64
 
 
 def test_half_precision_curve_and_its_reparametrisation_survive():

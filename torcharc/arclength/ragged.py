@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from .._queries import check_curve
+from ..curves.float32 import float32_view
 from ..curves.ragged import RaggedCurve, over_buckets
 from .table import ArcLengthTable
 
@@ -55,41 +56,60 @@ class RaggedArcLengthTable(nn.Module):
             raise TypeError(f"RaggedArcLengthTable takes a ragged batch (a RaggedCurve), got "
                             f"{type(curve).__name__}; build ArcLengthTable(curve) for it")
         object.__setattr__(self, "curve", curve)
-        rows, curves = [], []
+        # Each part is remembered by its bucket and its curves' positions in that bucket
+        # (buffers, so state_dict and .to() carry them); its curve is gathered from the
+        # ragged curve's packed tensors whenever it is used, never kept as a copy.
+        rows, self._part_buckets = [], []
         for k, (bucket_rows, bucket) in enumerate(curve.buckets()):
             for index in _difficulty_groups(bucket, options):
-                rows.append(bucket_rows if index is None else bucket_rows[index])
-                curves.append(bucket if index is None else curve.bucket_part(k, index))
-        object.__setattr__(self, "_part_curves", curves)
+                if index is None:
+                    index = torch.arange(bucket_rows.numel(), device=bucket_rows.device)
+                self.register_buffer(f"part{len(rows)}_positions", index)
+                rows.append(bucket_rows[index])
+                self._part_buckets.append(k)
         self._counts = [r.numel() for r in rows]
         order = torch.cat(rows)
         self.register_buffer("part_rows", order)
         self.register_buffer("_inverse", torch.argsort(order))
-        self.parts = nn.ModuleList(ArcLengthTable(c, **options) for c in curves)
+        self.parts = nn.ModuleList(ArcLengthTable(c, **options) for c in self._gather())
         first = self.parts[0]
         self.mode, self.interpolation, self.tol = first.mode, first.interpolation, first.tol
         self.register_buffer("length", self.combine([p.length for p in self.parts]))
+
+    def _gather(self) -> list:
+        """Each part's curve, gathered now from the ragged curve's packed tensors."""
+        return [self.curve.bucket_part(k, getattr(self, f"part{j}_positions"))
+                for j, k in enumerate(self._part_buckets)]
+
+    def _bind(self) -> list:
+        """The parts' curves as the ragged curve is now (after ``load_state_dict``, ``.to()``
+        or an optimiser step on its packed tensors), each part table bound to its own (the
+        part tables answer for these, as any table for its curve)."""
+        curves = self._gather()
+        for part, sub in zip(self.parts, curves, strict=True):
+            object.__setattr__(part, "curve", float32_view(sub))
+        return curves
 
     def combine(self, parts, dim: int = 0) -> Tensor:
         """Per-part results (each with its part's rows along ``dim``) in the batch's order."""
         return torch.cat(list(parts), dim).index_select(dim, self._inverse)
 
     def bucket_curves(self) -> list[tuple[Tensor, object]]:
-        """``[(rows, curve)]`` as the parts were built for (the curves their tables know):
-        the curve's buckets of equal-size curves, each split into groups whose predicted
-        table sizes are within a factor of two."""
-        return list(zip(self.part_rows.split(self._counts), self._part_curves, strict=True))
+        """``[(rows, curve)]`` per part: the rows of the batch it holds and its curve,
+        gathered from the ragged curve's packed tensors now (gradients flow back); the
+        curve's buckets of equal-size curves, each split into groups whose predicted table
+        sizes are within a factor of two. Each part table answers for its curve."""
+        return list(zip(self.part_rows.split(self._counts), self._bind(), strict=True))
 
     def check_for(self, curve) -> None:
+        """Raise ValueError unless this table was built for ``curve``, as it is now
+        ([`ArcLengthTable.check_for`][torcharc.ArcLengthTable.check_for], for the batch and
+        then for every part)."""
         if curve is not self.curve:
-            raise ValueError(f"table= was built for another curve ({type(self.curve).__name__} "
-                             f"with batch shape {tuple(self.curve.batch_shape)}), not for this "
-                             f"{type(curve).__name__} with batch shape "
-                             f"{tuple(curve.batch_shape)}; build ArcLengthTable(curve) for it")
-        if self.length.dtype != curve.dtype or self.length.device != curve.device:
-            raise ValueError(f"table= has dtype {self.length.dtype} on {self.length.device} but "
-                             f"its curve now has {curve.dtype} on {curve.device}; move the "
-                             f"table with the curve (table.to(...)) or rebuild it")
+            # ArcLengthTable's check, on this table's curve: "built for another curve".
+            ArcLengthTable.check_for(self, curve)
+        for (_, sub), part in zip(self.bucket_curves(), self.parts, strict=True):
+            part.check_for(sub)
 
     def bucket_tables(self) -> list[tuple[Tensor, ArcLengthTable]]:
         """``[(rows, part table)]``, in the order of
@@ -98,6 +118,7 @@ class RaggedArcLengthTable(nn.Module):
 
     def _each(self, fn, x: Tensor | None = None) -> Tensor:
         """``fn(part, x_k)`` per part table (``x`` split by rows unless it is shared ``(N,)``)."""
+        self._bind()
         return self.combine(over_buckets(self.bucket_tables(), fn, x), -2)
 
     @property
