@@ -182,6 +182,33 @@ def test_unit_weights_equal_bezier_spline():
     torch.testing.assert_close(torcharc.arc_length(rational), torcharc.arc_length(plain))
 
 
+@pytest.mark.parametrize(("segments", "closed"), [(3, False), (7, True), (47, False)])
+def test_unit_weights_same_breakpoints_and_positions_as_bezier_spline(dtype, segments,
+                                                                        closed):
+    """Regression: the breakpoints were ``linspace(0, 1, m + 1)``, an ulp off ``k/m`` for
+    these ``m`` (the joints where segments are located): now the piecewise families' own."""
+    degree = 2
+    g = torch.Generator().manual_seed(segments)
+    n = degree * segments + (0 if closed else 1)
+    ctrl = torch.randn(n, 2, generator=g, dtype=dtype)
+    rational = RationalBezierSpline(ctrl, torch.ones(n, dtype=dtype), degree=degree,
+                                    closed=closed)
+    plain = BezierSpline(ctrl, degree=degree, closed=closed)
+    assert isinstance(rational, torcharc.PiecewiseBezier)
+    assert (rational.degree, rational.closed, rational.num_segments) == (degree, closed,
+                                                                          segments)
+    exact = torch.tensor([k / segments for k in range(segments + 1)], dtype=dtype)
+    assert torch.equal(rational.breakpoints, exact)
+    assert torch.equal(rational.breakpoints, plain.breakpoints)
+    assert not torch.equal(torch.linspace(0.0, 1.0, segments + 1, dtype=dtype), exact)
+    # At the joints and between them, on the same segments.
+    t = torch.cat([exact, torch.rand(29, generator=g, dtype=dtype)])
+    tol = 1e-12 if dtype == F64 else 2e-5
+    torch.testing.assert_close(rational(t), plain(t), rtol=tol, atol=tol)
+    torch.testing.assert_close(rational.velocity(t), plain.velocity(t), rtol=tol,
+                               atol=tol * segments)
+
+
 def test_scaled_weights_same_curve():
     g = torch.Generator().manual_seed(2)
     ctrl = torch.randn(5, 2, generator=g, dtype=F64)

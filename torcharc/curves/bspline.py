@@ -175,7 +175,7 @@ class BSpline(ControlPointCurve):
             knot_vec = _clamped_uniform_knots(n, p, dtype, device)
         else:
             knot_vec = _checked_knots(knots, n, p, dtype, device)
-        w = None if weights is None else _checked_weights(weights, pts)
+        w = None if weights is None else checked_weights(weights, pts)
         self._store("control_points", pts, learnable)
         if w is None:
             self.register_buffer("weights", None)
@@ -268,11 +268,13 @@ class BSpline(ControlPointCurve):
         derivs += [torch.zeros_like(derivs[0]) for _ in range(order - n_basis)]
         if self.weights is None:
             return derivs
-        return _rational_derivatives(derivs, order)
+        return rational_derivatives(derivs, order)
 
 
-def _rational_derivatives(homogeneous: list[Tensor], order: int) -> list[Tensor]:
-    """Quotient rule ``C^(k) = (A^(k) - Σ_{i=1..k} C(k,i) w^(i) C^(k-i)) / w`` (NURBS Book 4.8)."""
+def rational_derivatives(homogeneous: list[Tensor], order: int) -> list[Tensor]:
+    """Derivatives ``0..order`` of a rational curve from those of its homogeneous form
+    ``(w·C, w)`` ``(..., D + 1)``, by the quotient rule
+    ``C^(k) = (A^(k) - Σ_{i=1..k} C(k,i) w^(i) C^(k-i)) / w`` (NURBS Book 4.8)."""
     a = [h[..., :-1] for h in homogeneous]
     w = [h[..., -1:] for h in homogeneous]
     out: list[Tensor] = []
@@ -319,7 +321,9 @@ def _checked_knots(value, n: int, degree: int, dtype, device) -> Tensor:
     return knots
 
 
-def _checked_weights(value, pts: Tensor) -> Tensor:
+def checked_weights(value, pts: Tensor) -> Tensor:
+    """``weights=`` of control points ``pts`` ``(*batch, n, D)``: finite, ``> 0``, shape
+    ``(*batch, n)``, in ``pts``' dtype and device; else TypeError/ValueError."""
     w = as_float_tensor("weights", value, dtype=pts.dtype, device=pts.device)
     if w.shape != pts.shape[:-1]:
         raise ValueError(

@@ -43,7 +43,8 @@ def forward_mode_derivatives(fn: Callable[[Tensor], Tensor], t: Tensor,
     return list(level(order)(t))
 
 
-def _batch_shape(value) -> torch.Size:
+def check_batch_shape(value) -> torch.Size:
+    """``batch_shape=`` as a ``torch.Size`` of non-negative sizes, else TypeError/ValueError."""
     try:
         shape = torch.Size(value)
     except (TypeError, ValueError) as err:
@@ -114,7 +115,7 @@ class FunctionCurve(Curve):
             self.fn = fn
         else:
             self._fn = fn
-        self._batch = _batch_shape(batch_shape)
+        self._batch = check_batch_shape(batch_shape)
         if dim is not None:
             dim = check_positive_int("dim", dim)
         ref = _module_tensor(fn)

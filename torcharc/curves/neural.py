@@ -9,7 +9,7 @@ from torch import nn
 
 from .._validation import check_positive_int
 from .base import Curve
-from .function import _batch_shape, forward_mode_derivatives
+from .function import check_batch_shape, forward_mode_derivatives
 
 Tensor = torch.Tensor
 
@@ -68,7 +68,7 @@ class MLPCurve(Curve):
         hidden = check_positive_int("hidden", hidden)
         layers = check_positive_int("layers", layers)
         self._fourier = check_positive_int("fourier_features", fourier_features, minimum=0)
-        batch = _batch_shape(batch_shape)
+        batch = check_batch_shape(batch_shape)
         dtype = torch.get_default_dtype() if dtype is None else dtype
         if not isinstance(dtype, torch.dtype) or not dtype.is_floating_point:
             raise TypeError(f"dtype must be a floating torch.dtype, got {dtype!r}")

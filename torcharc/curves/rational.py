@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import torch
 
-from .._validation import check_bool, check_positive_int, control_points
-from .base import ControlPointCurve
+from .._validation import control_points
 from .bezier import PiecewiseBezier
-from .bspline import _checked_weights, _rational_derivatives
+from .bspline import checked_weights, rational_derivatives
 
 Tensor = torch.Tensor
 
 
-class RationalBezierSpline(ControlPointCurve):
+class RationalBezierSpline(PiecewiseBezier):
     """A composite path of ``m`` rational Bezier segments of one degree sharing end points.
 
     Segment ``k`` is ``P(u) = Σ_i B_{i,d}(u) w_i C_i / Σ_i B_{i,d}(u) w_i`` over its
@@ -24,8 +23,12 @@ class RationalBezierSpline(ControlPointCurve):
     ``(w_i C_i, w_i)`` in ``D + 1`` dimensions, then projected; derivatives up to any order
     follow exactly from the quotient rule (``P' = (X' - P w')/w``,
     ``P'' = (X'' - 2P'w' - P w'')/w``, ...). Global ``t`` maps uniformly onto segments as
-    for [`BezierSpline`][torcharc.BezierSpline]: segment ``k`` covers ``[k/m, (k+1)/m]``,
-    and [`breakpoints`][torcharc.Curve.breakpoints] sit at the joints.
+    for [`BezierSpline`][torcharc.BezierSpline]: segment ``k`` covers ``[b_k, b_{k+1}]``
+    with ``b_k = k/m`` (the [`PiecewiseBezier`][torcharc.PiecewiseBezier] base owns
+    ``degree``, ``closed``, ``num_segments`` and these
+    [`breakpoints`][torcharc.PiecewiseBezier.breakpoints]); its segments are rational, so
+    evaluation goes through their homogeneous points, not the polynomial path of
+    ``segment_control_points``.
 
     A closed path (``closed=True``) has ``n = degree·m`` control points: its last segment
     ends at the first point (and weight), so ``P(1) == P(0)`` and distances may wrap.
@@ -69,33 +72,11 @@ class RationalBezierSpline(ControlPointCurve):
     def __init__(self, control_points, weights, degree: int = 3, *, closed: bool = False,
                  learnable: bool = False) -> None:
         control_points = self._one_batch("control_points", control_points)
-        super().__init__()
-        self._degree = check_positive_int("degree", degree)
-        self._closed = check_bool("closed", closed)
+        super().__init__(degree=degree, closed=closed)
         pts = _checked_points(control_points, self._degree, self._closed)
-        w = _checked_weights(weights, pts)
+        w = checked_weights(weights, pts)
         self._store("control_points", pts, learnable)
         self._store("weights", w, learnable)
-
-    @property
-    def degree(self) -> int:
-        """Degree of every segment."""
-        return self._degree
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
-    @property
-    def num_segments(self) -> int:
-        """Number of segments ``m``."""
-        n = self.control_points.shape[-2]
-        return n // self._degree if self._closed else (n - 1) // self._degree
-
-    @property
-    def breakpoints(self) -> Tensor:
-        return torch.linspace(0.0, 1.0, self.num_segments + 1, dtype=self.dtype,
-                              device=self.device)
 
     def _segments(self, value: Tensor) -> Tensor:
         """Overlapping windows ``(*batch, n, E) -> (*batch, m, degree + 1, E)``."""
@@ -123,9 +104,14 @@ class RationalBezierSpline(ControlPointCurve):
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
         segments = self.homogeneous_segments()
-        homogeneous = [PiecewiseBezier._segment_derivative(segments, t, k)
-                       for k in range(order + 1)]
-        return _rational_derivatives(homogeneous, order)
+        homogeneous = [self._segment_derivative(segments, t, k) for k in range(order + 1)]
+        return rational_derivatives(homogeneous, order)
+
+    def _derivative(self, t: Tensor, k: int) -> Tensor:
+        return self._derivatives(t, k)[k]       # the quotient rule needs the lower orders
+
+    def _interval_velocity(self, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
+        return None                             # not a polynomial: the nodes one by one
 
     def extra_repr(self) -> str:
         return (f"{super().extra_repr()}, degree={self._degree}, m={self.num_segments}, "
