@@ -235,3 +235,98 @@ def test_every_module_imports_first_in_a_fresh_interpreter():
     out = subprocess.run([sys.executable, "-c", script, *modules], capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
+
+
+# ------------------------------------------------------------------ no private names across modules
+# Documented exceptions, ``"module: owner.name"`` (none today): add one only with the reason.
+PRIVATE_NAME_EXCEPTIONS: set[str] = set()
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _private_uses(module: str, is_package: bool, source: str, modules: set[str]) -> list[str]:
+    """``"module: owner.name"`` for each leading-underscore name of another torcharc module
+    that ``source`` imports (``from .x import _name``) or reads through an imported name
+    (``x._name``, ``Class._name``). Private modules (``torcharc._validation``) are the
+    package's shared homes: importing them is fine, reading their private names is not."""
+    import ast
+
+    package = module if is_package else module.rpartition(".")[0]
+    tree = ast.parse(source)
+    bound, found = {}, []
+    for node in ast.walk(tree):                           # function-level imports too
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                target = f"{base}.{node.module}" if node.module else base
+            else:
+                target = node.module or ""
+            if target.split(".")[0] != "torcharc":
+                continue
+            for alias in node.names:
+                full = f"{target}.{alias.name}"
+                if _private(alias.name) and full not in modules and target != module:
+                    found.append(f"{module}: {full}")
+                bound[alias.asname or alias.name] = full
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.split(".")[0] == "torcharc":
+                    bound[alias.asname or "torcharc"] = alias.name if alias.asname else "torcharc"
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            chain, value = [], node.value
+            while isinstance(value, ast.Attribute):
+                chain.append(value.attr)
+                value = value.value
+            if isinstance(value, ast.Name) and value.id in bound:
+                owner = ".".join([bound[value.id], *reversed(chain)])
+                if owner != module:
+                    found.append(f"{module}: {owner}.{node.attr}")
+    return found
+
+
+def _torcharc_modules() -> dict[str, tuple[object, bool]]:
+    from pathlib import Path
+
+    root = Path(torcharc.__file__).parent
+    out = {}
+    for path in root.rglob("*.py"):
+        parts = path.relative_to(root.parent).with_suffix("").parts
+        is_package = parts[-1] == "__init__"
+        out[".".join(parts[:-1] if is_package else parts)] = (path, is_package)
+    return out
+
+
+def test_the_private_name_scan_finds_each_form():
+    modules = {"torcharc", "torcharc.curves", "torcharc.curves.bspline",
+               "torcharc.curves.bezier", "torcharc._validation", "torcharc.curves.rational"}
+    source = ("from .bspline import _checked_weights, rational_derivatives\n"
+              "from . import bspline\n"
+              "from .bezier import PiecewiseBezier\n"
+              "from .. import _validation\n"
+              "import torcharc.curves.bezier as bz\n"
+              "def f(x):\n"
+              "    from .._validation import _hidden, check_bool\n"
+              "    return (bspline._knots(x), PiecewiseBezier._segment_derivative, bz._gather,\n"
+              "            _validation._private_helper, _validation.check_bool, x._own,\n"
+              "            bspline.__name__)\n")
+    found = _private_uses("torcharc.curves.rational", False, source, modules)
+    assert sorted(found) == sorted(f"torcharc.curves.rational: {name}" for name in (
+        "torcharc.curves.bspline._checked_weights", "torcharc._validation._hidden",
+        "torcharc.curves.bspline._knots", "torcharc.curves.bezier.PiecewiseBezier."
+        "_segment_derivative", "torcharc.curves.bezier._gather",
+        "torcharc._validation._private_helper"))
+
+
+def test_no_module_reads_another_modules_private_names():
+    """Regression: curves/rational.py imported bspline's ``_checked_weights`` and
+    ``_rational_derivatives`` (and called ``PiecewiseBezier._segment_derivative``),
+    curves/neural.py function.py's ``_batch_shape``: what modules share is public in its
+    owning module (or in a shared private module such as ``torcharc._validation``)."""
+    modules = _torcharc_modules()
+    found = []
+    for name, (path, is_package) in sorted(modules.items()):
+        found += _private_uses(name, is_package, path.read_text(), set(modules))
+    assert sorted(set(found) - PRIVATE_NAME_EXCEPTIONS) == []
