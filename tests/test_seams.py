@@ -330,3 +330,57 @@ def test_no_module_reads_another_modules_private_names():
     for name, (path, is_package) in sorted(modules.items()):
         found += _private_uses(name, is_package, path.read_text(), set(modules))
     assert sorted(set(found) - PRIVATE_NAME_EXCEPTIONS) == []
+
+
+# ------------------------------------------------------------------ one curve check
+def _curve_takers():
+    from torcharc import geometry
+
+    takers = {
+        "unit_tangent": lambda c: geometry.unit_tangent(c, [0.5]),
+        "curvature": lambda c: geometry.curvature(c, [0.5]),
+        "torsion": lambda c: geometry.torsion(c, [0.5]),
+        "frenet_frame": lambda c: geometry.frenet_frame(c, [0.5]),
+        "up_frame": lambda c: geometry.up_frame(c, [0.5]),
+        "rotation_minimizing_frame": lambda c: geometry.rotation_minimizing_frame(c, [0.5]),
+        "closest_point": lambda c: closest_point(c, torch.zeros(1, 3, dtype=F64)),
+        "arc_length": torcharc.arc_length,
+        "ArcLengthTable": torcharc.ArcLengthTable,
+    }
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return takers
+    from torcharc import plot
+
+    takers.update({"plot_sampling": lambda c: plot.plot_sampling(c, 5),
+                   "plot_speeds": lambda c: plot.plot_speeds(c, 5),
+                   "save_glide_gif": lambda c: plot.save_glide_gif(c, "unused.gif")})
+    return takers
+
+
+@pytest.mark.parametrize("name", sorted(_curve_takers()))
+def test_every_curve_taker_runs_the_one_curve_check(name):
+    """Regression: geometry's frames and closest point and the plots checked the curve's
+    type themselves (two spellings) and let a curve under ``torch.func.vmap`` through; they
+    run ``torcharc._queries.check_curve``, the check the arc-length entry points run."""
+    from torch.func import functional_call, vmap
+
+    fn = _curve_takers()[name]
+    with pytest.raises(TypeError, match=r"^curve must be a torcharc Curve, got list$"):
+        fn([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    control = torch.randn(2, 4, 3, generator=torch.Generator().manual_seed(0), dtype=F64)
+    curve = torcharc.BezierSpline(control[0])
+
+    class Call(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.curve = curve
+
+        def forward(self):
+            return fn(self.curve)
+
+    call = Call()
+    with pytest.raises(TypeError, match=r"the curve's control_points is being transformed by "
+                                        r"torch\.func\.vmap.*batch dimensions"):
+        vmap(lambda c: functional_call(call, {"curve.control_points": c}, ()))(control)

@@ -28,6 +28,7 @@ from pathlib import Path
 import torch
 
 from ._progress import progress as _progress_bar
+from ._queries import check_curve
 from ._validation import check_bool, check_positive_int
 from .curves.base import Curve
 from .diagnostics.speeds import compare_speeds
@@ -51,11 +52,6 @@ def _matplotlib():
         raise ImportError("torcharc.plot needs matplotlib: pip install 'torch-arclength[plot]'"
                           ) from err
     return Figure, FigureCanvasAgg
-
-
-def _check_curve(curve) -> None:
-    if not isinstance(curve, Curve):
-        raise TypeError(f"curve must be a torcharc Curve, got {type(curve).__name__}")
 
 
 def _flat(x: Tensor, dims: int) -> Tensor:
@@ -127,7 +123,7 @@ def plot_sampling(curve: Curve, num: int = 21, *, method="table", table=None, fi
         ValueError: a curve with ``D < 2``, ``num < 2``.
         ImportError: matplotlib is not installed.
     """
-    _check_curve(curve)
+    check_curve(curve)
     check_bool("surge", surge)
     if curve.dim < 2:
         raise ValueError(f"plot_sampling needs a curve with D >= 2, got dim = {curve.dim}")
@@ -174,7 +170,7 @@ def plot_speeds(curve: Curve, num_frames: int = 200, *, duration: float = 1.0,
         ValueError: ``num_frames < 2``, ``duration <= 0``.
         ImportError: matplotlib is not installed.
     """
-    _check_curve(curve)
+    check_curve(curve)
     Figure, _ = _matplotlib()
     c = compare_speeds(curve, num_frames, duration=duration, method=method, table=table,
                        **options)
@@ -264,7 +260,7 @@ def plot_samples(samples, curve: Curve | None = None, *, max_curves: int = 64, f
         raise ValueError(f"plot_samples needs points with D >= 2, got D = {dim}")
     paths = None
     if curve is not None:
-        _check_curve(curve)
+        check_curve(curve)
         if curve.batch_shape.numel() != counts.shape[0]:
             raise ValueError(f"curve has {curve.batch_shape.numel()} curve(s) (batch shape "
                              f"{tuple(curve.batch_shape)}) but samples has {counts.shape[0]}")
@@ -357,7 +353,7 @@ def save_glide_gif(curve: Curve, path: str | os.PathLike, *, num_frames: int = 6
         ValueError: a curve with ``D < 2``, ``num_frames < 2``.
         ImportError: matplotlib or Pillow is not installed.
     """
-    _check_curve(curve)
+    check_curve(curve)
     if curve.dim < 2:
         raise ValueError(f"save_glide_gif needs a curve with D >= 2, got dim = {curve.dim}")
     Figure, Canvas = _matplotlib()

@@ -7,6 +7,7 @@ from typing import NamedTuple
 import torch
 
 from .._math import safe_norm
+from .._queries import check_curve
 from .._validation import as_float_tensor, check_finite, check_positive_int
 from ..arclength.pieces import piece_grid
 from ..arclength.table import ArcLengthTable
@@ -153,8 +154,7 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
         >>> hit.distance
         tensor([1.], dtype=torch.float64)
     """
-    if not isinstance(curve, Curve):
-        raise TypeError(f"curve must be a torcharc Curve, got {type(curve).__name__}")
+    check_curve(curve)
     samples = check_positive_int("samples", samples)
     max_iter = check_positive_int("max_iter", max_iter)
     candidates = check_positive_int("candidates", candidates)

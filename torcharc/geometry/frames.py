@@ -20,6 +20,7 @@ from typing import NamedTuple
 import torch
 
 from .._math import safe_norm
+from .._queries import check_curve
 from .._validation import as_float_tensor, check_finite, check_positive_int
 from ..arclength.pieces import piece_grid
 from ..curves.base import Curve
@@ -41,11 +42,6 @@ __all__ = [
 
 
 # ---------------------------------------------------------------------------- helpers
-def _check_curve(curve) -> None:
-    if not isinstance(curve, Curve):
-        raise TypeError(f"curve must be a torcharc Curve, got {type(curve).__name__}")
-
-
 def _check_3d(curve: Curve, what: str) -> None:
     if curve.dim != 3:
         raise ValueError(f"{what} needs a curve in 3D, got dim = {curve.dim}; embed a planar "
@@ -182,7 +178,7 @@ def unit_tangent(curve: Curve, t) -> Tensor:
     Raises:
         TypeError: ``curve`` is not a Curve.
     """
-    _check_curve(curve)
+    check_curve(curve)
     return _normalize(curve.derivatives(t, 1)[1])
 
 
@@ -211,7 +207,7 @@ def curvature(curve: Curve, t, *, signed: bool = False) -> Tensor:
         TypeError: ``curve`` is not a Curve.
         ValueError: ``signed=True`` for a curve that is not 2-D.
     """
-    _check_curve(curve)
+    check_curve(curve)
     if signed and curve.dim != 2:
         raise ValueError(f"signed curvature needs a planar (2-D) curve, got dim = {curve.dim}")
     _, v, a = curve.derivatives(t, 2)
@@ -243,7 +239,7 @@ def torsion(curve: Curve, t) -> Tensor:
         TypeError: ``curve`` is not a Curve.
         ValueError: a curve that is not 3-D.
     """
-    _check_curve(curve)
+    check_curve(curve)
     _check_3d(curve, "torsion")
     _, v, a, j = curve.derivatives(t, 3)
     return _torsion(v, a, j)
@@ -268,7 +264,7 @@ def frenet_frame(curve: Curve, t) -> FrenetFrame:
         TypeError: ``curve`` is not a Curve.
         ValueError: a curve that is not 3-D.
     """
-    _check_curve(curve)
+    check_curve(curve)
     _check_3d(curve, "frenet_frame")
     _, v, a, j = curve.derivatives(t, 3)
     tangent = _normalize(v)
@@ -304,7 +300,7 @@ def up_frame(curve: Curve, t, up=(0.0, 0.0, 1.0), *, roll=None) -> Frame:
         TypeError: ``curve`` is not a Curve.
         ValueError: a curve that is not 3-D, an ``up`` of the wrong shape or zero.
     """
-    _check_curve(curve)
+    check_curve(curve)
     _check_3d(curve, "up_frame")
     tangent = unit_tangent(curve, t)
     up = _check_up(up, curve.dtype, curve.device)
@@ -398,7 +394,7 @@ def rotation_minimizing_frame(curve: Curve, t, *, up=None, roll=None, closed: bo
         TypeError: ``curve`` is not a Curve, non-int ``samples``.
         ValueError: a curve that is not 3-D, ``samples < 1``, a bad ``up`` or ``roll`` shape.
     """
-    _check_curve(curve)
+    check_curve(curve)
     _check_3d(curve, "rotation_minimizing_frame")
     pieces = curve.breakpoints.shape[-1] - 1
     samples = (max(32, math.ceil(256 / pieces)) if samples is None
