@@ -384,3 +384,28 @@ def test_every_curve_taker_runs_the_one_curve_check(name):
     with pytest.raises(TypeError, match=r"the curve's control_points is being transformed by "
                                         r"torch\.func\.vmap.*batch dimensions"):
         vmap(lambda c: functional_call(call, {"curve.control_points": c}, ()))(control)
+
+
+def test_a_ragged_table_runs_the_one_table_check():
+    """Regression: arclength/ragged.py had its own copy of ``check_for``'s messages; a ragged
+    table answers with ``ArcLengthTable.check_for``'s, for the batch and for every part."""
+    import inspect
+
+    import torcharc.arclength.ragged as ragged
+
+    assert "built for another curve" not in inspect.getsource(ragged)
+    data = [torch.rand(3, 2, dtype=F64), torch.rand(5, 2, dtype=F64)]
+    curve = torcharc.BezierSpline.ragged(data, degree=2)
+    table = methods.Table().build(curve)
+    other = torcharc.BezierSpline.ragged([d.clone() for d in data], degree=2)
+    with pytest.raises(ValueError, match=r"table= was built for another curve \(RaggedCurve "
+                                         r"with batch shape \(2,\)\), not for this RaggedCurve"):
+        torcharc.invert(other, [0.5], table=table)
+    curve.to(torch.float32)                               # the table was left in float64
+    for method in ("table", "newton"):
+        with pytest.raises(ValueError, match=r"table= has dtype torch.float64 but its curve "
+                                             r"now has torch.float32"):
+            torcharc.invert(curve, torch.tensor([0.5]), method=method, table=table)
+    table.to(torch.float32)                               # moved with it: accepted again
+    t = torcharc.invert(curve, torch.tensor([0.5]), method="newton", table=table)
+    assert t.dtype == torch.float32 and t.shape == (2, 1)

@@ -106,7 +106,7 @@ class RaggedArcLengthTable(nn.Module):
         ([`ArcLengthTable.check_for`][torcharc.ArcLengthTable.check_for], for the batch and
         then for every part)."""
         if curve is not self.curve:
-            # ArcLengthTable's check, on this table's curve: "built for another curve".
+            # ArcLengthTable's own check, run on this table's curve: it refuses ``curve``.
             ArcLengthTable.check_for(self, curve)
         for (_, sub), part in zip(self.bucket_curves(), self.parts, strict=True):
             part.check_for(sub)
