@@ -9,7 +9,10 @@
    its own offset, modulo 1), no gradients: the ODE (both layouts of the default
    ``"torcharc"`` engine) beside the table. Target: at most 10x the table at B = 1024.
 3. **torchdiffeq as an engine**: ``backend="torchdiffeq"`` against the default engine at
-   the same tolerance (``rtol=1e-10``) on B = 128: target at most 20x.
+   the same tolerance (``rtol=1e-10``) on B = 128: target at most 20x. Beside them, when
+   ``torchode`` is installed (it is not a dependency: ``pip install torchode``), a peer:
+   a 20-line torchode formulation ``dt/du = L/‖P'(t)‖`` with a step size per curve
+   (Dopri5, ``rtol=atol=1e-12``, ``L`` by ``arc_length``'s quadrature, its time included).
 
 Times are the best of ``--repeat`` calls (``--clock cpu``: the process's CPU time, steadier
 on a shared machine). Spacing errors ``max |s(t(u)) - u L| / L`` use ``s`` from the
@@ -162,7 +165,61 @@ def engines(B: int, repeat: int, clock) -> list[dict]:
         verdict = _verdict(ratio, TORCHDIFFEQ_TARGET) if name != "torcharc (default)" else ""
         print(f"{name:<28} {sec:>8.3f} {ratio:>9.2f} {verdict:>7} {rows[-1]['spacing']:>9.1e}",
               flush=True)
+    peer = torchode_peer(B, repeat, clock, rows[0]["time"])
+    if peer is not None:
+        rows.append(peer)
     return rows
+
+
+TORCHODE_RTOL = 1e-12
+
+
+def torchode_invert(curve, u: torch.Tensor) -> torch.Tensor:
+    """``t(u)`` of a batch ``(B,)`` by torchode: ``dt/du = L / ‖P'(t)‖`` from ``t(0) = 0``,
+    read at the shared targets ``u`` ``(N,)``; every curve has its own step size."""
+    import torchode as to
+
+    L = torcharc.arc_length(curve)                                   # (B,)
+
+    def rate(tau, t):                                                # (B,), (B, 1)
+        v = curve.velocity(t).norm(dim=-1)                           # (B, 1)
+        return L.unsqueeze(-1) / v.clamp_min(torch.finfo(v.dtype).tiny)
+
+    term = to.ODETerm(rate)
+    method = to.Dopri5(term=term)
+    control = to.IntegralController(atol=TORCHODE_RTOL, rtol=TORCHODE_RTOL, term=term)
+    solver = to.AutoDiffAdjoint(method, control, max_steps=100_000)
+    B = curve.batch_shape[0]
+    problem = to.InitialValueProblem(y0=torch.zeros(B, 1, dtype=u.dtype),
+                                     t_eval=u.expand(B, -1).contiguous())
+    sol = solver.solve(problem)
+    return sol.ys[..., 0].clamp(0.0, 1.0)                            # (B, N)
+
+
+def torchode_peer(B: int, repeat: int, clock, base: float | None) -> dict | None:
+    """The torchode formulation on the B random cubics, or ``None`` (with a note) when
+    torchode is not installed."""
+    try:
+        import torchode  # noqa: F401
+    except ImportError:
+        print("torchode (peer)               skipped: torchode is not installed "
+              "(pip install torchode)")
+        return None
+    make = _cubics(B)
+    u = _targets(B, False)
+    best, t = float("inf"), None
+    for _ in range(repeat):
+        curve = make()
+        start = clock()
+        with torch.no_grad():
+            t = torchode_invert(curve, u)
+        best = min(best, clock() - start)
+    row = {"engine": "torchode dopri5 (peer)", "time": best,
+           "ratio": best / base if base else float("nan"), "spacing": _spacing(make(), t, u)}
+    print(f"{row['engine']:<28} {best:>8.3f} {row['ratio']:>9.2f} {'':>7} "
+          f"{row['spacing']:>9.1e}   (dt/du, rtol {TORCHODE_RTOL:g}, a step size per curve)",
+          flush=True)
+    return row
 
 
 def main(argv=None) -> dict:

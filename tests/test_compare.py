@@ -138,7 +138,7 @@ def test_an_error_mid_run_leaves_no_partial_output(tmp_path, monkeypatch):
 
     def failing(*args, **kwargs):
         calls.append(1)
-        if len(calls) == 2:
+        if len(calls) == 3:                  # set-up call, curve 0, then curve 1
             raise KeyboardInterrupt
         return real(*args, **kwargs)
 
@@ -193,3 +193,26 @@ def test_compare_command_errors_are_one_line(tmp_path, capsys, monkeypatch):
     assert not out.exists()
     assert main(["compare", src, "-o", str(out), "-n", "9", "--no-plots"]) == 0
     _check_report(out, 2, plots=False)
+
+
+def test_the_report_in_the_docs_is_the_commands(tmp_path):
+    """docs/comparison.md inlines the report of docs/images/compare/curves.json: the same
+    rows, spacing errors and costs as the command writes today (times differ), and the
+    plots it shows are committed."""
+    from pathlib import Path
+
+    from torcharc.cli import main
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    page = (docs / "comparison.md").read_text(encoding="utf-8")
+    shown = _rows(page.split("## A report")[1])
+    assert main(["compare", str(docs / "images" / "compare" / "curves.json"), "-o",
+                 str(tmp_path / "r"), "--no-plots"]) == 0
+    now = _rows((tmp_path / "r" / "report.md").read_text(encoding="utf-8"))
+    assert [(r[0], r[1], r[5]) for r in shown] == [(r[0], r[1], r[5]) for r in now]
+    for a, b in zip(shown, now, strict=True):
+        for x, y in ((float(a[2]), float(b[2])), (float(a[3]), float(b[3]))):
+            assert max(x, y) < 1e-13 or 0.5 < x / y < 2, (a, b)
+    for name in ("error.png", "steps.png", "speed.png"):
+        assert f"images/compare/{name}" in page
+        assert (docs / "images" / "compare" / name).read_bytes()[:4] == b"\x89PNG"

@@ -30,9 +30,9 @@ def ode_steps(curve, config: ODE | None = None) -> dict:
 
     Returns:
         dict with ``"lo"``, ``"hi"`` (``(*batch, P, I)``: each step's span in ``t``, empty
-        for a rejected one), ``"accepted"``, ``"rejected"`` and ``"speed_evaluations"``
-        (``(*batch,)``: over the curve's pieces; every step attempt evaluates the speed at
-        five stage times of each piece, plus one at the start).
+            for a rejected one), ``"accepted"``, ``"rejected"`` and ``"speed_evaluations"``
+            (``(*batch,)``: over the curve's pieces; every step attempt evaluates the speed at
+            five stage times of each piece, plus one at the start).
     """
     config = ODE() if config is None else config
     edges = piece_edges(curve)
@@ -79,12 +79,12 @@ def compare_inversions(curve, n: int = 1001, methods=("table", "ode"), **options
 
     Returns:
         dict with, per method name: ``"t"`` (``(*batch, n)``), ``"error"`` (the error along
-        the curve ``(s(t(u)) - u·L) / L``, ``(*batch, n)``), ``"spacing_error"`` (its
-        largest magnitude per curve, ``(*batch,)``), ``"time"`` (wall seconds of the
-        inversion, a float) and ``"cost"`` (counters per curve ``(*batch,)``: the table's
-        ``"table_intervals"``; the default ODE's steps ``"accepted"`` and ``"rejected"`` and
-        its ``"speed_evaluations"``; none for other methods); ``"u"`` (``(n,)``); and
-        ``"divergence"`` ((a, b) -> ``max |t_a - t_b|`` per curve, ``(*batch,)``).
+            the curve ``(s(t(u)) - u·L) / L``, ``(*batch, n)``), ``"spacing_error"`` (its
+            largest magnitude per curve, ``(*batch,)``), ``"time"`` (wall seconds of the
+            inversion, a float) and ``"cost"`` (counters per curve ``(*batch,)``: the table's
+            ``"table_intervals"``; the default ODE's steps ``"accepted"`` and ``"rejected"`` and
+            its ``"speed_evaluations"``; none for other methods); ``"u"`` (``(n,)``); and
+            ``"divergence"`` ((a, b) -> ``max |t_a - t_b|`` per curve, ``(*batch,)``).
 
     Shape:
         ``t``, ``error``: ``(*batch, n)``; ``spacing_error``, ``divergence`` and the

@@ -110,8 +110,8 @@ def write_comparison_report(curves, directory: str | os.PathLike, *, n: int = 10
 
     Returns:
         dict with ``"files"`` (the paths written, ``report.md`` first), ``"rows"`` (one dict
-        per curve and method: ``curve``, ``method``, ``spacing_error``, ``divergence``,
-        ``time``, ``cost``) and ``"markdown"`` (the text of ``report.md``).
+            per curve and method: ``curve``, ``method``, ``spacing_error``, ``divergence``,
+            ``time``, ``cost``) and ``"markdown"`` (the text of ``report.md``).
 
     Raises:
         TypeError: ``curves`` is not a curve or a sequence of curves.
@@ -139,6 +139,8 @@ def write_comparison_report(curves, directory: str | os.PathLike, *, n: int = 10
     rows: list[dict] = []
     drawn: list[dict] = []                 # per plotted curve: u, errors, steps, speed
     with staged_outputs(*paths) as temps:
+        # First calls pay one-time set-up (tables of nodes, dispatch): not measured.
+        compare_inversions(items[0], 2, methods=methods, **options)
         first = 0
         steps = progress_bar(items, desc="comparing", unit="curve") \
             if progress and len(items) > 1 else items
@@ -225,7 +227,7 @@ def _draw(Figure, drawn: list[dict], paths: Sequence) -> None:
            title="error along the curve, per method")
     ax.legend(loc="best")
     fig.tight_layout()
-    fig.savefig(paths[0], dpi=80, format="png")
+    fig.savefig(paths[0], dpi=72, format="png")
 
     fig = Figure(figsize=(7, 4))
     ax = fig.add_subplot()
@@ -237,7 +239,7 @@ def _draw(Figure, drawn: list[dict], paths: Sequence) -> None:
     if many:
         ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
-    fig.savefig(paths[1], dpi=80, format="png")
+    fig.savefig(paths[1], dpi=72, format="png")
 
     fig = Figure(figsize=(7, 4))
     ax = fig.add_subplot()
@@ -248,4 +250,4 @@ def _draw(Figure, drawn: list[dict], paths: Sequence) -> None:
     if many:
         ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
-    fig.savefig(paths[2], dpi=80, format="png")
+    fig.savefig(paths[2], dpi=72, format="png")
