@@ -240,3 +240,38 @@ def test_first_order_backward_skips_the_speed_graph(name):
     finally:
         implicit._Step.backward = original
     torch.testing.assert_close(g, g2.detach(), rtol=0, atol=0)
+
+
+# ------------------------------------------------------------------ lengths by ODE
+#: A fixed-step torchdiffeq solve: a smooth function of the curve, so finite differences
+#: of it are clean.
+RK4 = {"solver": "rk4", "solver_options": {"step_size": 0.05, "interp": "cubic"}}
+
+
+@pytest.mark.parametrize("config", [methods.ODE(), methods.ODE(**RK4)],
+                         ids=["torcharc", "torchdiffeq"])
+def test_gradgradcheck_ode_arc_length(config):
+    """``s(t)`` by ODE, second derivatives in the curve and in ``t`` (the torchdiffeq
+    backend attaches ``∂s/∂t = ‖P'(t)‖`` outside its solve)."""
+    P = torch.tensor(CONTROL, dtype=F64, requires_grad=True)
+    t = torch.tensor([0.15, 0.6, 0.95], dtype=F64, requires_grad=True)
+
+    def f(P, t):
+        return torcharc.arc_length(torcharc.Bezier(P), t, method=config)
+
+    assert gradgradcheck(f, (P, t), eps=1e-6, atol=1e-6, rtol=1e-5, fast_mode=True)
+
+
+def test_adjoint_ode_refuses_second_derivatives():
+    """torchdiffeq's adjoint backward is not differentiable: a differentiable backward
+    raises instead of returning a Hessian without the solve's second-order terms; the
+    first-order gradient is unchanged."""
+    config = methods.ODE(adjoint=True, **RK4)
+    P = torch.tensor(CONTROL, dtype=F64, requires_grad=True)
+    (g,) = torch.autograd.grad(torcharc.arc_length(torcharc.Bezier(P), method=config), P)
+    (ref,) = torch.autograd.grad(torcharc.arc_length(torcharc.Bezier(P), method="ode",
+                                                     **RK4), P)
+    torch.testing.assert_close(g, ref, rtol=1e-6, atol=1e-9)
+    L = torcharc.arc_length(torcharc.Bezier(P), method=config)
+    with pytest.raises(RuntimeError, match=r"second derivatives .*ODE\(adjoint=True\)"):
+        torch.autograd.grad(L, P, create_graph=True)

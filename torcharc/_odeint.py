@@ -141,6 +141,31 @@ class ODEOptions:
         return rtol, atol
 
 
+class _FirstOrderOnly(torch.autograd.Function):
+    """The identity whose differentiable backward (``create_graph=True``) raises: marks a
+    result whose second derivatives autograd would get wrong."""
+
+    @staticmethod
+    def forward(x: Tensor, message: str) -> Tensor:
+        return x.clone()
+
+    @staticmethod
+    def setup_context(ctx, inputs, output) -> None:
+        ctx.message = inputs[1]
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        if torch.is_grad_enabled():
+            raise RuntimeError(ctx.message)
+        return grad, None
+
+
+_ADJOINT_SECOND_ORDER = (
+    "second derivatives (create_graph=True) through methods.ODE(adjoint=True) are not "
+    "available: torchdiffeq's adjoint backward is not itself differentiable; use "
+    "adjoint=False, or method='quadrature' / 'table' for lengths")
+
+
 def solve(func, y0: Tensor, grid: Tensor, opts: ODEOptions, adjoint_params=(), *,
           land: bool = False) -> Tensor:
     """Integrate ``dy/dτ = func(τ, y)`` with torchdiffeq; ``y`` at ``grid``, ``(len(grid), *y0)``.
@@ -174,6 +199,8 @@ def solve(func, y0: Tensor, grid: Tensor, opts: ODEOptions, adjoint_params=(), *
             out = torchdiffeq.odeint_adjoint(func, y0, grid, rtol=rtol, atol=atol,
                                              method=solver, options=options,
                                              adjoint_params=tuple(adjoint_params))
+            if out.requires_grad:
+                out = _FirstOrderOnly.apply(out, _ADJOINT_SECOND_ORDER)
         else:
             out = torchdiffeq.odeint(func, y0, grid, rtol=rtol, atol=atol, method=solver,
                                      options=options)

@@ -69,9 +69,14 @@ def ode_segment_lengths(curve, start: Tensor, width: Tensor, opts: ODEOptions,
     grid = torch.tensor([0.0, 1.0], dtype=start.dtype, device=start.device)
     y1 = solve(func, y0, grid, opts, adjoint_params=curve_tensors(curve))[-1] * scale
     if width.requires_grad and torch.is_grad_enabled():
+        # y1 + dw·v + ½dw²·v_t at the end (dw = 0 in value): ∂/∂width = ‖P'‖, and the
+        # second derivatives ∂²/∂width² = v_t, ∂²/∂width∂θ = ∂‖P'‖/∂θ.
+        _, d1, d2 = curve.derivatives(start + width.detach(), 2)
+        v_end = safe_norm(d1)
         with torch.no_grad():
-            v_end = safe_norm(curve.velocity(start + width))
-        y1 = y1 + (width - width.detach()) * v_end
+            v_t = (d1 * d2).sum(-1) / torch.where(v_end > 0, v_end, torch.ones_like(v_end))
+        dw = width - width.detach()
+        y1 = y1 + dw * (v_end + 0.5 * v_t * dw)
     return y1
 
 
