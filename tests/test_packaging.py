@@ -1,6 +1,7 @@
 """The distribution as a new user installs it: its own name on the package index, and every
 install hint (error messages, docstrings, README, docs) spelled with that name or the clone
-form ``pip install -e ".[extra]"``.
+form ``pip install -e ".[extra]"`` (a hint for another package, a benchmark's peer say, names
+that package).
 
 ``torcharc`` on the package index is an unrelated project, so ``pip install torcharc[svg]``
 would install it. The import name stays ``torcharc``.
@@ -29,12 +30,8 @@ ROOT = Path(__file__).resolve().parent.parent
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 NAME = PROJECT["name"]
 EXTRAS = set(PROJECT["optional-dependencies"])
-#: Third-party packages a hint may name: the project's own requirements (a peer of the
-#: benchmarks, say), and PyTorch from its CPU-only index.
-THIRD_PARTY = {canonicalize_name(Requirement(r).name)
-               for r in PROJECT["dependencies"] + sum(PROJECT["optional-dependencies"].values(),
-                                                       [])
-               if not canonicalize_name(Requirement(r).name) == canonicalize_name(NAME)}
+#: The unrelated project that owns this name on the package index.
+TAKEN = "torcharc"
 
 #: Files a user reads install hints in: the package (messages and docstrings), the README,
 #: the docs, and the examples and benchmarks that ask for extras.
@@ -52,8 +49,14 @@ VALUED = {"-i", "--index-url", "--extra-index-url", "-f", "--find-links", "-c", 
           "--constraint", "--requirement"}
 
 
+#: Python's implicit concatenation of string literals split over lines: ``"... pip install "
+#: \\n "'x[plot]'"`` is one message.
+CONTINUED = re.compile(r"""(["'])[ \t]*\n[ \t]*\1""")
+
+
 def hints(text: str) -> list[list[str]]:
     """The words of every ``pip install`` command in ``text``."""
+    text = CONTINUED.sub("", text)
     found = []
     for match in HINT.finditer(text):
         rest, words, pos = match["rest"], [], 0
@@ -85,20 +88,19 @@ def problems(words: list[str]) -> list[str]:
             bad.append(f"{word!r} is not a requirement")
             continue
         extras = {e.strip() for e in (match["extras"] or "").split(",") if e.strip()}
-        if extras - EXTRAS:
+        ours = match["name"] == "." or canonicalize_name(match["name"]) == canonicalize_name(NAME)
+        if ours and extras - EXTRAS:
             bad.append(f"{word!r}: no extra {sorted(extras - EXTRAS)} (extras: {sorted(EXTRAS)})")
-        name = match["name"]
+        name = canonicalize_name(match["name"]) if match["name"] != "." else "."
         if name == ".":
             if not editable:
                 bad.append(f"{word!r}: the clone form is pip install -e \".[extra]\"")
-        elif canonicalize_name(name) == canonicalize_name(NAME):
-            continue
-        elif canonicalize_name(name) in THIRD_PARTY:
-            if extras:
-                bad.append(f"{word!r}: extras of a third-party package")
-        else:
-            bad.append(f"{word!r} is not this project ({NAME}) nor one of its requirements")
-        editable = False
+        elif name == TAKEN:
+            bad.append(f"{word!r} installs the unrelated {TAKEN!r} of the package index, not "
+                       f"this project ({NAME})")
+        elif name != canonicalize_name(NAME) and extras & EXTRAS:
+            bad.append(f"{word!r}: this project's extras under another name (use {NAME})")
+        editable = False                            # any other name: a third-party package
     return bad
 
 
@@ -142,6 +144,8 @@ def test_extras_are_named_with_the_distribution():
      ["torch", "--index-url", "https://download.pytorch.org/whl/cpu"]),
     ('`pip install "torcharc[plot]"`); figures', ["torcharc[plot]"]),
     ('`pip install "x[plot]"`, or `pip install -e ".[plot]"` in a clone', None),
+    ("raise ImportError(\"needs it: pip install \"\n      \"'torch-arclength[plot]' (or not)\")",
+     ["torch-arclength[plot]"]),
     ('pip install "torch-arclength[svg,fonts,gltf]"    # svgelements', [
         "torch-arclength[svg,fonts,gltf]"]),
 ])
@@ -151,8 +155,9 @@ def test_hints_are_read_as_a_shell_reads_them(text, words):
 
 
 @pytest.mark.parametrize("words, wrong", [
-    (["torcharc[svg]"], "not this project"),              # the other project on the index
-    (["torcharc"], "not this project"),
+    (["torcharc[svg]"], "unrelated"),                     # the other project on the index
+    (["torcharc"], "unrelated"),
+    (["torch-arc[svg,plot]"], "another name"),
     ([".[svg]"], "clone form"),                           # not editable: a copy, not a clone
     (["torch-arclength[nope]"], "no extra"),
     (["-e", ".[dev,nope]"], "no extra"),
@@ -164,6 +169,7 @@ def test_wrong_hints_are_reported(words, wrong):
 @pytest.mark.parametrize("words", [
     ["torch-arclength"], ["torch_arclength[svg,fonts]"], ["-e", ".[dev]"], ["-e", "."],
     ["torch", "--index-url", "https://download.pytorch.org/whl/cpu"], ["svgpathtools"],
+    ["torchode"],                                         # a peer, not this project
 ])
 def test_right_hints_pass(words):
     assert problems(words) == []
