@@ -288,11 +288,14 @@ def test_adjoint_length_gradients_match_finite_differences():
 
 
 def test_adjoint_inversion_gradients_match_finite_differences():
+    """The inversion's gradient is the implicit function's, that of the exact inverse
+    whatever the solver (``adjoint=True`` changes nothing): finite differences of Newton's
+    inversion (exact to rounding), not of the fixed-step solve's values, whose own
+    discretisation error moves with the curve."""
     config = methods.ODE(adjoint=True, grid="shared", **RK4)
     s = torch.tensor([0.4, 1.6, 3.2], dtype=F64)
     (g,) = _grads(_learnable_bezier(), lambda c: torcharc.invert(c, s, method=config))
-    expected = _finite_difference(
-        lambda c: torcharc.invert(c, s, method="ode", grid="shared", **RK4))
+    expected = _finite_difference(lambda c: torcharc.invert(c, s, method="newton"))
     torch.testing.assert_close(g, expected, rtol=1e-5, atol=1e-7)
 
 
