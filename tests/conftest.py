@@ -26,19 +26,47 @@ DEVICES = [
 # ---------------------------------------------------------------------------- quick selection
 #: Suites left out of the quick selection, ``python -m pytest -m "not heavy"``: the property
 #: and real-data suites (hypothesis, fonts), the benchmark, example and documentation runs,
-#: the command line in subprocesses, compiled and multi-process training. The full run
-#: (``python -m pytest``) still runs all of them.
+#: the command line in subprocesses, compiled and multi-process training, second
+#: derivatives. The full run (``python -m pytest``) still runs all of them.
 HEAVY_MODULES = frozenset({
     "test_properties", "test_ragged_properties", "test_glyphs", "test_exactness",
-    "test_benchmarks", "test_examples", "test_docs_code", "test_docs_figures",
-    "test_cli", "test_cli_motion", "test_readme", "test_compile", "test_ddp",
+    "test_benchmarks", "test_examples", "test_docs_code", "test_docs_figures", "test_docs_site",
+    "test_cli", "test_cli_motion", "test_compare", "test_readme", "test_compile", "test_ddp",
+    "test_second_derivatives",
+})
+#: Single tests (all their parametrisations) left out too: the heaviest of the other suites,
+#: by a timed run (fresh interpreters and spawned workers, mpmath references, every family
+#: by ODE, gradchecks through a whole inversion).
+HEAVY_TESTS = frozenset({
+    ("test_seams", "test_every_module_imports_first_in_a_fresh_interpreter"),
+    ("test_pickle", "test_dataloader_with_spawned_workers_returns_curve_samples"),
+    ("test_progress", "test_demo_and_gif_writers_run_without_tqdm"),
+    ("test_plot", "test_matplotlib_is_imported_lazily"),
+    ("test_ragged", "test_inversion_is_each_curve_alone_shared_and_per_curve"),
+    ("test_ragged", "test_lengths_are_each_curve_alone"),
+    ("test_arclength", "test_reference_matches_direct_mpmath"),
+    ("test_ode", "test_zero_speed_ends_and_zero_length_segments"),
+    ("test_ode", "test_backends_agree_on_every_family"),
+    ("test_quadrature_cap", "test_long_random_walk_meets_tolerance_without_warning"),
+    ("test_gauss_table", "test_max_size_grows_with_the_pieces_so_long_splines_stay_accurate"),
+    ("test_gauss_table", "test_near_cusp_cubic_alone_meets_the_tolerance_without_a_warning"),
+    ("test_gradients", "test_gradcheck_reparametrize"),
+    ("test_gradients", "test_gradcheck_sample_constant_speed"),
+    ("test_interval_speeds", "test_table_gradients_are_those_of_its_answers"),
+    ("test_io_svg", "test_lengths_of_shipped_files_match_svg_lengths"),
 })
 
 
+def is_heavy(module: str, test: str) -> bool:
+    """Whether the test function ``test`` of ``module`` is left out of the quick selection."""
+    return module in HEAVY_MODULES or (module, test) in HEAVY_TESTS
+
+
 def pytest_collection_modifyitems(config, items):
-    """Mark every test of the ``HEAVY_MODULES`` suites ``heavy``."""
+    """Mark ``heavy`` every test of ``HEAVY_MODULES`` and every one in ``HEAVY_TESTS``."""
     for item in items:
-        if item.path.stem in HEAVY_MODULES:
+        name = getattr(item, "originalname", None) or item.name.split("[")[0]
+        if is_heavy(item.path.stem, name):
             item.add_marker(pytest.mark.heavy)
 
 
