@@ -20,7 +20,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import torch
-import torchdiffeq
 
 Tensor = torch.Tensor
 
@@ -194,6 +193,10 @@ def solve(func, y0: Tensor, grid: Tensor, opts: ODEOptions, adjoint_params=(), *
         # ``land``: on every point of the grid (where its dense interpolant is not accurate
         # enough: dopri8's is ~1e-8 relative).
         options.setdefault("step_t", grid if land else grid[-1:])
+    # Imported at first use: torchdiffeq imports scipy.integrate, most of a second that
+    # every `import torcharc` and command-line call would pay.
+    import torchdiffeq
+
     try:
         if opts.adjoint:
             out = torchdiffeq.odeint_adjoint(func, y0, grid, rtol=rtol, atol=atol,
