@@ -37,6 +37,8 @@ class _Step(torch.autograd.Function):
     backward never visits the speed's graph.
     """
 
+    generate_vmap_rule = True
+
     @staticmethod
     def forward(r: Tensor, v: Tensor) -> Tensor:
         return r / v
@@ -69,8 +71,8 @@ def attach_implicit_gradient(curve, t_star: Tensor, s_target: Tensor,
             where the speed is below it, the speed's own derivatives are not taken).
 
     Returns:
-        ``t`` ``(*batch, N)``, equal to ``t_star``; see the module for the expression
-            attached.
+        ``t`` ``(*batch, N)``, equal to ``t_star``; the module docstring gives the
+            expression attached.
     """
     if not torch.is_grad_enabled():
         return t_star
