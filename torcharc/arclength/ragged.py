@@ -118,7 +118,11 @@ class RaggedArcLengthTable(nn.Module):
 
     def _each(self, fn, x: Tensor | None = None) -> Tensor:
         """``fn(part, x_k)`` per part table (``x`` split by rows unless it is shared ``(N,)``)."""
-        self._bind()
+        # A lookup reads only the part tables' buffers (their curves give the queries' dtype
+        # and device): the curves are gathered again only when the table has been moved.
+        if any(p.curve.dtype != p.length.dtype or p.curve.device != p.length.device
+               for p in self.parts):
+            self._bind()
         return self.combine(over_buckets(self.bucket_tables(), fn, x), -2)
 
     @property
