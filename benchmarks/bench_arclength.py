@@ -116,6 +116,41 @@ def single_curve_latency(dtype_name: str, threads: int) -> dict:
     return out
 
 
+def long_spline(segments: int, points: int, threads: int) -> dict:
+    """One long cubic spline (control points a random walk), ``points`` constant-speed
+    points, default table, CPU time of the call (table built inside), its spacing error
+    against a composite 16-point Gauss–Legendre reference (16 parts per segment, plus a
+    16-point integral from the last part's start), and the warnings the call gave."""
+    import warnings
+
+    import torch
+
+    import torcharc
+    from torcharc.arclength.gauss import interval_lengths
+    from torcharc.arclength.pieces import piece_edges, piece_grid
+
+    if threads:
+        torch.set_num_threads(threads)
+    g = torch.Generator().manual_seed(0)
+    ctrl = torch.randn(3 * segments + 1, 2, generator=g, dtype=torch.float64).cumsum(0)
+    curve = torcharc.BezierSpline(ctrl, degree=3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        start = time.process_time()
+        t = torcharc.sample_constant_speed(curve, points).t
+        seconds = time.process_time() - start
+    with torch.no_grad():
+        grid = piece_grid(piece_edges(curve, split_slow=False), 16)
+        lengths = interval_lengths(curve, grid[:-1], grid[1:], 16)
+        before = torch.cat([lengths.new_zeros(1), lengths.cumsum(0)])
+        k = torch.searchsorted(grid[1:-1].contiguous(), t, right=True)
+        s = before[k] + interval_lengths(curve, grid[k], t, 16)
+        L = before[-1]
+        u = torch.linspace(0, 1, points, dtype=torch.float64)
+        spacing = float(((s - u * L).abs() / L).max())
+    return {"seconds": seconds, "spacing": spacing, "warnings": len(caught)}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="B in {1, 1024}, N = 1001 only")
@@ -124,6 +159,8 @@ def main(argv=None) -> int:
     parser.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS)
     parser.add_argument("--threads", type=int, default=0,
                         help="torch intra-op threads (0: torch's default)")
+    parser.add_argument("--long", type=int, default=100_000, metavar="SEGMENTS",
+                        help="segments of the long-spline row (0: skip it)")
     parser.add_argument("--one", nargs=3, metavar=("METHOD", "B", "N"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one:
@@ -161,6 +198,14 @@ def main(argv=None) -> int:
                       f"{r['spacing_err']:>9.1e} {r['ripple']:>9.1e} {r['peak_mb']:>8.1f}",
                       flush=True)
     print()
+    segments = 50 if args.smoke else args.long
+    if segments:
+        points = 101 if args.smoke else 10_001
+        r = long_spline(segments, points, args.threads)
+        ok = "✓" if r["seconds"] <= 2 and r["spacing"] <= 1e-10 and not r["warnings"] else "✗"
+        print(f"long spline, {segments:,} cubic segments, {points:,} points, default table "
+              f"(float64, cpu time): {r['seconds']:.2f} s, spacing {r['spacing']:.1e}, "
+              f"{r['warnings']} warning(s) (target ≤ 2 s at spacing ≤ 1e-10, no warning {ok})")
     for label, ms in single_curve_latency(args.dtype, args.threads).items():
         print(f"one curve, 1001 constant-speed points, {label} built each call: {ms:.3f} ms")
     return 0

@@ -9,6 +9,8 @@ distance of N points per curve to fixed targets. One step is ``zero_grad``, forw
 (the control points change every step) by:
 
 - ``Table(size=64)``: ``methods.Table(size=64)``, a fixed-size table;
+- ``chord/linear 256``: ``methods.Table(mode="chord", interpolation="linear", size=256)``,
+  the engines' table with 256 chords (the default table's target: no slower than it);
 - ``default table``: ``method="table"`` (adaptive, to the default tolerance);
 - ``Newton``: ``method="newton"``.
 
@@ -75,6 +77,7 @@ TARGET_BATCH = 1024
 VARIANTS = {
     "uniform t": None,
     "Table(size=64)": methods.Table(size=64),
+    "chord/linear 256": methods.Table(mode="chord", interpolation="linear", size=256),
     "default table": methods.Table(),
     "Newton": methods.Newton(),
 }
@@ -300,16 +303,18 @@ def format_rows(rows: list[dict], clock_name: str = "wall") -> list[str]:
     names = [n for n in VARIANTS if VARIANTS[n] is not None]
     lines = [f"One step, one thread, {clock_name} time (median), and each method as a multiple "
              "of the uniform-t step:", "",
-             "| dtype, B, N | uniform-t step | " + " | ".join(names) + " | target |",
-             "|---|---|" + "---|" * len(names) + "---|"]
+             "| dtype, B, N | uniform-t step | " + " | ".join(names) + " | target | "
+             "default ÷ chord/linear 256 (target ≤ 1) |",
+             "|---|---|" + "---|" * len(names) + "---|---|"]
     for row in rows:
         base = row["ms"]["uniform t"]
         target = _target(row)
         goal = f"≤ ×{target:g}" if target else "—"
         cells = [f"×{row['ms'][n] / base:.1f}{_mark(row['ms'][n] / base, target)}"
                  for n in names]
+        vs = row["ms"]["default table"] / row["ms"]["chord/linear 256"]
         lines.append(f"| {row['dtype']}, {row['B']}, {row['N']} | {base:.1f} ms | "
-                     + " | ".join(cells) + f" | {goal} |")
+                     + " | ".join(cells) + f" | {goal} | {vs:.2f}{' ✓' if vs <= 1 else ' ✗'} |")
     lines += ["", "Shares of the step (build / lookup + evaluation / backward / rest):", "",
               "| dtype, B, N | " + " | ".join(TABLES) + " |", "|---|" + "---|" * len(TABLES)]
     for row in rows:

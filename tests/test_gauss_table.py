@@ -159,3 +159,14 @@ def test_table_config_defaults_leave_interpolation_and_max_size_to_the_table():
     assert config.interpolation is None and config.max_size is None
     with pytest.raises(ValueError, match="interpolation"):
         methods.Table(interpolation="cubic")
+
+
+def test_a_target_just_past_a_cusp_knot_converges():
+    """Regression: a Catmull-Rom curve that turns back (a cusp at t = 1/2, on a knot) and a
+    target at the cusp; Newton from above on s ~ y² only halves its distance at first, and
+    a fixed dozen steps left it 3e-8 of L away (the stragglers now iterate on alone)."""
+    P = np.array([[9683.0, 9771.0, 10097.0], [9683.0152587890625, 9771.0, 10097.0],
+                  [9683.0, 9771.0, 10097.0]])
+    curve = torcharc.CatmullRom(torch.tensor(P)[None], alpha=1.0)
+    t = torcharc.sample_constant_speed(curve, 1001).t
+    assert _spacing(reference.catmull_rom(P, 1.0, False), t[0]) <= 1e-10

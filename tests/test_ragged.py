@@ -315,17 +315,22 @@ def test_a_bucket_of_mixed_difficulty_is_split_and_each_curve_answers_as_alone(m
     data = _mixed_difficulty_quadratics()
     curve = torcharc.BezierSpline.ragged(data, degree=2, closed=True)
     assert len(curve.bucket_rows()) == 1                       # one bucket of 12 curves
-    table = torcharc.methods.NAMES[method]().table_for(curve)
+    # (Hermite tables: the slow turns cost them many knots; a "gauss" table resolves every
+    # one of these contours with one interval per segment, so they are all alike to it.)
+    hermite = torcharc.methods.Table(interpolation="hermite")
+    config = hermite if method == "table" else torcharc.methods.Newton(
+        table=torcharc.methods.Table(tol=1e-6, interpolation="hermite"))
+    table = config.table_for(curve)
     assert len(table.parts) > 1
-    alone = [torcharc.ArcLengthTable(torcharc.BezierSpline(c, degree=2, closed=True)).size
-             for c in data]
+    alone = [torcharc.ArcLengthTable(torcharc.BezierSpline(c, degree=2, closed=True),
+                                     interpolation="hermite").size for c in data]
     sizes = table.size if method == "table" else None
     if sizes is not None:
         # within the factor of two of a group (and the rounding of its refinement)
         assert all(int(s) <= 2.5 * a + 8 for s, a in zip(sizes.tolist(), alone, strict=True))
         assert int(sizes.min()) < int(sizes.max()) // 4
     u = torch.linspace(0.0, 1.0, 101, dtype=torch.float64)
-    t = torcharc.invert(curve, u, method=method, normalized=True, table=table)
+    t = torcharc.invert(curve, u, method=config, normalized=True, table=table)
     L = torcharc.arc_length(curve)
     tol = 1e-10 if method == "table" else 1e-12
     for i, c in enumerate(data):

@@ -148,6 +148,28 @@ def slope(cs: list[Tensor], y: Tensor, n: int) -> Tensor:
     return clenshaw(cs[n + 1: 2 * n + 1], 2 * y - 1)
 
 
+# Newton steps for every query, then for the few still moving.
+_FIRST_STEPS = 6
+_MORE_STEPS = 64
+
+
+def _newton_step(cs, x, y, lo, hi, n):
+    """One safeguarded Newton step on ``F(y) = x``: the new ``y``, bracket and step size."""
+    z = 2 * y - 1
+    f = clenshaw(cs[: n + 1], z) - x
+    dF = clenshaw(cs[n + 1: 2 * n + 1], z)
+    lo = torch.where(f <= 0, y, lo)
+    hi = torch.where(f >= 0, y, hi)
+    ok = dF > 0
+    newton = y - f / torch.where(ok, dF, torch.ones_like(dF))
+    # A step past the bracket goes halfway from y to the bracket's end instead; one where
+    # F' <= 0 bisects the bracket.
+    new = torch.where(newton > hi, 0.5 * (y + hi), torch.where(newton < lo, 0.5 * (y + lo),
+                                                               newton))
+    new = torch.where(ok, new, 0.5 * (lo + hi))
+    return new, lo, hi, (new - y).abs()
+
+
 def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None) -> Tensor:
     """``y`` in ``[0, 1]`` with ``F(y) = x`` per query, from the gathered columns ``cs``
     (see `columns`) and fractions ``x`` ``(*batch, N)`` of the interval's length.
@@ -155,32 +177,31 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     Starts from the monotone cubic through the ends with the end slopes ``1/F'``, then
     Newton steps on ``F``, each kept inside the bracket that the signs of ``F - x`` leave
     (a step that leaves it, or meets ``F' <= 0``, is a bisection). Newton converges
-    quadratically, so once every step is below ``sqrt(eps)/10`` the next error is at
-    rounding level and it stops; ``iterations`` fixes the count instead (as under
-    ``torch.compile``, where nothing is read back; default: until done, at most 12).
+    quadratically, so a query whose step is below ``sqrt(eps)/10`` is at rounding level
+    after it; after 6 steps for all, those still moving go on alone (up to 64 more).
+    ``iterations`` fixes the count instead (as under ``torch.compile``, where nothing is
+    read back; there 4).
     """
     r0, r1 = cs[-2], cs[-1]
     y = x * (r0 + x * ((3 - 2 * r0 - r1) + x * (r0 + r1 - 2)))
     y = y.clamp(0.0, 1.0)
     lo, hi = torch.zeros_like(y), torch.ones_like(y)
+    if iterations is not None or torch.compiler.is_compiling():
+        for _ in range(4 if iterations is None else iterations):
+            y, lo, hi, _ = _newton_step(cs, x, y, lo, hi, n)
+        return y
     small = 0.1 * torch.finfo(y.dtype).eps ** 0.5
-    fixed = iterations is not None or torch.compiler.is_compiling()
-    steps = (4 if iterations is None else iterations) if fixed else 12
-    for _ in range(steps):
-        z = 2 * y - 1
-        f = clenshaw(cs[: n + 1], z) - x
-        dF = clenshaw(cs[n + 1: 2 * n + 1], z)
-        lo = torch.where(f <= 0, y, lo)
-        hi = torch.where(f >= 0, y, hi)
-        ok = dF > 0
-        newton = y - f / torch.where(ok, dF, torch.ones_like(dF))
-        # A step past the bracket goes halfway from y to the bracket's end instead; one
-        # where F' <= 0 bisects the bracket.
-        new = torch.where(newton > hi, 0.5 * (y + hi), torch.where(newton < lo, 0.5 * (y + lo),
-                                                                   newton))
-        new = torch.where(ok, new, 0.5 * (lo + hi))
-        done = not fixed and bool(((new - y).abs() <= small).all())
-        y = new
-        if done:
+    for _ in range(_FIRST_STEPS):
+        y, lo, hi, step = _newton_step(cs, x, y, lo, hi, n)
+        if bool((step <= small).all()):
+            return y
+    # The few queries still moving (next to a zero speed, where Newton from above only
+    # halves its distance at first) go on alone.
+    active = torch.nonzero((step > small).flatten()).squeeze(-1)
+    flat = [c.flatten().index_select(0, active) for c in cs]
+    ya, la, ha, xa = (v.flatten().index_select(0, active) for v in (y, lo, hi, x))
+    for _ in range(_MORE_STEPS):
+        ya, la, ha, step = _newton_step(flat, xa, ya, la, ha, n)
+        if bool((step <= small).all()):
             break
-    return y
+    return y.flatten().index_copy(0, active, ya).view_as(y)

@@ -90,12 +90,20 @@ def default_max_size(pieces: int) -> int:
     return (1 << 14) + 64 * pieces
 
 
-def _budget(lengths: Tensor, tol: float, res: Tensor) -> Tensor:
+def _budget(lengths: Tensor, tol: float, res: Tensor, relative: bool = False) -> Tensor:
     """Each interval's error budget ``(*batch, 1)`` from the intervals' lengths
     ``(*batch, I)``: ``0.8·tol·L``, never below the curve's resolution ``res``
-    ``(*batch, 1)``, and infinite for a curve lost in rounding (not refined)."""
+    ``(*batch, 1)``, and infinite for a curve lost in rounding (not refined).
+
+    ``relative`` (a ``"gauss"`` table): also at most ``sqrt(tol/10)·h_k`` per interval
+    ``(*batch, I)``. Its ``s(y)`` errs by the series' error, but its length (a Gauss–Legendre
+    sum) by about that error squared over ``h_k``, and lengths add up along the curve: held
+    so, they add up to at most ``tol·L/10`` however many intervals a long spline has."""
     L = lengths.sum(-1, keepdim=True)
-    budget = torch.maximum(_MARGIN * tol * L.abs(), res)
+    budget = _MARGIN * tol * L.abs()
+    if relative:
+        budget = torch.minimum(budget, math.sqrt(tol) * lengths.abs())
+    budget = torch.maximum(budget, res)
     return torch.where(lost(L, res), torch.full_like(budget, torch.inf), budget)
 
 
@@ -307,7 +315,11 @@ class ArcLengthTable(nn.Module):
         # A refined table splits its pieces at slow points (cusps, where the speed has a
         # kink); a fixed-size one does not search for them (the search reads results back
         # from the device, and its layout already puts knots where the speed turns).
-        edges = piece_edges(curve, split_slow=(mode == "integrated" and tol is not None))
+        # A "gauss" table does not either: its refinement grades the intervals towards a
+        # slow point or a cusp as its series asks (a cusp inside an interval only slows the
+        # series' convergence there), and the search would cost more than that grading.
+        edges = piece_edges(curve, split_slow=(mode == "integrated" and tol is not None
+                                               and interpolation != "gauss"))
         pieces = edges.shape[-1] - 1
         if max_size is None:
             max_size = default_max_size(pieces)
@@ -368,12 +380,12 @@ class ArcLengthTable(nn.Module):
             interpolation = default_interpolation(mode, size, tol)
         probe.interpolation = interpolation
         tol = default_table_tol(probe.curve.dtype, interpolation) if tol is None else tol
-        edges = piece_edges(probe.curve)
+        edges = piece_edges(probe.curve, split_slow=interpolation != "gauss")
         pieces = edges.shape[-1] - 1
         knots = piece_grid(edges, max(1, math.ceil((size or probe._start_size(pieces))
                                                     / pieces)))
         h, err, _, _ = probe._measure(knots[..., :-1], knots[..., 1:])
-        budget = _budget(h, tol, resolution(probe.curve, edges))
+        budget = _budget(h, tol, resolution(probe.curve, edges), interpolation == "gauss")
         parts = parts_needed(err, budget, probe._order())
         real = knots[..., 1:] > knots[..., :-1]
         return (parts * real).sum(-1).to(torch.int64)
@@ -708,7 +720,8 @@ class ArcLengthTable(nn.Module):
         h, err, v0, v1 = self._measure(lo, hi)
         resized = False
         for _ in range(_MAX_ROUNDS):
-            budget = _budget(h, tol, self.resolution.unsqueeze(-1))
+            budget = _budget(h, tol, self.resolution.unsqueeze(-1),
+                             self.interpolation == "gauss")
             k = int((err > budget).sum(-1).max().item())
             count = lo.shape[-1]
             if k == 0:
