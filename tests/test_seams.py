@@ -409,3 +409,12 @@ def test_a_ragged_table_runs_the_one_table_check():
     table.to(torch.float32)                               # moved with it: accepted again
     t = torcharc.invert(curve, torch.tensor([0.5]), method="newton", table=table)
     assert t.dtype == torch.float32 and t.shape == (2, 1)
+
+
+def test_the_comparison_report_runs_the_one_curve_check(tmp_path):
+    """The report's curves go through ``check_curve`` too (naming the item)."""
+    from torcharc.diagnostics import write_comparison_report
+
+    with pytest.raises(TypeError, match=r"^curves\[1\] must be a torcharc Curve, got str$"):
+        write_comparison_report([_bezier(), "spline.svg"], tmp_path, plots=False)
+    assert not any(tmp_path.iterdir())

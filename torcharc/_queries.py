@@ -9,11 +9,13 @@ from ._validation import as_float_tensor, check_device, reject_vmap
 Tensor = torch.Tensor
 
 
-def check_curve(curve) -> None:
+def check_curve(curve, name: str = "curve") -> None:
+    """The one curve check: ``curve`` (the argument ``name``) is a torcharc Curve whose
+    tensors are not under ``torch.func.vmap``, else TypeError."""
     from .curves.base import Curve
 
     if not isinstance(curve, Curve):
-        raise TypeError(f"curve must be a torcharc Curve, got {type(curve).__name__}")
+        raise TypeError(f"{name} must be a torcharc Curve, got {type(curve).__name__}")
     for name, tensor in (*curve.named_parameters(), *curve.named_buffers()):
         reject_vmap(f"the curve's {name}", tensor)
 

@@ -19,6 +19,7 @@ import torch
 
 from .._math import safe_norm
 from .._progress import progress as progress_bar
+from .._queries import check_curve
 from .._validation import check_positive_int
 from ..arclength.pieces import piece_edges
 from ..curves.base import Curve
@@ -40,14 +41,14 @@ def _items(curves) -> list[Curve]:
     """The measured units: a ragged batch as its curves, a curve as itself, a sequence as
     its curves."""
     if isinstance(curves, Curve):
+        check_curve(curves, "curves")
         return list(curves) if is_ragged(curves) else [curves]
     if isinstance(curves, (str, bytes)) or not isinstance(curves, Iterable):
         raise TypeError(f"curves must be a torcharc Curve or a sequence of Curves, got "
                         f"{type(curves).__name__}")
     items = []
     for k, c in enumerate(curves):
-        if not isinstance(c, Curve):
-            raise TypeError(f"curves[{k}] must be a torcharc Curve, got {type(c).__name__}")
+        check_curve(c, f"curves[{k}]")
         items.extend(list(c) if is_ragged(c) else [c])
     if not items:
         raise ValueError("curves must hold at least one curve, got an empty sequence")
