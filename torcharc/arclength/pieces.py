@@ -112,6 +112,13 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
     a, b, x = (y.reshape(*lead, -1) for y in (a, b, x))
     idle = ~search.reshape(*lead, -1)
     eps = torch.finfo(x.dtype).eps
+    # Only the searched candidates iterate (as many per curve as its row has most): on a
+    # long spline few pieces have a slow point, and the search was most of a table's build.
+    full_x, count = x, int((~idle).sum(-1).max())
+    pick = None
+    if count < idle.shape[-1] // 2:
+        pick = torch.argsort(idle.to(torch.int8), dim=-1, stable=True)[..., :max(count, 1)]
+        a, b, x, idle = (torch.gather(y, -1, pick) for y in (a, b, x, idle))
     for _ in range(_NEWTON_STEPS):
         _, d1, d2, d3 = curve.derivatives(x, 3)
         g = (d1 * d2).sum(-1)                                           # (1/2) d|P'|^2/dt
@@ -127,6 +134,8 @@ def _slow_points(curve, edges: Tensor) -> Tensor | None:
         x = new_x
         if bool((settled | idle).all()):
             break
+    if pick is not None:
+        x = full_x.scatter(-1, pick, x)
     # A cusp between two samples shows only after the search (the samples next to it can be
     # 6 % of the fastest): judge the minima found. One at the piece's end is no kink.
     v_x = safe_norm(curve.velocity(x)).reshape(shape)

@@ -315,11 +315,9 @@ class ArcLengthTable(nn.Module):
         # A refined table splits its pieces at slow points (cusps, where the speed has a
         # kink); a fixed-size one does not search for them (the search reads results back
         # from the device, and its layout already puts knots where the speed turns).
-        # A "gauss" table does not either: its refinement grades the intervals towards a
-        # slow point or a cusp as its series asks (a cusp inside an interval only slows the
-        # series' convergence there), and the search would cost more than that grading.
-        edges = piece_edges(curve, split_slow=(mode == "integrated" and tol is not None
-                                               and interpolation != "gauss"))
+        # (A "gauss" table needs the split too: the error estimate of its series, from the
+        # last coefficients, can miss a kink of the speed inside an interval.)
+        edges = piece_edges(curve, split_slow=(mode == "integrated" and tol is not None))
         pieces = edges.shape[-1] - 1
         if max_size is None:
             max_size = default_max_size(pieces)
@@ -380,7 +378,7 @@ class ArcLengthTable(nn.Module):
             interpolation = default_interpolation(mode, size, tol)
         probe.interpolation = interpolation
         tol = default_table_tol(probe.curve.dtype, interpolation) if tol is None else tol
-        edges = piece_edges(probe.curve, split_slow=interpolation != "gauss")
+        edges = piece_edges(probe.curve)
         pieces = edges.shape[-1] - 1
         knots = piece_grid(edges, max(1, math.ceil((size or probe._start_size(pieces))
                                                     / pieces)))
