@@ -17,7 +17,7 @@ import torch
 
 import torcharc
 from torcharc.arclength import quadrature
-from torcharc.arclength.table import default_table_tol
+from torcharc.arclength.table import default_max_size, default_table_tol
 from torcharc.inverse.newton import default_newton_tol
 from torcharc.inverse.ode import SHARED_GRID_MIN_TARGETS
 
@@ -61,7 +61,7 @@ def _starting_intervals_per_piece() -> float:
                                                  [4.0, -1.0], [5.0, -1.0], [6.0, 0.0]],
                                                 dtype=torch.float64))
     pieces = spline.breakpoints.numel() - 1
-    return torcharc.ArcLengthTable(spline, tol=0.5).size / pieces
+    return torcharc.ArcLengthTable(spline, tol=0.5, interpolation="hermite").size / pieces
 
 
 FIG = r"(?P<x>\$[^$]+\$|[\d.e+-]+|\w+)"      # a figure: $...$, 1e-6, 16, two
@@ -92,7 +92,9 @@ CHECKS = [
     ("how-it-works.md", r"per curve plus (?P<x>\d+) per piece, so a long",
      lambda: quadrature.default_max_intervals(1) - quadrature.default_max_intervals(0)),
     ("how-it-works.md", r"`max_size`, (?P<x>[\d ]+) intervals",
-     lambda: default(torcharc.ArcLengthTable, "max_size")),
+     lambda: default_max_size(0)),
+    ("how-it-works.md", r"`max_size`, [\d ]+ intervals plus (?P<x>\d+) per piece",
+     lambda: default_max_size(1) - default_max_size(0)),
     # Newton: its table and its iterations.
     ("how-it-works.md", r"A table \(by default `tol=(?P<x>[^`]+)`\)",
      lambda: torcharc.methods.Newton().table.tol),
