@@ -221,16 +221,16 @@ def test_first_order_backward_skips_the_speed_graph(name):
 
     opts = _options(name)
     calls = []
-    original = implicit._Step.backward
+    original = implicit._Attach.backward
 
     def spy(ctx, grad):
         out = original(ctx, grad)
-        calls.append(out[1] is not None)
+        calls.append(out[2] is not None)
         return out
 
     P = torch.tensor(CONTROL, dtype=F64, requires_grad=True)
     try:
-        implicit._Step.backward = staticmethod(spy)
+        implicit._Attach.backward = staticmethod(spy)
         t = torcharc.invert(torcharc.Bezier(P), torch.tensor([1.0, 2.0], dtype=F64), **opts)
         (g,) = torch.autograd.grad(t.sum(), P, create_graph=False)
         assert calls == [False]
@@ -238,7 +238,7 @@ def test_first_order_backward_skips_the_speed_graph(name):
         (g2,) = torch.autograd.grad(t.sum(), P, create_graph=True)
         assert calls == [False, True]
     finally:
-        implicit._Step.backward = original
+        implicit._Attach.backward = original
     torch.testing.assert_close(g, g2.detach(), rtol=0, atol=0)
 
 

@@ -28,33 +28,37 @@ from .._math import safe_norm
 Tensor = torch.Tensor
 
 
-class _Step(torch.autograd.Function):
-    """``q = r / v`` for a residual ``r`` that is exactly 0 in value (``r - r.detach()``).
+class _Attach(torch.autograd.Function):
+    """``t* + q - b·q²`` with ``q = (r - detach(r)) / v``: ``t*`` in value, whatever ``r``.
 
-    Its gradient in ``v``, ``-r/v² · grad``, is then exactly 0 whenever this backward runs;
-    only its derivative (the ``-2 r' v'/v²`` of ``t''``) is not. So the gradient in ``v`` is
-    formed only in a differentiable backward (``create_graph=True``), and a first-order
-    backward never visits the speed's graph.
+    Inputs ``t*`` (detached), the residual ``r``, the speed ``v`` and ``b = v_t / 2v``
+    (detached). A first-order backward is one division, ``grad/v`` for ``r``: ``q`` is 0,
+    so the gradient in ``v`` (``-q/v`` times it) is exactly 0 and the speed's graph is not
+    visited. A differentiable backward (``create_graph=True``) writes the same gradients
+    with autograd ops of ``r`` and ``v``, so that their derivatives, the implicit function's
+    second derivatives, follow.
     """
 
     generate_vmap_rule = True
 
     @staticmethod
-    def forward(r: Tensor, v: Tensor) -> Tensor:
-        return r / v
+    def forward(t_star: Tensor, r: Tensor, v: Tensor, bend: Tensor) -> Tensor:
+        return t_star.clone()
 
     @staticmethod
     def setup_context(ctx, inputs, output) -> None:
-        ctx.save_for_backward(*inputs)
+        _, r, v, bend = inputs
+        ctx.save_for_backward(r, v, bend)
 
     @staticmethod
     def backward(ctx, grad: Tensor):
-        r, v = ctx.saved_tensors
-        grad_r = grad / v
-        grad_v = None
-        if ctx.needs_input_grad[1] and torch.is_grad_enabled():
-            grad_v = -(r * grad_r) / v
-        return grad_r, grad_v
+        r, v, bend = ctx.saved_tensors
+        if not torch.is_grad_enabled():
+            return None, grad / v, None, None
+        q = (r - r.detach()) / v
+        grad_r = grad * (1 - 2 * bend * q) / v
+        grad_v = -(grad_r * q) if ctx.needs_input_grad[2] else None
+        return None, grad_r, grad_v, None
 
 
 def attach_implicit_gradient(curve, t_star: Tensor, s_target: Tensor,
@@ -90,6 +94,4 @@ def attach_implicit_gradient(curve, t_star: Tensor, s_target: Tensor,
         bend = ((d1 / v.unsqueeze(-1)) * d2).sum(-1) / (2 * v)
         bend = bend.masked_fill_(slow | ~torch.isfinite(bend), 0.0)
     v = torch.where(slow, floor, safe_norm(d1)) if d1.requires_grad else v
-    residual = s_target - s_theta
-    q = _Step.apply(residual - residual.detach(), v)
-    return t_star + (q - bend * (q * q))
+    return _Attach.apply(t_star, s_target - s_theta, v, bend)
