@@ -149,7 +149,7 @@ def slope(cs: list[Tensor], y: Tensor, n: int) -> Tensor:
 
 
 # Newton steps for every query, then for the few still moving.
-_FIRST_STEPS = 6
+_FIRST_STEPS = 3
 _MORE_STEPS = 64
 
 
@@ -178,7 +178,7 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     Newton steps on ``F``, each kept inside the bracket that the signs of ``F - x`` leave
     (a step that leaves it, or meets ``F' <= 0``, is a bisection). Newton converges
     quadratically, so a query whose step is below ``sqrt(eps)/10`` is at rounding level
-    after it; after 6 steps for all, those still moving go on alone (up to 64 more).
+    after it; after 3 steps for all, those still moving go on alone (up to 64 more).
     ``iterations`` fixes the count instead (as under ``torch.compile``, where nothing is
     read back; there 4).
     """
