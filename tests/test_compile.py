@@ -10,11 +10,17 @@ working compiler the test is skipped, with the reason.
 from __future__ import annotations
 
 import functools
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 import torch
 from conftest import DTYPES
 from problems import slow
+from test_docs_code import python_blocks
 from torch.func import functional_call, vmap
 
 import torcharc
@@ -284,3 +290,107 @@ def test_compiled_sampling_gradient_matches_eager(dtype):
     torch.testing.assert_close(first, eager, rtol=0, atol=atol)
     cosine = torch.nn.functional.cosine_similarity(first.flatten(), eager.flatten(), 0)
     assert float(cosine) > 1 - (1e-6 if dtype == torch.float32 else 1e-12)
+
+
+# ------------------------------------------------------------------- several threads, gradients
+# Inductor's multi-threaded C++ for an index_add of a permuted source writes out of bounds
+# (torch 2.13; docs/learning.md, "Compiled gradients on several CPU threads"). The interval
+# speeds' backward was one, and a compiled training step died of heap corruption on two or
+# more threads; with one thread (the default of some test runners) it passed. These checks
+# run in a subprocess on two threads, with an empty kernel cache, so that a crash is a failure
+# of one test and a kernel compiled earlier cannot stand in for the one under test.
+ROOT = Path(__file__).resolve().parents[1]
+
+_TRAINING_STEP = """
+import torch
+import torcharc
+from torcharc import methods
+
+torch.set_num_threads(2)
+torch.manual_seed(0)
+dtype = torch.{dtype}
+B, m = 8, 4                                   # 8 cubic splines of 4 segments from a network
+net = torch.nn.Linear(4, (3 * m + 1) * 2).to(dtype)
+x, target = torch.randn(B, 4, dtype=dtype), torch.randn(B, 16, 2, dtype=dtype)
+
+
+def loss(x):
+    curve = torcharc.BezierSpline(net(x).reshape(B, 3 * m + 1, 2))
+    {loss}
+
+
+def gradients(fn):
+    net.zero_grad()
+    fn(x).backward()
+    return [p.grad.clone() for p in net.parameters()]
+
+
+eager = gradients(loss)
+compiled = torch.compile(loss, backend="inductor")
+first, second = gradients(compiled), gradients(compiled)
+tol = 1e-4 if dtype == torch.float32 else 1e-10
+for e, a, b in zip(eager, first, second, strict=True):
+    torch.testing.assert_close(b, a, rtol=0, atol=0)
+    torch.testing.assert_close(a, e, rtol=0, atol=tol * float(e.abs().max()))
+print("gradients equal")
+"""
+#: The lengths of a fixed-size table: the smallest compiled path through the interval speeds.
+_LENGTH_LOSS = "return torcharc.ArcLengthTable(curve, size=16).length.square().sum()"
+#: The training step of docs/learning.md: constant-speed samples from a fixed-size table.
+_SAMPLES_LOSS = ("points = torcharc.sample_constant_speed(curve, 16, method=methods.Table("
+                 "size=16)).points\n    return (points - target).square().sum()")
+
+
+def _run_on_two_threads(code: str, cache: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, OMP_NUM_THREADS="2", TORCHINDUCTOR_CACHE_DIR=str(cache),
+               PYTHONPATH=os.pathsep.join([str(ROOT), *filter(None, [os.environ.get(
+                   "PYTHONPATH")])]))
+    return subprocess.run([sys.executable, "-X", "faulthandler", "-c", code], cwd=ROOT,
+                          env=env, capture_output=True, text=True, timeout=600)
+
+
+def _how_it_ended(run: subprocess.CompletedProcess) -> str:
+    code = run.returncode
+    how = f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit status {code}"
+    return f"{how}; last output:\n{run.stderr[-1500:]}"
+
+
+def test_compiled_table_gradient_on_two_threads_matches_eager(tmp_path):
+    """Linear -> BezierSpline -> ``ArcLengthTable(size=16).length`` -> backward, compiled by
+    inductor and run on two threads: it finishes, and its float32 gradients equal eager
+    mode's (to ~1e-7 of the largest entry; the out-of-bounds kernel aborted the process or
+    gave errors of several times the gradient)."""
+    _skip_without_compiler()
+    run = _run_on_two_threads(_TRAINING_STEP.format(dtype="float32", loss=_LENGTH_LOSS),
+                              tmp_path)
+    assert run.returncode == 0 and "gradients equal" in run.stdout, _how_it_ended(run)
+
+
+@slow
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_compiled_training_step_on_two_threads_matches_eager(tmp_path, dtype):
+    """The training step of docs/learning.md (``Table(size=16)`` samples, a loss, backward),
+    compiled and run on two threads: its gradients equal eager mode's."""
+    _skip_without_compiler()
+    run = _run_on_two_threads(_TRAINING_STEP.format(dtype=dtype, loss=_SAMPLES_LOSS), tmp_path)
+    assert run.returncode == 0 and "gradients equal" in run.stdout, _how_it_ended(run)
+
+
+def _upstream_reproduction() -> str:
+    text = (ROOT / "docs" / "learning.md").read_text()
+    found = [code for code, skip in python_blocks(text)
+             if skip is not None and "tests/test_compile.py" in skip]
+    assert len(found) == 1, "docs/learning.md: the reproduction block is missing"
+    return found[0]
+
+
+@slow
+def test_inductor_index_add_reproduction(tmp_path):
+    """The plain-torch reproduction in docs/learning.md: expected to fail on torch 2.13
+    (pytorch/pytorch#191837); once it passes, torch is fixed and torcharc's workaround (the
+    coordinate planes of ``bezier._gather_planes``) is no longer needed for that version."""
+    _skip_without_compiler()
+    run = _run_on_two_threads(_upstream_reproduction(), tmp_path)
+    if run.returncode != 0:
+        pytest.xfail(f"torch {torch.__version__}: inductor's multi-threaded index_add of a "
+                     f"permuted source still fails ({_how_it_ended(run).splitlines()[0]})")
