@@ -229,7 +229,7 @@ def test_unknown_method_names_list_the_valid_ones():
             f("bisection")
     with pytest.raises(ValueError, match=r"valid choices are \['integrated', 'chord'\]"):
         torcharc.ArcLengthTable(c, mode="exact")
-    with pytest.raises(ValueError, match=r"valid choices are \['hermite', 'linear'\]"):
+    with pytest.raises(ValueError, match=r"valid choices are \['gauss', 'hermite', 'linear'\]"):
         torcharc.ArcLengthTable(c, interpolation="cubic")
     with pytest.raises(ValueError, match=r"unknown grid 'dense'.*'per_query'"):
         torcharc.invert(c, [0.5], method="ode", grid="dense")

@@ -203,7 +203,7 @@ def test_compare_inversions_per_curve():
     c = torcharc.Bezier(torch.stack([c7.control_points, other]))
     refs = [reference(names[0]), reference_for_curve(torcharc.Bezier(other))]
     out = torcharc.diagnostics.compare_inversions(c, n=201, methods=("table", "ode", "newton"))
-    assert set(out) == {"t", "spacing_error", "divergence"}
+    assert set(out) == {"t", "spacing_error", "divergence", "error", "u", "time", "cost"}
     u = np.linspace(0, 1, 201)
     for m in ("table", "ode", "newton"):
         assert out["t"][m].shape == (2, 201)

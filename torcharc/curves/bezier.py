@@ -279,7 +279,9 @@ def _gather_planes(segments: Tensor, index: Tensor) -> Tensor:
     """
     m, r, D = segments.shape[-3:]
     batch = index.shape[:-1]
-    planes = segments.movedim(-1, 0).expand(D, *batch, m, r).reshape(D, -1, r)
+    # Broadcast to the intervals' batch before moving the coordinates first: an expand after
+    # the move would line the batch up with the coordinate axis.
+    planes = segments.expand(*batch, m, r, D).movedim(-1, 0).reshape(D, -1, r)
     offsets = torch.arange(0, planes.shape[1], m, device=index.device).reshape(*batch, 1)
     picked = planes.index_select(1, (index + offsets).reshape(-1))
     return picked.reshape(D, *batch, index.shape[-1], r)
