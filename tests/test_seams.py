@@ -145,29 +145,27 @@ def test_an_ode_arc_length_curve_has_no_table():
     torch.testing.assert_close(q.length, torcharc.arc_length(_bezier()))
 
 
+def _import_target(node, package: str) -> str:
+    """The absolute module name a ``from ... import`` statement in ``package`` reads from."""
+    if not node.level:
+        return node.module or ""
+    base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+    return f"{base}.{node.module}" if node.module else base
+
+
 def _import_graph() -> dict[str, set[str]]:
     """Module-level imports between torcharc's modules (function-level ones are lazy and
     not counted): ``{module: {modules it imports}}``."""
     import ast
-    from pathlib import Path
 
-    root = Path(torcharc.__file__).parent
-    names = {}
-    for path in root.rglob("*.py"):
-        parts = path.relative_to(root.parent).with_suffix("").parts
-        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-        names[name] = (path, parts[-1] == "__init__")
+    names = _torcharc_modules()
     graph = {}
     for name, (path, is_package) in names.items():
         package = name if is_package else name.rpartition(".")[0]
         edges = set()
         for node in ast.parse(path.read_text()).body:        # top level only
             if isinstance(node, ast.ImportFrom):
-                if node.level:
-                    base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
-                    target = f"{base}.{node.module}" if node.module else base
-                else:
-                    target = node.module or ""
+                target = _import_target(node, package)
                 for alias in node.names:
                     full = f"{target}.{alias.name}"
                     edges.add(full if full in names else target)
@@ -258,11 +256,7 @@ def _private_uses(module: str, is_package: bool, source: str, modules: set[str])
     bound, found = {}, []
     for node in ast.walk(tree):                           # function-level imports too
         if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
-                target = f"{base}.{node.module}" if node.module else base
-            else:
-                target = node.module or ""
+            target = _import_target(node, package)
             if target.split(".")[0] != "torcharc":
                 continue
             for alias in node.names:
