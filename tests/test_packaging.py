@@ -176,15 +176,21 @@ def test_right_hints_pass(words):
 
 
 def test_declared_floors_have_what_the_code_calls():
-    """torch >= 2.5 (``torch.OutOfMemoryError``, caught by the command line; it came after
-    ``torch.compiler.is_compiling``, 2.3), torchdiffeq >= 0.2.4 (the ``heun3`` solver).
-    Lowering a floor needs the suite run on that version first."""
+    """The floors are the versions the suite runs on: torch >= 2.13 (CI's pinned build; the
+    code itself needs ``torch.OutOfMemoryError``, 2.5), torchdiffeq >= 0.2.5 (the ``heun3``
+    solver came in 0.2.4). Lowering a floor needs the suite run on that version first: each
+    floor must be at most what is installed here, so the run that passes is on a declared
+    version."""
     floors = {}
     for line in PROJECT["dependencies"]:
         req = Requirement(line)
         floors[canonicalize_name(req.name)] = min(
             (Version(s.version) for s in req.specifier if s.operator == ">="), default=None)
-    assert floors["torch"] >= Version("2.5") and floors["torchdiffeq"] >= Version("0.2.4")
+    assert floors["torch"] >= Version("2.13") and floors["torchdiffeq"] >= Version("0.2.5")
+    from importlib.metadata import version
+
+    for name in ("torch", "torchdiffeq"):
+        assert Version(Version(version(name)).base_version) >= floors[name]
     import torch
     from torchdiffeq._impl.odeint import SOLVERS
 
