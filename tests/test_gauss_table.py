@@ -170,3 +170,75 @@ def test_a_target_just_past_a_cusp_knot_converges():
     curve = torcharc.CatmullRom(torch.tensor(P)[None], alpha=1.0)
     t = torcharc.sample_constant_speed(curve, 1001).t
     assert _spacing(reference.catmull_rom(P, 1.0, False), t[0]) <= 1e-10
+
+
+def _speed_samples(fn, n: int, dtype=F64) -> torch.Tensor:
+    """Speed samples ``(1, n)`` of ``v(y) = fn(y)`` at the Gauss–Legendre nodes of [0, 1]."""
+    y = (np.polynomial.legendre.leggauss(n)[0] + 1) / 2
+    return torch.tensor(fn(y), dtype=dtype)[None]
+
+
+@pytest.mark.parametrize("speed, inverse", [
+    # F = y² and F = 1 - (1 - y)²: a zero speed at one end (the start is the limited cubic
+    # there), inverses in closed form.
+    (lambda y: 2 * y, np.sqrt),
+    (lambda y: 2 * (1 - y), lambda x: 1 - np.sqrt(1 - x)),
+    # A smooth speed (the quintic start): F = (y + y² + y³/3)·(3/7), solved by numpy.
+    (lambda y: 1 + 2 * y + y * y, None),
+])
+def test_newton_on_the_series_matches_closed_form_inverses(speed, inverse):
+    v = _speed_samples(speed, 12)
+    cs = [c.expand(201).contiguous() for c in interpolant.columns(v).unbind(0)]
+    x = torch.linspace(0, 1, 201, dtype=F64)
+    y = interpolant.invert(cs, x, 12).numpy()
+    if inverse is None:
+        want = np.array([np.polynomial.polynomial.polyroots([-7 * xi / 3, 1, 1, 1 / 3])
+                         for xi in x.numpy()])
+        want = np.array([r[np.argmin(np.abs(r.imag) + np.abs(r.real - 0.5))].real
+                         for r in want])
+    else:
+        want = inverse(x.numpy())
+    # Next to a zero speed y ~ sqrt(x) is ill-conditioned (a rounding of F moves y by
+    # ~sqrt(eps)), so F itself (what Newton solves) is held to rounding as well.
+    F = interpolant.clenshaw(cs[:13], torch.tensor(2 * y - 1))
+    assert float((F - x).abs().max()) <= 4e-16
+    assert float(np.abs(y - want).max()) <= (2e-8 if inverse is not None else 4e-15)
+
+
+def test_the_slope_columns_are_the_speed_over_the_length():
+    """Newton's slope ``F' = v/Q(1)`` (power form) against the closed form of a quadratic
+    speed, and the columns of an interval without length (``F = y``, ``F' = 1``)."""
+    v = _speed_samples(lambda y: 1 + 2 * y + y * y, 12)
+    cs = [c.expand(5).contiguous() for c in interpolant.columns(v).unbind(0)]
+    y = torch.tensor([0.0, 0.2, 0.5, 0.9, 1.0], dtype=F64)
+    want = (1 + 2 * y + y * y) / (1 + 1 + 1 / 3)
+    # (The power form amplifies the coefficients' rounding by ~2^n: a slope good to 1e-12
+    # changes Newton's rate, not its root, and the implicit gradient by its square.)
+    torch.testing.assert_close(interpolant.slope(cs, y, 12), want, rtol=1e-12, atol=0)
+    dead = [c.expand(5).contiguous() for c in interpolant.columns(torch.zeros(1, 12,
+                                                                              dtype=F64))]
+    torch.testing.assert_close(interpolant.slope(dead, y, 12), torch.ones_like(y))
+    torch.testing.assert_close(interpolant.invert(dead, y, 12), y, rtol=0, atol=1e-16)
+
+
+@pytest.mark.parametrize("dtype, steps, share", [(torch.float32, 1, 0.05),
+                                                 (F64, 2, 0.01)])
+def test_one_newton_step_in_float32_two_in_float64_suffice_for_most_queries(dtype, steps,
+                                                                             share):
+    """The lookup's cost: from the quintic start, the steps for all (1 in float32, 2 in
+    float64) bring all but a few queries to rounding level (the cubic start left 40 % of
+    the float32 and 20 % of the float64 queries moving after them)."""
+    P = torch.rand(256, 4, 3, generator=torch.Generator().manual_seed(0), dtype=F64)
+    table = torcharc.ArcLengthTable(torcharc.Bezier(P.to(dtype)))
+    u = torch.linspace(0, 1, 1001, dtype=dtype).expand(256, -1).contiguous()
+    k = table.locate(u * table.length.unsqueeze(-1))
+    u0, u1 = (torch.gather(table.u_knots, -1, k + i) for i in (0, 1))
+    x = ((u - u0) / (u1 - u0)).clamp(0, 1)
+    n = interpolant.nodes_for(dtype)
+    cs = interpolant.gathered(table.lookup_columns, k)
+    assert interpolant.first_steps(dtype) == steps
+    y = interpolant.invert(cs, x, n, iterations=steps)
+    _, _, _, step = interpolant._newton_step(cs, x, y, torch.zeros_like(y),
+                                             torch.ones_like(y), n)
+    moving = float((step > 0.1 * torch.finfo(dtype).eps ** 0.5).double().mean())
+    assert moving <= share

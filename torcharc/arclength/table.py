@@ -37,7 +37,7 @@ from . import interpolant as gauss_series
 from .brackets import bracket
 from .gauss import gauss_legendre, inside, speed_at_intervals
 from .pieces import piece_edges, piece_grid
-from .quadrature import Intervals, adaptive_intervals, lost, resolution
+from .quadrature import Intervals, adaptive_intervals, default_max_intervals, lost, resolution
 from .quadrature import default_tol as default_quadrature_tol
 from .subdivide import parts_needed, subdivide
 
@@ -86,8 +86,9 @@ def default_interpolation(mode: str, size: int | None, tol: float | None) -> str
 
 def default_max_size(pieces: int) -> int:
     """The cap on intervals per curve when none is given: ``16384 + 64·pieces``, so a long
-    spline gets the same accuracy per piece as a short one."""
-    return (1 << 14) + 64 * pieces
+    spline gets the same accuracy per piece as a short one (the quadrature's cap,
+    `quadrature.default_max_intervals`: one rule for both)."""
+    return default_max_intervals(pieces)
 
 
 def _budget(lengths: Tensor, tol: float, res: Tensor, relative: bool = False) -> Tensor:
@@ -951,8 +952,8 @@ class ArcLengthTable(nn.Module):
         faster. Blocks hold at least four queries per knot: the merge visits every knot."""
         count = x.shape[-1]
         rows = x.numel() // max(1, count)
-        # A "gauss" lookup gathers 2n + 3 columns per query and iterates on them.
-        width = (2 * gauss_series.nodes_for(x.dtype) + 3 if self.interpolation == "gauss"
+        # A "gauss" lookup gathers 2n + 6 columns per query and iterates on them.
+        width = (2 * gauss_series.nodes_for(x.dtype) + 6 if self.interpolation == "gauss"
                  else 1)
         return max(blocks(count, rows, x.element_size() * width), 4 * self.t.shape[-1])
 
