@@ -272,8 +272,13 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
         return y
     flat = [c.flatten().index_select(0, active) for c in cs]
     ya, la, ha, xa = (v.flatten().index_select(0, active) for v in (y, lo, hi, x))
+    moving = torch.ones_like(ya, dtype=torch.bool)
     for _ in range(_MORE_STEPS):
-        ya, la, ha, step = _newton_step(flat, xa, ya, la, ha, n)
-        if bool((step <= small).all()):
+        new, la, ha, step = _newton_step(flat, xa, ya, la, ha, n)
+        # Each query stops after its own last step (so that its result does not depend
+        # on which others share its block).
+        ya = torch.where(moving, new, ya)
+        moving &= step > small
+        if not bool(moving.any()):
             break
     return y.flatten().index_copy(0, active, ya).view_as(y)
