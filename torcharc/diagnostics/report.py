@@ -124,8 +124,9 @@ def write_comparison_report(curves, directory: str | os.PathLike, *, n: int = 10
         any curve batch ``(*batch,)``; each curve of it is one row per method.
 
     Example:
-        >>> write_comparison_report(torcharc.Bezier(P), "compare", n=257)["files"][0]
-        PosixPath('compare/report.md')
+        >>> report = write_comparison_report(torcharc.Bezier(P), "compare", n=257)
+        >>> sorted(path.name for path in report["files"])
+        ['error.png', 'report.md', 'speed.png', 'steps.png']
     """
     items = _items(curves)
     n = check_positive_int("n", n, minimum=2)
