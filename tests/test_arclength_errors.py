@@ -233,12 +233,8 @@ def test_unknown_method_names_list_the_valid_ones():
         torcharc.ArcLengthTable(c, interpolation="cubic")
     with pytest.raises(ValueError, match=r"unknown grid 'dense'.*'per_query'"):
         torcharc.invert(c, [0.5], method="ode", grid="dense")
-    # The batched solver reads per-curve targets from its dense output too; torchdiffeq's
-    # shared grid is one state per curve along targets shared by the batch.
-    with pytest.raises(ValueError, match=r"grid='shared' with backend='torchdiffeq' needs "
-                                         r"targets of shape \(N,\)"):
-        torcharc.invert(_batch((2,)), torch.zeros(2, 3, dtype=F64), method="ode", grid="shared",
-                        backend="torchdiffeq")
+    # Both backends' shared layouts answer per-curve targets (tests/test_ode.py), so that
+    # is no longer an error.
 
 
 def test_config_object_of_the_wrong_kind():
