@@ -91,6 +91,18 @@ def default_max_size(pieces: int) -> int:
     return default_max_intervals(pieces)
 
 
+def _knot_distances(curve, t: Tensor, lengths: Tensor, quadrature: Intervals | None
+                    ) -> tuple[Tensor, Tensor]:
+    """``s_k`` at the knots ``t`` ``(*batch, K + 1)`` and the intervals' lengths: the running
+    sum of ``lengths`` ``(*batch, K)``, or, when the table sits on an adaptive quadrature,
+    that quadrature's own ``s(t_k)`` (so table and quadrature agree on every ``s_k``)."""
+    if quadrature is None:
+        return _cumulative(lengths, curve.dtype), lengths
+    s = quadrature.s_at(curve, t)
+    s = torch.cat([torch.zeros_like(s[..., :1]), s[..., 1:]], -1)
+    return s, s[..., 1:] - s[..., :-1]
+
+
 def _budget(lengths: Tensor, tol: float, res: Tensor, relative: bool = False) -> Tensor:
     """Each interval's error budget ``(*batch, 1)`` from the intervals' lengths
     ``(*batch, I)``: ``0.8·tol·L``, never below the curve's resolution ``res``
@@ -560,12 +572,7 @@ class ArcLengthTable(nn.Module):
             lengths, ends = _chord_lengths(self.curve, t), self._end_speeds(t)
         # Speeds at the knots, each seen from the interval to its right (the last from the left).
         speed = torch.cat([ends[0], ends[1][..., -1:]], -1)
-        if quadrature is not None:
-            s = quadrature.s_at(self.curve, t)
-            s = torch.cat([torch.zeros_like(s[..., :1]), s[..., 1:]], -1)
-            lengths = s[..., 1:] - s[..., :-1]
-        else:
-            s = _cumulative(lengths, self.curve.dtype)
+        s, lengths = _knot_distances(self.curve, t, lengths, quadrature)
         # Gradients reach the curve through s_k, L and the speeds alone (see `_attach`), so the
         # interpolants' columns are built without an autograd graph.
         with torch.no_grad():
@@ -611,12 +618,7 @@ class ArcLengthTable(nn.Module):
         v = speed_at_intervals(self.curve, lo, hi, x)                   # (*batch, K, n)
         dt = hi - lo
         lengths = torch.matmul(v, w) * dt
-        if quadrature is not None:
-            s = quadrature.s_at(self.curve, t)
-            s = torch.cat([torch.zeros_like(s[..., :1]), s[..., 1:]], -1)
-            lengths = s[..., 1:] - s[..., :-1]
-        else:
-            s = _cumulative(lengths, self.curve.dtype)
+        s, lengths = _knot_distances(self.curve, t, lengths, quadrature)
         with torch.no_grad():
             # The speeds at both ends of every interval, seen from inside it (attributes:
             # the lookups do not use them).
