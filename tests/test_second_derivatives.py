@@ -275,3 +275,29 @@ def test_adjoint_ode_refuses_second_derivatives():
     L = torcharc.arc_length(torcharc.Bezier(P), method=config)
     with pytest.raises(RuntimeError, match=r"second derivatives .*ODE\(adjoint=True\)"):
         torch.autograd.grad(L, P, create_graph=True)
+
+
+# ------------------------------------------------------------------ closest points
+@pytest.mark.parametrize("family", ["bezier", "catmull_rom", "bspline"])
+def test_hessian_of_closest_points(family):
+    """Regression: ``closest_point`` re-attached ``t`` by one first-order Newton step, so the
+    Hessian of anything built on it was 100 % off. In the curve and the query points at
+    once, with every output (point, t, s, distance) in the objective; the queries' closest
+    points are interior (at an end of the curve ``t`` is constant and the gradient kinks)."""
+    from torcharc.geometry import closest_point
+
+    make = {"bezier": torcharc.Bezier, "catmull_rom": torcharc.CatmullRom,
+            "bspline": lambda P: torcharc.BSpline(P, degree=3)}[family]
+    w = _weights(2, 2)
+
+    def f(P, Q):
+        hit = closest_point(make(P), Q)
+        return ((hit.distance ** 2).sum() + (hit.point * w).sum() + hit.t.sum()
+                + hit.s.sum())
+
+    P = torch.tensor([[0.0, 0.0], [1.0, 2.0], [3.0, -1.0], [4.0, 1.0]], dtype=F64)
+    Q = torch.tensor([[1.5, 0.2], [2.6, 0.1]], dtype=F64)
+    with torch.no_grad():
+        t = closest_point(make(P), Q).t
+    assert bool(((t > 0.05) & (t < 0.95)).all())
+    assert _relative(_autograd_hessian(f, (P, Q)), _fd_hessian(f, (P, Q))) < RTOL

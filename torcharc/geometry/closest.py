@@ -124,9 +124,10 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
 
     The search is a local refinement of a global sampling: choose ``samples`` so that the
     polyline resolves the curve's features at the scale of the queries' distances.
-    Gradients: the result ``t`` is re-attached by one implicit Newton step (``∂t`` from
-    ``f(t; q, θ) = 0``), so the point, distance and ``s`` are differentiable in the query
-    points and the curve's parameters; at an end of the curve ``t`` is constant.
+    Gradients: the result ``t`` is re-attached as the implicit function of
+    ``f(t; q, θ) = 0`` to second order, so the point, distance and ``s`` are differentiable in
+    the query points and the curve's parameters, twice (Hessians and Hessian-vector products
+    are right); at an end of the curve ``t`` is constant.
 
     Args:
         curve: a [`Curve`][torcharc.Curve].
@@ -183,16 +184,31 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
     with torch.no_grad():
         t = _search(curve, q.detach(), samples, candidates, max_iter, tol)
 
-    # Re-attach gradients: one implicit Newton step (exact first-order sensitivity at f = 0).
-    p, v, acc = curve.derivatives(t, 2)
+    # Re-attach gradients by the implicit function t(q, θ) of f(t; q, θ) = (P - q)·P' = 0:
+    # with h = -(f - f*)/f' (zero in value), t = t* + h - (f''/2f')·h² has the implicit
+    # function's first and second derivatives (f''/f' taken without gradient), and the point
+    # P(t*) + P'·δ + ½P''·δ² those of P(t(q, θ)); so Hessians and Hessian-vector products of
+    # anything built on the result are right, not only gradients.
+    second_order = torch.is_grad_enabled()
+    ders = curve.derivatives(t, 3 if second_order else 2)
+    p, v, acc = ders[:3]
     r = p - q
     f = _dot(r, v)
     fp = _dot(v, v) + _dot(r, acc)
     interior = (t > 0) & (t < 1) & (fp.detach() > 0)
-    ratio = f / torch.where(interior, fp, torch.ones_like(fp))
-    delta = torch.where(interior, -(ratio - ratio.detach()), torch.zeros_like(ratio))
+    safe_fp = torch.where(interior, fp, torch.ones_like(fp))
+    ratio = f / safe_fp
+    h = torch.where(interior, -(ratio - ratio.detach()), torch.zeros_like(ratio))
+    if second_order:
+        with torch.no_grad():
+            fpp = 3 * _dot(v, acc) + _dot(r, ders[3])
+            curl = torch.where(interior, fpp / (2 * safe_fp), torch.zeros_like(fpp))
+        delta = h - curl * h * h
+    else:
+        delta = h
     t = t + delta
-    point = p + v * delta[..., None]
+    d = delta[..., None]
+    point = p + v * d + 0.5 * acc * d * d
     s = table.s_of_t(t) if table is not None else arc_length(curve, t)
     distance = safe_norm(point - q)
     if single:
