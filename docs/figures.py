@@ -201,7 +201,7 @@ def methods(plt, quick: bool):
     curve = torcharc.Bezier(_tensor(SLOW_TURN))
     u = torch.linspace(0, 1, 51 if quick else 1001, dtype=F64)
     runs = {
-        "table (default, hermite)": {"method": "table"},
+        "table (default, gauss)": {"method": "table"},
         "newton (default)": {"method": "newton"},
         "ode, grid='shared'": {"method": "ode", "grid": "shared"},
         "ode, grid='per_query'": {"method": "ode", "grid": "per_query"},
