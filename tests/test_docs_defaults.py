@@ -119,7 +119,7 @@ CHECKS = [
      lambda: torcharc.methods.ODE().speed_floor),
     ("how-it-works.md", r"takes `\"shared\"` for more than (?P<x>\d+) targets",
      lambda: SHARED_GRID_MIN_TARGETS),
-    ("how-it-works.md", r"`grid=\"shared\"` \(more than (?P<x>\d+) targets by default\)",
+    ("how-it-works.md", r"\(`\"auto\"`: for more than (?P<x>\d+) targets\)",
      lambda: SHARED_GRID_MIN_TARGETS),
     # Closest point: the search's sampling and candidates.
     ("motion.md", r"sampling the curve \((?P<x>\d+) steps per piece\)",
