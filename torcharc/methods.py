@@ -269,15 +269,16 @@ class ODE(Method):
             size ``B·N``; never crosses a joint or cusp). ``"shared"``: with ``"torcharc"``,
             one solve of ``ds/dt`` per smooth piece, every target, shared ``(N,)`` or per
             curve, found on its dense output (state ``B·P``, whatever ``N``); with
-            ``"torchdiffeq"`` one state per curve along the sorted shared targets (steps
-            across joints; dense output ~1e-8 relative). ``"auto"``: ``"shared"`` with
-            ``"torcharc"``; with ``"torchdiffeq"`` ``"shared"`` for more than 64 shared
-            targets on curves of one smooth piece, else ``"per_query"``.
-        speed_floor: inversion only. ``dt/ds = 1 / max(‖P'‖, speed_floor · v̄)`` with ``v̄``
-            the piece's mean speed, which keeps the right-hand side finite at cusps and
-            zero-length pieces; on the torcharc backend the floor is at least ``res/width``
-            (the curve's resolution over the piece's width: speeds below it are rounding
-            noise).
+            ``"torchdiffeq"`` two calls: every piece stacked in one solve, read at 16 spans
+            per piece (steps landing on them), then each target solved from the slower end
+            of its span. ``"auto"``: ``"shared"`` with ``"torcharc"``; with
+            ``"torchdiffeq"`` ``"shared"`` for more than 64 targets, else ``"per_query"``.
+        speed_floor: inversion only, where ``dt/ds`` is solved (``grid="per_query"`` and
+            the torchdiffeq backend): ``dt/ds = 1 / max(‖P'‖, speed_floor · v̄)`` with
+            ``v̄`` the piece's mean speed, which keeps the right-hand side finite at cusps
+            and zero-length pieces; on the torcharc backend the floor is at least
+            ``res/width`` (the curve's resolution over the piece's width: speeds below it
+            are rounding noise).
     """
 
     name: ClassVar[str] = "ode"

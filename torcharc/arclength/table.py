@@ -108,10 +108,11 @@ def _budget(lengths: Tensor, tol: float, res: Tensor, relative: bool = False) ->
     ``(*batch, I)``: ``0.8·tol·L``, never below the curve's resolution ``res``
     ``(*batch, 1)``, and infinite for a curve lost in rounding (not refined).
 
-    ``relative`` (a ``"gauss"`` table): also at most ``sqrt(tol/10)·h_k`` per interval
+    ``relative`` (a ``"gauss"`` table): also at most ``sqrt(tol)·h_k`` per interval
     ``(*batch, I)``. Its ``s(y)`` errs by the series' error, but its length (a Gauss–Legendre
-    sum) by about that error squared over ``h_k``, and lengths add up along the curve: held
-    so, they add up to at most ``tol·L/10`` however many intervals a long spline has."""
+    sum) by about that error squared over ``h_k``, at most ``tol·h_k``, and lengths add up
+    along the curve: held so, they add up to at most ``tol·L`` however many intervals a
+    long spline has."""
     L = lengths.sum(-1, keepdim=True)
     budget = _MARGIN * tol * L.abs()
     if relative:

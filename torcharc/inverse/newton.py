@@ -99,7 +99,7 @@ def _solve(curve, quadrature, table, knots_s: Tensor, L: Tensor, s_d: Tensor, to
     hi = torch.gather(knots_t, -1, idx + 1)
     s_lo = torch.gather(knots_s, -1, idx)
     s_hi = torch.gather(knots_s, -1, idx + 1)
-    # The table's Hermite estimate on the interval just found: the start, ~tol·L from t*.
+    # The table's own estimate on the interval just found: the start, ~tol·L from t*.
     t = table.t_in_interval(idx, s_d).clamp(lo, hi)
     eps = torch.finfo(t.dtype).eps
     # Residuals below the table's resolution (half an ulp of the coordinates) are noise; a
