@@ -180,3 +180,17 @@ def test_half_precision_curves_answer_in_their_dtype():
     assert samples.points.dtype == torch.float16 and samples.offsets.tolist() == [0, 10, 30]
     radii = samples.points.float().norm(dim=-1)
     torch.testing.assert_close(radii, torch.tensor([1.0] * 10 + [2.0] * 20), atol=4e-3, rtol=0)
+
+
+def test_the_curve_is_checked_once(monkeypatch):
+    """One preparation step: the lengths and the inversion run on the prepared curve, not
+    through the public entry points (which would check the curve again each)."""
+    import torcharc.entry
+
+    calls = []
+    check = torcharc.entry.check_curve
+    monkeypatch.setattr(torcharc.entry, "check_curve", lambda c: calls.append(c) or check(c))
+    squares = torch.tensor([[0.0, 0.0], [1, 0], [1, 1], [0, 1], [0, 0]], dtype=torch.float64)
+    curves = torcharc.Polyline(torch.stack([squares, 2 * squares]))
+    samples = torcharc.sample_collection(curves, 12)
+    assert samples.offsets.tolist() == [0, 4, 12] and len(calls) == 1

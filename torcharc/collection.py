@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import torch
 
-from ._queries import check_curve
+from . import methods as M
 from ._validation import check_positive_int
 from .curves.base import Curve
+from .entry import inverse, measure, prepare
 from .reparam import PackedSamples
 
 Tensor = torch.Tensor
@@ -70,11 +71,9 @@ def sample_collection(curve: Curve, n: int, *, closed=None, method="table", tabl
         >>> samples.offsets.tolist()                               # 4 and 8 points
         [0, 4, 12]
     """
-    # The public functions do the rest (precision, the method config, the table's check):
-    # imported from the package when called, wherever they live inside it.
-    from . import arc_length, invert
-
-    check_curve(curve)
+    # One preparation (the curve, precision, the method config, the table's check); the
+    # lengths and the inversion then run on the prepared curve without checking it again.
+    p = prepare(curve, method, M.INVERSION_METHODS, options, table)
     n = check_positive_int("n", n)
     batch = curve.batch_shape
     count = batch.numel()
@@ -82,7 +81,9 @@ def sample_collection(curve: Curve, n: int, *, closed=None, method="table", tabl
         raise ValueError(f"curve is an empty batch (batch_shape {tuple(batch)}): no curves to "
                          f"spread n points over")
     # The counts need the lengths only to share n out: the quadrature's, whatever the method.
-    lengths = arc_length(curve).detach().reshape(count).to(torch.float64).cpu()
+    with p.computing():
+        lengths = measure(p.work, None, M.Quadrature())
+    lengths = lengths.detach().reshape(count).to(torch.float64).cpu()
     loops = _closed_flags(curve, closed, lengths, batch).cpu()
     open_count = int((~loops).sum())
     if n < count + open_count:
@@ -97,8 +98,10 @@ def sample_collection(curve: Curve, n: int, *, closed=None, method="table", tabl
     width = int(counts.max())
     u = torch.ones(count, width, dtype=torch.float64)
     u[owner, j] = j.double() / k[owner].double()
-    u = u.to(dtype=curve.dtype, device=curve.device).reshape(*batch, width)
-    t = invert(curve, u, normalized=True, method=method, table=table, **options)
+    # The fractions in the dtype the work runs in (float32 for a half curve), t in the curve's.
+    u = u.to(dtype=p.work.dtype, device=curve.device).reshape(*batch, width)
+    with p.computing():
+        t = p.answer(inverse(p.work, u, p.config, normalized=True, table=table))
     points = curve(t).reshape(count, width, -1)
     keep = (torch.arange(width) < counts.unsqueeze(-1)).to(curve.device)
     return PackedSamples(points[keep], t.reshape(count, width)[keep],
