@@ -189,9 +189,7 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
     # function's first and second derivatives (f''/f' taken without gradient), and the point
     # P(t*) + P'·δ + ½P''·δ² those of P(t(q, θ)); so Hessians and Hessian-vector products of
     # anything built on the result are right, not only gradients.
-    second_order = torch.is_grad_enabled()
-    ders = curve.derivatives(t, 3 if second_order else 2)
-    p, v, acc = ders[:3]
+    p, v, acc = curve.derivatives(t, 2)
     r = p - q
     f = _dot(r, v)
     fp = _dot(v, v) + _dot(r, acc)
@@ -199,13 +197,15 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
     safe_fp = torch.where(interior, fp, torch.ones_like(fp))
     ratio = f / safe_fp
     h = torch.where(interior, -(ratio - ratio.detach()), torch.zeros_like(ratio))
-    if second_order:
+    delta = h
+    if h.requires_grad:
+        # The curvature term is a constant of the attach: its jerk is evaluated without a
+        # graph, and only when something is differentiated.
         with torch.no_grad():
-            fpp = 3 * _dot(v, acc) + _dot(r, ders[3])
+            jerk = curve.derivatives(t, 3)[3]
+            fpp = 3 * _dot(v, acc) + _dot(r, jerk)
             curl = torch.where(interior, fpp / (2 * safe_fp), torch.zeros_like(fpp))
         delta = h - curl * h * h
-    else:
-        delta = h
     t = t + delta
     d = delta[..., None]
     point = p + v * d + 0.5 * acc * d * d
