@@ -61,20 +61,31 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
     edges = curve_breakpoints(curve).detach()
     if not split_slow or edges.numel() == 0:
         return edges
-    # The pieces of a split are searched again: a cubic can reverse (have a cusp) twice.
+    # The pieces of a split are searched again (a cubic can reverse, have a cusp, twice),
+    # and only they: a piece without a slow point keeps none when its neighbour is split.
+    lo, hi, found = edges[..., :-1], edges[..., 1:], []
     for _ in range(_SPLIT_ROUNDS):
-        split = _slow_points(curve, edges)
-        if split is None:
+        x = _slow_points(curve, lo, hi)
+        if x is None:
             break
-        edges = torch.sort(torch.cat([edges, split], dim=-1), dim=-1).values
-    return edges
+        found.append(x)
+        split = x > lo
+        count = int(split.sum(-1).max())
+        pick = torch.argsort((~split).to(torch.int8), dim=-1, stable=True)[..., :count]
+        a, b, x, split = (torch.gather(y, -1, pick) for y in (lo, hi, x, split))
+        # A row with fewer splits than the batch's most pads with zero-width pieces.
+        b = torch.where(split, b, a)
+        x = torch.where(split, x, a)
+        lo, hi = torch.cat([a, x], -1), torch.cat([x, b], -1)
+    if not found:
+        return edges
+    return torch.sort(torch.cat([edges, *found], dim=-1), dim=-1).values
 
 
-def _slow_points(curve, edges: Tensor) -> Tensor | None:
-    """One split point per piece ``(*batch, P)`` (a piece's start where it needs none), or
-    ``None`` if no piece of the batch needs one."""
-    lo, hi = edges[..., :-1], edges[..., 1:]
-    frac = torch.linspace(0.0, 1.0, _SAMPLES + 2, dtype=edges.dtype, device=edges.device)
+def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
+    """One split point per piece ``[lo, hi]`` (each ``(*batch, P)``, in any order; a piece's
+    start where it needs none), or ``None`` if no piece of the batch needs one."""
+    frac = torch.linspace(0.0, 1.0, _SAMPLES + 2, dtype=lo.dtype, device=lo.device)
     grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
     grid = torch.cat([grid[..., :-1], inside(lo, hi).unsqueeze(-1)], -1)
     lead = grid.shape[:-2]

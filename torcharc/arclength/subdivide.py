@@ -22,7 +22,7 @@ def parts_needed(err: Tensor, budget: Tensor, order: int) -> Tensor:
 
 
 def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, order: int,
-              *, total: int | None = None) -> Tensor:
+              *, total: int | None = None, pad: bool = False) -> Tensor:
     """Subdivide every interval into the number of equal parts its error asks for.
 
     Args:
@@ -43,6 +43,11 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
         the new knots ``(*batch, K + 1)``, the old ones among them. Counts are scaled so
             every curve of the batch gets the same total, the largest any curve needs (or
             ``total``), and the spare parts go to the intervals the rounding shortchanged most.
+            With ``pad`` every curve gets the parts it needs and no more (at most
+            ``max_size``), and a curve that needs fewer than the batch's widest ends in
+            zero-width intervals at its last knot: free slots that a refinement fills
+            before it widens the batch (spare parts would cost the same and be measured
+            the same, but never be given back to the curve that needs them).
     """
     # Zero-width intervals (the padding pieces of curves with fewer pieces than others in
     # the batch) get no parts: their knot survives as the next interval's start, and knots
@@ -52,6 +57,11 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
     if total is None:
         need = parts_needed(err, budget, order) * real
         needed = need.sum(-1, keepdim=True)
+        if pad:
+            scale = (max_size / needed.clamp_min(1.0)).clamp_max(1.0)
+            parts = ((need * scale).floor().clamp_min(1.0) * real).long()
+            ends = torch.cumsum(parts, -1)
+            return _split(knots, parts, ends, int(ends[..., -1].max().item()))
         K = float(min(needed.max().item(), max_size))
         share = need * (K / needed)
         parts = share.floor().clamp_min(1.0) * real
@@ -83,11 +93,13 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
 
 def _split(knots: Tensor, parts: Tensor, ends: Tensor, K: int) -> Tensor:
     """Knots ``(*batch, K + 1)`` splitting interval ``i`` into ``parts_i`` equal parts
-    (``ends``: the inclusive running sums of ``parts``, the last ``K``)."""
+    (``ends``: the inclusive running sums of ``parts``, the last ``K``, or less in a row that
+    then ends in copies of its last knot)."""
     j = torch.arange(K, device=knots.device).expand(*parts.shape[:-1], K)
-    i = torch.searchsorted(ends, j.contiguous(), right=True)
+    i = torch.searchsorted(ends, j.contiguous(), right=True).clamp_max(parts.shape[-1] - 1)
     first = torch.gather(ends - parts, -1, i)
     lo = torch.gather(knots[..., :-1], -1, i)
     hi = torch.gather(knots[..., 1:], -1, i)
     frac = (j - first).to(knots.dtype) / torch.gather(parts, -1, i).to(knots.dtype)
-    return torch.cat([lo + (hi - lo) * frac, knots[..., -1:]], -1)
+    inner = torch.where(j < ends[..., -1:], lo + (hi - lo) * frac, knots[..., -1:])
+    return torch.cat([inner, knots[..., -1:]], -1)

@@ -62,6 +62,11 @@ _QUADRATURE_NODES = 4
 # `size` intervals from the errors measured.
 _COARSE_PARTS = 4
 _MAX_ROUNDS = 30
+# A refinement round splits an interval geometrically towards its slow end when the speed
+# there is under this fraction of the speed at its other end, into this many parts (widths
+# 2^-k: that many halvings at once); any other interval into 2 to this many equal parts.
+_SLOW_END = 0.1
+_GRADED_PARTS = 8
 
 
 def default_table_tol(dtype: torch.dtype, interpolation: str = "hermite") -> float:
@@ -487,9 +492,11 @@ class ArcLengthTable(nn.Module):
         if self.interpolation == "gauss":
             n = gauss_series.nodes_for(self.curve.dtype)
             x, _ = gauss_legendre(n, lo.dtype, lo.device)
-            h, err = gauss_series.lengths_and_errors(
-                speed_at_intervals(self.curve, lo, hi, x), hi - lo)
-            return h, err, h, h               # (no end speeds: a build samples again)
+            v = speed_at_intervals(self.curve, lo, hi, x)
+            h, err = gauss_series.lengths_and_errors(v, hi - lo)
+            # (The speeds at the nodes nearest the ends stand for the end speeds: a
+            # refinement compares them, a build samples again.)
+            return h, err, v[..., 0], v[..., -1]
         return self._sampled(lo, hi, lambda a, b, v: (*self._errors(a, b, v, exact),
                                                       v[..., 0], v[..., -1]))
 
@@ -709,10 +716,13 @@ class ArcLengthTable(nn.Module):
         """Place knots until every interval's estimated spacing error is ``<= tol·L``.
 
         The first measurement predicts, per interval, how many equal parts bring its error
-        under the budget (the Hermite error falls as ``h^4``, the linear one as ``h^2``); the
-        knots are then laid out in one go, and any interval the prediction missed (near a cusp
-        the Hermite error falls only as ``h^2``) is bisected in further rounds, which measure
-        only the new intervals (each interval's error depends on its own samples alone).
+        under the budget (the error falls as ``h^order``); the knots are laid out in one go,
+        each curve with the parts it needs and the batch's narrower curves padded with free
+        (zero-width) slots. Intervals the prediction missed are split again in further
+        rounds (`_split_missed`), which measure only the new intervals (each interval's
+        error depends on its own samples alone) and put them in the curve's free slots
+        first: the batch widens by the most any one curve still needs, not by the sum of
+        every curve's needs.
 
         Returns the knots, and the lengths and both end speeds of their intervals (for the
         build), each ``(*batch, K)``.
@@ -720,45 +730,102 @@ class ArcLengthTable(nn.Module):
         order = self._order()
         lo, hi = knots[..., :-1], knots[..., 1:]
         h, err, v0, v1 = self._measure(lo, hi)
-        resized = False
+        budget = _budget(h, tol, self.resolution.unsqueeze(-1), self.interpolation == "gauss")
+        if bool((err > budget).any()):
+            knots = subdivide(knots, err, budget, max_size, order=order, pad=True)
+            lo, hi = knots[..., :-1], knots[..., 1:]
+            h, err, v0, v1 = self._measure(lo, hi)
+        state = [lo, hi, h, err, v0, v1]
+        # What a free slot holds: the zero-width interval at t = 1, measured.
+        one = torch.ones_like(lo[..., :1])
+        fill = [one, one, *self._measure(one, one)]
         for _ in range(_MAX_ROUNDS):
-            budget = _budget(h, tol, self.resolution.unsqueeze(-1),
+            budget = _budget(state[2], tol, self.resolution.unsqueeze(-1),
                              self.interpolation == "gauss")
-            k = int((err > budget).sum(-1).max().item())
-            count = lo.shape[-1]
-            if k == 0:
+            done = self._split_missed(state, fill, budget, order, max_size, tol)
+            if done:
                 break
-            if count >= max_size:
-                worst = (err / budget.clamp_min(torch.finfo(err.dtype).tiny)).max().item()
-                warnings.warn(f"ArcLengthTable stopped at max_size={max_size} intervals with a "
-                              f"spacing error {worst:.1f}x the tolerance {tol:.1e}; raise "
-                              f"max_size or loosen tol", RuntimeWarning, stacklevel=3)
-                break
-            if not resized:                     # the intervals are still sorted here
-                knots = subdivide(torch.cat([lo, hi[..., -1:]], -1), err, budget, max_size,
-                                  order=order)
-                lo, hi = knots[..., :-1], knots[..., 1:]
-                h, err, v0, v1 = self._measure(lo, hi)
-                resized = True
-                continue
-            # Bisect the k worst intervals of every curve: the first halves take their places,
-            # the second halves go at the end (the intervals are sorted once, when done).
-            k = min(k, count, max_size - count)
-            _, pick = torch.topk(err, k, dim=-1)
-            a, b = torch.gather(lo, -1, pick), torch.gather(hi, -1, pick)
-            mid = 0.5 * (a + b)
-            new_lo, new_hi = torch.cat([a, mid], -1), torch.cat([mid, b], -1)
-            new = self._measure(new_lo, new_hi)
-            lo = torch.cat([lo, new_lo[..., k:]], -1)
-            hi, h, err, v0, v1 = (
-                torch.cat([old.scatter(-1, pick, part[..., :k]), part[..., k:]], -1)
-                for old, part in zip((hi, h, err, v0, v1), (new_hi, *new), strict=True))
+        lo, hi, h, _, v0, v1 = state
         # Sort by (lo, hi): a zero-width interval [a, a] comes before [a, b].
         order_ = torch.argsort(hi, dim=-1, stable=True)
         order_ = torch.gather(order_, -1, torch.argsort(torch.gather(lo, -1, order_), dim=-1,
                                                         stable=True))
         lo, hi, h, v0, v1 = (torch.gather(x, -1, order_) for x in (lo, hi, h, v0, v1))
         return torch.cat([lo, hi[..., -1:]], -1), h, v0, v1
+
+    def _split_missed(self, state: list[Tensor], fill: list[Tensor], budget: Tensor,
+                      order: int, max_size: int, tol: float) -> bool:
+        """One refinement round on ``state = [lo, hi, h, err, v0, v1]`` (each ``(*batch,
+        W)``, intervals in any order; updated in place): every interval over its ``budget``
+        is split, and the parts measured. Returns whether the table is done (nothing over
+        budget, or ``max_size`` reached, with a warning).
+
+        An interval whose speed at one end is under ``SLOW_FRACTION`` of the other's sits next
+        to a slow point (a near-cusp: the speed's complex zeros close to that end), where
+        equal parts converge only as one halving per round: it is split geometrically
+        towards the slow end, into ``_GRADED_PARTS`` parts of widths ``2^-k``, as many
+        halvings in one round. Any other is split into the equal parts its error predicts
+        (2 to 8). A part goes into a free slot of its curve (a zero-width interval) where
+        there is one, else into a new column; the curves that need fewer columns than the
+        batch's widest get free slots."""
+        lo, hi, h, err, v0, v1 = state
+        bad = err > budget
+        slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
+        equal = parts_needed(err, budget, order).clamp(2, _GRADED_PARTS)
+        parts = torch.where(bad, torch.where(slow, _GRADED_PARTS, equal),
+                            torch.zeros_like(equal)).long()
+        ends = torch.cumsum(parts, -1)
+        free = (hi <= lo) & ~bad
+        # New intervals beyond each split's first part, against the free slots.
+        extra = ends[..., -1] - bad.sum(-1)
+        width = lo.shape[-1]
+        produced, grow = (int(x) for x in torch.stack(
+            [ends[..., -1].max(), (extra - free.sum(-1)).clamp_min(0).max()]).tolist())
+        if produced == 0:
+            return True
+        if width + grow > max_size:
+            worst = (err / budget.clamp_min(torch.finfo(err.dtype).tiny)).max().item()
+            warnings.warn(f"ArcLengthTable stopped at max_size={max_size} intervals with a "
+                          f"spacing error {worst:.1f}x the tolerance {tol:.1e}; raise "
+                          f"max_size or loosen tol", RuntimeWarning, stacklevel=4)
+            return True
+        # The parts: j-th of its row, from interval i, its q-th of n.
+        j = torch.arange(produced, device=lo.device).expand(*lo.shape[:-1], produced)
+        valid = j < ends[..., -1:]
+        i = torch.searchsorted(ends, j.contiguous(), right=True).clamp_max(width - 1)
+        n = torch.gather(parts, -1, i).clamp_min(1)
+        q = j - torch.gather(ends, -1, i) + n
+        a, b = torch.gather(lo, -1, i), torch.gather(hi, -1, i)
+        graded = torch.gather(slow, -1, i)
+        toward_lo = torch.gather(v0 <= v1, -1, i)
+
+        def fraction(k):
+            """Fraction of the way from ``a`` to ``b`` of the ``k``-th cut."""
+            kd = k.to(a.dtype)
+            geometric = torch.where(k > 0, torch.exp2(kd - n.to(a.dtype)), torch.zeros_like(kd))
+            mirrored = torch.where(k < n, 1 - torch.exp2(-kd), torch.ones_like(kd))
+            uniform = kd / n.to(a.dtype)
+            return torch.where(graded, torch.where(toward_lo, geometric, mirrored), uniform)
+
+        new_lo = torch.where(q > 0, a + (b - a) * fraction(q), a)
+        new_hi = torch.where(q + 1 < n, a + (b - a) * fraction(q + 1), b)
+        one = torch.ones_like(new_lo)
+        new_lo, new_hi = torch.where(valid, new_lo, one), torch.where(valid, new_hi, one)
+        measured = [new_lo, new_hi, *self._measure(new_lo, new_hi)]
+        # Destinations: a first part replaces its interval; the e-th other part of a row
+        # takes the row's e-th free slot, then the columns added after the last.
+        later = valid & (q > 0)
+        e = torch.cumsum(later.long(), -1) - 1
+        slots = torch.argsort((~free).to(torch.int8), dim=-1, stable=True)
+        count = free.sum(-1, keepdim=True)
+        slot = torch.gather(slots, -1, e.clamp(0, width - 1))
+        dest = torch.where(e < count, slot, width + e - count)
+        dest = torch.where(later, dest, i)
+        dest = torch.where(valid, dest, torch.full_like(dest, width + grow))
+        for k, (old, new, pad) in enumerate(zip(state, measured, fill, strict=True)):
+            wide = torch.cat([old, pad.expand(*old.shape[:-1], grow + 1)], -1)
+            state[k] = wide.scatter(-1, dest, new)[..., :-1]
+        return False
 
     def _layout(self, edges: Tensor, size: int) -> Tensor:
         """Knots of a fixed-size table: ``size`` intervals per curve (at least one per piece),
