@@ -204,7 +204,7 @@ def test_slow_point_search_ignores_rounding_of_earlier_splits(dtype):
     curve = torcharc.BezierSpline(_random_splines(256, dtype), degree=3)
     breaks = curve_breakpoints(curve)
     with torch.no_grad():
-        split = _slow_points(curve, breaks)
+        split = _slow_points(curve, breaks[..., :-1], breaks[..., 1:])
         assert split is not None
         moved = split > breaks[..., :-1]                                 # real splits only
         counts = set()
@@ -214,7 +214,8 @@ def test_slow_point_search_ignores_rounding_of_earlier_splits(dtype):
             for _ in range(abs(ulps)):
                 nudged = torch.where(moved, torch.nextafter(nudged, toward), nudged)
             edges = torch.sort(torch.cat([breaks, nudged], -1), -1).values
-            count, gap = _narrowest_new_split(_slow_points(curve, edges), edges)
+            found = _slow_points(curve, edges[..., :-1], edges[..., 1:])
+            count, gap = _narrowest_new_split(found, edges)
             assert gap > _SLIVER, f"{ulps:+d} ulps: a split {gap:.1e} from an edge"
             counts.add(count)
     assert len(counts) == 1, f"split counts {sorted(counts)} depend on the rounding"

@@ -109,26 +109,43 @@ def columns(v: Tensor) -> Tensor:
     through both ends with its slopes ``1/F'`` and curvatures ``-F''/F'^3`` there. Where an
     end is slow (``F' < 1/3``, its slope Fritsch–Carlson-limited to 3) or a curvature is
     large, the start is the monotone cubic through the ends and slopes instead. An interval
-    of zero length gets ``F = y``."""
+    of zero length gets ``F = y``.
+
+    Every quantity is linear in the samples before the division by ``Q(1)``: one product
+    with a ``(3n + 6, n)`` map (`_column_map`), laid out column by column as the lookups
+    gather them (no transposing copy afterwards)."""
     n = v.shape[-1]
-    A, M, P = maps(n, v.dtype, v.device)
-    b = torch.matmul(v, M)
-    a = torch.matmul(v, A)
-    m = torch.matmul(v, P)
-    q1 = b.sum(-1, keepdim=True)                                 # Q(1) = Σ_k b_k T_k(1)
+    lead = v.shape[:-1]
+    flat = v.reshape(-1, n)
+    out = torch.matmul(_column_map(n, v.dtype, v.device, torch.is_grad_enabled()), flat.T)
+    q1 = out[-1:]                                                # Q(1) = Σ_j w_j v_j
     live = q1 > 0
     inv = torch.where(live, 1 / torch.where(live, q1, torch.ones_like(q1)), torch.zeros_like(q1))
-    # (m_j/2^j: Horner in w = 2z, the Clenshaw recurrence's factor.)
-    half = 0.5 ** torch.arange(n, dtype=v.dtype, device=v.device)
-    b, a, m = b * inv, a * inv, m * (inv * half)
+    scaled = out[:-1] * inv
     # F = y where the interval has no length: (1 + z)/2, F' = 1.
-    line = torch.zeros_like(b)
-    line[..., :2] = 0.5
+    b, m, ends = scaled[: n + 1], scaled[n + 1: 2 * n + 1], scaled[2 * n + 1:]
+    line = torch.zeros_like(b[:, :1])
+    line[:2] = 0.5
     b = torch.where(live, b, line)
-    flat = torch.zeros_like(m)
-    flat[..., 0] = 1.0
-    m = torch.where(live, m, flat)
-    return torch.cat([b, m, _start(a, live)], -1).movedim(-1, 0).contiguous()
+    flat_slope = torch.zeros_like(m[:, :1])
+    flat_slope[0] = 1.0
+    m = torch.where(live, m, flat_slope)
+    cols = torch.cat([b, m, _start(ends, live)], 0)
+    return cols.view(cols.shape[0], *lead)
+
+
+@functools.lru_cache(maxsize=16)
+def _column_map(n: int, dtype: torch.dtype, device: torch.device, grad: bool) -> Tensor:
+    """``(3n + 6, n)``: from ``n`` speed samples to ``Q``'s Chebyshev coefficients
+    (``n + 1``), ``p``'s power-form coefficients in ``w = 2z`` (``n``: ``m_j/2^j``), the
+    four end values ``p(0), p(1), dp/dy(0), dp/dy(1)`` of `_start`, and ``Q(1)`` (last)."""
+    A, M, P = _maps_f64(n)
+    k = np.arange(n)
+    sign = 1.0 - 2.0 * (k % 2)                       # T_k(-1) = (-1)^k
+    # F'' = 2 dF'/dz, with T_k'(1) = k² and T_k'(-1) = (-1)^(k+1) k².
+    ends = A @ np.stack([sign, np.ones(n), -2 * sign * k * k, 2.0 * k * k], -1)
+    rows = np.concatenate([M.T, (P * 0.5 ** k).T, ends.T, M.sum(-1)[None]], 0)
+    return torch.tensor(rows, dtype=dtype, device=device)
 
 
 #: Largest curvature ``|y''|`` of the inverse at an end that the quintic start takes (beyond
@@ -136,18 +153,12 @@ def columns(v: Tensor) -> Tensor:
 _MAX_CURVATURE = 32.0
 
 
-def _start(a: Tensor, live: Tensor) -> Tensor:
-    """Power-form coefficients ``(*batch, I, 5)`` of the start ``y(x) = Σ_{j=1}^5 c_j x^j``
-    from ``F'``'s Chebyshev coefficients ``a`` ``(*batch, I, n)``."""
-    n = a.shape[-1]
-    k = torch.arange(n, dtype=a.dtype, device=a.device)
-    sign = 1 - 2 * (torch.arange(n, device=a.device) % 2).to(a.dtype)   # T_k(-1) = (-1)^k
-    one = torch.ones_like(live, dtype=a.dtype)
-    d0 = torch.where(live, torch.matmul(a, sign).unsqueeze(-1), one)
-    d1 = torch.where(live, a.sum(-1, keepdim=True), one)
-    # F'' = 2 dF'/dz, with T_k'(1) = k² and T_k'(-1) = (-1)^(k+1) k².
-    e0 = torch.where(live, -2 * torch.matmul(a, sign * k * k).unsqueeze(-1), 0 * one)
-    e1 = torch.where(live, 2 * torch.matmul(a, k * k).unsqueeze(-1), 0 * one)
+def _start(ends: Tensor, live: Tensor) -> Tensor:
+    """Power-form coefficients ``(5, *rest)`` of the start ``y(x) = Σ_{j=1}^5 c_j x^j``
+    from ``F'`` and ``F''`` at both ends, ``ends`` ``(4, *rest)`` (see `_column_map`)."""
+    one = torch.ones_like(ends[:1])
+    d0, d1 = (torch.where(live, e, one) for e in ends[:2].split(1))
+    e0, e1 = (torch.where(live, e, 0 * one) for e in ends[2:].split(1))
     fast = (d0 > 1 / 3) & (d1 > 1 / 3)
     r0, r1 = (torch.where(d > 1 / 3, 1 / torch.where(d > 1 / 3, d, one), 3 * one)
               for d in (d0, d1))
@@ -160,7 +171,7 @@ def _start(a: Tensor, live: Tensor) -> Tensor:
     # y = r0 x + c0/2 x² + p3 x³ + p4 x⁴ + p5 x⁵ with y(1) = 1, y'(1) = r1, y''(1) = c1.
     A, B, C = 1 - r0 - c0 / 2, r1 - r0 - c0, c1 - c0
     return torch.cat([r0, c0 / 2, 10 * A - 4 * B + C / 2, -15 * A + 7 * B - C,
-                      6 * A - 3 * B + C / 2], -1)
+                      6 * A - 3 * B + C / 2], 0)
 
 
 def series(v: Tensor) -> Tensor:

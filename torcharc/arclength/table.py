@@ -565,15 +565,16 @@ class ArcLengthTable(nn.Module):
 
     def _build(self, knots: Tensor, measured: tuple[Tensor, ...] | None = None,
                quadrature: Intervals | None = None) -> None:
-        """Buffers from the knots; ``measured`` = ``(knots, lengths, v_start, v_end)`` of a
-        refinement done without gradients (measured again when gradients are on); the
-        ``quadrature``, if any, gives ``s_k``."""
+        """Buffers from the knots; ``measured`` = ``(knots, lengths, v_start, v_end,
+        samples)`` of a refinement (a Hermite or linear one measured without gradients, and
+        measured again when gradients are on; a ``"gauss"`` one with its speed samples,
+        taken with gradients when they are on); the ``quadrature``, if any, gives ``s_k``."""
         t = knots.detach()
         if self.interpolation == "gauss":
-            return self._build_gauss(t, quadrature)
+            return self._build_gauss(t, quadrature, None if measured is None else measured[4])
         integrated = self.mode == "integrated"
         if measured is not None and not torch.is_grad_enabled():
-            _, lengths, *ends = measured
+            _, lengths, *ends, _ = measured
         elif integrated:
             lengths, *ends = self._lengths_and_speeds(t[..., :-1], t[..., 1:])
         else:
@@ -615,7 +616,8 @@ class ArcLengthTable(nn.Module):
         # and after an s(t) lookup must load into the same fresh table).
         self.register_buffer("s_columns", None, persistent=False)
 
-    def _build_gauss(self, t: Tensor, quadrature: Intervals | None) -> None:
+    def _build_gauss(self, t: Tensor, quadrature: Intervals | None,
+                     v: Tensor | None = None) -> None:
         """Buffers of a ``"gauss"`` table from its knots ``(*batch, K + 1)``: the speed
         samples at every interval's Gauss–Legendre nodes (differentiable: gradients reach
         the curve through them, ``s_k`` and ``L``), the lengths, and the packed series
@@ -623,7 +625,8 @@ class ArcLengthTable(nn.Module):
         lo, hi = t[..., :-1], t[..., 1:]
         n = gauss_series.nodes_for(self.curve.dtype)
         x, w = gauss_legendre(n, lo.dtype, lo.device)
-        v = speed_at_intervals(self.curve, lo, hi, x)                   # (*batch, K, n)
+        if v is None:
+            v = speed_at_intervals(self.curve, lo, hi, x)               # (*batch, K, n)
         dt = hi - lo
         lengths = torch.matmul(v, w) * dt
         s, lengths = _knot_distances(self.curve, t, lengths, quadrature)
@@ -710,9 +713,8 @@ class ArcLengthTable(nn.Module):
         change = torch.where(live, t2 - t, torch.zeros_like(t))
         return t + (change - change.detach())
 
-    @torch.no_grad()
     def _refine(self, knots: Tensor, tol: float,
-                max_size: int) -> tuple[Tensor, tuple[Tensor, Tensor]]:
+                max_size: int) -> tuple[Tensor, ...]:
         """Place knots until every interval's estimated spacing error is ``<= tol·L``.
 
         The first measurement predicts, per interval, how many equal parts bring its error
@@ -724,37 +726,60 @@ class ArcLengthTable(nn.Module):
         first: the batch widens by the most any one curve still needs, not by the sum of
         every curve's needs.
 
+        A ``"gauss"`` table keeps the speed samples of its intervals (taken in the caller's
+        autograd mode: the build uses them, instead of sampling the final knots again).
+
         Returns the knots, and the lengths and both end speeds of their intervals (for the
-        build), each ``(*batch, K)``.
+        build), each ``(*batch, K)``, and for a ``"gauss"`` table the samples
+        ``(*batch, K, n)`` (else ``None``).
         """
         order = self._order()
+        keep = self.interpolation == "gauss"
+        measure = self._measure_kept if keep else torch.no_grad()(self._measure)
         lo, hi = knots[..., :-1], knots[..., 1:]
-        h, err, v0, v1 = self._measure(lo, hi)
-        budget = _budget(h, tol, self.resolution.unsqueeze(-1), self.interpolation == "gauss")
-        if bool((err > budget).any()):
-            knots = subdivide(knots, err, budget, max_size, order=order, pad=True)
+        state = [lo, hi, *measure(lo, hi)]
+        with torch.no_grad():
+            budget = _budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
+            again = bool((state[3] > budget).any())
+            if again:
+                knots = subdivide(knots, state[3], budget, max_size, order=order, pad=True)
+        if again:
             lo, hi = knots[..., :-1], knots[..., 1:]
-            h, err, v0, v1 = self._measure(lo, hi)
-        state = [lo, hi, h, err, v0, v1]
+            state = [lo, hi, *measure(lo, hi)]
         # What a free slot holds: the zero-width interval at t = 1, measured.
         one = torch.ones_like(lo[..., :1])
-        fill = [one, one, *self._measure(one, one)]
+        fill = [one, one, *measure(one, one)]
         for _ in range(_MAX_ROUNDS):
-            budget = _budget(state[2], tol, self.resolution.unsqueeze(-1),
-                             self.interpolation == "gauss")
-            done = self._split_missed(state, fill, budget, order, max_size, tol)
-            if done:
+            with torch.no_grad():
+                budget = _budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
+            if self._split_missed(state, fill, budget, order, max_size, tol, measure):
                 break
-        lo, hi, h, _, v0, v1 = state
-        # Sort by (lo, hi): a zero-width interval [a, a] comes before [a, b].
-        order_ = torch.argsort(hi, dim=-1, stable=True)
-        order_ = torch.gather(order_, -1, torch.argsort(torch.gather(lo, -1, order_), dim=-1,
-                                                        stable=True))
-        lo, hi, h, v0, v1 = (torch.gather(x, -1, order_) for x in (lo, hi, h, v0, v1))
-        return torch.cat([lo, hi[..., -1:]], -1), h, v0, v1
+        with torch.no_grad():
+            lo, hi = state[:2]
+            # Sort by (lo, hi): a zero-width interval [a, a] comes before [a, b].
+            order_ = torch.argsort(hi, dim=-1, stable=True)
+            order_ = torch.gather(order_, -1, torch.argsort(torch.gather(lo, -1, order_),
+                                                            dim=-1, stable=True))
+            lo, hi, h, _, v0, v1 = (torch.gather(x, -1, order_) for x in state[:6])
+        samples = None
+        if keep:
+            v = state[6]
+            samples = torch.gather(v, -2, order_.unsqueeze(-1).expand_as(v))
+        return torch.cat([lo, hi[..., -1:]], -1), h, v0, v1, samples
+
+    def _measure_kept(self, lo: Tensor, hi: Tensor) -> tuple[Tensor, ...]:
+        """`_measure` of a ``"gauss"`` table, plus the speed samples ``(*batch, I, n)``
+        themselves, taken in the caller's autograd mode (the rest without gradients)."""
+        n = gauss_series.nodes_for(self.curve.dtype)
+        x, _ = gauss_legendre(n, lo.dtype, lo.device)
+        v = speed_at_intervals(self.curve, lo, hi, x)
+        with torch.no_grad():
+            vd = v.detach()
+            h, err = gauss_series.lengths_and_errors(vd, hi - lo)
+            return h, err, vd[..., 0], vd[..., -1], v
 
     def _split_missed(self, state: list[Tensor], fill: list[Tensor], budget: Tensor,
-                      order: int, max_size: int, tol: float) -> bool:
+                      order: int, max_size: int, tol: float, measure) -> bool:
         """One refinement round on ``state = [lo, hi, h, err, v0, v1]`` (each ``(*batch,
         W)``, intervals in any order; updated in place): every interval over its ``budget``
         is split, and the parts measured. Returns whether the table is done (nothing over
@@ -768,7 +793,26 @@ class ArcLengthTable(nn.Module):
         (2 to 8). A part goes into a free slot of its curve (a zero-width interval) where
         there is one, else into a new column; the curves that need fewer columns than the
         batch's widest get free slots."""
-        lo, hi, h, err, v0, v1 = state
+        with torch.no_grad():
+            parts = self._missed_parts(state, fill, budget, order, max_size, tol)
+        if parts is None:
+            return True
+        dest, new_lo, new_hi, grow = parts
+        measured = [new_lo, new_hi, *measure(new_lo, new_hi)]
+        for k, (old, new, pad) in enumerate(zip(state, measured, fill, strict=True)):
+            at = dest
+            if old.ndim > dest.ndim:                      # the samples, (*batch, W, n)
+                at = dest.unsqueeze(-1).expand(*dest.shape, old.shape[-1])
+            shape = (*old.shape[:dest.ndim - 1], grow + 1, *old.shape[dest.ndim:])
+            wide = torch.cat([old, pad.expand(shape)], dest.ndim - 1)
+            state[k] = wide.scatter(dest.ndim - 1, at, new).narrow(
+                dest.ndim - 1, 0, wide.shape[dest.ndim - 1] - 1)
+        return False
+
+    def _missed_parts(self, state, fill, budget, order, max_size, tol):
+        """The round's new intervals ``(new_lo, new_hi)`` ``(*batch, P)``, where each goes
+        (``dest``) and how many columns the batch grows by; ``None`` when done."""
+        lo, hi, h, err, v0, v1 = state[:6]
         bad = err > budget
         slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
         equal = parts_needed(err, budget, order).clamp(2, _GRADED_PARTS)
@@ -782,13 +826,13 @@ class ArcLengthTable(nn.Module):
         produced, grow = (int(x) for x in torch.stack(
             [ends[..., -1].max(), (extra - free.sum(-1)).clamp_min(0).max()]).tolist())
         if produced == 0:
-            return True
+            return None
         if width + grow > max_size:
             worst = (err / budget.clamp_min(torch.finfo(err.dtype).tiny)).max().item()
             warnings.warn(f"ArcLengthTable stopped at max_size={max_size} intervals with a "
                           f"spacing error {worst:.1f}x the tolerance {tol:.1e}; raise "
-                          f"max_size or loosen tol", RuntimeWarning, stacklevel=4)
-            return True
+                          f"max_size or loosen tol", RuntimeWarning, stacklevel=5)
+            return None
         # The parts: j-th of its row, from interval i, its q-th of n.
         j = torch.arange(produced, device=lo.device).expand(*lo.shape[:-1], produced)
         valid = j < ends[..., -1:]
@@ -811,7 +855,6 @@ class ArcLengthTable(nn.Module):
         new_hi = torch.where(q + 1 < n, a + (b - a) * fraction(q + 1), b)
         one = torch.ones_like(new_lo)
         new_lo, new_hi = torch.where(valid, new_lo, one), torch.where(valid, new_hi, one)
-        measured = [new_lo, new_hi, *self._measure(new_lo, new_hi)]
         # Destinations: a first part replaces its interval; the e-th other part of a row
         # takes the row's e-th free slot, then the columns added after the last.
         later = valid & (q > 0)
@@ -822,10 +865,7 @@ class ArcLengthTable(nn.Module):
         dest = torch.where(e < count, slot, width + e - count)
         dest = torch.where(later, dest, i)
         dest = torch.where(valid, dest, torch.full_like(dest, width + grow))
-        for k, (old, new, pad) in enumerate(zip(state, measured, fill, strict=True)):
-            wide = torch.cat([old, pad.expand(*old.shape[:-1], grow + 1)], -1)
-            state[k] = wide.scatter(-1, dest, new)[..., :-1]
-        return False
+        return dest, new_lo, new_hi, grow
 
     def _layout(self, edges: Tensor, size: int) -> Tensor:
         """Knots of a fixed-size table: ``size`` intervals per curve (at least one per piece),
