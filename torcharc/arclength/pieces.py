@@ -89,12 +89,17 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
     grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
     grid = torch.cat([grid[..., :-1], inside(lo, hi).unsqueeze(-1)], -1)
     lead = grid.shape[:-2]
-    # The speeds at the grid, each piece's last from inside it (as `grid` holds it).
-    speed = speed_at_intervals(curve, lo, hi, frac)
+    poly = _Polynomials.of(curve, lo, hi)
+    # The speeds at the grid, each piece's last from inside it (as `grid` holds it), and
     # (1/2) d|P'|^2/dt = P'·P'' at both ends of every piece.
-    ends = torch.stack([grid[..., 0], grid[..., -1]], -1)
-    _, d1, d2 = curve.derivatives(ends.reshape(*lead, -1), 2)
-    rise = (d1 * d2).sum(-1).reshape(ends.shape)
+    if poly is None:
+        speed = speed_at_intervals(curve, lo, hi, frac)
+        ends = torch.stack([grid[..., 0], grid[..., -1]], -1)
+        _, d1, d2 = curve.derivatives(ends.reshape(*lead, -1), 2)
+        rise = (d1 * d2).sum(-1).reshape(ends.shape)
+    else:
+        speed = poly.speed_at(frac)
+        rise = poly.rise_at_ends()
     vmax = speed.amax(-1)
     # Candidates: interior samples below both neighbours, and an end from which the speed
     # falls into the piece and rises again before the next sample (a minimum between them;
@@ -127,13 +132,18 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
     # long spline few pieces have a slow point, and the search was most of a table's build.
     full_x, count = x, int((~idle).sum(-1).max())
     pick = None
+    piece = _all_pieces(lo, lead)
     if count < idle.shape[-1] // 2:
         pick = torch.argsort(idle.to(torch.int8), dim=-1, stable=True)[..., :max(count, 1)]
-        a, b, x, idle = (torch.gather(y, -1, pick) for y in (a, b, x, idle))
+        a, b, x, idle, piece = (torch.gather(y, -1, pick) for y in (a, b, x, idle, piece))
+    searched = None if poly is None else poly.at_pieces(piece)
     for _ in range(_NEWTON_STEPS):
-        _, d1, d2, d3 = curve.derivatives(x, 3)
-        g = (d1 * d2).sum(-1)                                           # (1/2) d|P'|^2/dt
-        dg = (d2 * d2).sum(-1) + (d1 * d3).sum(-1)
+        if searched is None:
+            _, d1, d2, d3 = curve.derivatives(x, 3)
+            g = (d1 * d2).sum(-1)                                       # (1/2) d|P'|^2/dt
+            dg = (d2 * d2).sum(-1) + (d1 * d3).sum(-1)
+        else:
+            g, dg = searched.rise_and_slope(x)
         a = torch.where(g < 0, x, a)
         b = torch.where(g > 0, x, b)
         step = torch.where(dg > 0, g / torch.where(dg > 0, dg, torch.ones_like(dg)),
@@ -149,7 +159,10 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
         x = full_x.scatter(-1, pick, x)
     # A cusp between two samples shows only after the search (the samples next to it can be
     # 6 % of the fastest): judge the minima found. One at the piece's end is no kink.
-    v_x = safe_norm(curve.velocity(x)).reshape(shape)
+    if poly is None:
+        v_x = safe_norm(curve.velocity(x)).reshape(shape)
+    else:
+        v_x = poly.at_pieces(_all_pieces(lo, lead)).speed_of(x).reshape(shape)
     x = x.reshape(shape)
     lo3, hi3 = lo.unsqueeze(-1), hi.unsqueeze(-1)
     # Minima this close to a piece's end are that end (also the split of an earlier round,
@@ -163,3 +176,73 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
     pick = torch.where(slow, v_x, torch.full_like(v_x, torch.inf)).argmin(-1, keepdim=True)
     found = slow.any(-1)
     return torch.where(found, torch.gather(x, -1, pick).squeeze(-1), lo)
+
+
+def _all_pieces(lo: Tensor, lead) -> Tensor:
+    """Each candidate's piece, three candidates per piece, ``(*batch, 3P)``."""
+    return torch.arange(lo.shape[-1], device=lo.device).repeat_interleave(3).expand(*lead, -1)
+
+
+class _Polynomials:
+    """The velocity of every piece as a polynomial in the piece's own parameter ``y``
+    (``t = lo + w·y``): the slow-point search's samples, end slopes and Newton steps from
+    Horner evaluations of small tensors instead of evaluations of the curve."""
+
+    def __init__(self, q: Tensor, lo: Tensor, w: Tensor) -> None:
+        self.q, self.lo, self.w = q, lo, w            # (D, *batch, C, r), (*batch, C) twice
+
+    @classmethod
+    def of(cls, curve, lo: Tensor, hi: Tensor) -> _Polynomials | None:
+        q = curve._velocity_polynomial(lo, hi)
+        return None if q is None else cls(q, lo, hi - lo)
+
+    def at_pieces(self, piece: Tensor) -> _Polynomials:
+        """The polynomials of the pieces ``piece`` ``(*batch, C)`` (an index per candidate)."""
+        D, r = self.q.shape[0], self.q.shape[-1]
+        index = piece.unsqueeze(-1).expand(D, *piece.shape, r)
+        return _Polynomials(torch.gather(self.q, -2, index), torch.gather(self.lo, -1, piece),
+                            torch.gather(self.w, -1, piece))
+
+    def speed_at(self, y: Tensor) -> Tensor:
+        """Speed at the shared local parameters ``y`` ``(n,)``: ``(*batch, C, n)``."""
+        powers = torch.stack([y ** k for k in range(self.q.shape[-1])])
+        return safe_norm(torch.matmul(self.q, powers), dim=0)
+
+    def rise_at_ends(self) -> Tensor:
+        """``v·dv/dy`` (``v`` the velocity) at ``y = 0`` and ``y = 1``, ``(*batch, C, 2)``:
+        the sign of the speed's slope there."""
+        k = torch.arange(self.q.shape[-1], dtype=self.q.dtype, device=self.q.device)
+        if self.q.shape[-1] > 1:
+            start = (self.q[..., 0] * self.q[..., 1]).sum(0)
+        else:
+            start = torch.zeros_like(self.lo)
+        end = (self.q.sum(-1) * (self.q * k).sum(-1)).sum(0)
+        return torch.stack([start, end], -1)
+
+    def _local(self, x: Tensor) -> Tensor:
+        live = self.w > 0
+        return torch.where(live, (x - self.lo) / torch.where(live, self.w, 1.0), 0.0)
+
+    def _values(self, y: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The velocity and its first two derivatives in ``y`` at per-candidate ``y``
+        ``(*batch, C)``, each ``(D, *batch, C)``, by one Horner pass."""
+        q = self.q.unbind(-1)
+        p, dp, ddp = q[-1], torch.zeros_like(q[-1]), torch.zeros_like(q[-1])
+        for c in reversed(q[:-1]):
+            ddp = torch.addcmul(2 * dp, ddp, y)
+            dp = torch.addcmul(p, dp, y)
+            p = torch.addcmul(c, p, y)
+        return p, dp, ddp
+
+    def rise_and_slope(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """``g = P'·P''`` and its derivative ``dg/dt`` at ``x`` (in ``t``), each
+        ``(*batch, C)``: the slow-point search's Newton step is ``g/dg``."""
+        p, dp, ddp = self._values(self._local(x))
+        inv = torch.where(self.w > 0, 1 / torch.where(self.w > 0, self.w, 1.0), 0.0)
+        g = (p * dp).sum(0) * inv
+        dg = ((dp * dp).sum(0) + (p * ddp).sum(0)) * inv * inv
+        return g, dg
+
+    def speed_of(self, x: Tensor) -> Tensor:
+        """Speed at ``x`` (in ``t``), ``(*batch, C)``."""
+        return safe_norm(self._values(self._local(x))[0], dim=0)

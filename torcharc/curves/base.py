@@ -162,6 +162,19 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         """
         return None
 
+    def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
+        """Power-form coefficients of the velocity ``dP/dt`` on intervals that each lie on
+        one piece, in the interval's own parameter ``y`` (``t = lo + (hi - lo)·y``), or
+        ``None`` (the default: not a polynomial there).
+
+        A hook for piecewise polynomials: the slow-point search then runs its Newton steps
+        on polynomials instead of evaluating the curve at every step.
+
+        Shapes: ``lo``, ``hi`` ``(*batch, I)`` with the curve's batch; returns
+        ``(D, *batch, I, r)`` (coordinates first, ``r`` coefficients, lowest first).
+        """
+        return None
+
     def _single(self, t, k: int, *, rounded: bool = True) -> Tensor:
         # rounded=False: a half-precision curve's result stays in float32 (for speed()).
         t, scalar = self._prepare_t(t)

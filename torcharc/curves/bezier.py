@@ -92,6 +92,11 @@ class Bezier(ControlPointCurve):
             return None
         return _interval_velocity(self.control_points.unsqueeze(-3), lo, hi, y)
 
+    def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
+        if guarded(self):
+            return None
+        return _velocity_polynomial(self.control_points.unsqueeze(-3), lo, hi)
+
 
 def _interval_velocity(segments: Tensor, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
     """Velocity at ``lo + (hi - lo)·y`` of intervals that each lie on one of the ``m``
@@ -99,10 +104,22 @@ def _interval_velocity(segments: Tensor, lo: Tensor, hi: Tensor, y: Tensor) -> T
     basis does not apply (velocity of degree above 3) or the shapes do not fit.
 
     The velocity on an interval is one polynomial of its segment: re-expanded in the
-    interval's own parameter ``y`` (a Taylor shift of the segment's power coefficients),
-    every interval's nodes are one matrix product with the shared powers of ``y``. A gather
-    and a Horner step per node (and a scatter per node backwards) cost several times more.
+    interval's own parameter ``y`` (`_velocity_polynomial`), every interval's nodes are one
+    matrix product with the shared powers of ``y``. A gather and a Horner step per node
+    (and a scatter per node backwards) cost several times more.
     """
+    q = _velocity_polynomial(segments, lo, hi)
+    if q is None:
+        return None
+    powers = torch.stack([y ** k for k in range(q.shape[-1])])    # (r, n)
+    return torch.matmul(q, powers)                                # (D, *batch, I, n)
+
+
+def _velocity_polynomial(segments: Tensor, lo: Tensor, hi: Tensor) -> Tensor | None:
+    """Power-form coefficients ``(D, *batch, I, r)`` of the velocity ``dP/dt`` on intervals
+    ``[lo, hi]`` ``(*batch, I)`` that each lie on one of the uniform ``segments``, in the
+    interval's own parameter ``y`` (``t = lo + (hi - lo)·y``): a Taylor shift of the
+    segment's power coefficients. ``None`` as in `_interval_velocity`."""
     m, degree = segments.shape[-3], segments.shape[-2] - 1
     batch = lo.shape[:-1]
     if (degree < 1 or degree - 1 > POWER_BASIS_MAX_DEGREE or lo.dtype != segments.dtype
@@ -133,8 +150,7 @@ def _interval_velocity(segments: Tensor, lo: Tensor, hi: Tensor, y: Tensor) -> T
         scale = scale * w
         q[k] = q[k] * scale
     q = torch.broadcast_tensors(*q, a.expand(segments.shape[-1], *a.shape))[:r]
-    powers = torch.stack([y ** k for k in range(r)])              # (r, n)
-    return torch.matmul(torch.stack(q, -1), powers)               # (D, *batch, I, n)
+    return torch.stack(q, -1)
 
 
 def _checked(value, *, min_points: int, what: str) -> Tensor:
@@ -198,6 +214,11 @@ class PiecewiseBezier(ControlPointCurve):
         if guarded(self):
             return None
         return _interval_velocity(self.segment_control_points(), lo, hi, y)
+
+    def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
+        if guarded(self):
+            return None
+        return _velocity_polynomial(self.segment_control_points(), lo, hi)
 
     @staticmethod
     def _segment_derivative(segments: Tensor, t: Tensor, k: int) -> Tensor:

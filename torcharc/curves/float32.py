@@ -101,6 +101,10 @@ class Float32View(Curve):
         out = self.run(lambda c, *args: c._interval_velocity(*args), lo, hi, y)
         return None if out is None else out.to(self.dtype)
 
+    def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
+        out = self.run(lambda c, *args: c._velocity_polynomial(*args), lo, hi)
+        return None if out is None else out.to(self.dtype)
+
     def extra_repr(self) -> str:
         return f"{type(self.base).__name__} in {self.base.dtype} computed in {self.dtype}"
 
