@@ -112,31 +112,33 @@ def columns(v: Tensor) -> Tensor:
     of zero length gets ``F = y``.
 
     Every quantity is linear in the samples before the division by ``Q(1)``: one product
-    with a ``(3n + 6, n)`` map (`_column_map`), laid out column by column as the lookups
-    gather them (no transposing copy afterwards)."""
+    with a ``(2n + 6, n)`` map (`_column_map`), laid out column by column as the lookups
+    gather them, whose last 5 rows (``F'``, ``F''`` at both ends and ``Q(1)``) the start's
+    coefficients then replace: no transposing copy, no concatenation."""
     n = v.shape[-1]
     lead = v.shape[:-1]
     flat = v.reshape(-1, n)
-    out = torch.matmul(_column_map(n, v.dtype, v.device, torch.is_grad_enabled()), flat.T)
-    q1 = out[-1:]                                                # Q(1) = Σ_j w_j v_j
+    cols = torch.matmul(_column_map(n, v.dtype, v.device, torch.is_grad_enabled()), flat.T)
+    q1 = cols[-1:].clone()                                       # Q(1) = Σ_j w_j v_j
     live = q1 > 0
     inv = torch.where(live, 1 / torch.where(live, q1, torch.ones_like(q1)), torch.zeros_like(q1))
-    scaled = out[:-1] * inv
+    scaled = cols[:-1].mul_(inv)
     # F = y where the interval has no length: (1 + z)/2, F' = 1.
-    b, m, ends = scaled[: n + 1], scaled[n + 1: 2 * n + 1], scaled[2 * n + 1:]
+    b, m = scaled[: n + 1], scaled[n + 1: 2 * n + 1]
     line = torch.zeros_like(b[:, :1])
     line[:2] = 0.5
-    b = torch.where(live, b, line)
+    torch.where(live, b, line, out=b)
     flat_slope = torch.zeros_like(m[:, :1])
     flat_slope[0] = 1.0
-    m = torch.where(live, m, flat_slope)
-    cols = torch.cat([b, m, _start(ends, live)], 0)
+    torch.where(live, m, flat_slope, out=m)
+    start = _start(scaled[2 * n + 1:], live)
+    cols[2 * n + 1:] = start
     return cols.view(cols.shape[0], *lead)
 
 
 @functools.lru_cache(maxsize=16)
 def _column_map(n: int, dtype: torch.dtype, device: torch.device, grad: bool) -> Tensor:
-    """``(3n + 6, n)``: from ``n`` speed samples to ``Q``'s Chebyshev coefficients
+    """``(2n + 6, n)``: from ``n`` speed samples to ``Q``'s Chebyshev coefficients
     (``n + 1``), ``p``'s power-form coefficients in ``w = 2z`` (``n``: ``m_j/2^j``), the
     four end values ``p(0), p(1), dp/dy(0), dp/dy(1)`` of `_start`, and ``Q(1)`` (last)."""
     A, M, P = _maps_f64(n)
