@@ -746,9 +746,9 @@ class ArcLengthTable(nn.Module):
         if again:
             lo, hi = knots[..., :-1], knots[..., 1:]
             state = [lo, hi, *measure(lo, hi)]
-        # What a free slot holds: the zero-width interval at t = 1, measured.
-        one = torch.ones_like(lo[..., :1])
-        fill = [one, one, *measure(one, one)]
+        # What a free slot holds: the zero-width interval at t = 1, measured (when a round
+        # first adds columns).
+        fill: list[Tensor] = []
         for _ in range(_MAX_ROUNDS):
             with torch.no_grad():
                 budget = _budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
@@ -794,26 +794,35 @@ class ArcLengthTable(nn.Module):
         there is one, else into a new column; the curves that need fewer columns than the
         batch's widest get free slots."""
         with torch.no_grad():
-            parts = self._missed_parts(state, fill, budget, order, max_size, tol)
+            parts = self._missed_parts(state, budget, order, max_size, tol)
         if parts is None:
             return True
         dest, new_lo, new_hi, grow = parts
         measured = [new_lo, new_hi, *measure(new_lo, new_hi)]
-        for k, (old, new, pad) in enumerate(zip(state, measured, fill, strict=True)):
+        if grow and not fill:
+            one = torch.ones_like(new_lo[..., :1])
+            fill.extend([one, one, *measure(one, one)])
+        axis = dest.ndim - 1
+        for k, (old, new) in enumerate(zip(state, measured, strict=True)):
             at = dest
             if old.ndim > dest.ndim:                      # the samples, (*batch, W, n)
                 at = dest.unsqueeze(-1).expand(*dest.shape, old.shape[-1])
-            shape = (*old.shape[:dest.ndim - 1], grow + 1, *old.shape[dest.ndim:])
-            wide = torch.cat([old, pad.expand(shape)], dest.ndim - 1)
-            state[k] = wide.scatter(dest.ndim - 1, at, new).narrow(
-                dest.ndim - 1, 0, wide.shape[dest.ndim - 1] - 1)
+            # The new columns hold free slots, then one that takes the parts not kept.
+            extra = [old.narrow(axis, 0, 1)]
+            if grow:
+                shape = (*old.shape[:axis], grow, *old.shape[axis + 1:])
+                extra.insert(0, fill[k].expand(shape))
+            wide = torch.cat([old, *extra], axis)
+            state[k] = wide.scatter(axis, at, new).narrow(axis, 0, wide.shape[axis] - 1)
         return False
 
-    def _missed_parts(self, state, fill, budget, order, max_size, tol):
+    def _missed_parts(self, state, budget, order, max_size, tol):
         """The round's new intervals ``(new_lo, new_hi)`` ``(*batch, P)``, where each goes
         (``dest``) and how many columns the batch grows by; ``None`` when done."""
         lo, hi, h, err, v0, v1 = state[:6]
         bad = err > budget
+        if not bool(bad.any()):
+            return None
         slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
         equal = parts_needed(err, budget, order).clamp(2, _GRADED_PARTS)
         parts = torch.where(bad, torch.where(slow, _GRADED_PARTS, equal),
