@@ -134,11 +134,16 @@ def long_spline(segments: int, points: int, threads: int) -> dict:
     g = torch.Generator().manual_seed(0)
     ctrl = torch.randn(3 * segments + 1, 2, generator=g, dtype=torch.float64).cumsum(0)
     curve = torcharc.BezierSpline(ctrl, degree=3)
+    # The first call is timed on its own (it also pays the process's first allocations of
+    # this size); the figure is the median of three calls after it.
+    runs = []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        start = time.process_time()
-        t = torcharc.sample_constant_speed(curve, points).t
-        seconds = time.process_time() - start
+        for _ in range(4):
+            start = time.process_time()
+            t = torcharc.sample_constant_speed(curve, points).t
+            runs.append(time.process_time() - start)
+    first, seconds = runs[0], sorted(runs[1:])[1]
     with torch.no_grad():
         grid = piece_grid(piece_edges(curve, split_slow=False), 16)
         lengths = interval_lengths(curve, grid[:-1], grid[1:], 16)
@@ -148,7 +153,8 @@ def long_spline(segments: int, points: int, threads: int) -> dict:
         L = before[-1]
         u = torch.linspace(0, 1, points, dtype=torch.float64)
         spacing = float(((s - u * L).abs() / L).max())
-    return {"seconds": seconds, "spacing": spacing, "warnings": len(caught)}
+    return {"seconds": seconds, "first": first, "spacing": spacing,
+            "warnings": len(caught) // len(runs)}
 
 
 def main(argv=None) -> int:
@@ -204,7 +210,8 @@ def main(argv=None) -> int:
         r = long_spline(segments, points, args.threads)
         ok = "✓" if r["seconds"] <= 2 and r["spacing"] <= 1e-10 and not r["warnings"] else "✗"
         print(f"long spline, {segments:,} cubic segments, {points:,} points, default table "
-              f"(float64, cpu time): {r['seconds']:.2f} s, spacing {r['spacing']:.1e}, "
+              f"(float64, cpu time, median of 3 calls after a first of {r['first']:.2f} s): "
+              f"{r['seconds']:.2f} s, spacing {r['spacing']:.1e}, "
               f"{r['warnings']} warning(s) (target ≤ 2 s at spacing ≤ 1e-10, no warning {ok})")
     for label, ms in single_curve_latency(args.dtype, args.threads).items():
         print(f"one curve, 1001 constant-speed points, {label} built each call: {ms:.3f} ms")

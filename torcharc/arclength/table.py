@@ -812,8 +812,9 @@ class ArcLengthTable(nn.Module):
             if grow:
                 shape = (*old.shape[:axis], grow, *old.shape[axis + 1:])
                 extra.insert(0, fill[k].expand(shape))
-            wide = torch.cat([old, *extra], axis)
-            state[k] = wide.scatter(axis, at, new).narrow(axis, 0, wide.shape[axis] - 1)
+            # (In place into the fresh concatenation: one copy of the state per round.)
+            wide = torch.cat([old, *extra], axis).scatter_(axis, at, new)
+            state[k] = wide.narrow(axis, 0, wide.shape[axis] - 1)
         return False
 
     def _missed_parts(self, state, budget, order, max_size, tol):
