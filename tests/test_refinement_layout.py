@@ -1,0 +1,90 @@
+"""The tolerance-driven table's layout follows each curve's needs (issue 16, target 4): a
+curve's intervals in a rectangular batch are the ones it gets alone, whatever the other
+curves need, and a near-cusp is refined geometrically towards its slow end in few rounds."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import reference
+import torch
+
+import torcharc
+from torcharc.arclength import table as table_module
+
+F64 = torch.float64
+NEAR_CUSP = [[0.0, 0.0, 0.0], [1.0, 1e-3, 0.0], [-1.0, 1e-3, 0.0], [0.0, 1e-6, 0.0]]
+
+
+def _real_knots(t: torch.Tensor) -> torch.Tensor:
+    """A row's knots without the repeats that zero-width intervals leave."""
+    return torch.unique_consecutive(t)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+def test_a_curve_gets_the_same_intervals_in_a_batch_as_alone(dtype):
+    """One near-cusp cubic among easy ones: every curve's knots are its knots alone (the
+    hard curve's rounds do not add intervals to the easy ones, and the easy ones' layout
+    is not stretched to the widest)."""
+    g = torch.Generator().manual_seed(0)
+    easy = torch.randn(15, 4, 3, generator=g, dtype=F64)
+    batch = torch.cat([easy, torch.tensor(NEAR_CUSP, dtype=F64)[None]]).to(dtype)
+    table = torcharc.ArcLengthTable(torcharc.Bezier(batch))
+    for b in range(batch.shape[0]):
+        alone = torcharc.ArcLengthTable(torcharc.Bezier(batch[b]))
+        assert torch.equal(_real_knots(table.t[b]), _real_knots(alone.t)), b
+    easy_counts = [_real_knots(table.t[b]).numel() for b in range(15)]
+    hard_count = _real_knots(table.t[15]).numel()
+    assert max(easy_counts) < hard_count
+    # The width is the hardest curve's, not a sum of every curve's rounds.
+    assert table.size <= hard_count + 8
+
+
+def test_the_near_cusp_is_refined_in_few_rounds(monkeypatch):
+    """Geometric splits towards the slow end: the near-cusp cubic, whose speed's complex
+    zeros lie ~1e-3 of its parameter from the real axis, meets the tolerance in at most
+    four rounds after the layout (halving one interval per round took about twenty)."""
+    rounds = []
+    original = table_module.ArcLengthTable._split_missed
+
+    def counting(self, *args, **kwargs):
+        done = original(self, *args, **kwargs)
+        rounds.append(done)
+        return done
+
+    monkeypatch.setattr(table_module.ArcLengthTable, "_split_missed", counting)
+    ctrl = torch.tensor(NEAR_CUSP, dtype=F64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        t = torcharc.sample_constant_speed(torcharc.Bezier(ctrl), 1001).t
+    assert len(rounds) <= 5 and rounds[-1] is True
+    ref = reference.bezier(ctrl.numpy())
+    u = np.linspace(0.0, 1.0, 1001)
+    assert float(np.abs(ref.s(t.numpy()) - u * ref.length).max() / ref.length) <= 1e-10
+
+
+def test_refinement_keeps_its_samples_for_the_build(monkeypatch):
+    """The build of a refined Gauss table samples no speeds of its own: the refinement's
+    samples (taken with gradients when they are on) are its samples, and gradients reach
+    the control points through them."""
+    builds = []
+    original = table_module.ArcLengthTable._build_gauss
+
+    def spy(self, t, quadrature, v=None):
+        builds.append(v is not None)
+        return original(self, t, quadrature, v)
+
+    monkeypatch.setattr(table_module.ArcLengthTable, "_build_gauss", spy)
+    g = torch.Generator().manual_seed(1)
+    ctrl = torch.randn(3, 7, 2, generator=g, dtype=F64).requires_grad_()
+    table = torcharc.ArcLengthTable(torcharc.BezierSpline(ctrl, degree=3))
+    assert builds == [True]
+    table.length.sum().backward()
+    assert ctrl.grad is not None and bool(ctrl.grad.abs().sum() > 0)
+    # The gradient of L is the one the quadrature gives.
+    ctrl2 = ctrl.detach().clone().requires_grad_()
+    torcharc.arc_length(torcharc.BezierSpline(ctrl2, degree=3),
+                        method="quadrature").sum().backward()
+    assert torch.allclose(ctrl.grad, ctrl2.grad, rtol=1e-9, atol=1e-12)

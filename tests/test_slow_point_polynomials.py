@@ -1,0 +1,105 @@
+"""Piecewise polynomials give the slow-point search their velocity as polynomials
+(``Curve._velocity_polynomial``): the search then finds the very edges that evaluating the
+curve at every Newton step finds, for every polynomial family, fuzzed."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import torcharc
+from torcharc.arclength.pieces import curve_breakpoints, piece_edges
+
+F64 = torch.float64
+
+
+def _families(points: torch.Tensor):
+    """Polynomial curves of every family on ``points`` ``(B, n, D)``, n = 3k + 1 >= 7."""
+    return {
+        "Bezier": torcharc.Bezier(points[:, :4]),
+        "Bezier degree 6": torcharc.Bezier(points[:, :7]),
+        "quadratic spline": torcharc.BezierSpline(points[:, : 2 * ((points.shape[1] - 1) // 2)
+                                                         + 1], degree=2),
+        "cubic spline": torcharc.BezierSpline(points, degree=3),
+        "closed cubic spline": torcharc.BezierSpline(points[:, :-1], degree=3, closed=True),
+        "Hermite": torcharc.Hermite(points[:, ::2], points[:, 1::2][:, : points[:, ::2]
+                                                                     .shape[1]]),
+        "Catmull-Rom centripetal": torcharc.CatmullRom(points, alpha=0.5),
+        "Catmull-Rom closed": torcharc.CatmullRom(points, closed=True),
+        "Polyline": torcharc.Polyline(points),
+    }
+
+
+def _without_polynomials(curve, monkeypatch):
+    monkeypatch.setattr(type(curve), "_velocity_polynomial", lambda self, lo, hi: None)
+
+
+def _check_same_edges(curve, monkeypatch):
+    fast = piece_edges(curve)
+    with monkeypatch.context() as m:
+        _without_polynomials(curve, m)
+        slow = piece_edges(curve)
+    assert fast.shape == slow.shape
+    # The same splits, up to the last bits of a Newton step in the piece's own parameter.
+    assert torch.allclose(fast, slow, rtol=0, atol=64 * torch.finfo(fast.dtype).eps)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+def test_polynomial_velocity_is_the_curves(dtype):
+    g = torch.Generator().manual_seed(0)
+    points = torch.randn(3, 10, 2, generator=g, dtype=F64).to(dtype)
+    y = torch.rand(5, generator=g, dtype=F64).to(dtype)
+    for name, curve in _families(points).items():
+        edges = curve_breakpoints(curve)
+        lo, hi = edges[..., :-1], edges[..., 1:]
+        q = curve._velocity_polynomial(lo, hi)
+        if name == "Bezier degree 6":
+            # A velocity of degree above 3 keeps the Bernstein form: no power basis.
+            assert q is None
+            continue
+        assert q is not None, name
+        powers = torch.stack([y ** k for k in range(q.shape[-1])])
+        mine = torch.matmul(q, powers).movedim(0, -1)                # (B, P, n, D)
+        t = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * y
+        theirs = curve.velocity(t.flatten(-2)).reshape(mine.shape)
+        scale = theirs.abs().amax().clamp_min(1.0)
+        assert torch.allclose(mine, theirs, rtol=0, atol=1e3 * torch.finfo(dtype).eps * scale), name
+
+
+def test_rational_and_analytic_curves_have_no_polynomial():
+    c = torch.randn(1, 7, 2, dtype=F64)
+    w = torch.rand(1, 7, dtype=F64) + 0.5
+    rational = torcharc.RationalBezierSpline(c, w, degree=3)
+    circle = torcharc.Circle(torch.tensor(1.0, dtype=F64), torch.zeros(2, dtype=F64))
+    for curve in (rational, circle):
+        edges = curve_breakpoints(curve)
+        assert curve._velocity_polynomial(edges[..., :-1], edges[..., 1:]) is None
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+def test_slow_points_from_polynomials_match_the_curves_own(dtype, monkeypatch):
+    """Random splines (with cusps and near-cusps among them: control points in a tight
+    random walk) split at the same slow points either way, for every family."""
+    g = torch.Generator().manual_seed(5)
+    points = torch.randn(64, 10, 2, generator=g, dtype=F64).cumsum(-2).to(dtype)
+    # Cusps by construction: a cubic whose inner control points swap sides.
+    points[0, :4] = torch.tensor([[0.0, 0.0], [1.0, 1.0], [0.0, 1.0], [1.0, 0.0]])
+    for name, curve in _families(points).items():
+        try:
+            _check_same_edges(curve, monkeypatch)
+        except AssertionError as err:
+            raise AssertionError(name) from err
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), scale=st.sampled_from([1e-3, 1.0, 1e3]),
+       family=st.sampled_from(["Bezier", "quadratic spline", "cubic spline", "Hermite",
+                               "Catmull-Rom centripetal", "Polyline"]))
+def test_slow_points_from_polynomials_fuzzed(seed, scale, family):
+    g = torch.Generator().manual_seed(seed)
+    points = torch.randn(4, 10, 2, generator=g, dtype=F64).cumsum(-2) * scale
+    curve = _families(points)[family]
+    with pytest.MonkeyPatch.context() as m:
+        _check_same_edges(curve, m)
