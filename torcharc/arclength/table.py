@@ -67,6 +67,7 @@ _MAX_ROUNDS = 30
 # 2^-k: that many halvings at once); any other interval into 2 to this many equal parts.
 _SLOW_END = 0.1
 _GRADED_PARTS = 8
+_SLOW_SAFETY = 10.0
 
 
 def default_table_tol(dtype: torch.dtype, interpolation: str = "hermite") -> float:
@@ -821,10 +822,14 @@ class ArcLengthTable(nn.Module):
         """The round's new intervals ``(new_lo, new_hi)`` ``(*batch, P)``, where each goes
         (``dest``) and how many columns the batch grows by; ``None`` when done."""
         lo, hi, h, err, v0, v1 = state[:6]
+        slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
+        if self.interpolation == "gauss":
+            # Next to a slow end the series' last coefficients underestimate its error (by
+            # 2.5x on a random spline's near-cusp): there it is held to a tenth.
+            err = torch.where(slow, _SLOW_SAFETY * err, err)
         bad = err > budget
         if not bool(bad.any()):
             return None
-        slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
         equal = parts_needed(err, budget, order).clamp(2, _GRADED_PARTS)
         parts = torch.where(bad, torch.where(slow, _GRADED_PARTS, equal),
                             torch.zeros_like(equal)).long()
