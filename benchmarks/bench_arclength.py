@@ -116,6 +116,44 @@ def single_curve_latency(dtype_name: str, threads: int) -> dict:
     return out
 
 
+#: The near-cusp cubic of issue 16, target 4: alone it needs a deep geometric grading.
+NEAR_CUSP = [[0.0, 0.0, 0.0], [1.0, 1e-3, 0.0], [-1.0, 1e-3, 0.0], [0.0, 1e-6, 0.0]]
+
+
+def near_cusp_in_batch(B: int, points: int, threads: int, repeat: int = 5) -> dict:
+    """``B`` random cubics (3-D, N(0, 1) control points) against the same batch with its last
+    curve replaced by the near-cusp cubic: CPU time of ``sample_constant_speed(curve,
+    points)`` (default table, median of ``repeat``), the table widths, and whether every
+    curve's knots in the batch are its knots alone (the cost follows each curve's needs)."""
+    import torch
+
+    import torcharc
+
+    if threads:
+        torch.set_num_threads(threads)
+    g = torch.Generator().manual_seed(0)
+    easy = torch.randn(B, 4, 3, generator=g, dtype=torch.float64)
+    hard = torch.cat([easy[:-1], torch.tensor(NEAR_CUSP, dtype=torch.float64)[None]])
+
+    def cpu_time(control):
+        runs = []
+        for _ in range(repeat):
+            start = time.process_time()
+            torcharc.sample_constant_speed(torcharc.Bezier(control), points)
+            runs.append(time.process_time() - start)
+        return sorted(runs)[repeat // 2]
+
+    with torch.no_grad():
+        cpu_time(easy[:8])                                   # warm-up
+        easy_s, hard_s = cpu_time(easy), cpu_time(hard)
+        tables = [torcharc.ArcLengthTable(torcharc.Bezier(c)) for c in (easy, hard)]
+        own = all(torch.equal(torch.unique_consecutive(tables[1].t[b]),
+                              torch.unique_consecutive(
+                                  torcharc.ArcLengthTable(torcharc.Bezier(hard[b])).t))
+                  for b in range(0, B, max(1, B // 32)))
+    return {"easy": easy_s, "hard": hard_s, "widths": [t.size for t in tables], "own": own}
+
+
 def long_spline(segments: int, points: int, threads: int) -> dict:
     """One long cubic spline (control points a random walk), ``points`` constant-speed
     points, default table, CPU time of the call (table built inside), its spacing error
@@ -213,6 +251,14 @@ def main(argv=None) -> int:
               f"(float64, cpu time, median of 3 calls after a first of {r['first']:.2f} s): "
               f"{r['seconds']:.2f} s, spacing {r['spacing']:.1e}, "
               f"{r['warnings']} warning(s) (target ≤ 2 s at spacing ≤ 1e-10, no warning {ok})")
+    if not args.smoke:
+        r = near_cusp_in_batch(1024, 1001, args.threads)
+        ratio = r["hard"] / r["easy"]
+        print(f"1024 random cubics, 1001 points, default table (float64, cpu time): "
+              f"{1e3 * r['easy']:.0f} ms; with the near-cusp cubic as the last curve "
+              f"{1e3 * r['hard']:.0f} ms (x{ratio:.2f}); table widths {r['widths'][0]} and "
+              f"{r['widths'][1]} intervals; every curve's knots in the batch its own alone: "
+              f"{'yes' if r['own'] else 'no'} (target: the cost of what each curve needs)")
     for label, ms in single_curve_latency(args.dtype, args.threads).items():
         print(f"one curve, 1001 constant-speed points, {label} built each call: {ms:.3f} ms")
     return 0

@@ -782,11 +782,12 @@ class ArcLengthTable(nn.Module):
     def _split_missed(self, state: list[Tensor], fill: list[Tensor], budget: Tensor,
                       order: int, max_size: int, tol: float, measure) -> bool:
         """One refinement round on ``state = [lo, hi, h, err, v0, v1]`` (each ``(*batch,
-        W)``, intervals in any order; updated in place): every interval over its ``budget``
-        is split, and the parts measured. Returns whether the table is done (nothing over
-        budget, or ``max_size`` reached, with a warning).
+        W)``, intervals in any order; updated in place), plus the speed samples
+        ``(*batch, W, n)`` of a ``"gauss"`` table: every interval over its ``budget`` is
+        split, and the parts measured by ``measure``. Returns whether the table is done
+        (nothing over budget, or ``max_size`` reached, with a warning).
 
-        An interval whose speed at one end is under ``SLOW_FRACTION`` of the other's sits next
+        An interval whose speed at one end is under ``_SLOW_END`` of the other's sits next
         to a slow point (a near-cusp: the speed's complex zeros close to that end), where
         equal parts converge only as one halving per round: it is split geometrically
         towards the slow end, into ``_GRADED_PARTS`` parts of widths ``2^-k``, as many
