@@ -1,12 +1,15 @@
 """The arc-length table of a ragged batch: one table per bucket of equal-size curves.
 
-Each bucket of a [`RaggedCurve`][torcharc.RaggedCurve] is a rectangular
-batch. A tolerance-driven table first predicts how many intervals each curve needs (one
-measurement, `ArcLengthTable.predicted_sizes`) and splits the bucket into groups whose
-needs are within a factor of two, each with its own
-[`ArcLengthTable`][torcharc.ArcLengthTable]: an easy curve no longer gets a table as wide
-as its bucket's hardest. Queries are split by part and the answers put back in the batch's
-order.
+Each bucket of a [`RaggedCurve`][torcharc.RaggedCurve] is a rectangular batch with its own
+[`ArcLengthTable`][torcharc.ArcLengthTable], in which every curve gets the intervals it
+needs (a narrower curve's other columns are free slots). A Hermite or linear table refined
+to a tolerance first predicts how many intervals each curve needs (one measurement,
+`ArcLengthTable.predicted_sizes`), and a bucket whose hardest curve needs more than four
+times its median curve is split into groups whose needs are within a factor of two, each
+with its own table (the free slots of so wide a table would cost more than a build per
+group). A default (``"gauss"``) table is never split: its first layout asks at most some
+16 parts of a piece, and the prediction would cost a measurement of its own. Queries are
+split by part and the answers put back in the batch's order.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from torch import nn
 from .._queries import check_curve
 from ..curves.float32 import float32_view
 from ..curves.ragged import RaggedCurve, over_buckets
-from .table import ArcLengthTable
+from .table import ArcLengthTable, default_interpolation
 
 Tensor = torch.Tensor
 
@@ -44,7 +47,7 @@ class RaggedArcLengthTable(nn.Module):
         - ``t_of_s(s)``, ``s_of_t(t)``: queries ``(N,)`` or ``(B, N)``; returns ``(B, N)``.
 
     Attributes:
-        parts: the part tables: the curve's buckets, each split into groups of curves of
+        parts: the part tables: the curve's buckets, some split into groups of curves of
             like difficulty (see ``bucket_curves``).
         length: ``L`` ``(B,)``.
     """
@@ -97,8 +100,9 @@ class RaggedArcLengthTable(nn.Module):
     def bucket_curves(self) -> list[tuple[Tensor, object]]:
         """``[(rows, curve)]`` per part: the rows of the batch it holds and its curve,
         gathered from the ragged curve's packed tensors now (gradients flow back); the
-        curve's buckets of equal-size curves, each split into groups whose predicted table
-        sizes are within a factor of two. Each part table answers for its curve."""
+        curve's buckets of equal-size curves, those of very mixed difficulty split into
+        groups whose predicted table sizes are within a factor of two. Each part table
+        answers for its curve."""
         return list(zip(self.part_rows.split(self._counts), self._bind(), strict=True))
 
     def check_for(self, curve) -> None:
@@ -148,15 +152,32 @@ class RaggedArcLengthTable(nn.Module):
 
 # A bucket smaller than this is built whole: splitting it saves little and costs a table each.
 _MIN_SPLIT = 8
+# A bucket is split only when its hardest curve is predicted to need more than this many
+# times the median curve's intervals. A table gives every curve the intervals it needs
+# (the others' columns are free slots), so a split saves only the free slots' share of the
+# first measurement and of the lookup columns, and costs a table build per group: on the
+# DejaVu Sans contours, splitting at every factor of two was 1.3-1.6x slower than not.
+_SPREAD = 4.0
 
 
 def _difficulty_groups(bucket, options: dict) -> list[Tensor | None]:
     """Positions within ``bucket`` of each group of curves whose predicted table sizes are
-    within a factor of two (``[None]``: the bucket whole)."""
+    within a factor of two (``[None]``: the bucket whole, also when the hardest curve needs
+    at most ``_SPREAD`` times the median curve)."""
     if bucket.batch_shape[0] < _MIN_SPLIT or options.get("mode", "integrated") != "integrated":
+        return [None]
+    if default_interpolation(options.get("mode", "integrated"), options.get("size"),
+                             options.get("tol")) == "gauss" and options.get(
+                                 "interpolation") in (None, "gauss"):
+        # A "gauss" table's first layout asks at most ~16 parts of a piece (its error falls
+        # as h^9), so its widest curve costs the others little; the prediction would cost a
+        # slow-point search and a measurement of the bucket.
         return [None]
     need = ArcLengthTable.predicted_sizes(bucket, **options)
     if need is None:
+        return [None]
+    spread = need.max() / need.median().clamp_min(1)
+    if float(spread) <= _SPREAD:
         return [None]
     group = torch.log2(need.clamp_min(1).double()).ceil().long().cpu()
     keys = torch.unique(group)
