@@ -157,16 +157,14 @@ def near_cusp_in_batch(B: int, points: int, threads: int, repeat: int = 5) -> di
 def long_spline(segments: int, points: int, threads: int) -> dict:
     """One long cubic spline (control points a random walk), ``points`` constant-speed
     points, default table, CPU time of the call (table built inside), its spacing error
-    against a composite 16-point Gauss–Legendre reference (16 parts per segment, plus a
-    16-point integral from the last part's start), and the warnings the call gave."""
+    against a composite 16-point Gauss–Legendre reference on the spline's smooth pieces
+    (`_smooth_pieces`, graded towards their ends, `_composite_s`), the reference's own
+    error (its difference from a coarser one), and the warnings the call gave."""
     import warnings
 
     import torch
 
     import torcharc
-    from torcharc.arclength.gauss import interval_lengths
-    from torcharc.arclength.pieces import piece_edges, piece_grid
-
     if threads:
         torch.set_num_threads(threads)
     g = torch.Generator().manual_seed(0)
@@ -183,16 +181,65 @@ def long_spline(segments: int, points: int, threads: int) -> dict:
             runs.append(time.process_time() - start)
     first, seconds = runs[0], sorted(runs[1:])[1]
     with torch.no_grad():
-        grid = piece_grid(piece_edges(curve, split_slow=False), 16)
-        lengths = interval_lengths(curve, grid[:-1], grid[1:], 16)
-        before = torch.cat([lengths.new_zeros(1), lengths.cumsum(0)])
-        k = torch.searchsorted(grid[1:-1].contiguous(), t, right=True)
-        s = before[k] + interval_lengths(curve, grid[k], t, 16)
-        L = before[-1]
+        edges = torch.as_tensor(_smooth_pieces(ctrl.numpy()))
         u = torch.linspace(0, 1, points, dtype=torch.float64)
+        coarse, _ = _composite_s(curve, edges, t, 16, 24)
+        s, L = _composite_s(curve, edges, t, 32, 40)
         spacing = float(((s - u * L).abs() / L).max())
-    return {"seconds": seconds, "first": first, "spacing": spacing,
+        reference = float((coarse - s).abs().max() / L)
+    return {"seconds": seconds, "first": first, "spacing": spacing, "reference": reference,
             "warnings": len(caught) // len(runs)}
+
+
+def _smooth_pieces(ctrl):
+    """Edges ``(P + 1,)`` of a cubic spline's smooth pieces, found with numpy alone: the
+    joints, and in each segment the real roots in ``(0, 1)`` of ``P'·P''`` (a cubic in the
+    segment's parameter: the speed's minima and maxima, where a near-cusp puts a near-kink
+    that no polynomial rule integrates to rounding across)."""
+    import numpy as np
+
+    m = (ctrl.shape[0] - 1) // 3
+    seg = np.stack([ctrl[0:-1:3], ctrl[1::3], ctrl[2::3], ctrl[3::3]], 1)   # (m, 4, D)
+    d0, d1, d2 = seg[:, 1] - seg[:, 0], seg[:, 2] - seg[:, 1], seg[:, 3] - seg[:, 2]
+    c0, c1, c2 = d0, 2 * (d1 - d0), d0 - 2 * d1 + d2          # P'/3 = c0 + c1 u + c2 u²
+    dot = lambda x, y: (x * y).sum(-1)                        # noqa: E731
+    # (P'/3)·(P''/3) = c0·c1 + (2 c0·c2 + c1·c1) u + 3 c1·c2 u² + 2 c2·c2 u³
+    coef = np.stack([dot(c0, c1), 2 * dot(c0, c2) + dot(c1, c1), 3 * dot(c1, c2),
+                     2 * dot(c2, c2)], -1)
+    lead = coef[:, 3]
+    cubic = np.abs(lead) > 1e-12 * np.abs(coef).max(-1).clip(1e-300)
+    comp = np.zeros((m, 3, 3))
+    comp[:, 1, 0] = comp[:, 2, 1] = 1.0
+    safe = np.where(cubic, lead, 1.0)
+    comp[:, :, 2] = -coef[:, :3] / safe[:, None]
+    roots = np.linalg.eigvals(comp)
+    real = cubic[:, None] & (np.abs(roots.imag) < 1e-9) & (roots.real > 1e-9) & (
+        roots.real < 1 - 1e-9)
+    rows, cols = np.nonzero(real)
+    inner = (rows + roots.real[rows, cols]) / m
+    return np.unique(np.concatenate([np.arange(m + 1) / m, inner]))
+
+
+def _composite_s(curve, edges, t, parts: int, halvings: int):
+    """``s(t)`` and ``L`` by a composite 16-point Gauss–Legendre rule on every smooth piece:
+    ``parts`` equal parts, and parts of widths ``2^-k`` (``k = 1..halvings``) towards both
+    ends, where a near-cusp's near-kink sits (the speed's complex zeros near the end, so
+    equal parts converge slowly there); plus a 16-point integral from the start of the part
+    holding ``t``."""
+    import torch
+
+    from torcharc.arclength.gauss import interval_lengths
+
+    k = torch.arange(1, halvings + 1, dtype=torch.float64)
+    frac = torch.unique(torch.cat([torch.arange(parts + 1, dtype=torch.float64) / parts,
+                                   torch.exp2(-k), 1 - torch.exp2(-k)]))
+    lo, hi = edges[:-1], edges[1:]
+    grid = torch.cat([(lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac[:-1]).flatten(),
+                      edges[-1:]])
+    lengths = interval_lengths(curve, grid[:-1], grid[1:], 16)
+    before = torch.cat([lengths.new_zeros(1), lengths.cumsum(0)])
+    i = torch.searchsorted(grid[1:-1].contiguous(), t, right=True)
+    return before[i] + interval_lengths(curve, grid[i], t, 16), before[-1]
 
 
 def main(argv=None) -> int:
@@ -249,7 +296,8 @@ def main(argv=None) -> int:
         ok = "✓" if r["seconds"] <= 2 and r["spacing"] <= 1e-10 and not r["warnings"] else "✗"
         print(f"long spline, {segments:,} cubic segments, {points:,} points, default table "
               f"(float64, cpu time, median of 3 calls after a first of {r['first']:.2f} s): "
-              f"{r['seconds']:.2f} s, spacing {r['spacing']:.1e}, "
+              f"{r['seconds']:.2f} s, spacing {r['spacing']:.1e} (reference's own error "
+              f"{r['reference']:.0e}), "
               f"{r['warnings']} warning(s) (target ≤ 2 s at spacing ≤ 1e-10, no warning {ok})")
     if not args.smoke:
         r = near_cusp_in_batch(1024, 1001, args.threads)
