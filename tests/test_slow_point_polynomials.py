@@ -1,6 +1,7 @@
 """Piecewise polynomials give the slow-point search their velocity as polynomials
-(``Curve._velocity_polynomial``): the search then finds the very edges that evaluating the
-curve at every Newton step finds, for every polynomial family, fuzzed."""
+(``Curve._velocity_polynomial``; a B-spline's fitted from samples): the search then finds
+the very edges that evaluating the curve at every Newton step finds, for every polynomial
+family, fuzzed."""
 
 from __future__ import annotations
 
@@ -29,7 +30,14 @@ def _families(points: torch.Tensor):
         "Catmull-Rom centripetal": torcharc.CatmullRom(points, alpha=0.5),
         "Catmull-Rom closed": torcharc.CatmullRom(points, closed=True),
         "Polyline": torcharc.Polyline(points),
+        "B-spline": torcharc.BSpline(points, degree=3),
+        "B-spline non-uniform": torcharc.BSpline(points, degree=3, knots=_KNOTS.to(points)),
+        "B-spline closed quadratic": torcharc.BSpline(points, degree=2, closed=True),
     }
+
+
+# A clamped cubic knot vector for 10 control points, unevenly spaced.
+_KNOTS = torch.tensor([0, 0, 0, 0, 0.1, 0.15, 0.4, 0.55, 0.6, 0.9, 1, 1, 1, 1], dtype=F64)
 
 
 def _without_polynomials(curve, monkeypatch):
@@ -72,8 +80,9 @@ def test_rational_and_analytic_curves_have_no_polynomial():
     c = torch.randn(1, 7, 2, dtype=F64)
     w = torch.rand(1, 7, dtype=F64) + 0.5
     rational = torcharc.RationalBezierSpline(c, w, degree=3)
+    nurbs = torcharc.BSpline(c, degree=3, weights=w)
     circle = torcharc.Circle(torch.tensor(1.0, dtype=F64), torch.zeros(2, dtype=F64))
-    for curve in (rational, circle):
+    for curve in (rational, nurbs, circle):
         edges = curve_breakpoints(curve)
         assert curve._velocity_polynomial(edges[..., :-1], edges[..., 1:]) is None
 
@@ -96,7 +105,8 @@ def test_slow_points_from_polynomials_match_the_curves_own(dtype, monkeypatch):
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), scale=st.sampled_from([1e-3, 1.0, 1e3]),
        family=st.sampled_from(["Bezier", "quadratic spline", "cubic spline", "Hermite",
-                               "Catmull-Rom centripetal", "Polyline"]))
+                               "Catmull-Rom centripetal", "Polyline", "B-spline",
+                               "B-spline non-uniform"]))
 def test_slow_points_from_polynomials_fuzzed(seed, scale, family):
     g = torch.Generator().manual_seed(seed)
     points = torch.randn(4, 10, 2, generator=g, dtype=F64).cumsum(-2) * scale

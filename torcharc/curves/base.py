@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import abc
+import functools
+import math
 
 import numpy as np
 import torch
@@ -160,7 +162,11 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         Shapes: ``lo``, ``hi`` ``(*batch, I)`` with the curve's batch, ``y`` ``(n,)`` in
         ``[0, 1]``; returns ``(D, *batch, I, n)`` (coordinates first).
         """
-        return None
+        q = self._velocity_polynomial(lo, hi)
+        if q is None:
+            return None
+        powers = torch.stack([y ** k for k in range(q.shape[-1])])
+        return torch.matmul(q, powers)
 
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         """Power-form coefficients of the velocity ``dP/dt`` on intervals that each lie on
@@ -354,3 +360,31 @@ class ControlPointCurve(Curve):
     @property
     def device(self) -> torch.device:
         return self._reference.device
+
+
+@functools.lru_cache(maxsize=32)
+def _chebyshev_fit(r: int, dtype: torch.dtype, device: torch.device,
+                   grad: bool) -> tuple[Tensor, Tensor]:
+    """The ``r`` Chebyshev points of ``(0, 1)`` and the transposed inverse of their
+    Vandermonde matrix ``(r, r)`` (built in float64; cached per autograd mode: one made
+    without gradients may be an inference tensor)."""
+    j = torch.arange(r, dtype=torch.float64)
+    y = 0.5 - 0.5 * torch.cos((2 * j + 1) * math.pi / (2 * r))
+    inverse = torch.linalg.inv(y.unsqueeze(-1) ** torch.arange(r, dtype=torch.float64))
+    return y.to(dtype=dtype, device=device), inverse.T.contiguous().to(dtype=dtype,
+                                                                      device=device)
+
+
+def fitted_velocity_polynomial(curve: Curve, lo: Tensor, hi: Tensor, r: int) -> Tensor:
+    """Power-form coefficients ``(D, *batch, I, r)`` of the velocity on intervals
+    ``[lo, hi]`` ``(*batch, I)`` that each lie on one polynomial piece of ``curve`` whose
+    velocity has degree below ``r``, in the interval's own parameter ``y``: from ``r``
+    samples at interior Chebyshev points (one evaluation of the velocity for every
+    interval) and a Vandermonde solve, exact up to rounding times the points' small
+    Lebesgue constant. For piecewise polynomials without a power form of their own."""
+    y, inverse_t = _chebyshev_fit(r, lo.dtype, lo.device, torch.is_grad_enabled())
+    t = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * y                  # (*batch, I, r)
+    lead, count = t.shape[:-2], t.shape[-2]
+    v = curve.velocity(t.reshape(*lead, count * r))
+    v = v.reshape(*v.shape[:-2], count, r, v.shape[-1]).movedim(-1, 0)  # (D, *batch, I, r)
+    return torch.matmul(v, inverse_t)

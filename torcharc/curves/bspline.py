@@ -14,9 +14,9 @@ import math
 
 import torch
 
-from .._precision import compute_dtype
+from .._precision import compute_dtype, guarded
 from .._validation import as_float_tensor, check_finite, check_positive_int, control_points
-from .base import ControlPointCurve
+from .base import ControlPointCurve, fitted_velocity_polynomial
 
 Tensor = torch.Tensor
 
@@ -222,6 +222,16 @@ class BSpline(ControlPointCurve):
                 f"closed={self.closed}")
 
     # ------------------------------------------------------------------ evaluation
+    def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
+        # Each knot span is a polynomial of degree p: the velocity's p coefficients on an
+        # interval follow from p samples (one Cox–de Boor evaluation for all intervals),
+        # where the slow-point search and the tables' speed samples would otherwise
+        # evaluate the recurrence at every node and every Newton step. A NURBS is not a
+        # polynomial.
+        if self.weights is not None or guarded(self) or not 1 <= self._degree <= 8:
+            return None
+        return fitted_velocity_polynomial(self, lo, hi, self._degree)
+
     def _homogeneous_points(self) -> Tensor:
         """Control points seen by the evaluator: ``(*batch, n', D)`` or ``(*batch, n', D+1)``."""
         pts = self.control_points
