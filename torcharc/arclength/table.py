@@ -257,17 +257,23 @@ class ArcLengthTable(nn.Module):
             its ``s_k`` are 6-point Gauss–Legendre sums over them, as accurate as its
             intervals allow (never the weak point next to the interpolation error).
         tol: bound on the relative spacing error ``max |s(t(s)) - s| / L`` of
-            [`t_of_s`][torcharc.ArcLengthTable.t_of_s]; knots are added (bisecting the worst
-            intervals of each curve) until every interval's error, sampled at 7 points inside
-            it, is below ``0.8·tol·L``. Default ``1e-10`` (float64) / ``2e-7`` (float32) when
+            [`t_of_s`][torcharc.ArcLengthTable.t_of_s]; each curve's intervals are split
+            where its own errors ask (equal parts, or parts graded towards a slow end; each
+            curve gets the intervals it needs, a narrower curve's other columns being
+            zero-width free slots) until every interval's estimated error (the series' last
+            coefficients for ``"gauss"``; 7 sampled points for Hermite and linear) is below
+            ``0.8·tol·L``. Default ``1e-10`` (float64) / ``2e-7`` (float32) when
             ``size`` is not given (``1e-7`` / ``1e-6`` for ``interpolation="linear"``). Only
             for ``mode="integrated"``. In float32 the error has a floor of its own: ``t``
             itself is resolved to half a unit in the last place, which moves ``s`` by
             ``½·ulp(t)·‖P'(t)‖`` (about ``3e-8·‖P'‖/L`` of the length near ``t = 1``).
         mode: ``"integrated"`` (Gauss–Legendre ``s_k``) or ``"chord"`` (cumulative chord
             lengths at uniform ``t`` per piece, as game engines; biased low).
-        interpolation: ``"hermite"`` (C1 ``t(s)``, default) or ``"linear"``.
-        max_size: cap on intervals per curve.
+        interpolation: ``"gauss"`` (the default of a table sized by its tolerance: ``s(t)``
+            per interval as a Chebyshev series from Gauss–Legendre speed samples, inverted
+            by Newton), ``"hermite"`` (C1 cubic ``t(s)``; the default of a fixed-size or
+            chord table) or ``"linear"``.
+        max_size: cap on intervals per curve (default ``16384 + 64·pieces``).
 
     The table is an ``nn.Module`` whose tensors are buffers: ``.to()`` moves it (a table held
     by a module, as in [`ArcLengthCurve`][torcharc.ArcLengthCurve], moves with it). It
