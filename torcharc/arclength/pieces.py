@@ -132,7 +132,7 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
     # long spline few pieces have a slow point, and the search was most of a table's build.
     full_x, count = x, int((~idle).sum(-1).max())
     pick = None
-    piece = _all_pieces(lo, lead)
+    piece = every_piece = _all_pieces(lo, lead)
     if count < idle.shape[-1] // 2:
         pick = torch.argsort(idle.to(torch.int8), dim=-1, stable=True)[..., :max(count, 1)]
         a, b, x, idle, piece = (torch.gather(y, -1, pick) for y in (a, b, x, idle, piece))
@@ -162,7 +162,7 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
     if poly is None:
         v_x = safe_norm(curve.velocity(x)).reshape(shape)
     else:
-        v_x = poly.at_pieces(_all_pieces(lo, lead)).speed_of(x).reshape(shape)
+        v_x = poly.at_pieces(every_piece).speed_of(x).reshape(shape)
     x = x.reshape(shape)
     lo3, hi3 = lo.unsqueeze(-1), hi.unsqueeze(-1)
     # Minima this close to a piece's end are that end (also the split of an earlier round,

@@ -154,10 +154,10 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         """Velocity at ``lo + (hi - lo)·y`` of intervals that each lie on one piece, from
         the interval's own piece (``y = 1`` is the limit from inside it), or ``None``.
 
-        A hook for families that can do better than evaluating every node (piecewise
-        polynomials: one polynomial per interval, then one matrix product for all nodes);
+        From the family's `_velocity_polynomial` when it has one (piecewise polynomials:
+        one polynomial per interval, then one matrix product for all nodes), else ``None``;
         callers go through ``torcharc.arclength.gauss.speed_at_intervals``, which evaluates
-        the nodes one by one when this returns ``None`` (the default).
+        the nodes one by one when this returns ``None``.
 
         Shapes: ``lo``, ``hi`` ``(*batch, I)`` with the curve's batch, ``y`` ``(n,)`` in
         ``[0, 1]``; returns ``(D, *batch, I, n)`` (coordinates first).

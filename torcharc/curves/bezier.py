@@ -87,39 +87,22 @@ class Bezier(ControlPointCurve):
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         return _bezier_derivative(self.control_points, t, k)
 
-    def _interval_velocity(self, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
-        if guarded(self):
-            return None
-        return _interval_velocity(self.control_points.unsqueeze(-3), lo, hi, y)
-
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         if guarded(self):
             return None
         return _velocity_polynomial(self.control_points.unsqueeze(-3), lo, hi)
 
 
-def _interval_velocity(segments: Tensor, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
-    """Velocity at ``lo + (hi - lo)·y`` of intervals that each lie on one of the ``m``
-    uniform segments ``(*cb, m, d+1, D)``, ``(D, *batch, I, n)``; ``None`` where the power
-    basis does not apply (velocity of degree above 3) or the shapes do not fit.
-
-    The velocity on an interval is one polynomial of its segment: re-expanded in the
-    interval's own parameter ``y`` (`_velocity_polynomial`), every interval's nodes are one
-    matrix product with the shared powers of ``y``. A gather and a Horner step per node
-    (and a scatter per node backwards) cost several times more.
-    """
-    q = _velocity_polynomial(segments, lo, hi)
-    if q is None:
-        return None
-    powers = torch.stack([y ** k for k in range(q.shape[-1])])    # (r, n)
-    return torch.matmul(q, powers)                                # (D, *batch, I, n)
-
-
 def _velocity_polynomial(segments: Tensor, lo: Tensor, hi: Tensor) -> Tensor | None:
     """Power-form coefficients ``(D, *batch, I, r)`` of the velocity ``dP/dt`` on intervals
     ``[lo, hi]`` ``(*batch, I)`` that each lie on one of the uniform ``segments``, in the
     interval's own parameter ``y`` (``t = lo + (hi - lo)·y``): a Taylor shift of the
-    segment's power coefficients. ``None`` as in `_interval_velocity`."""
+    segment's power coefficients. ``None`` where the power basis does not apply (velocity of
+    degree above 3) or the shapes do not fit.
+
+    With it every interval's speed samples are one matrix product with the shared powers of
+    the nodes (`Curve._interval_velocity`); a gather and a Horner step per node (and a
+    scatter per node backwards) cost several times more."""
     m, degree = segments.shape[-3], segments.shape[-2] - 1
     batch = lo.shape[:-1]
     if (degree < 1 or degree - 1 > POWER_BASIS_MAX_DEGREE or lo.dtype != segments.dtype
@@ -209,11 +192,6 @@ class PiecewiseBezier(ControlPointCurve):
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         return self._segment_derivative(self.segment_control_points(), t, k)
-
-    def _interval_velocity(self, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
-        if guarded(self):
-            return None
-        return _interval_velocity(self.segment_control_points(), lo, hi, y)
 
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         if guarded(self):

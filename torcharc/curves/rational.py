@@ -110,11 +110,8 @@ class RationalBezierSpline(PiecewiseBezier):
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         return self._derivatives(t, k)[k]       # the quotient rule needs the lower orders
 
-    def _interval_velocity(self, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor | None:
-        return None                             # not a polynomial: the nodes one by one
-
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
-        return None
+        return None                             # not a polynomial: the nodes one by one
 
     def extra_repr(self) -> str:
         return (f"{super().extra_repr()}, degree={self._degree}, m={self.num_segments}, "
