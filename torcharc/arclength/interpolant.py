@@ -83,7 +83,18 @@ def maps(n: int, dtype: torch.dtype, device: torch.device) -> tuple[Tensor, ...]
 
 @functools.lru_cache(maxsize=16)
 def _maps(n: int, dtype: torch.dtype, device: torch.device, grad: bool) -> tuple[Tensor, ...]:
-    return tuple(torch.tensor(m, dtype=dtype, device=device) for m in _maps_f64(n))
+    return tuple(torch.tensor(m, dtype=dtype, device=device) for m in _constants(n)[0])
+
+
+def _constants(n: int) -> tuple[tuple[list, ...], list]:
+    """``_maps_f64(n)`` and the rows of `_column_map` as nested lists of Python floats,
+    made once per ``n`` (those of `NODES` at import: inside ``torch.compile`` they are then
+    constants, with no call into NumPy to trace)."""
+    made = _CONSTANTS.get(n)
+    if made is None:
+        made = _CONSTANTS[n] = (tuple(m.tolist() for m in _maps_f64(n)),
+                                _column_rows(n).tolist())
+    return made
 
 
 def lengths_and_errors(v: Tensor, dt: Tensor) -> tuple[Tensor, Tensor]:
@@ -141,13 +152,22 @@ def _column_map(n: int, dtype: torch.dtype, device: torch.device, grad: bool) ->
     """``(2n + 6, n)``: from ``n`` speed samples to ``Q``'s Chebyshev coefficients
     (``n + 1``), ``p``'s power-form coefficients in ``w = 2z`` (``n``: ``m_j/2^j``), the
     four end values ``p(0), p(1), dp/dy(0), dp/dy(1)`` of `_start`, and ``Q(1)`` (last)."""
+    return torch.tensor(_constants(n)[1], dtype=dtype, device=device)
+
+
+def _column_rows(n: int) -> np.ndarray:
+    """The float64 rows of `_column_map`."""
     A, M, P = _maps_f64(n)
     k = np.arange(n)
     sign = 1.0 - 2.0 * (k % 2)                       # T_k(-1) = (-1)^k
     # F'' = 2 dF'/dz, with T_k'(1) = k² and T_k'(-1) = (-1)^(k+1) k².
     ends = A @ np.stack([sign, np.ones(n), -2 * sign * k * k, 2.0 * k * k], -1)
-    rows = np.concatenate([M.T, (P * 0.5 ** k).T, ends.T, M.sum(-1)[None]], 0)
-    return torch.tensor(rows, dtype=dtype, device=device)
+    return np.concatenate([M.T, (P * 0.5 ** k).T, ends.T, M.sum(-1)[None]], 0)
+
+
+_CONSTANTS: dict[int, tuple[tuple[list, ...], list]] = {}
+for _n in sorted(set(NODES.values())):
+    _constants(_n)
 
 
 #: Largest curvature ``|y''|`` of the inverse at an end that the quintic start takes (beyond

@@ -21,6 +21,7 @@ SLOW_FRACTION = 0.05
 _SAMPLES = 16
 _NEWTON_STEPS = 12
 _SPLIT_ROUNDS = 3
+_COMPILED_SPLIT_ROUNDS = 2
 
 
 def curve_breakpoints(curve) -> Tensor:
@@ -61,18 +62,25 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
     edges = curve_breakpoints(curve).detach()
     if not split_slow or edges.numel() == 0:
         return edges
+    # Under torch.compile nothing is read back: every piece of a round is split (at its
+    # start where it needs no split: a zero-width piece), so the edges' count follows from
+    # the shapes alone, ``2^rounds·P + 1``, and two rounds find a cubic's two cusps.
+    fixed = torch.compiler.is_compiling()
+    rounds = _COMPILED_SPLIT_ROUNDS if fixed else _SPLIT_ROUNDS
     # The pieces of a split are searched again (a cubic can reverse, have a cusp, twice),
     # and only they: a piece without a slow point keeps none when its neighbour is split.
     lo, hi, found = edges[..., :-1], edges[..., 1:], []
-    for _ in range(_SPLIT_ROUNDS):
-        x = _slow_points(curve, lo, hi)
+    for _ in range(rounds):
+        x = _slow_points(curve, lo, hi, fixed)
         if x is None:
             break
         found.append(x)
         split = x > lo
-        count = int(split.sum(-1).max())
-        pick = torch.argsort((~split).to(torch.int8), dim=-1, stable=True)[..., :count]
-        a, b, x, split = (torch.gather(y, -1, pick) for y in (lo, hi, x, split))
+        a, b = lo, hi
+        if not fixed:
+            count = int(split.sum(-1).max())
+            pick = torch.argsort((~split).to(torch.int8), dim=-1, stable=True)[..., :count]
+            a, b, x, split = (torch.gather(y, -1, pick) for y in (lo, hi, x, split))
         # A row with fewer splits than the batch's most pads with zero-width pieces.
         b = torch.where(split, b, a)
         x = torch.where(split, x, a)
@@ -82,9 +90,11 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
     return torch.sort(torch.cat([edges, *found], dim=-1), dim=-1).values
 
 
-def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
+def _slow_points(curve, lo: Tensor, hi: Tensor, fixed: bool = False) -> Tensor | None:
     """One split point per piece ``[lo, hi]`` (each ``(*batch, P)``, in any order; a piece's
-    start where it needs none), or ``None`` if no piece of the batch needs one."""
+    start where it needs none), or ``None`` if no piece of the batch needs one. ``fixed``
+    (under ``torch.compile``): nothing read back, every candidate takes every Newton step,
+    and the points are returned even where none is needed."""
     frac = torch.linspace(0.0, 1.0, _SAMPLES + 2, dtype=lo.dtype, device=lo.device)
     grid = lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * frac           # (*batch, P, S+2)
     grid = torch.cat([grid[..., :-1], inside(lo, hi).unsqueeze(-1)], -1)
@@ -118,7 +128,7 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
     # flagged end, each from its sample, bracketed by the samples next to it.
     start = torch.stack([i, torch.zeros_like(i), torch.full_like(i, n - 1)], -1)
     search = torch.stack([vmin < 4 * SLOW_FRACTION * vmax, first, last], -1) & live
-    if not bool(search.any()):
+    if not fixed and not bool(search.any()):
         return None
     vmax = vmax.unsqueeze(-1)
     a = torch.gather(grid, -1, (start - 1).clamp(0, n - 1))
@@ -130,9 +140,9 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
     eps = torch.finfo(x.dtype).eps
     # Only the searched candidates iterate (as many per curve as its row has most): on a
     # long spline few pieces have a slow point, and the search was most of a table's build.
-    full_x, count = x, int((~idle).sum(-1).max())
-    pick = None
+    full_x, pick = x, None
     piece = every_piece = _all_pieces(lo, lead)
+    count = idle.shape[-1] if fixed else int((~idle).sum(-1).max())
     if count < idle.shape[-1] // 2:
         pick = torch.argsort(idle.to(torch.int8), dim=-1, stable=True)[..., :max(count, 1)]
         a, b, x, idle, piece = (torch.gather(y, -1, pick) for y in (a, b, x, idle, piece))
@@ -153,7 +163,7 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
         new_x = torch.where(ok, newton, 0.5 * (a + b))
         settled = (new_x - x).abs() <= 4 * eps * x.abs().clamp_min(1.0)
         x = new_x
-        if bool((settled | idle).all()):
+        if not fixed and bool((settled | idle).all()):
             break
     if pick is not None:
         x = full_x.scatter(-1, pick, x)
@@ -170,7 +180,7 @@ def _slow_points(curve, lo: Tensor, hi: Tensor) -> Tensor | None:
     margin = (1e-9 * (hi3 - lo3)).clamp_min(16 * eps)
     interior = (x - lo3 > margin) & (hi3 - x > margin)
     slow = (v_x < SLOW_FRACTION * vmax) & search & interior
-    if not bool(slow.any()):
+    if not fixed and not bool(slow.any()):
         return None
     # The slowest of them splits the piece this round (the pieces are searched again).
     pick = torch.where(slow, v_x, torch.full_like(v_x, torch.inf)).argmin(-1, keepdim=True)

@@ -22,7 +22,8 @@ def parts_needed(err: Tensor, budget: Tensor, order: int) -> Tensor:
 
 
 def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, order: int,
-              *, total: int | None = None, pad: bool = False) -> Tensor:
+              *, total: int | None = None, pad: bool = False,
+              graded: Tensor | None = None) -> Tensor:
     """Subdivide every interval into the number of equal parts its error asks for.
 
     Args:
@@ -48,6 +49,10 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
             zero-width intervals at its last knot: free slots that a refinement fills
             before it widens the batch (spare parts would cost the same and be measured
             the same, but never be given back to the curve that needs them).
+        graded: optional ``(*batch, I)`` int, per interval: 0 for equal parts, 1 or 2 for
+            parts graded geometrically towards its start or its end (widths ``2^-k`` of the
+            interval, the last part as wide as the one before: for an interval next to a
+            slow point, where the speed varies on a scale that shrinks towards it).
     """
     # Zero-width intervals (the padding pieces of curves with fewer pieces than others in
     # the batch) get no parts: their knot survives as the next interval's start, and knots
@@ -61,7 +66,7 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
             scale = (max_size / needed.clamp_min(1.0)).clamp_max(1.0)
             parts = ((need * scale).floor().clamp_min(1.0) * real).long()
             ends = torch.cumsum(parts, -1)
-            return _split(knots, parts, ends, int(ends[..., -1].max().item()))
+            return _split(knots, parts, ends, int(ends[..., -1].max().item()), graded)
         K = float(min(needed.max().item(), max_size))
         share = need * (K / needed)
         parts = share.floor().clamp_min(1.0) * real
@@ -88,10 +93,11 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
     extra = torch.div(spare, intervals, rounding_mode="floor") + (
         rank < torch.remainder(spare, intervals))
     parts = (parts + extra * real).long()
-    return _split(knots, parts, torch.cumsum(parts, -1), K)
+    return _split(knots, parts, torch.cumsum(parts, -1), K, graded)
 
 
-def _split(knots: Tensor, parts: Tensor, ends: Tensor, K: int) -> Tensor:
+def _split(knots: Tensor, parts: Tensor, ends: Tensor, K: int,
+           graded: Tensor | None = None) -> Tensor:
     """Knots ``(*batch, K + 1)`` splitting interval ``i`` into ``parts_i`` equal parts
     (``ends``: the inclusive running sums of ``parts``, the last ``K``, or less in a row that
     then ends in copies of its last knot)."""
@@ -100,6 +106,14 @@ def _split(knots: Tensor, parts: Tensor, ends: Tensor, K: int) -> Tensor:
     first = torch.gather(ends - parts, -1, i)
     lo = torch.gather(knots[..., :-1], -1, i)
     hi = torch.gather(knots[..., 1:], -1, i)
-    frac = (j - first).to(knots.dtype) / torch.gather(parts, -1, i).to(knots.dtype)
+    q = (j - first).to(knots.dtype)
+    n = torch.gather(parts, -1, i).to(knots.dtype)
+    frac = q / n
+    if graded is not None:
+        g = torch.gather(graded, -1, i)
+        # Towards the start: cuts at 2^(q - n), q >= 1; towards the end, mirrored.
+        start = torch.where(q > 0, torch.exp2(q - n), torch.zeros_like(q))
+        end = 1 - torch.exp2(-q)
+        frac = torch.where(g == 1, start, torch.where(g == 2, end, frac))
     inner = torch.where(j < ends[..., -1:], lo + (hi - lo) * frac, knots[..., -1:])
     return torch.cat([inner, knots[..., -1:]], -1)

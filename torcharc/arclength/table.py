@@ -68,6 +68,18 @@ _MAX_ROUNDS = 30
 _SLOW_END = 0.1
 _GRADED_PARTS = 8
 _SLOW_SAFETY = 10.0
+# Under torch.compile a tolerance-driven table has a fixed capacity: this many intervals per
+# piece of the curve's breakpoints, laid out in one pass, then this many rounds that each
+# split a curve's `compiled_splits` worst intervals (see `ArcLengthTable._refine_fixed`).
+_COMPILED_PER_PIECE = 16
+_COMPILED_ROUNDS = 3
+_COMPILED_COARSE = 2
+
+
+def compiled_splits(pieces: int) -> int:
+    """Intervals per curve that each fixed-shape refinement round splits: one per two
+    pieces of the curve's breakpoints, at least 2."""
+    return max(4, pieces // 2)
 
 
 def default_table_tol(dtype: torch.dtype, interpolation: str = "hermite") -> float:
@@ -242,6 +254,19 @@ def _check_maps(dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tenso
     return tuple(c.to(dtype=dtype, device=device) for c in (y, S, V))
 
 
+def _cut(lo: Tensor, hi: Tensor, v0: Tensor, v1: Tensor) -> Tensor:
+    """The ends ``(*batch, I, G + 1)`` of `_GRADED_PARTS` = G parts of every interval
+    ``[lo, hi]`` ``(*batch, I)`` with speeds ``v0``, ``v1`` near its ends: widths ``2^-k``
+    towards an end slower than `_SLOW_END` of the other (a near-cusp), else equal."""
+    G = _GRADED_PARTS
+    k = torch.arange(G + 1, dtype=lo.dtype, device=lo.device)
+    geometric = torch.where(k > 0, torch.exp2(k - G), torch.zeros_like(k))
+    mirrored = torch.where(k < G, 1 - torch.exp2(-k), torch.ones_like(k))
+    slow = (torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)).unsqueeze(-1)
+    cut = torch.where(slow, torch.where((v0 <= v1).unsqueeze(-1), geometric, mirrored), k / G)
+    return lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * cut
+
+
 class ArcLengthTable(nn.Module):
     """Lookup table of arc length ``s_k = s(t_k)`` for a batch of curves.
 
@@ -353,6 +378,9 @@ class ArcLengthTable(nn.Module):
         measured = None
         if mode == "chord" or not edges.numel():
             knots = piece_grid(edges, max(1, math.ceil(size / pieces)))
+        elif tol is not None and torch.compiler.is_compiling():
+            measured = self._refine_fixed(edges, tol, max_size)
+            knots = measured[0]
         elif tol is not None:
             measured = self._refine(piece_grid(edges, max(1, math.ceil(size / pieces))), tol,
                                     max_size)
@@ -369,6 +397,8 @@ class ArcLengthTable(nn.Module):
             quad_tol = max(min(default_quadrature_tol(curve.dtype), tol / 2),
                            torch.finfo(curve.dtype).eps / 2)
             quadrature = adaptive_intervals(curve, edges, tol=quad_tol, nodes=_QUADRATURE_NODES)
+        if measured is None:
+            self.register_buffer("error_ratio", None)
         for name in ("lo", "hi", "length"):
             self.register_buffer(f"quadrature_{name}",
                                  None if quadrature is None else getattr(quadrature, name))
@@ -761,6 +791,102 @@ class ArcLengthTable(nn.Module):
                 budget = _budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
             if self._split_missed(state, fill, budget, order, max_size, tol, measure):
                 break
+        self._error_ratio(state, tol, keep)
+        return self._sorted(state, keep)
+
+    def _error_ratio(self, state: list[Tensor], tol: float, keep: bool) -> None:
+        """Keep each curve's largest estimated interval error over its budget, ``(*batch,)``,
+        as the buffer ``error_ratio``."""
+        with torch.no_grad():
+            budget = _budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
+            self.register_buffer("error_ratio", self._over_budget(state, budget).amax(-1))
+
+    def _refine_fixed(self, edges: Tensor, tol: float, max_size: int) -> tuple[Tensor, ...]:
+        """`_refine` with shapes that follow from the curve's alone (under
+        ``torch.compile``: one graph, no value read back, no recompile as the curves change).
+
+        Every curve gets the same capacity, `_COMPILED_PER_PIECE` intervals per piece of its
+        breakpoints, laid out in one pass where one measurement of each smooth piece puts
+        the error (the parts equidistribute the predicted ``h^order`` error); then
+        `_COMPILED_ROUNDS` rounds each split a curve's `compiled_splits` worst intervals
+        into `_GRADED_PARTS` parts (graded towards a slow end, as `_split_missed` does;
+        an interval already within its budget keeps its width and its parts are free slots
+        at ``t = 1``). The estimated error of every interval is measured as in `_refine`;
+        what the capacity leaves over budget stays (``error_ratio`` says how much: the
+        eager build of the same curves refines on, and warns)."""
+        order = self._order()
+        keep = self.interpolation == "gauss"
+        measure = self._measure_kept if keep else torch.no_grad()(self._measure)
+        res = self.resolution.unsqueeze(-1)
+        pieces = self.curve.breakpoints.shape[-1] - 1
+        splits = compiled_splits(pieces)
+        grow = _COMPILED_ROUNDS * splits * (_GRADED_PARTS - 1)
+        real = edges.shape[-1] - 1
+        capacity = max(real, min(_COMPILED_PER_PIECE * pieces, max_size - grow))
+        with torch.no_grad():
+            # Two passes: the pieces' errors lay out a coarse grid (graded towards a slow
+            # end, where equal parts would waste the capacity), whose errors, a far better
+            # prediction, lay out the capacity.
+            _, err, v0, v1 = self._measure(edges[..., :-1], edges[..., 1:])
+            slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
+            graded = torch.where(slow, torch.where(v0 <= v1, 1, 2), 0)
+            coarse = max(real, capacity // _COMPILED_COARSE)
+            knots = subdivide(edges, err, None, coarse, order, total=coarse, graded=graded)
+            _, err, _, _ = self._measure(knots[..., :-1], knots[..., 1:])
+            knots = subdivide(knots, err, None, capacity, order, total=capacity)
+        lo, hi = knots[..., :-1], knots[..., 1:]
+        state = [lo, hi, *measure(lo, hi)]
+        for _ in range(_COMPILED_ROUNDS):
+            with torch.no_grad():
+                budget = _budget(state[2], tol, res, keep)
+                new_lo, new_hi, worst = self._worst_parts(state, budget, splits)
+            measured = [new_lo, new_hi, *measure(new_lo, new_hi)]
+            # Each split interval's first part takes its place; the others are new columns.
+            axis = new_lo.ndim - 1
+            for k, (old, new) in enumerate(zip(state, measured, strict=True)):
+                at = worst
+                if old.ndim > worst.ndim:                     # the samples, (*batch, W, n)
+                    at = worst.unsqueeze(-1).expand(*worst.shape, old.shape[-1])
+                state[k] = torch.cat([old.scatter(axis, at, new.narrow(axis, 0, splits)),
+                                      new.narrow(axis, splits, new.shape[axis] - splits)],
+                                     axis)
+        self._error_ratio(state, tol, keep)
+        return self._sorted(state, keep)
+
+    def _over_budget(self, state: list[Tensor], budget: Tensor) -> Tensor:
+        """Each interval's estimated error over its budget ``(*batch, W)`` (held to a tenth
+        next to a slow end by a ``"gauss"`` table, see `_missed_parts`)."""
+        _, _, _, err, v0, v1 = state[:6]
+        if self.interpolation == "gauss":
+            slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
+            err = torch.where(slow, _SLOW_SAFETY * err, err)
+        return err / budget.clamp_min(torch.finfo(err.dtype).tiny)
+
+    def _worst_parts(self, state: list[Tensor], budget: Tensor,
+                     splits: int) -> tuple[Tensor, Tensor, Tensor]:
+        """The parts of a fixed-shape round: each curve's ``splits`` intervals furthest over
+        their budget, each cut into `_GRADED_PARTS` parts (graded towards a slow end, else
+        equal); one within its budget is kept whole (its other parts are free slots at
+        ``t = 1``). Returns the parts' ends ``(*batch, splits·G)`` (every interval's first
+        part, then the others) and the intervals' indices ``(*batch, splits)``."""
+        lo, hi, _, _, v0, v1 = state[:6]
+        ratio = self._over_budget(state, budget)
+        top, worst = torch.topk(ratio, splits, dim=-1)
+        a, b = torch.gather(lo, -1, worst), torch.gather(hi, -1, worst)
+        ends = _cut(a, b, torch.gather(v0, -1, worst), torch.gather(v1, -1, worst))
+        split = (top > 1).unsqueeze(-1)
+        one = torch.ones_like(ends[..., :-1])
+        new_lo = torch.where(split, ends[..., :-1], one)
+        new_hi = torch.where(split, ends[..., 1:], one)
+        # Kept whole: the first part is the interval itself.
+        new_lo[..., 0] = torch.where(split[..., 0], new_lo[..., 0], a)
+        new_hi[..., 0] = torch.where(split[..., 0], new_hi[..., 0], b)
+        parts = (new_lo.movedim(-1, -2), new_hi.movedim(-1, -2))  # (*batch, G, s)
+        return (*(p.flatten(-2) for p in parts), worst)
+
+    def _sorted(self, state: list[Tensor], keep: bool) -> tuple[Tensor, ...]:
+        """The knots, lengths, end speeds (and a ``"gauss"`` table's samples) of the
+        intervals ``state`` (in any order) sorted along the curve: what `_refine` returns."""
         with torch.no_grad():
             lo, hi = state[:2]
             # Sort by (lo, hi): a zero-width interval [a, a] comes before [a, b].
