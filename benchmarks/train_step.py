@@ -31,9 +31,9 @@ steadier figure on a machine shared with other work). Printed per row (dtype, B,
   Gauss–Legendre at its rounding-level default), itself checked against an mpmath reference
   (``benchmarks/_reference.py``: 30 digits on each polynomial piece) on ``--check`` curves.
 
-Then, for the ``Table(size=64)`` step under ``torch.compile``: the graphs and graph breaks
-that ``torch._dynamo.explain`` finds (target: one graph, no break) and the recompiles over
-``--compile-steps`` training steps (counted by a backend that only counts).
+Then, for the ``Table(size=64)`` and default-table steps under ``torch.compile``: the graphs
+and graph breaks that ``torch._dynamo.explain`` finds (target: one graph, no break) and the
+recompiles over ``--compile-steps`` training steps (counted by a backend that only counts).
 
     python benchmarks/train_step.py                     # the five rows of the issue
     python benchmarks/train_step.py --quick             # 2 warm-up + 3 timed steps per variant
@@ -241,14 +241,14 @@ def profile_step(dtype_name: str, B: int, N: int, variant: str, rows: int = 15) 
 
 
 # ---------------------------------------------------------------------------- compile
-def compile_report(B: int, N: int, steps: int) -> dict:
-    """Graphs and breaks (dynamo's explain) and recompiles of the ``Table(size=64)`` step."""
+def compile_report(B: int, N: int, steps: int, variant: str = "Table(size=64)") -> dict:
+    """Graphs and breaks (dynamo's explain) and recompiles of the step with ``variant``."""
     import torch._dynamo as dynamo
 
     warnings.filterwarnings("ignore", module=r"torch\._dynamo.*")
     logging.getLogger("torch._dynamo").setLevel(logging.ERROR)
     z, mlp, target = make_problem(B, N, torch.float32)
-    config = VARIANTS["Table(size=64)"]
+    config = VARIANTS[variant]
 
     def loss_of(control):
         curve = torcharc.BezierSpline(control, degree=3)
@@ -282,7 +282,7 @@ def compile_report(B: int, N: int, steps: int) -> dict:
         opt.step()
         counts.append(compiled_graphs[0])
     dynamo.reset()
-    return {"B": B, "N": N, "graphs": explained.graph_count,
+    return {"variant": variant, "B": B, "N": N, "graphs": explained.graph_count,
             "breaks": explained.graph_break_count, "reasons": reasons,
             "first_step_graphs": counts[0], "recompiles": counts[-1] - counts[0],
             "steps": steps, "explain_s": explain_s}
@@ -337,7 +337,7 @@ def format_rows(rows: list[dict], clock_name: str = "wall") -> list[str]:
 
 def format_compile(rep: dict) -> list[str]:
     ok = "✓" if rep["graphs"] == 1 and rep["breaks"] == 0 else "✗"
-    lines = [f"torch.compile of the Table(size=64) step (float32, B = {rep['B']}, "
+    lines = [f"torch.compile of the {rep['variant']} step (float32, B = {rep['B']}, "
              f"N = {rep['N']}): {rep['graphs']} graph(s), {rep['breaks']} graph break(s) "
              f"(target: one graph, no break {ok}); {rep['first_step_graphs']} graph(s) "
              f"compiled at the first step, {rep['recompiles']} more over "
@@ -403,7 +403,8 @@ def main(argv=None) -> list[dict]:
     lines = format_rows(rows, args.clock)
     if not args.no_compile:
         B, N = (4, 16) if args.smoke else (64, 64)
-        lines += [""] + format_compile(compile_report(B, N, args.compile_steps))
+        for variant in TABLES:
+            lines += [""] + format_compile(compile_report(B, N, args.compile_steps, variant))
     print()
     print("\n".join(lines))
     if args.profile:

@@ -224,15 +224,20 @@ def test_slow_point_search_ignores_rounding_of_earlier_splits(dtype):
 @slow
 @pytest.mark.parametrize("dtype", DTYPES)
 def test_compiled_piece_edges_match_eager(dtype):
-    """The pieces found under ``torch.compile`` are eager's, B = 1024 random splines: the
-    same count (no extra split round) and the same edges to a few ulps."""
+    """The pieces found under ``torch.compile`` are eager's, B = 1024 random splines: every
+    curve's edges to a few ulps, once the zero-width pieces of the fixed-shape search (which
+    splits every piece, at its start where it needs no split) are dropped."""
     _skip_without_compiler()
     control = _random_splines(1024, dtype)
     eager = piece_edges(torcharc.BezierSpline(control, degree=3))
     compiled = torch.compile(lambda c: piece_edges(torcharc.BezierSpline(c, degree=3)),
                              backend="inductor")(control)
-    assert compiled.shape == eager.shape
-    torch.testing.assert_close(compiled, eager, rtol=0, atol=8 * torch.finfo(dtype).eps)
+    assert compiled.shape[-1] == 4 * (curve_breakpoints(
+        torcharc.BezierSpline(control, degree=3)).shape[-1] - 1) + 1
+    for mine, theirs in zip(compiled, eager, strict=True):
+        mine, theirs = torch.unique_consecutive(mine), torch.unique_consecutive(theirs)
+        assert mine.shape == theirs.shape
+        torch.testing.assert_close(mine, theirs, rtol=0, atol=8 * torch.finfo(dtype).eps)
 
 
 _FIXED = methods.Table(size=64)

@@ -248,6 +248,9 @@ def slope(cs: list[Tensor], y: Tensor, n: int) -> Tensor:
 
 # Newton steps for the few still moving after the steps for all (see `invert`).
 _MORE_STEPS = 64
+# Newton steps of every query under torch.compile, where none can go on alone: next to a
+# slow end (F' -> 0) Newton from the start takes a few linear steps before it converges.
+_COMPILED_STEPS = 16
 
 
 def first_steps(dtype: torch.dtype) -> int:
@@ -284,7 +287,7 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     step is below ``sqrt(eps)/10`` is at rounding level after it; after `first_steps` steps
     for all (1 in float32, 2 in float64), those still moving go on alone (up to 64 more).
     ``iterations`` fixes the count instead (as under ``torch.compile``, where nothing is
-    read back; there 4).
+    read back; there `_COMPILED_STEPS`).
     """
     y = cs[-1]
     for c in reversed(cs[-5:-1]):
@@ -292,7 +295,7 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     y = (y * x).clamp_(0.0, 1.0)
     lo, hi = torch.zeros_like(y), torch.ones_like(y)
     if iterations is not None or torch.compiler.is_compiling():
-        for _ in range(4 if iterations is None else iterations):
+        for _ in range(_COMPILED_STEPS if iterations is None else iterations):
             y, lo, hi, _ = _newton_step(cs, x, y, lo, hi, n)
         return y
     for _ in range(first_steps(y.dtype)):

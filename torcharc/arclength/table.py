@@ -370,6 +370,8 @@ class ArcLengthTable(nn.Module):
         # last coefficients, can miss a kink of the speed inside an interval.)
         edges = piece_edges(curve, split_slow=(mode == "integrated" and tol is not None))
         pieces = edges.shape[-1] - 1
+        # (Under torch.compile a given max_size is the table's fixed width; see _refine_fixed.)
+        width = max_size
         if max_size is None:
             max_size = default_max_size(pieces)
         self.register_buffer("resolution", resolution(curve, edges).squeeze(-1))
@@ -379,7 +381,7 @@ class ArcLengthTable(nn.Module):
         if mode == "chord" or not edges.numel():
             knots = piece_grid(edges, max(1, math.ceil(size / pieces)))
         elif tol is not None and torch.compiler.is_compiling():
-            measured = self._refine_fixed(edges, tol, max_size)
+            measured = self._refine_fixed(edges, tol, width)
             knots = measured[0]
         elif tol is not None:
             measured = self._refine(piece_grid(edges, max(1, math.ceil(size / pieces))), tol,
@@ -801,19 +803,22 @@ class ArcLengthTable(nn.Module):
             budget = _budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
             self.register_buffer("error_ratio", self._over_budget(state, budget).amax(-1))
 
-    def _refine_fixed(self, edges: Tensor, tol: float, max_size: int) -> tuple[Tensor, ...]:
+    def _refine_fixed(self, edges: Tensor, tol: float,
+                      width: int | None = None) -> tuple[Tensor, ...]:
         """`_refine` with shapes that follow from the curve's alone (under
         ``torch.compile``: one graph, no value read back, no recompile as the curves change).
 
-        Every curve gets the same capacity, `_COMPILED_PER_PIECE` intervals per piece of its
-        breakpoints, laid out in one pass where one measurement of each smooth piece puts
-        the error (the parts equidistribute the predicted ``h^order`` error); then
-        `_COMPILED_ROUNDS` rounds each split a curve's `compiled_splits` worst intervals
-        into `_GRADED_PARTS` parts (graded towards a slow end, as `_split_missed` does;
-        an interval already within its budget keeps its width and its parts are free slots
-        at ``t = 1``). The estimated error of every interval is measured as in `_refine`;
-        what the capacity leaves over budget stays (``error_ratio`` says how much: the
-        eager build of the same curves refines on, and warns)."""
+        Every curve gets the same width: ``width`` (a given ``max_size``) or
+        `_COMPILED_PER_PIECE` intervals per piece of its breakpoints plus what the rounds
+        add. The smooth pieces are measured whole, laid out in a coarse grid (parts graded
+        towards a slow end, else equal), which is measured and laid out again in the
+        capacity (both times the parts equidistribute the predicted ``h^order`` error);
+        then `_COMPILED_ROUNDS` rounds each split a curve's `compiled_splits` worst
+        intervals into `_GRADED_PARTS` parts (graded towards a slow end, as `_split_missed`
+        does; an interval already within its budget keeps its width and its parts are free
+        slots at ``t = 1``). Each interval's error is estimated as in `_refine`; what the
+        capacity leaves over budget stays, and ``error_ratio`` says by how much (an eager
+        build of the same curves refines on, and warns where it must stop)."""
         order = self._order()
         keep = self.interpolation == "gauss"
         measure = self._measure_kept if keep else torch.no_grad()(self._measure)
@@ -822,7 +827,9 @@ class ArcLengthTable(nn.Module):
         splits = compiled_splits(pieces)
         grow = _COMPILED_ROUNDS * splits * (_GRADED_PARTS - 1)
         real = edges.shape[-1] - 1
-        capacity = max(real, min(_COMPILED_PER_PIECE * pieces, max_size - grow))
+        if width is None:
+            width = _COMPILED_PER_PIECE * pieces + grow
+        capacity = max(real, width - grow)
         with torch.no_grad():
             # Two passes: the pieces' errors lay out a coarse grid (graded towards a slow
             # end, where equal parts would waste the capacity), whose errors, a far better
