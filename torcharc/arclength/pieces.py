@@ -57,6 +57,8 @@ def piece_edges(curve, split_slow: bool = True) -> Tensor:
     speed is below ``SLOW_FRACTION`` of the piece's fastest sample; the new pieces are searched
     again (a cubic can have two cusps). Curves of a batch
     that need no split get a zero-width piece instead, so every curve has the same count.
+    Under ``torch.compile`` nothing is read back: two rounds split every piece, so the
+    count is ``4P + 1`` whatever the curves (a one-graph, fixed-shape table layout).
     Edges carry no gradient (they are positions of knots, not values).
     """
     edges = curve_breakpoints(curve).detach()

@@ -298,7 +298,11 @@ class ArcLengthTable(nn.Module):
             per interval as a Chebyshev series from Gauss–Legendre speed samples, inverted
             by Newton), ``"hermite"`` (C1 cubic ``t(s)``; the default of a fixed-size or
             chord table) or ``"linear"``.
-        max_size: cap on intervals per curve (default ``16384 + 64·pieces``).
+        max_size: cap on intervals per curve (default ``16384 + 64·pieces``). Under
+            ``torch.compile`` a tolerance-driven table has a width that follows from the
+            curve's shapes alone (one graph, no recompile as the curves change): a given
+            ``max_size``, else 16 intervals per piece plus three rounds of splits (see
+            `_refine_fixed`); ``error_ratio`` says whether each curve fits.
 
     The table is an ``nn.Module`` whose tensors are buffers: ``.to()`` moves it (a table held
     by a module, as in [`ArcLengthCurve`][torcharc.ArcLengthCurve], moves with it). It
@@ -313,6 +317,9 @@ class ArcLengthTable(nn.Module):
         end_speed: ``‖P'‖`` at each interval's right end seen from inside the interval
             ``(*batch, K - 1)`` (at a joint, the speed of the piece to its left).
         length: ``L`` ``(*batch,)``.
+        error_ratio: each curve's largest estimated interval error over its budget
+            ``(*batch,)`` (at most 1: the table meets its tolerance), for a table refined to
+            a tolerance; ``None`` for a fixed-size or chord table.
         resolution: ``½·eps·max|P|`` ``(*batch,)``, the distance the curve's coordinates
             resolve: no interval's error budget goes below it, and a curve within 64 times it
             (such as a float32 curve collapsing far from the origin) keeps a coarse table.
