@@ -2,7 +2,7 @@
 the curves change, and still the default tolerance.
 
 Under ``torch.compile`` a tolerance-driven table takes a fixed-capacity layout whose shapes
-follow from the curve's alone (`ArcLengthTable._refine_fixed`). Its accuracy is checked
+follow from the curve's alone (`TableLayout._refine_fixed`). Its accuracy is checked
 here without inductor: the same code runs eagerly when ``torch.compiler.is_compiling()``
 says ``True`` (every branch that a compiled call takes is then taken), against references
 that do not use torcharc (``tests/reference.py``). The graph counts come from dynamo.
@@ -21,7 +21,7 @@ import torch
 from test_exactness import FAMILIES, U, _random_curve, _spacing
 
 import torcharc
-from torcharc.arclength import table as table_module
+from torcharc.arclength import layout as layout_module
 from torcharc.arclength.pieces import piece_edges
 
 F64, F32 = torch.float64, torch.float32
@@ -123,8 +123,8 @@ def test_error_ratio_reports_a_capacity_too_small(monkeypatch):
     """The ratio is a measurement, not a constant: with one interval per piece and no
     rounds, curves over their budget show a ratio above 1, and their spacing error is
     indeed above the tolerance."""
-    monkeypatch.setattr(table_module, "_COMPILED_PER_PIECE", 1)
-    monkeypatch.setattr(table_module, "_COMPILED_ROUNDS", 0)
+    monkeypatch.setattr(layout_module, "_COMPILED_PER_PIECE", 1)
+    monkeypatch.setattr(layout_module, "_COMPILED_ROUNDS", 0)
     control = _splines(4)
     with compiled_branches():
         table = torcharc.ArcLengthTable(torcharc.BezierSpline(control, degree=3))
