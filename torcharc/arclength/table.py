@@ -143,7 +143,8 @@ class ArcLengthTable(TableLayout, nn.Module):
         max_size: cap on intervals per curve (default ``16384 + 64·pieces``). Under
             ``torch.compile`` a tolerance-driven table has a width that follows from the
             curve's shapes alone (one graph, no recompile as the curves change): a given
-            ``max_size``, else 16 intervals per piece plus three rounds of splits (see
+            ``max_size`` (never fewer than the pieces plus the rounds' parts), else 16
+            intervals per piece plus three rounds of splits (see
             `_refine_fixed`); ``error_ratio`` says whether each curve fits.
 
     The table is an ``nn.Module`` whose tensors are buffers: ``.to()`` moves it (a table held
