@@ -34,7 +34,7 @@ from .gauss import gauss_legendre, speed_at_intervals
 from .hermite import slope_ratios
 from .pieces import piece_grid
 from .quadrature import lost
-from .subdivide import parts_needed, subdivide
+from .subdivide import cut_fraction, parts_needed, subdivide
 
 Tensor = torch.Tensor
 
@@ -143,13 +143,16 @@ def _cut(lo: Tensor, hi: Tensor, v0: Tensor, v1: Tensor) -> Tensor:
     """The ends ``(*batch, I, G + 1)`` of `_GRADED_PARTS` = G parts of every interval
     ``[lo, hi]`` ``(*batch, I)`` with speeds ``v0``, ``v1`` near its ends: widths ``2^-k``
     towards an end slower than `_SLOW_END` of the other (a near-cusp), else equal."""
-    G = _GRADED_PARTS
-    k = torch.arange(G + 1, dtype=lo.dtype, device=lo.device)
-    geometric = torch.where(k > 0, torch.exp2(k - G), torch.zeros_like(k))
-    mirrored = torch.where(k < G, 1 - torch.exp2(-k), torch.ones_like(k))
-    slow = (torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)).unsqueeze(-1)
-    cut = torch.where(slow, torch.where((v0 <= v1).unsqueeze(-1), geometric, mirrored), k / G)
+    k = torch.arange(_GRADED_PARTS + 1, dtype=lo.dtype, device=lo.device)
+    cut = cut_fraction(k, k.new_tensor(float(_GRADED_PARTS)), _grading(v0, v1).unsqueeze(-1))
     return lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * cut
+
+
+def _grading(v0: Tensor, v1: Tensor) -> Tensor:
+    """`cut_fraction`'s grading of intervals with speeds ``v0``, ``v1`` near their ends:
+    towards an end slower than `_SLOW_END` of the other (1 the start, 2 the end), else 0."""
+    slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
+    return torch.where(slow, torch.where(v0 <= v1, 1, 2), 0)
 
 class TableLayout:
     """The layout half of [`ArcLengthTable`][torcharc.ArcLengthTable]: measuring intervals and
@@ -331,10 +334,9 @@ class TableLayout:
             # end, where equal parts would waste the capacity), whose errors, a far better
             # prediction, lay out the capacity.
             _, err, v0, v1 = self._measure(edges[..., :-1], edges[..., 1:])
-            slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
-            graded = torch.where(slow, torch.where(v0 <= v1, 1, 2), 0)
             coarse = max(real, capacity // _COMPILED_COARSE)
-            knots = subdivide(edges, err, None, coarse, order, total=coarse, graded=graded)
+            knots = subdivide(edges, err, None, coarse, order, total=coarse,
+                              graded=_grading(v0, v1))
             _, err, _, _ = self._measure(knots[..., :-1], knots[..., 1:])
             knots = subdivide(knots, err, None, capacity, order, total=capacity)
         lo, hi = knots[..., :-1], knots[..., 1:]
@@ -491,16 +493,11 @@ class TableLayout:
         n = torch.gather(parts, -1, i).clamp_min(1)
         q = j - torch.gather(ends, -1, i) + n
         a, b = torch.gather(lo, -1, i), torch.gather(hi, -1, i)
-        graded = torch.gather(slow, -1, i)
-        toward_lo = torch.gather(v0 <= v1, -1, i)
+        grading = torch.gather(_grading(v0, v1), -1, i)
 
         def fraction(k):
             """Fraction of the way from ``a`` to ``b`` of the ``k``-th cut."""
-            kd = k.to(a.dtype)
-            geometric = torch.where(k > 0, torch.exp2(kd - n.to(a.dtype)), torch.zeros_like(kd))
-            mirrored = torch.where(k < n, 1 - torch.exp2(-kd), torch.ones_like(kd))
-            uniform = kd / n.to(a.dtype)
-            return torch.where(graded, torch.where(toward_lo, geometric, mirrored), uniform)
+            return cut_fraction(k.to(a.dtype), n.to(a.dtype), grading)
 
         new_lo = torch.where(q > 0, a + (b - a) * fraction(q), a)
         new_hi = torch.where(q + 1 < n, a + (b - a) * fraction(q + 1), b)

@@ -21,6 +21,16 @@ def parts_needed(err: Tensor, budget: Tensor, order: int) -> Tensor:
     return torch.ceil(1.25 * ratio.clamp_min(0.0) ** (1.0 / order)).clamp_min(1.0)
 
 
+def cut_fraction(q: Tensor, n: Tensor, grading: Tensor) -> Tensor:
+    """How far along its interval the ``q``-th of ``n`` cuts lies (``q = 0 .. n``, floats,
+    shapes broadcast): ``q/n`` where ``grading`` is 0; graded geometrically towards the
+    start where it is 1 (cuts at ``2^(q - n)``, ``q >= 1``: widths ``2^-k``, so that many
+    halvings at once), towards the end where it is 2 (mirrored)."""
+    start = torch.where(q > 0, torch.exp2(q - n), torch.zeros_like(q))
+    end = torch.where(q < n, 1 - torch.exp2(-q), torch.ones_like(q))
+    return torch.where(grading == 1, start, torch.where(grading == 2, end, q / n))
+
+
 def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, order: int,
               *, total: int | None = None, pad: bool = False,
               graded: Tensor | None = None) -> Tensor:
@@ -108,12 +118,6 @@ def _split(knots: Tensor, parts: Tensor, ends: Tensor, K: int,
     hi = torch.gather(knots[..., 1:], -1, i)
     q = (j - first).to(knots.dtype)
     n = torch.gather(parts, -1, i).to(knots.dtype)
-    frac = q / n
-    if graded is not None:
-        g = torch.gather(graded, -1, i)
-        # Towards the start: cuts at 2^(q - n), q >= 1; towards the end, mirrored.
-        start = torch.where(q > 0, torch.exp2(q - n), torch.zeros_like(q))
-        end = 1 - torch.exp2(-q)
-        frac = torch.where(g == 1, start, torch.where(g == 2, end, frac))
+    frac = q / n if graded is None else cut_fraction(q, n, torch.gather(graded, -1, i))
     inner = torch.where(j < ends[..., -1:], lo + (hi - lo) * frac, knots[..., -1:])
     return torch.cat([inner, knots[..., -1:]], -1)
