@@ -63,6 +63,8 @@ _MAX_ROUNDS = 30
 _SLOW_END = 0.1
 _GRADED_PARTS = 8
 _SLOW_SAFETY = 10.0
+# The first round's most equal parts of an interval (the first measurement's prediction).
+_FIRST_PARTS = 64
 
 # Under torch.compile a tolerance-driven table has a fixed capacity: this many intervals per
 # piece of the curve's breakpoints, laid out in two passes, then this many rounds that each
@@ -256,13 +258,14 @@ class TableLayout:
         """Place knots until every interval's estimated spacing error is ``<= tol·L``.
 
         The first measurement predicts, per interval, how many equal parts bring its error
-        under the budget (the error falls as ``h^order``); the knots are laid out in one go,
-        each curve with the parts it needs and the batch's narrower curves padded with free
-        (zero-width) slots. Intervals the prediction missed are split again in further
-        rounds (`_split_missed`), which measure only the new intervals (each interval's
-        error depends on its own samples alone) and put them in the curve's free slots
-        first: the batch widens by the most any one curve still needs, not by the sum of
-        every curve's needs.
+        under the budget (the error falls as ``h^order``; up to `_FIRST_PARTS` parts, graded
+        towards a slow end); the parts are laid out in one round, each curve with the parts
+        it needs and the batch's narrower curves padded with free (zero-width) slots.
+        Intervals the prediction missed are split again in further rounds. Every round
+        (`_split_missed`) measures only the new intervals (each interval's error depends on
+        its own samples alone: the intervals kept and the free slots are not measured
+        again) and puts them in the curve's free slots first: the batch widens by the most
+        any one curve still needs, not by the sum of every curve's needs.
 
         A ``"gauss"`` table keeps the speed samples of its intervals (taken in the caller's
         autograd mode: the build uses them, instead of sampling the final knots again).
@@ -276,21 +279,16 @@ class TableLayout:
         measure = self._measure_kept if keep else torch.no_grad()(self._measure)
         lo, hi = knots[..., :-1], knots[..., 1:]
         state = [lo, hi, *measure(lo, hi)]
-        with torch.no_grad():
-            budget = error_budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
-            again = bool((state[3] > budget).any())
-            if again:
-                knots = subdivide(knots, state[3], budget, max_size, order=order, pad=True)
-        if again:
-            lo, hi = knots[..., :-1], knots[..., 1:]
-            state = [lo, hi, *measure(lo, hi)]
         # What a free slot holds: the zero-width interval at t = 1, measured (when a round
         # first adds columns).
         fill: list[Tensor] = []
-        for _ in range(_MAX_ROUNDS):
+        for round_ in range(_MAX_ROUNDS):
             with torch.no_grad():
                 budget = error_budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
-            if self._split_missed(state, fill, budget, order, max_size, tol, measure):
+            # The first round lays out what the first measurement predicts (up to
+            # `_FIRST_PARTS` equal parts an interval); later ones mend what it missed.
+            most = _FIRST_PARTS if round_ == 0 else _GRADED_PARTS
+            if self._split_missed(state, fill, budget, order, max_size, tol, measure, most):
                 break
         self._error_ratio(state, tol, keep)
         return self._sorted(state, keep)
@@ -417,7 +415,8 @@ class TableLayout:
             return h, err, vd[..., 0], vd[..., -1], v
 
     def _split_missed(self, state: list[Tensor], fill: list[Tensor], budget: Tensor,
-                      order: int, max_size: int, tol: float, measure) -> bool:
+                      order: int, max_size: int, tol: float, measure,
+                      most: int = _GRADED_PARTS) -> bool:
         """One refinement round on ``state = [lo, hi, h, err, v0, v1]`` (each ``(*batch,
         W)``, intervals in any order; updated in place), plus the speed samples
         ``(*batch, W, n)`` of a ``"gauss"`` table: every interval over its ``budget`` is
@@ -433,12 +432,14 @@ class TableLayout:
         there is one, else into a new column; the curves that need fewer columns than the
         batch's widest get free slots."""
         with torch.no_grad():
-            parts = self._missed_parts(state, budget, order, max_size, tol)
+            parts = self._missed_parts(state, budget, order, max_size, tol, most)
         if parts is None:
             return True
-        dest, new_lo, new_hi, grow = parts
+        dest, new_lo, new_hi, grow, every_row = parts
         measured = [new_lo, new_hi, *measure(new_lo, new_hi)]
-        if grow and not fill:
+        # (Where every row fills every new column, as a single curve does, the parts
+        # overwrite them all and no free slot needs measuring.)
+        if grow and not fill and not every_row:
             one = torch.ones_like(new_lo[..., :1])
             fill.extend([one, one, *measure(one, one)])
         axis = dest.ndim - 1
@@ -450,15 +451,16 @@ class TableLayout:
             extra = [old.narrow(axis, 0, 1)]
             if grow:
                 shape = (*old.shape[:axis], grow, *old.shape[axis + 1:])
-                extra.insert(0, fill[k].expand(shape))
+                extra.insert(0, (fill[k] if fill else old.narrow(axis, 0, 1)).expand(shape))
             # (In place into the fresh concatenation: one copy of the state per round.)
             wide = torch.cat([old, *extra], axis).scatter_(axis, at, new)
             state[k] = wide.narrow(axis, 0, wide.shape[axis] - 1)
         return False
 
-    def _missed_parts(self, state, budget, order, max_size, tol):
+    def _missed_parts(self, state, budget, order, max_size, tol, most=_GRADED_PARTS):
         """The round's new intervals ``(new_lo, new_hi)`` ``(*batch, P)``, where each goes
-        (``dest``) and how many columns the batch grows by; ``None`` when done."""
+        (``dest``), how many columns the batch grows by and whether every row fills all of
+        them; ``None`` when done."""
         lo, hi, h, err, v0, v1 = state[:6]
         slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
         if self.interpolation == "gauss":
@@ -468,7 +470,7 @@ class TableLayout:
         bad = err > budget
         if not bool(bad.any()):
             return None
-        equal = parts_needed(err, budget, order).clamp(2, _GRADED_PARTS)
+        equal = parts_needed(err, budget, order).clamp(2, most)
         parts = torch.where(bad, torch.where(slow, _GRADED_PARTS, equal),
                             torch.zeros_like(equal)).long()
         ends = torch.cumsum(parts, -1)
@@ -476,8 +478,9 @@ class TableLayout:
         # New intervals beyond each split's first part, against the free slots.
         extra = ends[..., -1] - bad.sum(-1)
         width = lo.shape[-1]
-        produced, grow = (int(x) for x in torch.stack(
-            [ends[..., -1].max(), (extra - free.sum(-1)).clamp_min(0).max()]).tolist())
+        columns = (extra - free.sum(-1)).clamp_min(0)
+        produced, grow, least = (int(x) for x in torch.stack(
+            [ends[..., -1].max(), columns.max(), columns.min()]).tolist())
         if produced == 0:
             return None
         if width + grow > max_size:
@@ -513,7 +516,7 @@ class TableLayout:
         dest = torch.where(e < count, slot, width + e - count)
         dest = torch.where(later, dest, i)
         dest = torch.where(valid, dest, torch.full_like(dest, width + grow))
-        return dest, new_lo, new_hi, grow
+        return dest, new_lo, new_hi, grow, least == grow
 
     def _layout(self, edges: Tensor, size: int) -> Tensor:
         """Knots of a fixed-size table: ``size`` intervals per curve (at least one per piece),

@@ -140,6 +140,11 @@ def ode_arc_length(curve, edges: Tensor, t: Tensor | None, opts: ODEOptions):
         width = torch.cat([hi - lo, t - a], -1)
         y = ode_segment_lengths(curve, start, width, opts, pieces, rounded)
         piece_len, partial = y[..., :pieces], y[..., pieces:]
+        # A query at its piece's end (t = 1 and every t clamped to it among them) takes the
+        # piece's own length: the same value whatever else the solve holds (a solve of two
+        # equal spans may differ in the last bit, by where each sits in a vector register).
+        whole = torch.gather(piece_len, -1, j) + (partial - partial.detach())
+        partial = torch.where(t >= torch.gather(hi, -1, j), whole, partial)
         piece_start = torch.cumsum(piece_len, -1) - piece_len
         out = torch.gather(piece_start, -1, j) + partial
     if grad:

@@ -102,6 +102,8 @@ def _slow_points(curve, lo: Tensor, hi: Tensor, fixed: bool = False) -> Tensor |
     grid = torch.cat([grid[..., :-1], inside(lo, hi).unsqueeze(-1)], -1)
     lead = grid.shape[:-2]
     poly = _Polynomials.of(curve, lo, hi)
+    if poly is not None and poly.q.shape[-1] <= 2:
+        return poly.slowest_of_linear(fixed)
     # The speeds at the grid, each piece's last from inside it (as `grid` holds it), and
     # (1/2) d|P'|^2/dt = P'·P'' at both ends of every piece.
     if poly is None:
@@ -230,6 +232,28 @@ class _Polynomials:
             start = torch.zeros_like(self.lo)
         end = (self.q.sum(-1) * (self.q * k).sum(-1)).sum(0)
         return torch.stack([start, end], -1)
+
+    def slowest_of_linear(self, fixed: bool) -> Tensor | None:
+        """`_slow_points` where every velocity is linear in ``y`` (lines and quadratic
+        Bezier pieces), in closed form: ``‖q0 + q1·y‖²`` is a convex quadratic, fastest at
+        an end, slowest at ``y* = -q0·q1/‖q1‖²``, where the search's Newton step lands
+        in one step from anywhere (no samples needed to find or to judge it)."""
+        q0 = self.q[..., 0]
+        q1 = self.q[..., 1] if self.q.shape[-1] > 1 else torch.zeros_like(q0)
+        a, b = (q1 * q1).sum(0), (q0 * q1).sum(0)
+        y = torch.where(a > 0, -b / torch.where(a > 0, a, torch.ones_like(a)),
+                        torch.zeros_like(a))
+        vmax = torch.maximum(safe_norm(q0, dim=0), safe_norm(q0 + q1, dim=0))
+        v_y = safe_norm(q0 + q1 * y, dim=0)
+        x = self.lo + self.w * y
+        eps = torch.finfo(x.dtype).eps
+        margin = (1e-9 * self.w).clamp_min(16 * eps)
+        interior = (y > 0) & (y < 1) & (x - self.lo > margin) & (
+            self.lo + self.w - x > margin) & (self.w > 0)
+        slow = interior & (v_y < SLOW_FRACTION * vmax)
+        if not fixed and not bool(slow.any()):
+            return None
+        return torch.where(slow, x, self.lo)
 
     def _local(self, x: Tensor) -> Tensor:
         live = self.w > 0

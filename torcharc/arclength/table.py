@@ -303,10 +303,17 @@ class ArcLengthTable(TableLayout, nn.Module):
                              torch.zeros_like(self.quadrature_length), _QUADRATURE_NODES)
         if self.mode != "integrated" or self.tol is None:
             return None
-        nodes = (gauss_series.nodes_for(self.t.dtype) // 2 if self.interpolation == "gauss"
+        nodes = (self._nodes // 2 if self.interpolation == "gauss"
                  else _QUADRATURE_NODES)
         return Intervals(self.t[..., :-1], self.t[..., 1:], self.lengths,
                          torch.zeros_like(self.lengths), nodes)
+
+    @property
+    def _nodes(self) -> int:
+        """Gauss–Legendre nodes per interval of a ``"gauss"`` table: those it was built
+        with (its series' length), also after ``.to()`` another dtype, whose own count
+        may differ."""
+        return self.series.shape[0] - 1
 
     def check_for(self, curve) -> None:
         """Raise ValueError unless this table was built for ``curve``, as it is now.
@@ -461,7 +468,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         x = torch.where(w > 0, (ud - u0) / torch.where(w > 0, w, torch.ones_like(w)),
                         torch.zeros_like(w)).clamp(0.0, 1.0)
         cs = gauss_series.gathered(self.lookup_columns, k)
-        y = gauss_series.invert(cs, x, gauss_series.nodes_for(self.t.dtype))
+        y = gauss_series.invert(cs, x, self._nodes)
         t0 = _gathered(self.t, k)
         return t0 + (_gathered(self.t, k, 1) - t0) * y, y, cs
 
@@ -492,7 +499,7 @@ class ArcLengthTable(TableLayout, nn.Module):
             one = torch.ones_like(t)
             live = (dt > 0) & (u > 0) & (u < 1) & (L > 0)
             # The speed of the table's s(t) at t: h·F'(y)/Δt.
-            n = gauss_series.nodes_for(self.t.dtype)
+            n = self._nodes
             h = _gathered(self.s, k, 1).detach() - _gathered(self.s, k).detach()
             v = gauss_series.slope(cs, y, n) * h / torch.where(dt > 0, dt, one)
             floor = (torch.finfo(t.dtype).eps * L.detach().abs()).clamp_min(
@@ -691,7 +698,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         count = x.shape[-1]
         rows = x.numel() // max(1, count)
         # A "gauss" lookup gathers 2n + 6 columns per query and iterates on them.
-        width = (2 * gauss_series.nodes_for(x.dtype) + 6 if self.interpolation == "gauss"
+        width = (2 * self._nodes + 6 if self.interpolation == "gauss"
                  else 1)
         return max(blocks(count, rows, x.element_size() * width), 4 * self.t.shape[-1])
 
