@@ -88,3 +88,39 @@ def test_refinement_keeps_its_samples_for_the_build(monkeypatch):
     torcharc.arc_length(torcharc.BezierSpline(ctrl2, degree=3),
                         method="quadrature").sum().backward()
     assert torch.allclose(ctrl.grad, ctrl2.grad, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+def test_a_ragged_bucket_measures_only_the_rows_it_splits(dtype, monkeypatch):
+    """In a ragged batch a refinement round measures only the curves it splits (their rows
+    gathered from the packed tensors), with the very knots and lengths of a table that
+    measures every row: one near-cusp among 40 easy curves of its bucket costs its own
+    parts, not 40 times them."""
+    g = torch.Generator().manual_seed(1)
+    easy = [torch.randn(7, 2, generator=g, dtype=F64) for _ in range(40)]
+    hard = torch.tensor([[0.0, 0.0], [1.0, 1e-3], [-1.0, 1e-3], [0.0, 1e-6], [1.0, 1.0],
+                         [2.0, 0.0], [3.0, 1.0]], dtype=F64)
+    curve = torcharc.BezierSpline.ragged([p.to(dtype) for p in [*easy, hard]], degree=3)
+    measured_rows = []
+    original = table_module.ArcLengthTable._measure_kept
+
+    def spy(self, lo, hi, curve=None):
+        measured_rows.append(lo.shape[0])
+        return original(self, lo, hi, curve)
+
+    monkeypatch.setattr(table_module.ArcLengthTable, "_measure_kept", spy)
+    table = torcharc.RaggedArcLengthTable(curve)
+    (_, sub), = table.bucket_curves()
+    whole = torcharc.ArcLengthTable(sub)                     # no row selection
+    part = table.parts[0]
+    assert torch.equal(part.t, whole.t)
+    assert torch.equal(part.length, whole.length)
+    assert torch.equal(part.lookup_columns, whole.lookup_columns)
+    # The first measurement takes every row; a later round split the near-cusp and a few
+    # others, and measured only them.
+    assert measured_rows[0] == 41 and min(measured_rows) <= 4
+    # And the answers are each curve's alone.
+    u = torch.linspace(0, 1, 33, dtype=dtype)
+    got = table.t_of_s(u, normalized=True)
+    alone = torcharc.ArcLengthTable(torcharc.BezierSpline(hard.to(dtype), degree=3))
+    assert torch.equal(got[-1], alone.t_of_s(u, normalized=True))

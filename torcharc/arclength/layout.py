@@ -171,24 +171,27 @@ class TableLayout:
             return gauss_series.order(gauss_series.nodes_for(self.curve.dtype))
         return 2 if self.interpolation == "linear" else 4
 
-    def _measure(self, lo: Tensor, hi: Tensor, exact: bool = True) -> tuple[Tensor, ...]:
+    def _measure(self, lo: Tensor, hi: Tensor, exact: bool = True,
+                 curve=None) -> tuple[Tensor, ...]:
         """Length, estimated spacing error and both end speeds of every interval, each
         ``(*batch, I)`` from interval ends ``(*batch, I)``.
 
         The speeds are sampled at ``lo``, at the 6 Gauss–Legendre nodes and just inside
         ``hi`` (see `_errors`), in blocks of a few MB
         along the intervals: the dozen temporaries per block then stay in cache.
+        ``curve``: rows of the table's curve to measure instead (see `_measured_rows`).
         """
+        curve = self.curve if curve is None else curve
         if self.interpolation == "gauss":
-            n = gauss_series.nodes_for(self.curve.dtype)
+            n = gauss_series.nodes_for(curve.dtype)
             x, _ = gauss_legendre(n, lo.dtype, lo.device)
-            v = speed_at_intervals(self.curve, lo, hi, x)
+            v = speed_at_intervals(curve, lo, hi, x)
             h, err = gauss_series.lengths_and_errors(v, hi - lo)
             # (The speeds at the nodes nearest the ends stand for the end speeds: a
             # refinement compares them, a build samples again.)
             return h, err, v[..., 0], v[..., -1]
         return self._sampled(lo, hi, lambda a, b, v: (*self._errors(a, b, v, exact),
-                                                      v[..., 0], v[..., -1]))
+                                                      v[..., 0], v[..., -1]), curve)
 
     def _lengths_and_speeds(self, lo: Tensor, hi: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Length (6-point Gauss–Legendre) and both end speeds of every interval, each
@@ -202,18 +205,19 @@ class TableLayout:
 
         return self._sampled(lo, hi, reduce)
 
-    def _sampled(self, lo: Tensor, hi: Tensor, reduce) -> tuple[Tensor, ...]:
+    def _sampled(self, lo: Tensor, hi: Tensor, reduce, curve=None) -> tuple[Tensor, ...]:
         """``reduce(lo, hi, v)`` over blocks of intervals, ``v`` ``(*block, 8)`` the speeds at
         ``lo``, the 6 Gauss–Legendre nodes and at ``hi`` from inside the interval; results
         concatenated."""
+        curve = self.curve if curve is None else curve
         x, _ = gauss_legendre(_NODES, lo.dtype, lo.device)
         y = torch.cat([x.new_zeros(1), x, x.new_ones(1)])
         count = lo.shape[-1]
         rows = lo.numel() // max(1, count)
-        step = blocks(count, rows, (_NODES + 2) * (self.curve.dim + 6) * 8)
+        step = blocks(count, rows, (_NODES + 2) * (curve.dim + 6) * 8)
         parts = []
         for a, b in zip(lo.split(step, -1), hi.split(step, -1), strict=True):
-            parts.append(reduce(a, b, speed_at_intervals(self.curve, a, b, y)))
+            parts.append(reduce(a, b, speed_at_intervals(curve, a, b, y)))
         if len(parts) == 1:
             return parts[0]
         return tuple(torch.cat(p, -1) for p in zip(*parts, strict=True))
@@ -276,7 +280,12 @@ class TableLayout:
         """
         order = self._order()
         keep = self.interpolation == "gauss"
-        measure = self._measure_kept if keep else torch.no_grad()(self._measure)
+        if keep:
+            measure = self._measure_kept
+        else:
+            def measure(a, b, curve=None):
+                with torch.no_grad():
+                    return self._measure(a, b, curve=curve)
         lo, hi = knots[..., :-1], knots[..., 1:]
         state = [lo, hi, *measure(lo, hi)]
         # What a free slot holds: the zero-width interval at t = 1, measured (when a round
@@ -403,12 +412,13 @@ class TableLayout:
             samples = torch.gather(v, -2, order_.unsqueeze(-1).expand_as(v))
         return torch.cat([lo, hi[..., -1:]], -1), h, v0, v1, samples
 
-    def _measure_kept(self, lo: Tensor, hi: Tensor) -> tuple[Tensor, ...]:
+    def _measure_kept(self, lo: Tensor, hi: Tensor, curve=None) -> tuple[Tensor, ...]:
         """`_measure` of a ``"gauss"`` table, plus the speed samples ``(*batch, I, n)``
         themselves, taken in the caller's autograd mode (the rest without gradients)."""
-        n = gauss_series.nodes_for(self.curve.dtype)
+        curve = self.curve if curve is None else curve
+        n = gauss_series.nodes_for(curve.dtype)
         x, _ = gauss_legendre(n, lo.dtype, lo.device)
-        v = speed_at_intervals(self.curve, lo, hi, x)
+        v = speed_at_intervals(curve, lo, hi, x)
         with torch.no_grad():
             vd = v.detach()
             h, err = gauss_series.lengths_and_errors(vd, hi - lo)
@@ -436,7 +446,8 @@ class TableLayout:
         if parts is None:
             return True
         dest, new_lo, new_hi, grow, every_row = parts
-        measured = [new_lo, new_hi, *measure(new_lo, new_hi)]
+        live = (dest < state[0].shape[-1] + grow).any(-1)
+        measured = self._measured_rows(new_lo, new_hi, live, measure)
         # (Where every row fills every new column, as a single curve does, the parts
         # overwrite them all and no free slot needs measuring.)
         if grow and not fill and not every_row:
@@ -456,6 +467,27 @@ class TableLayout:
             wide = torch.cat([old, *extra], axis).scatter_(axis, at, new)
             state[k] = wide.narrow(axis, 0, wide.shape[axis] - 1)
         return False
+
+    def _measured_rows(self, lo: Tensor, hi: Tensor, live: Tensor, measure) -> list[Tensor]:
+        """``[lo, hi, *measure(lo, hi)]`` for a round's parts ``(B, P)``, measured only in
+        the rows that have a part (``live`` ``(B,)``; the others' parts are placeholders,
+        never kept) where
+        the table can gather rows of its curve (``_select_rows``, a ragged batch's buckets)
+        and those rows are under half the batch: a round that splits one curve's near-cusp
+        then costs that curve's parts, not the batch's rows times them."""
+        select = getattr(self, "_select_rows", None)
+        index = None
+        if select is not None and lo.ndim == 2:
+            index = torch.nonzero(live).squeeze(-1)
+        if index is None or 2 * index.numel() >= lo.shape[0] or index.numel() == 0:
+            return [lo, hi, *measure(lo, hi)]
+        a, b = lo.index_select(0, index), hi.index_select(0, index)
+        some = measure(a, b, curve=select(index))
+        out = [lo, hi]
+        for part in some:
+            full = part.new_zeros((lo.shape[0], *part.shape[1:]))
+            out.append(full.index_copy(0, index, part))
+        return out
 
     def _missed_parts(self, state, budget, order, max_size, tol, most=_GRADED_PARTS):
         """The round's new intervals ``(new_lo, new_hi)`` ``(*batch, P)``, where each goes

@@ -74,7 +74,9 @@ class RaggedArcLengthTable(nn.Module):
         order = torch.cat(rows)
         self.register_buffer("part_rows", order)
         self.register_buffer("_inverse", torch.argsort(order))
-        self.parts = nn.ModuleList(ArcLengthTable(c, **options) for c in self._gather())
+        self.parts = nn.ModuleList(
+            ArcLengthTable.with_rows(c, self._rows_of(j), **options)
+            for j, c in enumerate(self._gather()))
         first = self.parts[0]
         self.mode, self.interpolation, self.tol = first.mode, first.interpolation, first.tol
         self.register_buffer("length", self.combine([p.length for p in self.parts]))
@@ -83,6 +85,12 @@ class RaggedArcLengthTable(nn.Module):
         """Each part's curve, gathered now from the ragged curve's packed tensors."""
         return [self.curve.bucket_part(k, getattr(self, f"part{j}_positions"))
                 for j, k in enumerate(self._part_buckets)]
+
+    def _rows_of(self, j: int):
+        """Rows ``index`` of part ``j``'s curve, gathered from the packed tensors (its
+        table's refinement measures only the rows it splits)."""
+        k, positions = self._part_buckets[j], getattr(self, f"part{j}_positions")
+        return lambda index: self.curve.bucket_part(k, positions[index])
 
     def _bind(self) -> list:
         """The parts' curves as the ragged curve is now (after ``load_state_dict``, ``.to()``

@@ -258,6 +258,21 @@ class ArcLengthTable(TableLayout, nn.Module):
 
 
     @classmethod
+    def with_rows(cls, curve, select_rows, **options) -> ArcLengthTable:
+        """``ArcLengthTable(curve, **options)`` whose refinement rounds measure only the rows
+        they split, through ``select_rows(index)``: the curve's rows ``index`` ``(n,)`` as
+        a curve of batch ``(n,)`` (a ragged batch's bucket gathers them from its packed
+        tensors). The same table as without it; the function is not kept."""
+        table = cls.__new__(cls)
+        object.__setattr__(table, "_select_rows", lambda index: float32_view(
+            select_rows(index)))
+        try:
+            table.__init__(curve, **options)
+        finally:
+            table.__dict__.pop("_select_rows", None)
+        return table
+
+    @classmethod
     @torch.no_grad()
     def predicted_sizes(cls, curve, *, size: int | None = None, tol: float | None = None,
                         interpolation: str | None = None, mode: str = "integrated",
