@@ -242,3 +242,31 @@ def test_one_newton_step_in_float32_two_in_float64_suffice_for_most_queries(dtyp
                                              torch.ones_like(y), n)
     moving = float((step > 0.1 * torch.finfo(dtype).eps ** 0.5).double().mean())
     assert moving <= share
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_queries_next_to_a_zero_speed_converge_in_few_steps(dtype, monkeypatch):
+    """A quadratic with its control point on an end point (a font's line written as a
+    quadratic) has s(t) = L·t² from the start and L·(1 - (1-t)²) towards the end: Newton on
+    s only halves its distance there, Newton on √s converges quadratically. Every answer is
+    the closed form's to rounding, in a few steps for all queries together."""
+    from torcharc.arclength import interpolant
+
+    steps = []
+    original = interpolant._newton_step
+
+    def counting(*args, **kwargs):
+        steps.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(interpolant, "_newton_step", counting)
+    start = torcharc.Bezier(torch.tensor([[0.0, 0.0], [0.0, 0.0], [3.0, 4.0]], dtype=dtype))
+    end = torcharc.Bezier(torch.tensor([[0.0, 0.0], [3.0, 4.0], [3.0, 4.0]], dtype=dtype))
+    u = torch.linspace(0, 1, 1001, dtype=dtype)
+    eps = torch.finfo(dtype).eps
+    for curve, fraction in ((start, lambda t: t * t), (end, lambda t: 1 - (1 - t) ** 2)):
+        steps.clear()
+        t = torcharc.ArcLengthTable(curve).t_of_s(u, normalized=True).double()
+        # The spacing error in s/L (a rounding of u moves t = √u by eps/(2√u) near 0).
+        assert float((fraction(t) - u.double()).abs().max()) <= 8 * eps
+        assert len(steps) <= 5, len(steps)          # plain Newton took 8 in float64

@@ -92,10 +92,10 @@ def test_refinement_keeps_its_samples_for_the_build(monkeypatch):
 
 @pytest.mark.parametrize("dtype", [torch.float32, F64])
 def test_a_ragged_bucket_measures_only_the_rows_it_splits(dtype, monkeypatch):
-    """In a ragged batch a refinement round measures only the curves it splits (their rows
-    gathered from the packed tensors), with the very knots and lengths of a table that
-    measures every row: one near-cusp among 40 easy curves of its bucket costs its own
-    parts, not 40 times them."""
+    """In a ragged batch a refinement round measures only the parts it makes (each on a row
+    of the curve gathered from the packed tensors), with the very knots and lengths of a
+    table that measures every row: one near-cusp among 40 easy curves of its bucket costs
+    its own parts, not 40 times them."""
     g = torch.Generator().manual_seed(1)
     easy = [torch.randn(7, 2, generator=g, dtype=F64) for _ in range(40)]
     hard = torch.tensor([[0.0, 0.0], [1.0, 1e-3], [-1.0, 1e-3], [0.0, 1e-6], [1.0, 1.0],
@@ -105,7 +105,7 @@ def test_a_ragged_bucket_measures_only_the_rows_it_splits(dtype, monkeypatch):
     original = table_module.ArcLengthTable._measure_kept
 
     def spy(self, lo, hi, curve=None):
-        measured_rows.append(lo.shape[0])
+        measured_rows.append(tuple(lo.shape))
         return original(self, lo, hi, curve)
 
     monkeypatch.setattr(table_module.ArcLengthTable, "_measure_kept", spy)
@@ -117,8 +117,9 @@ def test_a_ragged_bucket_measures_only_the_rows_it_splits(dtype, monkeypatch):
     assert torch.equal(part.length, whole.length)
     assert torch.equal(part.lookup_columns, whole.lookup_columns)
     # The first measurement takes every row; a later round split the near-cusp and a few
-    # others, and measured only them.
-    assert measured_rows[0] == 41 and min(measured_rows) <= 4
+    # others, and measured only their parts (one part a row of a gathered curve).
+    assert measured_rows[0][0] == 41
+    assert any(rows < 41 and parts == 1 for rows, parts in measured_rows[1:])
     # And the answers are each curve's alone.
     u = torch.linspace(0, 1, 33, dtype=dtype)
     got = table.t_of_s(u, normalized=True)

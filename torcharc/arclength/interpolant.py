@@ -261,20 +261,49 @@ def first_steps(dtype: torch.dtype) -> int:
     return 2 if torch.finfo(dtype).eps < 1e-10 else 1
 
 
-def _newton_step(cs, x, y, lo, hi, n):
+def _newton_step(cs, x, y, lo, hi, n, slow_end: Tensor | None = None):
     """One safeguarded Newton step on ``F(y) = x``: the new ``y``, bracket and step size.
 
     ``y`` is one end of the bracket once it is updated (``F - x`` has a sign there), so a
     Newton step that leaves the bracket, or one where ``F' <= 0`` (taken as the smallest
-    positive slope, so its step leaves it), is the bracket's bisection."""
+    positive slope, so its step leaves it), is the bracket's bisection.
+
+    ``slow_end`` (per query: 1 where the interval's start is slow, 2 its end, else 0): next
+    to a zero of the speed ``F ≈ c·y²``, where Newton on ``F`` only halves its distance a
+    step, the step is Newton's on ``√F = √x`` (``√(1 - F) = √(1 - x)`` at the end), whose
+    slope does not vanish there: quadratic convergence again."""
     w = torch.mul(y, 4).sub_(2)                                  # 2z, z = 2y - 1
-    f = _clenshaw_(cs[: n + 1], w).sub_(x)
+    F = _clenshaw_(cs[: n + 1], w)
+    f = F - x
     dF = _horner_(cs[n + 1: 2 * n + 1], w).clamp_min_(torch.finfo(y.dtype).tiny)
     lo = torch.where(f <= 0, y, lo)
     hi = torch.where(f >= 0, y, hi)
-    new = torch.addcdiv(y, f, dF, value=-1)
+    step = f / dF
+    if slow_end is not None:
+        start = slow_end == 1
+        a = torch.where(start, F, 1 - F)
+        root = a.clamp_min(0).sqrt()
+        # g = √a - √b, dg/dy = ±F'/(2√a): the step g/g' is ±2√a(√a - √b)/F'.
+        rooted = 2 * root * (root - torch.where(start, x, 1 - x).clamp_min(0).sqrt()) / dF
+        step = torch.where((slow_end > 0) & (a > 0),
+                           torch.where(start, rooted, -rooted), step)
+    new = y - step
     new = torch.where(new.clamp(lo, hi) == new, new, (lo + hi).mul_(0.5))
     return new, lo, hi, (new - y).abs_()
+
+
+#: An interval end whose slope ``F'`` is under this (the interval's mean slope is 1) is
+#: slow: the Newton steps of the queries still moving go by its square root (`_newton_step`).
+_SLOW_SLOPE = 0.1
+
+
+def _slow_ends(cs: list[Tensor], n: int) -> Tensor:
+    """Per query, the slower end of its interval where it is slow (1 its start, 2 its end,
+    else 0), from the gathered slope columns: ``F'`` at ``y = 0`` and ``y = 1``."""
+    slope = cs[n + 1: 2 * n + 1]
+    d0 = _horner_(slope, torch.full_like(slope[0], -2.0))
+    d1 = _horner_(slope, torch.full_like(slope[0], 2.0))
+    return torch.where(torch.minimum(d0, d1) < _SLOW_SLOPE, torch.where(d0 <= d1, 1, 2), 0)
 
 
 def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None) -> Tensor:
@@ -303,14 +332,18 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     # The few queries still moving (next to a zero speed, where Newton from above only
     # halves its distance at first, or where the start was poor) go on alone.
     small = 0.1 * torch.finfo(y.dtype).eps ** 0.5
-    active = torch.nonzero((step > small).flatten()).squeeze(-1)
+    # (A query at an end of its interval is that end: F(0) = 0 and F(1) = 1 exactly, where
+    # next to a zero speed the steps would only chase F's rounding.)
+    active = torch.nonzero(((step > small) & (x > 0) & (x < 1)).flatten()).squeeze(-1)
+    y = torch.where(x <= 0, 0.0, torch.where(x >= 1, 1.0, y))
     if active.numel() == 0:
         return y
     flat = [c.flatten().index_select(0, active) for c in cs]
     ya, la, ha, xa = (v.flatten().index_select(0, active) for v in (y, lo, hi, x))
     moving = torch.ones_like(ya, dtype=torch.bool)
+    slow = _slow_ends(flat, n)
     for _ in range(_MORE_STEPS):
-        new, la, ha, step = _newton_step(flat, xa, ya, la, ha, n)
+        new, la, ha, step = _newton_step(flat, xa, ya, la, ha, n, slow)
         # Each query stops after its own last step (so that its result does not depend
         # on which others share its block).
         ya = torch.where(moving, new, ya)

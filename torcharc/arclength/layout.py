@@ -446,8 +446,8 @@ class TableLayout:
         if parts is None:
             return True
         dest, new_lo, new_hi, grow, every_row = parts
-        live = (dest < state[0].shape[-1] + grow).any(-1)
-        measured = self._measured_rows(new_lo, new_hi, live, measure)
+        valid = dest < state[0].shape[-1] + grow
+        measured = self._measured_rows(new_lo, new_hi, valid, measure)
         # (Where every row fills every new column, as a single curve does, the parts
         # overwrite them all and no free slot needs measuring.)
         if grow and not fill and not every_row:
@@ -468,25 +468,25 @@ class TableLayout:
             state[k] = wide.narrow(axis, 0, wide.shape[axis] - 1)
         return False
 
-    def _measured_rows(self, lo: Tensor, hi: Tensor, live: Tensor, measure) -> list[Tensor]:
-        """``[lo, hi, *measure(lo, hi)]`` for a round's parts ``(B, P)``, measured only in
-        the rows that have a part (``live`` ``(B,)``; the others' parts are placeholders,
-        never kept) where
-        the table can gather rows of its curve (``_select_rows``, a ragged batch's buckets)
-        and those rows are under half the batch: a round that splits one curve's near-cusp
-        then costs that curve's parts, not the batch's rows times them."""
+    def _measured_rows(self, lo: Tensor, hi: Tensor, valid: Tensor, measure) -> list[Tensor]:
+        """``[lo, hi, *measure(lo, hi)]`` for a round's parts ``(B, P)``, measured only where
+        ``valid`` ``(B, P)`` (the other parts are placeholders, never kept) when the table
+        can gather rows of its curve (``_select_rows``: a ragged batch's buckets) and
+        that saves half the samples: each part is measured on its own row of a curve
+        gathered with one row per part. A round that splits one curve's near-cusp then
+        costs that curve's parts, not the batch's rows times the most parts of any."""
         select = getattr(self, "_select_rows", None)
-        index = None
-        if select is not None and lo.ndim == 2:
-            index = torch.nonzero(live).squeeze(-1)
-        if index is None or 2 * index.numel() >= lo.shape[0] or index.numel() == 0:
+        if select is None or lo.ndim != 2:
             return [lo, hi, *measure(lo, hi)]
-        a, b = lo.index_select(0, index), hi.index_select(0, index)
-        some = measure(a, b, curve=select(index))
+        row, col = torch.nonzero(valid, as_tuple=True)
+        if 2 * row.numel() >= valid.numel() or row.numel() == 0:
+            return [lo, hi, *measure(lo, hi)]
+        some = measure(lo[row, col].unsqueeze(-1), hi[row, col].unsqueeze(-1),
+                       curve=select(row))
         out = [lo, hi]
         for part in some:
-            full = part.new_zeros((lo.shape[0], *part.shape[1:]))
-            out.append(full.index_copy(0, index, part))
+            full = part.new_zeros((*lo.shape, *part.shape[2:]))
+            out.append(full.index_put((row, col), part[:, 0]))
         return out
 
     def _missed_parts(self, state, budget, order, max_size, tol, most=_GRADED_PARTS):
@@ -528,16 +528,14 @@ class TableLayout:
         n = torch.gather(parts, -1, i).clamp_min(1)
         q = j - torch.gather(ends, -1, i) + n
         a, b = torch.gather(lo, -1, i), torch.gather(hi, -1, i)
-        grading = torch.gather(_grading(v0, v1), -1, i)
-
-        def fraction(k):
-            """Fraction of the way from ``a`` to ``b`` of the ``k``-th cut."""
-            return cut_fraction(k.to(a.dtype), n.to(a.dtype), grading)
-
-        new_lo = torch.where(q > 0, a + (b - a) * fraction(q), a)
-        new_hi = torch.where(q + 1 < n, a + (b - a) * fraction(q + 1), b)
-        one = torch.ones_like(new_lo)
-        new_lo, new_hi = torch.where(valid, new_lo, one), torch.where(valid, new_hi, one)
+        grading = torch.where(slow, torch.where(v0 <= v1, 1, 2), 0)     # (as `_grading`)
+        grading = torch.gather(grading, -1, i)
+        # Both ends of every part at once: its q-th and (q+1)-th cuts of n.
+        cuts = torch.stack([q, q + 1]).to(a.dtype)
+        ends_ = a + (b - a) * cut_fraction(cuts, n.to(a.dtype), grading)
+        one = torch.ones_like(a)
+        new_lo = torch.where(valid, torch.where(q > 0, ends_[0], a), one)
+        new_hi = torch.where(valid, torch.where(q + 1 < n, ends_[1], b), one)
         # Destinations: a first part replaces its interval; the e-th other part of a row
         # takes the row's e-th free slot, then the columns added after the last.
         later = valid & (q > 0)
