@@ -9,7 +9,11 @@ times only the sampling of every contour at 64 points equally spaced in arc leng
 
 - ``ragged table`` / ``ragged newton``: one call, ``sample_constant_speed(batch, 64)`` on
   the ragged batch ``BezierSpline.ragged([ctrl_0, ctrl_1, ...], degree=2, closed=True)``, with the
-  default table or Newton method (default accuracy);
+  default table or Newton method (default accuracy), the best of ``--ragged-repeat`` calls
+  (3; the target lines also give the first call's rate);
+- ``table, ends``: the default table on the same contours with every line's control
+  point moved from its midpoint (how ``glyph_contours`` writes a TrueType line) onto its
+  start point, the other way outlines write lines: a speed that is zero at that end;
 - ``python loop``: ``sample_constant_speed`` on each contour alone, timed on an evenly
   spread subset of ``--loop-contours`` contours and extrapolated to the whole font;
 - ``padded``: the contours as one rectangular batch, each padded to the font's largest
@@ -64,7 +68,7 @@ F64 = torch.float64
 QUICK = {"contours": 1000, "loop_contours": 40, "padded_contours": 25, "svg_contours": 40,
          "check": 20}
 SMOKE = {"contours": 12, "loop_contours": 3, "padded_contours": 3, "svg_contours": 3,
-         "check": 3}
+         "check": 3, "ragged_repeat": 1}
 
 
 def font_path() -> Path:
@@ -170,12 +174,37 @@ def _best(runs: list[tuple[Clock, PeakMemory]]) -> tuple[float, float, float]:
 
 
 def ragged_row(curve, method: str, repeat: int):
+    """The best of ``repeat`` calls (wall s, cpu s, peak MB), ``t``, and the first call's
+    wall time (it also pays for memory first touched and caches first filled)."""
     runs = []
     for _ in range(repeat):
         with PeakMemory() as mem, Clock() as clock:
             out = torcharc.sample_constant_speed(curve, N_POINTS, method=method)
         runs.append((clock, mem))
-    return (*_best(runs), out.t)
+    return (*_best(runs), out.t, runs[0][0].wall)
+
+
+def on_end_points(control_points: torch.Tensor) -> torch.Tensor:
+    """A closed quadratic contour ``(2m, 2)`` with each line's control point moved from its
+    midpoint (how ``glyph_contours`` writes a TrueType line, exactly) onto its start point:
+    the other way fonts and SVG files write lines, whose speed is zero at that end."""
+    p = control_points.clone()
+    start, control = p[0::2], p[1::2]
+    end = torch.roll(start, -1, 0)
+    line = (control - (start + end) / 2).abs().amax(-1) <= 1e-12 * (1 + start.abs().amax(-1))
+    control[line] = start[line]
+    return p
+
+
+class Contour:
+    """A closed quadratic contour from its control points (what ``spacing_error`` measures)."""
+
+    def __init__(self, control_points: torch.Tensor) -> None:
+        self.control_points = control_points
+        self.num_segments = control_points.shape[0] // 2
+
+    def curve(self):
+        return torcharc.BezierSpline(self.control_points, degree=2, closed=True)
 
 
 def loop_row(data, subset: np.ndarray, repeat: int):
@@ -293,7 +322,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--svg-contours", type=int, default=500)
     parser.add_argument("--check", type=int, default=200,
                         help="contours whose spacing error is measured, per row")
-    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="calls per row of the loop, padded and svgpathtools rows")
+    parser.add_argument("--ragged-repeat", type=int, default=3,
+                        help="calls per one-call ragged row (the best is reported)")
     parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads")
     parser.add_argument("--profile", action="store_true",
                         help="print a cProfile of the ragged table call")
@@ -341,7 +373,7 @@ def main(argv=None) -> list[dict]:
 
     results = []
 
-    def report(name, contours, seconds, cpu, mb, ts, note=""):
+    def report(name, contours, seconds, cpu, mb, ts, note="", data=data):
         full, full_cpu = seconds * B / contours, cpu * B / contours
         rate, rate_cpu = B * N_POINTS / full, B * N_POINTS / full_cpu
         err = spacing_error(data, ts)
@@ -361,9 +393,22 @@ def main(argv=None) -> list[dict]:
     # per contour as points asked for (or half), the sizing for many small curves with a
     # few points each, where a 1e-10 table would hold more knots than points.
     fixed = {f"ragged size={k}": methods.Table(size=k) for k in (N_POINTS, N_POINTS // 2)}
+    first = {}
     for name, method in {"ragged table": "table", "ragged newton": "newton", **fixed}.items():
-        seconds, cpu, mb, t = ragged_row(curve, method, args.repeat)
-        report(name, B, seconds, cpu, mb, {i: t[i] for i in check.tolist()}, "one call")
+        seconds, cpu, mb, t, first[name] = ragged_row(curve, method, args.ragged_repeat)
+        report(name, B, seconds, cpu, mb, {i: t[i] for i in check.tolist()},
+               f"one call, best of {args.ragged_repeat}")
+    # The second variant of the target: every line's control point on its start point.
+    ends = [Contour(on_end_points(d.control_points)) for d in data]
+    lines = sum(int((e.control_points != d.control_points).any(-1).sum())
+                for e, d in zip(ends, data, strict=True))
+    end_curve = torcharc.BezierSpline.ragged([e.control_points for e in ends], degree=2,
+                                             closed=True)
+    seconds, cpu, mb, t, first["table, ends"] = ragged_row(end_curve, "table",
+                                                          args.ragged_repeat)
+    report("table, ends", B, seconds, cpu, mb, {i: t[i] for i in check.tolist()},
+           f"one call, best of {args.ragged_repeat}; {lines:,} lines' control points on "
+           f"their start points", data=ends)
     rows = subset(args.loop_contours)
     seconds, cpu, mb, ts = loop_row(data, rows, args.repeat)
     report("python loop", len(rows), seconds, cpu, mb, {i: ts[i] for i in check_of(rows).tolist()},
@@ -387,6 +432,15 @@ def main(argv=None) -> list[dict]:
                "" if len(rows) == B else "extrapolated from the subset")
     print(f"\nspacing: max over {len(check)} contours (per row, of those it timed), by "
           f"quadrature on each contour alone")
+    by_name = {r["name"]: r for r in results}
+    for name in ("ragged table", "table, ends"):
+        r = by_name[name]
+        met = r["points_per_s"] >= TARGET and r["spacing_error"] <= 1e-9
+        print(f"target ({name}, default table, best of {args.ragged_repeat} calls): "
+              f"{r['points_per_s']:,.0f} points/s (CPU time: {r['points_per_cpu_s']:,.0f}), "
+              f"spacing {r['spacing_error']:.1e} (target >= {TARGET:,.0f} points/s at "
+              f"<= 1e-9: {'met' if met else 'not met'}); the first call "
+              f"{B * N_POINTS / (first[name] * B / r['contours']):,.0f} points/s")
     if args.profile:
         for method in ("table", "newton"):
             print(table_shape(curve, data, check, method))

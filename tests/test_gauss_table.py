@@ -269,4 +269,4 @@ def test_queries_next_to_a_zero_speed_converge_in_few_steps(dtype, monkeypatch):
         t = torcharc.ArcLengthTable(curve).t_of_s(u, normalized=True).double()
         # The spacing error in s/L (a rounding of u moves t = √u by eps/(2√u) near 0).
         assert float((fraction(t) - u.double()).abs().max()) <= 8 * eps
-        assert len(steps) <= 5, len(steps)          # plain Newton took 8 in float64
+        assert len(steps) <= 3, len(steps)          # plain Newton took 8 in float64

@@ -297,6 +297,16 @@ def _newton_step(cs, x, y, lo, hi, n, slow_end: Tensor | None = None):
 _SLOW_SLOPE = 0.1
 
 
+def _limited_ends(cs: list[Tensor]) -> Tensor:
+    """Per query, the end of its interval whose slope the start limited (``F' <= 1/3``, the
+    inverse's slope held at 3; 1 the start, 2 the end, else 0), from the start's columns
+    ``c_1 … c_5``: ``y'(0) = c_1``, ``y'(1) = Σ j·c_j``."""
+    c = cs[-5:]
+    r0 = c[0]
+    r1 = c[0] + 2 * c[1] + 3 * c[2] + 4 * c[3] + 5 * c[4]
+    return torch.where(r0 >= 3, 1, torch.where(r1 >= 3 - 1e-6, 2, 0))
+
+
 def _slow_ends(cs: list[Tensor], n: int) -> Tensor:
     """Per query, the slower end of its interval where it is slow (1 its start, 2 its end,
     else 0), from the gathered slope columns: ``F'`` at ``y = 0`` and ``y = 1``."""
@@ -312,8 +322,11 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
 
     Starts from the quintic Hermite inverse (see `columns`), then Newton steps on ``F``,
     each kept inside the bracket that the signs of ``F - x`` leave (a step that leaves it,
-    or meets ``F' <= 0``, is a bisection). Newton converges quadratically, so a query whose
-    step is below ``sqrt(eps)/10`` is at rounding level after it; after `first_steps` steps
+    or meets ``F' <= 0``, is a bisection); in an interval with a slow end the steps are
+    Newton's on ``√F`` (or ``√(1 - F)``), which converge quadratically next to a zero of
+    the speed, where those on ``F`` only halve the distance. Newton converges
+    quadratically, so a query whose step is below ``sqrt(eps)/10`` is at rounding level
+    after it; after `first_steps` steps
     for all (1 in float32, 2 in float64), those still moving go on alone (up to 64 more).
     ``iterations`` fixes the count instead (as under ``torch.compile``, where nothing is
     read back; there `_COMPILED_STEPS`).
@@ -327,8 +340,11 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
         for _ in range(_COMPILED_STEPS if iterations is None else iterations):
             y, lo, hi, _ = _newton_step(cs, x, y, lo, hi, n)
         return y
+    # Intervals whose start took the cubic's limited slope (F' <= 1/3 at an end) may hold
+    # a zero of the speed: their steps go by the square root from the first.
+    slow = _limited_ends(cs)
     for _ in range(first_steps(y.dtype)):
-        y, lo, hi, step = _newton_step(cs, x, y, lo, hi, n)
+        y, lo, hi, step = _newton_step(cs, x, y, lo, hi, n, slow)
     # The few queries still moving (next to a zero speed, where Newton from above only
     # halves its distance at first, or where the start was poor) go on alone.
     small = 0.1 * torch.finfo(y.dtype).eps ** 0.5
