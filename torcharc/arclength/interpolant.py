@@ -343,6 +343,8 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     # Intervals whose start took the cubic's limited slope (F' <= 1/3 at an end) may hold
     # a zero of the speed: their steps go by the square root from the first.
     slow = _limited_ends(cs)
+    if not bool(slow.any()):
+        slow = None                                 # (the usual case: no steps by roots)
     for _ in range(first_steps(y.dtype)):
         y, lo, hi, step = _newton_step(cs, x, y, lo, hi, n, slow)
     # The few queries still moving (next to a zero speed, where Newton from above only

@@ -156,6 +156,19 @@ def _grading(v0: Tensor, v1: Tensor) -> Tensor:
     slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
     return torch.where(slow, torch.where(v0 <= v1, 1, 2), 0)
 
+def _pooled(measured: list[Tensor], pool: list[Tensor] | None) -> list[Tensor]:
+    """``measured`` (``[lo, hi, h, err, v0, v1, samples]``) with its samples ``(*batch, P,
+    n)`` put in ``pool`` and replaced by their indices in it, ``(*batch, P)`` (unchanged
+    without a pool)."""
+    if pool is None:
+        return measured
+    v = measured[6]
+    start = sum(block.shape[-2] for block in pool)
+    pool.append(v)
+    index = torch.arange(start, start + v.shape[-2], device=v.device)
+    return [*measured[:6], index.expand(v.shape[:-1]).contiguous()]
+
+
 class TableLayout:
     """The layout half of [`ArcLengthTable`][torcharc.ArcLengthTable]: measuring intervals and
     placing knots. Uses the table's ``curve``, ``interpolation`` and ``resolution``."""
@@ -287,7 +300,11 @@ class TableLayout:
                 with torch.no_grad():
                     return self._measure(a, b, curve=curve)
         lo, hi = knots[..., :-1], knots[..., 1:]
-        state = [lo, hi, *measure(lo, hi)]
+        # A "gauss" table's samples stay where they were measured (the pool); the rounds
+        # move their indices, and one gather takes the final intervals' samples (its
+        # backward is one scatter, not a copy of every round's samples).
+        pool: list[Tensor] | None = [] if keep else None
+        state = _pooled([lo, hi, *measure(lo, hi)], pool)
         # What a free slot holds: the zero-width interval at t = 1, measured (when a round
         # first adds columns).
         fill: list[Tensor] = []
@@ -297,10 +314,11 @@ class TableLayout:
             # The first round lays out what the first measurement predicts (up to
             # `_FIRST_PARTS` equal parts an interval); later ones mend what it missed.
             most = _FIRST_PARTS if round_ == 0 else _GRADED_PARTS
-            if self._split_missed(state, fill, budget, order, max_size, tol, measure, most):
+            if self._split_missed(state, fill, budget, order, max_size, tol, measure, most,
+                                  pool):
                 break
         self._error_ratio(state, tol, keep)
-        return self._sorted(state, keep)
+        return self._sorted(state, keep, pool)
 
     def _error_ratio(self, state: list[Tensor], tol: float, keep: bool) -> None:
         """Keep each curve's largest estimated interval error over its budget, ``(*batch,)``,
@@ -396,9 +414,11 @@ class TableLayout:
         parts = (new_lo.movedim(-1, -2), new_hi.movedim(-1, -2))  # (*batch, G, s)
         return (*(p.flatten(-2) for p in parts), worst)
 
-    def _sorted(self, state: list[Tensor], keep: bool) -> tuple[Tensor, ...]:
+    def _sorted(self, state: list[Tensor], keep: bool,
+                pool: list[Tensor] | None = None) -> tuple[Tensor, ...]:
         """The knots, lengths, end speeds (and a ``"gauss"`` table's samples) of the
-        intervals ``state`` (in any order) sorted along the curve: what `_refine` returns."""
+        intervals ``state`` (in any order) sorted along the curve: what `_refine` returns.
+        With a ``pool`` the state holds each interval's index into its samples (`_pooled`)."""
         with torch.no_grad():
             lo, hi = state[:2]
             # Sort by (lo, hi): a zero-width interval [a, a] comes before [a, b].
@@ -407,7 +427,12 @@ class TableLayout:
                                                             dim=-1, stable=True))
             lo, hi, h, _, v0, v1 = (torch.gather(x, -1, order_) for x in state[:6])
         samples = None
-        if keep:
+        if keep and pool is not None:
+            where_ = torch.gather(state[6], -1, order_)
+            v = torch.cat(pool, -2) if len(pool) > 1 else pool[0]
+            samples = torch.gather(v, -2, where_.unsqueeze(-1).expand(*where_.shape,
+                                                                      v.shape[-1]))
+        elif keep:
             v = state[6]
             samples = torch.gather(v, -2, order_.unsqueeze(-1).expand_as(v))
         return torch.cat([lo, hi[..., -1:]], -1), h, v0, v1, samples
@@ -426,7 +451,7 @@ class TableLayout:
 
     def _split_missed(self, state: list[Tensor], fill: list[Tensor], budget: Tensor,
                       order: int, max_size: int, tol: float, measure,
-                      most: int = _GRADED_PARTS) -> bool:
+                      most: int = _GRADED_PARTS, pool: list[Tensor] | None = None) -> bool:
         """One refinement round on ``state = [lo, hi, h, err, v0, v1]`` (each ``(*batch,
         W)``, intervals in any order; updated in place), plus the speed samples
         ``(*batch, W, n)`` of a ``"gauss"`` table: every interval over its ``budget`` is
@@ -447,12 +472,12 @@ class TableLayout:
             return True
         dest, new_lo, new_hi, grow, every_row = parts
         valid = dest < state[0].shape[-1] + grow
-        measured = self._measured_rows(new_lo, new_hi, valid, measure)
+        measured = _pooled(self._measured_rows(new_lo, new_hi, valid, measure), pool)
         # (Where every row fills every new column, as a single curve does, the parts
         # overwrite them all and no free slot needs measuring.)
         if grow and not fill and not every_row:
             one = torch.ones_like(new_lo[..., :1])
-            fill.extend([one, one, *measure(one, one)])
+            fill.extend(_pooled([one, one, *measure(one, one)], pool))
         axis = dest.ndim - 1
         for k, (old, new) in enumerate(zip(state, measured, strict=True)):
             at = dest
