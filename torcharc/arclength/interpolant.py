@@ -350,10 +350,9 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     # The few queries still moving (next to a zero speed, where Newton from above only
     # halves its distance at first, or where the start was poor) go on alone.
     small = 0.1 * torch.finfo(y.dtype).eps ** 0.5
-    # (A query at an end of its interval is that end: F(0) = 0 and F(1) = 1 exactly, where
-    # next to a zero speed the steps would only chase F's rounding.)
+    # (A query at an end of its interval does not go on: next to a zero speed its steps
+    # would only chase F's rounding, and where it stands its s is already exact to it.)
     active = torch.nonzero(((step > small) & (x > 0) & (x < 1)).flatten()).squeeze(-1)
-    y = torch.where(x <= 0, 0.0, torch.where(x >= 1, 1.0, y))
     if active.numel() == 0:
         return y
     flat = [c.flatten().index_select(0, active) for c in cs]

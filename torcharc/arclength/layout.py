@@ -535,9 +535,10 @@ class TableLayout:
         # New intervals beyond each split's first part, against the free slots.
         extra = ends[..., -1] - bad.sum(-1)
         width = lo.shape[-1]
-        columns = (extra - free.sum(-1)).clamp_min(0)
-        produced, grow, least = (int(x) for x in torch.stack(
-            [ends[..., -1].max(), columns.max(), columns.min()]).tolist())
+        free_count = free.sum(-1)
+        columns = (extra - free_count).clamp_min(0)
+        produced, grow, least, any_free = (int(x) for x in torch.stack(
+            [ends[..., -1].max(), columns.max(), columns.min(), free_count.max()]).tolist())
         if produced == 0:
             return None
         if width + grow > max_size:
@@ -565,10 +566,13 @@ class TableLayout:
         # takes the row's e-th free slot, then the columns added after the last.
         later = valid & (q > 0)
         e = torch.cumsum(later.long(), -1) - 1
-        slots = torch.argsort((~free).to(torch.int8), dim=-1, stable=True)
-        count = free.sum(-1, keepdim=True)
-        slot = torch.gather(slots, -1, e.clamp(0, width - 1))
-        dest = torch.where(e < count, slot, width + e - count)
+        if any_free:
+            slots = torch.argsort((~free).to(torch.int8), dim=-1, stable=True)
+            count = free_count.unsqueeze(-1)
+            slot = torch.gather(slots, -1, e.clamp(0, width - 1))
+            dest = torch.where(e < count, slot, width + e - count)
+        else:                                   # (no free slot in any row: a single curve)
+            dest = width + e
         dest = torch.where(later, dest, i)
         dest = torch.where(valid, dest, torch.full_like(dest, width + grow))
         return dest, new_lo, new_hi, grow, least == grow
