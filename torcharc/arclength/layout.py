@@ -317,14 +317,18 @@ class TableLayout:
             if self._split_missed(state, fill, budget, order, max_size, tol, measure, most,
                                   pool):
                 break
-        self._error_ratio(state, tol, keep)
+        else:
+            budget = None                       # (the last round changed the intervals)
+        self._error_ratio(state, tol, keep, budget)
         return self._sorted(state, keep, pool)
 
-    def _error_ratio(self, state: list[Tensor], tol: float, keep: bool) -> None:
+    def _error_ratio(self, state: list[Tensor], tol: float, keep: bool,
+                     budget: Tensor | None = None) -> None:
         """Keep each curve's largest estimated interval error over its budget, ``(*batch,)``,
-        as the buffer ``error_ratio``."""
+        as the buffer ``error_ratio`` (``budget``: the intervals' budget, if known)."""
         with torch.no_grad():
-            budget = error_budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
+            if budget is None:
+                budget = error_budget(state[2], tol, self.resolution.unsqueeze(-1), keep)
             self.register_buffer("error_ratio", self._over_budget(state, budget).amax(-1))
 
     def _refine_fixed(self, edges: Tensor, tol: float,
