@@ -60,31 +60,3 @@ def test_budget_mode_meets_the_predicted_parts():
     new = subdivide(knots, err, budget, 10_000, 4)
     parts = _parts(knots, new)
     assert bool((parts >= parts_needed(err, budget, 4).long()).all())
-
-
-def test_padded_layout_gives_every_curve_its_own_parts_and_free_slots():
-    """``pad=True``: each row gets the parts its errors ask for (as it would alone), and a
-    row that needs fewer than the widest ends in copies of its last knot (zero-width free
-    slots), instead of spare parts spread over it."""
-    knots = torch.linspace(0, 1, 5, dtype=F64).expand(3, 5).contiguous()
-    err = torch.tensor([[1.0, 1.0, 1.0, 1.0], [16.0, 1.0, 1.0, 81.0], [1.0, 1.0, 1.0, 1.0]],
-                       dtype=F64)
-    budget = torch.ones(3, 1, dtype=F64)
-    new = subdivide(knots, err, budget, 64, 4, pad=True)
-    for row in range(3):
-        alone = subdivide(knots[row:row + 1], err[row:row + 1], budget[row:row + 1], 64, 4,
-                          pad=True)[0]
-        mine = new[row]
-        assert torch.equal(mine[: alone.numel()], alone)
-        assert bool((mine[alone.numel():] == 1.0).all())       # free slots at the end
-    assert bool((new.diff(dim=-1) >= 0).all())
-    # Row 1 needs the most (ceil(1.25·2) + ceil(1.25·3) parts more than one each).
-    assert new.shape[-1] - 1 == int(_parts(knots[1], new[1]).sum())
-
-
-def test_padded_layout_respects_max_size():
-    knots = torch.linspace(0, 1, 5, dtype=F64)
-    err = torch.full((4,), 1e12, dtype=F64)
-    new = subdivide(knots, err, torch.ones(1, dtype=F64), 40, 4, pad=True)
-    assert new.shape[-1] - 1 <= 40
-    assert bool((new.diff() > 0).all())

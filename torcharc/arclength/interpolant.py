@@ -326,8 +326,8 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     Newton's on ``√F`` (or ``√(1 - F)``), which converge quadratically next to a zero of
     the speed, where those on ``F`` only halve the distance. Newton converges
     quadratically, so a query whose step is below ``sqrt(eps)/10`` is at rounding level
-    after it; after `first_steps` steps
-    for all (1 in float32, 2 in float64), those still moving go on alone (up to 64 more).
+    after it; after `first_steps` steps for all (1 in float32, 2 in float64), those still
+    moving go on alone (up to 64 more).
     ``iterations`` fixes the count instead (as under ``torch.compile``, where nothing is
     read back; there `_COMPILED_STEPS`).
     """

@@ -32,8 +32,7 @@ def cut_fraction(q: Tensor, n: Tensor, grading: Tensor) -> Tensor:
 
 
 def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, order: int,
-              *, total: int | None = None, pad: bool = False,
-              graded: Tensor | None = None) -> Tensor:
+              *, total: int | None = None, graded: Tensor | None = None) -> Tensor:
     """Subdivide every interval into the number of equal parts its error asks for.
 
     Args:
@@ -54,11 +53,6 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
         the new knots ``(*batch, K + 1)``, the old ones among them. Counts are scaled so
             every curve of the batch gets the same total, the largest any curve needs (or
             ``total``), and the spare parts go to the intervals the rounding shortchanged most.
-            With ``pad`` every curve gets the parts it needs and no more (at most
-            ``max_size``), and a curve that needs fewer than the batch's widest ends in
-            zero-width intervals at its last knot: free slots that a refinement fills
-            before it widens the batch (spare parts would cost the same and be measured
-            the same, but never be given back to the curve that needs them).
         graded: optional ``(*batch, I)`` int, per interval: 0 for equal parts, 1 or 2 for
             parts graded geometrically towards its start or its end (widths ``2^-k`` of the
             interval, the last part as wide as the one before: for an interval next to a
@@ -72,11 +66,6 @@ def subdivide(knots: Tensor, err: Tensor, budget: Tensor | None, max_size: int, 
     if total is None:
         need = parts_needed(err, budget, order) * real
         needed = need.sum(-1, keepdim=True)
-        if pad:
-            scale = (max_size / needed.clamp_min(1.0)).clamp_max(1.0)
-            parts = ((need * scale).floor().clamp_min(1.0) * real).long()
-            ends = torch.cumsum(parts, -1)
-            return _split(knots, parts, ends, int(ends[..., -1].max().item()), graded)
         K = float(min(needed.max().item(), max_size))
         share = need * (K / needed)
         parts = share.floor().clamp_min(1.0) * real
