@@ -150,11 +150,19 @@ def _cut(lo: Tensor, hi: Tensor, v0: Tensor, v1: Tensor) -> Tensor:
     return lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * cut
 
 
-def _grading(v0: Tensor, v1: Tensor) -> Tensor:
+def _slow_end(v0: Tensor, v1: Tensor) -> Tensor:
+    """Whether intervals with speeds ``v0``, ``v1`` near their ends sit next to a slow
+    point: the speed at one end under `_SLOW_END` of the other's."""
+    return torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
+
+
+def _grading(v0: Tensor, v1: Tensor, slow: Tensor | None = None) -> Tensor:
     """`cut_fraction`'s grading of intervals with speeds ``v0``, ``v1`` near their ends:
-    towards an end slower than `_SLOW_END` of the other (1 the start, 2 the end), else 0."""
-    slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
+    towards an end slower than `_SLOW_END` of the other (1 the start, 2 the end), else 0
+    (``slow``: `_slow_end` of them, if known)."""
+    slow = _slow_end(v0, v1) if slow is None else slow
     return torch.where(slow, torch.where(v0 <= v1, 1, 2), 0)
+
 
 def _pooled(measured: list[Tensor], pool: list[Tensor] | None) -> list[Tensor]:
     """``measured`` (``[lo, hi, h, err, v0, v1, samples]``) with its samples ``(*batch, P,
@@ -392,8 +400,7 @@ class TableLayout:
         next to a slow end by a ``"gauss"`` table, see `_missed_parts`)."""
         _, _, _, err, v0, v1 = state[:6]
         if self.interpolation == "gauss":
-            slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
-            err = torch.where(slow, _SLOW_SAFETY * err, err)
+            err = torch.where(_slow_end(v0, v1), _SLOW_SAFETY * err, err)
         return err / budget.clamp_min(torch.finfo(err.dtype).tiny)
 
     def _worst_parts(self, state: list[Tensor], budget: Tensor,
@@ -523,7 +530,7 @@ class TableLayout:
         (``dest``), how many columns the batch grows by and whether every row fills all of
         them; ``None`` when done."""
         lo, hi, h, err, v0, v1 = state[:6]
-        slow = torch.minimum(v0, v1) < _SLOW_END * torch.maximum(v0, v1)
+        slow = _slow_end(v0, v1)
         if self.interpolation == "gauss":
             # Next to a slow end the series' last coefficients underestimate its error (by
             # 2.5x on a random spline's near-cusp): there it is held to a tenth.
@@ -558,8 +565,7 @@ class TableLayout:
         n = torch.gather(parts, -1, i).clamp_min(1)
         q = j - torch.gather(ends, -1, i) + n
         a, b = torch.gather(lo, -1, i), torch.gather(hi, -1, i)
-        grading = torch.where(slow, torch.where(v0 <= v1, 1, 2), 0)     # (as `_grading`)
-        grading = torch.gather(grading, -1, i)
+        grading = torch.gather(_grading(v0, v1, slow), -1, i)
         # Both ends of every part at once: its q-th and (q+1)-th cuts of n.
         cuts = torch.stack([q, q + 1]).to(a.dtype)
         ends_ = a + (b - a) * cut_fraction(cuts, n.to(a.dtype), grading)

@@ -178,11 +178,7 @@ def _slow_points(curve, lo: Tensor, hi: Tensor, fixed: bool = False) -> Tensor |
     else:
         v_x = poly.at_pieces(every_piece).speed_of(x).reshape(shape)
     x = x.reshape(shape)
-    lo3, hi3 = lo.unsqueeze(-1), hi.unsqueeze(-1)
-    # Minima this close to a piece's end are that end (also the split of an earlier round,
-    # up to its rounding: float32 resolves t to ~6e-8, far above 1e-9 of a piece).
-    margin = (1e-9 * (hi3 - lo3)).clamp_min(16 * eps)
-    interior = (x - lo3 > margin) & (hi3 - x > margin)
+    interior = _interior(x, lo.unsqueeze(-1), hi.unsqueeze(-1))
     slow = (v_x < SLOW_FRACTION * vmax) & search & interior
     if not fixed and not bool(slow.any()):
         return None
@@ -190,6 +186,14 @@ def _slow_points(curve, lo: Tensor, hi: Tensor, fixed: bool = False) -> Tensor |
     pick = torch.where(slow, v_x, torch.full_like(v_x, torch.inf)).argmin(-1, keepdim=True)
     found = slow.any(-1)
     return torch.where(found, torch.gather(x, -1, pick).squeeze(-1), lo)
+
+
+def _interior(x: Tensor, lo: Tensor, hi: Tensor) -> Tensor:
+    """Whether the minima ``x`` lie inside their pieces ``[lo, hi]``: one this close to a
+    piece's end is that end (also the split of an earlier round, up to its rounding:
+    float32 resolves t to ~6e-8, far above 1e-9 of a piece)."""
+    margin = (1e-9 * (hi - lo)).clamp_min(16 * torch.finfo(x.dtype).eps)
+    return (x - lo > margin) & (hi - x > margin)
 
 
 def _all_pieces(lo: Tensor, lead) -> Tensor:
@@ -246,11 +250,7 @@ class _Polynomials:
         vmax = torch.maximum(safe_norm(q0, dim=0), safe_norm(q0 + q1, dim=0))
         v_y = safe_norm(q0 + q1 * y, dim=0)
         x = self.lo + self.w * y
-        eps = torch.finfo(x.dtype).eps
-        margin = (1e-9 * self.w).clamp_min(16 * eps)
-        interior = (y > 0) & (y < 1) & (x - self.lo > margin) & (
-            self.lo + self.w - x > margin) & (self.w > 0)
-        slow = interior & (v_y < SLOW_FRACTION * vmax)
+        slow = _interior(x, self.lo, self.lo + self.w) & (v_y < SLOW_FRACTION * vmax)
         if not fixed and not bool(slow.any()):
             return None
         return torch.where(slow, x, self.lo)
