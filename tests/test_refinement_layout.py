@@ -125,3 +125,20 @@ def test_a_ragged_bucket_measures_only_the_rows_it_splits(dtype, monkeypatch):
     got = table.t_of_s(u, normalized=True)
     alone = torcharc.ArcLengthTable(torcharc.BezierSpline(hard.to(dtype), degree=3))
     assert torch.equal(got[-1], alone.t_of_s(u, normalized=True))
+
+
+def test_with_rows_needs_a_function():
+    curve = torcharc.Bezier(torch.tensor(NEAR_CUSP, dtype=F64))
+    with pytest.raises(TypeError, match="select_rows must be a function"):
+        torcharc.ArcLengthTable.with_rows(curve, [0, 1])
+    # A rectangular batch built with a row function is the table built without one (its
+    # rounds measure the near-cusp's parts on that row alone).
+    easy = torch.tensor([[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [2.0, 1.0, 0.0], [3.0, 0.0, 0.0]],
+                        dtype=F64)
+    batch = torcharc.Bezier(torch.stack([easy, easy, easy, torch.tensor(NEAR_CUSP,
+                                                                          dtype=F64)]))
+    rows = torcharc.ArcLengthTable.with_rows(
+        batch, lambda index: torcharc.Bezier(batch.control_points[index]))
+    plain = torcharc.ArcLengthTable(batch)
+    assert torch.equal(rows.t, plain.t) and torch.equal(rows.length, plain.length)
+    assert "_select_rows" not in rows.__dict__                       # not kept

@@ -262,7 +262,14 @@ class ArcLengthTable(TableLayout, nn.Module):
         """``ArcLengthTable(curve, **options)`` whose refinement rounds measure only the rows
         they split, through ``select_rows(index)``: the curve's rows ``index`` ``(n,)`` as
         a curve of batch ``(n,)`` (a ragged batch's bucket gathers them from its packed
-        tensors). The same table as without it; the function is not kept."""
+        tensors). The same table as without it; the function is not kept.
+
+        Raises:
+            TypeError: ``select_rows`` is not callable.
+        """
+        if not callable(select_rows):
+            raise TypeError(f"select_rows must be a function of row indices returning a "
+                            f"curve, got {type(select_rows).__name__}")
         table = cls.__new__(cls)
         object.__setattr__(table, "_select_rows", lambda index: float32_view(
             select_rows(index)))
