@@ -1,10 +1,16 @@
-"""The arc-length table of a ragged batch: one table per bucket of equal-size curves.
+"""The arc-length table of a ragged batch: one table per group of like curves.
 
-Each bucket of a [`RaggedCurve`][torcharc.RaggedCurve] is a rectangular batch with its own
+Each bucket of a [`RaggedCurve`][torcharc.RaggedCurve] is a rectangular batch of
+equal-size curves. Buckets of one uniform piecewise Bezier family and degree (Bezier paths,
+Hermite, Catmull-Rom, polylines) whose segment counts are within a factor of two are
+measured together, their segments stacked with each curve's own count
+(`torcharc.curves.segment_rows.SegmentRows`): a table build and its lookups
+cost some hundreds of small tensor operations, and a font's seventy buckets are seven such
+groups. Each group (or bucket of another family) has its own
 [`ArcLengthTable`][torcharc.ArcLengthTable], in which every curve gets the intervals it
 needs (a narrower curve's other columns are free slots). A Hermite or linear table refined
 to a tolerance first predicts how many intervals each curve needs (one measurement,
-`ArcLengthTable.predicted_sizes`), and a bucket whose hardest curve needs more than four
+`ArcLengthTable.predicted_sizes`), and a group whose hardest curve needs more than four
 times its median curve is split into groups whose needs are within a factor of two, each
 with its own table (the free slots of so wide a table would cost more than a build per
 group). A default (``"gauss"``) table is never split: its first layout asks at most some
@@ -20,6 +26,7 @@ from torch import nn
 from .._queries import check_curve
 from ..curves.float32 import float32_view
 from ..curves.ragged import RaggedCurve, over_buckets
+from ..curves.segment_rows import SegmentRows, merge_key
 from .table import ArcLengthTable, default_interpolation
 
 Tensor = torch.Tensor
@@ -47,8 +54,8 @@ class RaggedArcLengthTable(nn.Module):
         - ``t_of_s(s)``, ``s_of_t(t)``: queries ``(N,)`` or ``(B, N)``; returns ``(B, N)``.
 
     Attributes:
-        parts: the part tables: the curve's buckets, some split into groups of curves of
-            like difficulty (see ``bucket_curves``).
+        parts: the part tables: the curve's buckets (those of like sizes stacked), some
+            split into groups of curves of like difficulty (see ``bucket_curves``).
         length: ``L`` ``(B,)``.
     """
 
@@ -59,37 +66,60 @@ class RaggedArcLengthTable(nn.Module):
             raise TypeError(f"RaggedArcLengthTable takes a ragged batch (a RaggedCurve), got "
                             f"{type(curve).__name__}; build ArcLengthTable(curve) for it")
         object.__setattr__(self, "curve", curve)
-        # Each part is remembered by its bucket and its curves' positions in that bucket
+        buckets = curve.buckets()
+        # Buckets of one uniform piecewise Bezier family and degree whose segment counts are
+        # within a factor of two are measured as one group (their segments stacked, each
+        # curve keeping its own count): a table and its lookups cost some hundreds of small
+        # tensor operations, and a font has some seventy buckets but seven such groups.
+        self._groups = _merged_groups(buckets)
+        # Each part is remembered by its group and its curves' positions in that group
         # (buffers, so state_dict and .to() carry them); its curve is gathered from the
         # ragged curve's packed tensors whenever it is used, never kept as a copy.
-        rows, self._part_buckets = [], []
-        for k, (bucket_rows, bucket) in enumerate(curve.buckets()):
-            for index in _difficulty_groups(bucket, options):
+        rows, self._part_groups, self._whole = [], [], []
+        for g, members in enumerate(self._groups):
+            group_rows = torch.cat([buckets[k][0] for k in members])
+            group = (buckets[members[0]][1] if len(members) == 1 else
+                     SegmentRows.stack([buckets[k][1] for k in members]))
+            for index in _difficulty_groups(group, options):
+                self._whole.append(index is None)
                 if index is None:
-                    index = torch.arange(bucket_rows.numel(), device=bucket_rows.device)
+                    index = torch.arange(group_rows.numel(), device=group_rows.device)
                 self.register_buffer(f"part{len(rows)}_positions", index)
-                rows.append(bucket_rows[index])
-                self._part_buckets.append(k)
+                rows.append(group_rows[index])
+                self._part_groups.append(g)
         self._counts = [r.numel() for r in rows]
         order = torch.cat(rows)
         self.register_buffer("part_rows", order)
         self.register_buffer("_inverse", torch.argsort(order))
         self.parts = nn.ModuleList(
-            ArcLengthTable.with_rows(c, self._rows_of(j), **options)
+            ArcLengthTable.with_rows(c, self._rows_of(j, c), **options)
             for j, c in enumerate(self._gather()))
         first = self.parts[0]
         self.mode, self.interpolation, self.tol = first.mode, first.interpolation, first.tol
         self.register_buffer("length", self.combine([p.length for p in self.parts]))
 
     def _gather(self) -> list:
-        """Each part's curve, gathered now from the ragged curve's packed tensors."""
-        return [self.curve.bucket_part(k, getattr(self, f"part{j}_positions"))
-                for j, k in enumerate(self._part_buckets)]
+        """Each part's curve, gathered now from the ragged curve's packed tensors (a group
+        of several buckets as their stacked segments)."""
+        stacked = {}
+        out = []
+        for j, g in enumerate(self._part_groups):
+            members, positions = self._groups[g], getattr(self, f"part{j}_positions")
+            if len(members) == 1:
+                out.append(self.curve.bucket_part(members[0], positions))
+                continue
+            if g not in stacked:
+                stacked[g] = SegmentRows.stack([self.curve.bucket_part(k) for k in members])
+            out.append(stacked[g] if self._whole[j] else stacked[g].rows(positions))
+        return out
 
-    def _rows_of(self, j: int):
-        """Rows ``index`` of part ``j``'s curve, gathered from the packed tensors (its
-        table's refinement measures only the rows it splits)."""
-        k, positions = self._part_buckets[j], getattr(self, f"part{j}_positions")
+    def _rows_of(self, j: int, curve):
+        """Rows ``index`` of part ``j``'s curve ``curve`` (its table's refinement measures
+        only the rows it splits): gathered from the packed tensors for a bucket, from the
+        stacked segments for a group."""
+        if isinstance(curve, SegmentRows):
+            return curve.rows
+        k, positions = self._groups[self._part_groups[j]][0], getattr(self, f"part{j}_positions")
         return lambda index: self.curve.bucket_part(k, positions[index])
 
     def _bind(self) -> list:
@@ -108,9 +138,10 @@ class RaggedArcLengthTable(nn.Module):
     def bucket_curves(self) -> list[tuple[Tensor, object]]:
         """``[(rows, curve)]`` per part: the rows of the batch it holds and its curve,
         gathered from the ragged curve's packed tensors now (gradients flow back); the
-        curve's buckets of equal-size curves, those of very mixed difficulty split into
-        groups whose predicted table sizes are within a factor of two. Each part table
-        answers for its curve."""
+        curve's buckets of equal-size curves (those of like sizes stacked into one
+        `torcharc.curves.segment_rows.SegmentRows`), those of very mixed
+        difficulty split into groups whose predicted table sizes are within a factor of
+        two. Each part table answers for its curve."""
         return list(zip(self.part_rows.split(self._counts), self._bind(), strict=True))
 
     def check_for(self, curve) -> None:
@@ -166,6 +197,16 @@ _MIN_SPLIT = 8
 # first measurement and of the lookup columns, and costs a table build per group: on the
 # DejaVu Sans contours, splitting at every factor of two was 1.3-1.6x slower than not.
 _SPREAD = 4.0
+
+
+def _merged_groups(buckets) -> list[list[int]]:
+    """The buckets measured together: lists of bucket indices, those with one
+    `merge_key` in one list (in order of first appearance), every other bucket alone."""
+    groups: dict = {}
+    for k, (_, bucket) in enumerate(buckets):
+        key = merge_key(bucket)
+        groups.setdefault(("bucket", k) if key is None else key, []).append(k)
+    return list(groups.values())
 
 
 def _difficulty_groups(bucket, options: dict) -> list[Tensor | None]:

@@ -115,12 +115,24 @@ def _velocity_polynomial(segments: Tensor, lo: Tensor, hi: Tensor) -> Tensor | N
         picked = coef.expand(*batch, *coef.shape[-3:]).movedim(-1, 0)   # (D, *batch, 1, r)
     else:
         index, a = locate_segments(lo, m)                         # a: lo's local parameter
-        # The interval's end in the same segment's parameter (kept on [0, 1], as a node's).
-        end = (hi - index.to(hi.dtype) / m) * m
-        end = end + (end.detach().clamp(0.0, 1.0) - end.detach())
+        end = interval_end(hi, index, m)
         # Coordinates first: each coordinate's rows are then contiguous, which the speed's
         # per-coordinate passes (and their gradients) stream through.
         picked = _gather_planes(coef, index)                      # (D, *batch, I, r)
+    return taylor_shift(picked, a, end)
+
+
+def interval_end(hi: Tensor, index: Tensor, m: int | Tensor) -> Tensor:
+    """An interval's end ``hi`` in the local parameter of segment ``index`` of ``m`` (the
+    segment of its start; kept on ``[0, 1]``, as a node's)."""
+    end = (hi - index.to(hi.dtype) / m) * m
+    return end + (end.detach().clamp(0.0, 1.0) - end.detach())
+
+
+def taylor_shift(picked: Tensor, a: Tensor, end: Tensor) -> Tensor:
+    """Segment polynomials ``picked`` ``(D, *batch, I, r)`` (power form in the segment's
+    parameter) rewritten in each interval's own ``y``, the interval running from local
+    ``a`` to ``end`` ``(*batch, I)``: ``p(a + (end - a)·y)``."""
     q = list(picked.unbind(-1))
     # p(a + x) by repeated synthetic division, then x = w·y.
     w = end - a
@@ -132,7 +144,7 @@ def _velocity_polynomial(segments: Tensor, lo: Tensor, hi: Tensor) -> Tensor | N
     for k in range(1, r):
         scale = scale * w
         q[k] = q[k] * scale
-    q = torch.broadcast_tensors(*q, a.expand(segments.shape[-1], *a.shape))[:r]
+    q = torch.broadcast_tensors(*q, a.expand(picked.shape[0], *a.shape))[:r]
     return torch.stack(q, -1)
 
 
@@ -200,29 +212,54 @@ class PiecewiseBezier(ControlPointCurve):
 
     @staticmethod
     def _segment_derivative(segments: Tensor, t: Tensor, k: int) -> Tensor:
-        m, degree = segments.shape[-3], segments.shape[-2] - 1
-        index, u = locate_segments(t, m)
-        if k > degree:
-            shape = torch.broadcast_shapes(segments.shape[:-3], t.shape[:-1])
-            return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
-        c = falling_factorial(degree, k) * float(m) ** k
-        diffs = forward_differences(segments, k)
-        if index.ndim > 1 and degree - k <= POWER_BASIS_MAX_DEGREE:
-            coef = power_coefficients(diffs)
-            return _horner_per_query(coef * c if c != 1.0 else coef, index, u)
-        # Difference the segments' control points first, then gather each query's segment:
-        # (*batch, N, d+1-k, D).
+        return segment_derivative(segments, t, k)
+
+
+def segment_derivative(segments: Tensor, t: Tensor, k: int,
+                       counts: Tensor | None = None) -> Tensor:
+    """The ``k``-th derivative at ``t`` of the uniform ``segments`` ``(*cb, m, d+1, D)``;
+    ``counts``: per-curve segment counts ``(*cb, 1)`` as floats where the curves have
+    different numbers of segments (the rest of their rows unused, see
+    `torcharc.curves.segment_rows.SegmentRows`)."""
+    m, degree = segments.shape[-3], segments.shape[-2] - 1
+    if counts is not None:
+        m = counts
+        if t.ndim == 1:
+            t = t.expand(*counts.shape[:-1], t.shape[-1])
+    index, u = locate_segments(t, m)
+    if k > degree:
+        shape = torch.broadcast_shapes(segments.shape[:-3], t.shape[:-1])
+        return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
+    c = falling_factorial(degree, k) * (m ** k if counts is not None else float(m) ** k)
+    diffs = forward_differences(segments, k)
+    if counts is not None:
+        coef = power_coefficients(diffs) if degree - k <= POWER_BASIS_MAX_DEGREE else None
+        if coef is not None:
+            c = c.unsqueeze(-1).unsqueeze(-1) if k else None
+            return _horner_per_query(coef * c if c is not None else coef, index, u)
         basis, coef = bezier_basis(u, diffs)
         gathered = _gather_segments(coef, index)
-        # An explicit sum over the few control points beats a reduction over a tiny axis.
         val = basis[..., 0:1] * gathered[..., 0, :]
         for i in range(1, degree - k + 1):
             val = val + basis[..., i:i + 1] * gathered[..., i, :]
-        return val * c if c != 1.0 else val
+        return val * c.unsqueeze(-1) if k else val
+    if index.ndim > 1 and degree - k <= POWER_BASIS_MAX_DEGREE:
+        coef = power_coefficients(diffs)
+        return _horner_per_query(coef * c if c != 1.0 else coef, index, u)
+    # Difference the segments' control points first, then gather each query's segment:
+    # (*batch, N, d+1-k, D).
+    basis, coef = bezier_basis(u, diffs)
+    gathered = _gather_segments(coef, index)
+    # An explicit sum over the few control points beats a reduction over a tiny axis.
+    val = basis[..., 0:1] * gathered[..., 0, :]
+    for i in range(1, degree - k + 1):
+        val = val + basis[..., i:i + 1] * gathered[..., i, :]
+    return val * c if c != 1.0 else val
 
 
-def locate_segments(t: Tensor, m: int) -> tuple[Tensor, Tensor]:
-    """Segment index and local parameter of ``t`` on ``m`` uniform segments.
+def locate_segments(t: Tensor, m: int | Tensor) -> tuple[Tensor, Tensor]:
+    """Segment index and local parameter of ``t`` on ``m`` uniform segments (an int, or
+    per-curve counts as floats broadcasting against ``t``, e.g. ``(*batch, 1)``).
 
     Segment ``k`` holds ``b_k <= t < b_{k+1}`` with ``b_k = k/m`` correctly rounded (the
     breakpoints), ``t = 1`` the last one. ``floor(t·m)`` alone is off by one where ``t·m``
@@ -235,7 +272,10 @@ def locate_segments(t: Tensor, m: int) -> tuple[Tensor, Tensor]:
     Shape: ``t`` any shape; returns ``index`` (int64) and ``u``, both of that shape.
     """
     td = t.detach()
-    seg = (td * m).floor_().clamp_(0, m - 1)
+    if isinstance(m, Tensor):
+        seg = torch.minimum((td * m).floor_().clamp_(min=0), m - 1)
+    else:
+        seg = (td * m).floor_().clamp_(0, m - 1)
     # k/m as a correctly rounded division: the very values of `breakpoints`.
     up = (td >= (seg + 1) / m) & (seg < m - 1)
     down = td < seg / m

@@ -248,11 +248,13 @@ class RaggedCurve(Curve):
                         self.family(**data, **self._bucket_options[k])))
         return out
 
-    def bucket_part(self, k: int, index: Tensor) -> Curve:
-        """Curves ``index`` (positions within bucket ``k``, ``(n,)``) of bucket ``k`` as one
-        rectangular curve of batch ``(n,)``, gathered from the packed data (gradients flow
-        back): for tables that split a bucket by how hard its curves are."""
-        data = {name: getattr(self, name)[getattr(self, f"bucket{k}_{name}")[index]]
+    def bucket_part(self, k: int, index: Tensor | None = None) -> Curve:
+        """Curves ``index`` (positions within bucket ``k``, ``(n,)``; by default all) of
+        bucket ``k`` as one rectangular curve of batch ``(n,)``, gathered from the packed
+        data (gradients flow back): for tables that split a bucket by how hard its curves
+        are."""
+        data = {name: getattr(self, name)[getattr(self, f"bucket{k}_{name}") if index is None
+                                          else getattr(self, f"bucket{k}_{name}")[index]]
                 for name in self._names}
         for name in self._shared:
             data[name] = data[name][0]
