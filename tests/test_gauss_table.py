@@ -270,3 +270,27 @@ def test_queries_next_to_a_zero_speed_converge_in_few_steps(dtype, monkeypatch):
         # The spacing error in s/L (a rounding of u moves t = √u by eps/(2√u) near 0).
         assert float((fraction(t) - u.double()).abs().max()) <= 8 * eps
         assert len(steps) <= 3, len(steps)          # plain Newton took 8 in float64
+
+
+def test_free_slots_get_the_series_and_columns_of_a_zero_length_interval():
+    """A batch's free slots (zero-width intervals at the end of a row) are skipped when
+    the series and lookup columns are made: the real slots get what every slot would, the
+    free ones a zero series and the columns of ``F = y``."""
+    from torcharc.arclength import interpolant
+    from torcharc.arclength.table import _series_and_columns
+
+    g = torch.Generator().manual_seed(0)
+    v = (torch.rand(3, 10, 12, generator=g, dtype=torch.float64) + 0.5).requires_grad_(True)
+    real = torch.arange(10) < torch.tensor([[10], [2], [4]])
+    series, cols = _series_and_columns(v, real)
+    torch.testing.assert_close(series[:, real], interpolant.series(v)[:, real], rtol=1e-13,
+                               atol=1e-13)
+    # (The same to rounding: the products' kernels differ with the sizes.)
+    torch.testing.assert_close(cols[:, real], interpolant.columns(v.detach())[:, real],
+                               rtol=1e-13, atol=1e-13)
+    assert (series[:, ~real] == 0).all()
+    empty = interpolant.columns(torch.zeros(1, 12, dtype=torch.float64))
+    torch.testing.assert_close(cols[:, ~real], empty.expand(-1, int((~real).sum())))
+    # The series' gradient reaches the real slots' samples alone.
+    series.sum().backward()
+    assert (v.grad[~real] == 0).all() and (v.grad[real] != 0).any()

@@ -80,6 +80,33 @@ def default_max_size(pieces: int) -> int:
     return default_max_intervals(pieces)
 
 
+def _series_and_columns(v: Tensor, real: Tensor) -> tuple[Tensor, Tensor]:
+    """A ``"gauss"`` table's ``s(t)`` series (differentiable) and lookup columns from the
+    speed samples ``v`` ``(*batch, K, n)`` of its intervals, ``real`` ``(*batch, K)`` where
+    an interval has width. A ragged batch's table has many free slots (zero-width
+    intervals, a third of the slots of a font's): their series are zero and their columns
+    those of a zero-length interval (``F = y``), so only the real intervals are computed,
+    when that saves at least a quarter of the work (and nothing is read back: under
+    ``torch.compile``, every slot)."""
+    n = v.shape[-1]
+    slots = real.numel()
+    # (One curve has no free slots to skip: no search, no read back.)
+    if torch.compiler.is_compiling() or slots == 0 or slots == real.shape[-1]:
+        return gauss_series.series(v), gauss_series.columns(v.detach())
+    index = torch.nonzero(real.reshape(-1)).squeeze(-1)
+    if 4 * index.numel() > 3 * slots:
+        return gauss_series.series(v), gauss_series.columns(v.detach())
+    picked = v.reshape(-1, n).index_select(0, index)
+    part = gauss_series.series(picked)
+    series = part.new_zeros(part.shape[0], slots).index_copy(1, index, part)
+    with torch.no_grad():
+        empty = gauss_series.columns(v.new_zeros(1, n))
+        cols = empty.expand(empty.shape[0], slots).clone()
+        cols.index_copy_(1, index, gauss_series.columns(picked.detach()))
+    shape = real.shape
+    return series.view(-1, *shape), cols.view(-1, *shape)
+
+
 def _knot_distances(curve, t: Tensor, lengths: Tensor, quadrature: Intervals | None
                     ) -> tuple[Tensor, Tensor]:
     """``s_k`` at the knots ``t`` ``(*batch, K + 1)`` and the intervals' lengths: the running
@@ -468,10 +495,10 @@ class ArcLengthTable(TableLayout, nn.Module):
             u = torch.where(positive, sd / torch.where(positive, L, torch.ones_like(L)), t)
             u = torch.cat([torch.zeros_like(u[..., :1]), u[..., 1:-1],
                            torch.ones_like(u[..., :1])], -1)
-            cols = gauss_series.columns(v.detach())
+        series, cols = _series_and_columns(v, hi > lo)
         buffers = {
             "t": t, "s": s, "speed": torch.cat([start, end[..., -1:]], -1), "end_speed": end,
-            "length": s[..., -1], "lengths": lengths, "series": gauss_series.series(v),
+            "length": s[..., -1], "lengths": lengths, "series": series,
             "lookup_columns": cols, "t_columns": None,
             "s_inner": sd[..., 1:-1].contiguous(),
             "u_inner": u[..., 1:-1].contiguous(),

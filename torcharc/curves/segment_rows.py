@@ -94,6 +94,10 @@ class SegmentRows(Curve):
         view._cache = {}
         return view
 
+    def __getstate__(self) -> dict:
+        # The velocity coefficients are remade at first use (and may carry a graph).
+        return {**super().__getstate__(), "_cache": {}}
+
     @property
     def segments(self) -> Tensor:
         """The curves' segments ``(n, m_max, degree + 1, D)``."""
