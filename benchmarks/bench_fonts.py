@@ -288,7 +288,7 @@ def profile_ragged(curve, method: str, top: int = 25) -> str:
 
 
 def table_shape(curve, data, check: np.ndarray, method) -> str:
-    """Buckets and knots of a method's table on the ragged batch, and the intervals the
+    """Part tables and knots of a method's table on the ragged batch, and the intervals the
     ``check`` contours need with a table of their own."""
     from torcharc import methods
 
@@ -302,8 +302,8 @@ def table_shape(curve, data, check: np.ndarray, method) -> str:
     size = table.size
     own = np.array([config.table_for(data[i].curve()).size for i in check])
     m = np.array([data[i].num_segments for i in check])
-    return (f"{method} table: {len(parts)} buckets, {knots:,} knots in all "
-            f"({knots / segments:.1f} per segment), widest bucket {widest} intervals; "
+    return (f"{method} table: {len(parts)} part tables, {knots:,} knots in all "
+            f"({knots / segments:.1f} per segment), widest part {widest} intervals; "
             f"{len(check)} contours alone need {own.sum() / m.sum():.1f} intervals per "
             f"segment (median {np.median(own / m):.1f}), in the batch they get "
             f"{size[torch.as_tensor(check)].sum().item() / m.sum():.1f}")

@@ -281,7 +281,7 @@ def test_free_slots_get_the_series_and_columns_of_a_zero_length_interval():
 
     g = torch.Generator().manual_seed(0)
     v = (torch.rand(3, 10, 12, generator=g, dtype=torch.float64) + 0.5).requires_grad_(True)
-    real = torch.arange(10) < torch.tensor([[10], [2], [4]])
+    real = torch.arange(10) < torch.tensor([[6], [2], [4]])         # 40 % of the slots
     series, cols = _series_and_columns(v, real)
     torch.testing.assert_close(series[:, real], interpolant.series(v)[:, real], rtol=1e-13,
                                atol=1e-13)

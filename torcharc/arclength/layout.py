@@ -441,8 +441,13 @@ class TableLayout:
         if keep and pool is not None:
             where_ = torch.gather(state[6], -1, order_)
             v = torch.cat(pool, -2) if len(pool) > 1 else pool[0]
-            samples = torch.gather(v, -2, where_.unsqueeze(-1).expand(*where_.shape,
-                                                                      v.shape[-1]))
+            # Rows of the flattened pool: one index per interval (a gather along -2 would
+            # read an expanded index per sample), and its backward one index_add.
+            rows = v.shape[-2]
+            start = torch.arange(0, where_[..., 0].numel() * rows, rows, device=v.device)
+            flat = where_ + start.reshape(*where_.shape[:-1], 1)
+            samples = v.reshape(-1, v.shape[-1]).index_select(0, flat.reshape(-1)).reshape(
+                *where_.shape, v.shape[-1])
         elif keep:
             v = state[6]
             samples = torch.gather(v, -2, order_.unsqueeze(-1).expand_as(v))

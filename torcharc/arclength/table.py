@@ -25,6 +25,7 @@ positions ``t_k`` and the search for the bracketing interval carry none.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -84,27 +85,39 @@ def _series_and_columns(v: Tensor, real: Tensor) -> tuple[Tensor, Tensor]:
     """A ``"gauss"`` table's ``s(t)`` series (differentiable) and lookup columns from the
     speed samples ``v`` ``(*batch, K, n)`` of its intervals, ``real`` ``(*batch, K)`` where
     an interval has width. A ragged batch's table has many free slots (zero-width
-    intervals, a third of the slots of a font's): their series are zero and their columns
-    those of a zero-length interval (``F = y``), so only the real intervals are computed,
-    when that saves at least a quarter of the work (and nothing is read back: under
-    ``torch.compile``, every slot)."""
+    intervals: two thirds of the slots of a font's): their series are zero and their columns
+    those of a zero-length interval (``F = y``), so only the real intervals are computed
+    when they are at most half the slots (with more, the search and the scatter cost what
+    they save: a rectangular batch of 1024 splines with 63 % real slots was 15 % slower;
+    under ``torch.compile``, where nothing is read back, every slot)."""
     n = v.shape[-1]
     slots = real.numel()
     # (One curve has no free slots to skip: no search, no read back.)
     if torch.compiler.is_compiling() or slots == 0 or slots == real.shape[-1]:
         return gauss_series.series(v), gauss_series.columns(v.detach())
     index = torch.nonzero(real.reshape(-1)).squeeze(-1)
-    if 4 * index.numel() > 3 * slots:
+    if 2 * index.numel() > slots:
         return gauss_series.series(v), gauss_series.columns(v.detach())
     picked = v.reshape(-1, n).index_select(0, index)
     part = gauss_series.series(picked)
     series = part.new_zeros(part.shape[0], slots).index_copy(1, index, part)
     with torch.no_grad():
-        empty = gauss_series.columns(v.new_zeros(1, n))
-        cols = empty.expand(empty.shape[0], slots).clone()
-        cols.index_copy_(1, index, gauss_series.columns(picked.detach()))
+        real_cols = gauss_series.columns(picked.detach())
+        cols = real_cols.new_zeros(real_cols.shape[0], slots)
+        # (A few constant rows: filling them beats copying an expanded column.)
+        for row, value in _empty_columns(n, v.dtype):
+            cols[row].fill_(value)
+        cols.index_copy_(1, index, real_cols)
     shape = real.shape
     return series.view(-1, *shape), cols.view(-1, *shape)
+
+
+@functools.lru_cache(maxsize=8)
+def _empty_columns(n: int, dtype: torch.dtype) -> tuple[tuple[int, float], ...]:
+    """The non-zero lookup columns of a zero-length interval (``F = y``) of an ``n``-node
+    table, as ``(row, value)`` pairs (computed once, on the CPU)."""
+    empty = gauss_series.columns(torch.zeros(1, n, dtype=dtype))[:, 0]
+    return tuple((row, value) for row, value in enumerate(empty.tolist()) if value != 0)
 
 
 def _knot_distances(curve, t: Tensor, lengths: Tensor, quadrature: Intervals | None
