@@ -178,18 +178,21 @@ _MAX_CURVATURE = 32.0
 def _start(ends: Tensor, live: Tensor) -> Tensor:
     """Power-form coefficients ``(5, *rest)`` of the start ``y(x) = Σ_{j=1}^5 c_j x^j``
     from ``F'`` and ``F''`` at both ends, ``ends`` ``(4, *rest)`` (see `_column_map`)."""
-    one = torch.ones_like(ends[:1])
-    d0, d1 = (torch.where(live, e, one) for e in ends[:2].split(1))
-    e0, e1 = (torch.where(live, e, 0 * one) for e in ends[2:].split(1))
-    fast = (d0 > 1 / 3) & (d1 > 1 / 3)
-    r0, r1 = (torch.where(d > 1 / 3, 1 / torch.where(d > 1 / 3, d, one), 3 * one)
-              for d in (d0, d1))
+    # Both ends at once, as (2, *rest) rows: the same values as end by end, in half the
+    # tensor operations (a table is made of a few of them per interval).
+    d = torch.where(live, ends[:2], 1.0)
+    e = torch.where(live, ends[2:], 0.0)
+    steep = d > 1 / 3
+    # The inverse's slopes 1/F' (3 where F' <= 1/3: a slow end, Fritsch–Carlson-limited).
+    r = torch.where(steep, 1 / d, 3.0)
     # The inverse's curvature y'' = -F''/F'^3 = -F''·r^3 at each end.
-    c0, c1 = -e0 * r0 ** 3, -e1 * r1 ** 3
-    quintic = fast & (c0.abs() <= _MAX_CURVATURE) & (c1.abs() <= _MAX_CURVATURE)
+    c = -e * r ** 3
+    quintic = (steep & (c.abs() <= _MAX_CURVATURE)).all(0, keepdim=True)
+    r0, r1 = r[:1], r[1:]
     # The cubic's own curvatures: with them the quintic is the cubic.
-    c0 = torch.where(quintic, c0, 2 * (3 - 2 * r0 - r1))
-    c1 = torch.where(quintic, c1, 2 * r0 + 4 * r1 - 6)
+    cubic = torch.cat([2 * (3 - 2 * r0 - r1), 2 * r0 + 4 * r1 - 6])
+    c = torch.where(quintic, c, cubic)
+    c0, c1 = c[:1], c[1:]
     # y = r0 x + c0/2 x² + p3 x³ + p4 x⁴ + p5 x⁵ with y(1) = 1, y'(1) = r1, y''(1) = c1.
     A, B, C = 1 - r0 - c0 / 2, r1 - r0 - c0, c1 - c0
     return torch.cat([r0, c0 / 2, 10 * A - 4 * B + C / 2, -15 * A + 7 * B - C,
