@@ -168,3 +168,14 @@ def test_inference_mode_builds_the_stacked_table():
     ref = torcharc.sample_constant_speed(torcharc.BezierSpline(data[1], degree=2,
                                                                closed=True), 9)
     torch.testing.assert_close(t[1], ref.t, rtol=0, atol=1e-14)
+
+
+def test_a_ragged_table_reports_each_curves_error_ratio_as_alone():
+    data = [_rand(2 * m, 2, seed=i) for i, m in enumerate((5, 7, 3, 12))]
+    curve = torcharc.BezierSpline.ragged(data, degree=2, closed=True)
+    table = torcharc.RaggedArcLengthTable(curve)
+    alone = torch.stack([torcharc.ArcLengthTable(torcharc.BezierSpline(
+        d, degree=2, closed=True)).error_ratio for d in data])
+    assert table.error_ratio.shape == (4,) and (table.error_ratio <= 1).all()
+    torch.testing.assert_close(table.error_ratio, alone, rtol=1e-12, atol=0)
+    assert torcharc.RaggedArcLengthTable(curve, size=16).error_ratio is None

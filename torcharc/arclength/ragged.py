@@ -57,6 +57,8 @@ class RaggedArcLengthTable(nn.Module):
         parts: the part tables: the curve's buckets (those of like sizes stacked), some
             split into groups of curves of like difficulty (see ``bucket_curves``).
         length: ``L`` ``(B,)``.
+        error_ratio: each curve's largest estimated interval error over its budget
+            ``(B,)`` for tables refined to a tolerance (``None`` otherwise).
     """
 
     def __init__(self, curve, **options) -> None:
@@ -167,6 +169,17 @@ class RaggedArcLengthTable(nn.Module):
                for p in self.parts):
             self._bind()
         return self.combine(over_buckets(self.bucket_tables(), fn, x), -2)
+
+    @property
+    def error_ratio(self) -> Tensor | None:
+        """Each curve's largest estimated interval error over its budget ``(B,)`` (at most
+        1: its table meets the tolerance), as
+        [`ArcLengthTable.error_ratio`][torcharc.ArcLengthTable]; ``None`` for fixed-size
+        or chord tables."""
+        ratios = [p.error_ratio for p in self.parts]
+        if any(r is None for r in ratios):
+            return None
+        return self.combine(ratios)
 
     @property
     def size(self) -> Tensor:
