@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import torch
 
+from ._validation import broadcast_shapes
+
 Tensor = torch.Tensor
 
 __all__ = ["central_slopes", "hermite", "interval", "linear", "linear_integral",
@@ -28,7 +30,7 @@ def _insertion(knots: Tensor, x: Tensor) -> Tensor:
     dtype = torch.promote_types(knots.dtype, x.dtype)
     knots, x = knots.detach().to(dtype), x.detach().to(dtype)
     if knots.ndim > 1 or x.ndim > 1:
-        batch = torch.broadcast_shapes(knots.shape[:-1], x.shape[:-1])
+        batch = broadcast_shapes(knots.shape[:-1], x.shape[:-1])
         knots = knots.expand(*batch, knots.shape[-1])
         x = x.expand(*batch, x.shape[-1])
     return torch.searchsorted(knots.contiguous(), x.contiguous(), right=True)
@@ -51,7 +53,7 @@ def take(values: Tensor, idx: Tensor) -> Tensor:
     ``(*batch, N, C)``."""
     if values.ndim == 2:
         return values[idx]
-    batch = torch.broadcast_shapes(values.shape[:-2], idx.shape[:-1])
+    batch = broadcast_shapes(values.shape[:-2], idx.shape[:-1])
     values = values.expand(*batch, *values.shape[-2:])
     idx = idx.expand(*batch, idx.shape[-1])
     return values.gather(-2, idx[..., None].expand(*idx.shape, values.shape[-1]))

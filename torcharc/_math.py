@@ -7,6 +7,8 @@ import math
 
 import torch
 
+from ._validation import broadcast_shapes
+
 Tensor = torch.Tensor
 
 
@@ -167,7 +169,7 @@ def horner(coef: Tensor, u: Tensor) -> Tensor:
     uu = u.unsqueeze(-2)                                  # (*batch, 1, N)
     acc = c[..., r - 1, :]
     if r == 1:
-        shape = torch.broadcast_shapes(acc.shape, uu.shape)
+        shape = broadcast_shapes(acc.shape, uu.shape)
         return acc.expand(shape).contiguous().transpose(-1, -2)   # a tensor of its own
     for j in range(r - 2, -1, -1):
         acc = torch.addcmul(c[..., j, :], acc, uu)

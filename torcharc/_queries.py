@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from ._validation import as_float_tensor, check_device, reject_vmap
+from ._validation import as_float_tensor, broadcast_shapes, check_device, reject_vmap
 
 Tensor = torch.Tensor
 
@@ -35,7 +35,7 @@ def queries(name: str, value, curve) -> tuple[Tensor, bool, bool]:
         return x, True, scalar
     batch = tuple(curve.batch_shape)
     try:
-        out = torch.broadcast_shapes(x.shape[:-1], batch)
+        out = broadcast_shapes(x.shape[:-1], batch)
     except RuntimeError:
         out = None
     if out != torch.Size(batch):

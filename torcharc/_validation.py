@@ -112,10 +112,33 @@ def control_points(name: str, value, *, min_points: int, what: str = "") -> Tens
     return points
 
 
+def broadcast_shapes(*shapes) -> torch.Size:
+    """``torch.broadcast_shapes`` of shapes (sequences of ints), in plain Python.
+
+    torch's own imports its symbolic-shape module at its first call (0.4–0.5 s, a third of
+    a first font-sized call and most of a first one-curve call) and then costs some 17 µs
+    a call, a tenth of which this takes; under ``torch.compile`` (symbolic sizes) torch's
+    own is used. Raises ``RuntimeError`` as torch's does.
+    """
+    if torch.compiler.is_compiling():
+        return torch.broadcast_shapes(*shapes)
+    ndim = max((len(s) for s in shapes), default=0)
+    out = [1] * ndim
+    for shape in shapes:
+        for i, size in enumerate(shape, ndim - len(shape)):
+            if size != 1:
+                if out[i] == 1:
+                    out[i] = size
+                elif out[i] != size:
+                    raise RuntimeError(f"shapes {[tuple(s) for s in shapes]} do not broadcast "
+                                       f"(dimension {i - ndim}: {out[i]} and {size})")
+    return torch.Size(out)
+
+
 def broadcast_batch(name_a: str, shape_a, name_b: str, shape_b) -> torch.Size:
     """Broadcast two batch shapes, or raise ``ValueError`` naming both."""
     try:
-        return torch.broadcast_shapes(tuple(shape_a), tuple(shape_b))
+        return broadcast_shapes(tuple(shape_a), tuple(shape_b))
     except RuntimeError as err:
         raise ValueError(
             f"batch shapes do not broadcast: {name_a} has batch shape {tuple(shape_a)} and "

@@ -15,7 +15,7 @@ import math
 import torch
 
 from . import methods as M
-from ._validation import as_float_tensor, check_device, check_positive_int
+from ._validation import as_float_tensor, broadcast_shapes, check_device, check_positive_int
 from .arclength.gauss import gauss_legendre
 from .arclength.pieces import curve_breakpoints
 from .entry import inverse, measure, prepare
@@ -154,7 +154,7 @@ def _length_loss(curve, target, relative: bool, config: M.Method) -> Tensor:
                              device=None if isinstance(target, Tensor) else curve.device)
     check_device("target", target, curve.device)
     try:
-        torch.broadcast_shapes(target.shape, length.shape)
+        broadcast_shapes(target.shape, length.shape)
     except RuntimeError as err:
         raise ValueError(f"target must be a scalar or broadcast against the batch shape "
                          f"{tuple(length.shape)}, got shape {tuple(target.shape)}") from err
@@ -220,7 +220,7 @@ def arc_length_distance(curve_a, curve_b, n: int = 64, *, squared: bool = True,
         raise ValueError(f"curve_a is on {curve_a.device} but curve_b is on "
                          f"{curve_b.device}; move one with .to(device)")
     try:
-        torch.broadcast_shapes(curve_a.batch_shape, curve_b.batch_shape)
+        broadcast_shapes(curve_a.batch_shape, curve_b.batch_shape)
     except RuntimeError as err:
         raise ValueError(f"batch shapes do not broadcast: curve_a has batch shape "
                          f"{tuple(curve_a.batch_shape)} and curve_b "

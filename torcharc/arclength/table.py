@@ -33,7 +33,13 @@ from torch import nn
 
 from .._math import blocks, safe_norm
 from .._queries import check_curve
-from .._validation import as_float_tensor, check_choice, check_device, check_positive_int
+from .._validation import (
+    as_float_tensor,
+    broadcast_shapes,
+    check_choice,
+    check_device,
+    check_positive_int,
+)
 from ..curves.float32 import float32_view
 from ..curves.ragged import is_ragged
 from . import interpolant as gauss_series
@@ -598,7 +604,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         batch = self.t.shape[:-1]
         if x.ndim > 1 and x.shape[:-1] != batch:
             try:
-                out_batch = torch.broadcast_shapes(x.shape[:-1], batch)
+                out_batch = broadcast_shapes(x.shape[:-1], batch)
             except RuntimeError as err:
                 raise ValueError(f"{name} has batch shape {tuple(x.shape[:-1])}, which does not "
                                  f"broadcast with the table's {tuple(batch)}") from err

@@ -11,7 +11,7 @@ import math
 
 import torch
 
-from .._validation import as_float_tensor, broadcast_batch, check_finite
+from .._validation import as_float_tensor, broadcast_batch, broadcast_shapes, check_finite
 from .base import Curve
 
 Tensor = torch.Tensor
@@ -75,7 +75,7 @@ class Arc(_AnalyticCurve):
         self._batch = broadcast_batch("radius", self.radius.shape, "center",
                                       self.center.shape[:-1])
         self._batch = broadcast_batch("the arc", self._batch, "start_angle/sweep",
-                                      torch.broadcast_shapes(self.start_angle.shape,
+                                      broadcast_shapes(self.start_angle.shape,
                                                              self.sweep.shape))
 
     @property
@@ -143,7 +143,7 @@ class Helix(_AnalyticCurve):
     def __init__(self, radius=1.0, pitch=1.0, turns=2.0, *, learnable: bool = False) -> None:
         super().__init__()
         self._init_params(learnable, radius=radius, pitch=pitch, turns=turns)
-        self._batch = torch.broadcast_shapes(self.radius.shape, self.pitch.shape,
+        self._batch = broadcast_shapes(self.radius.shape, self.pitch.shape,
                                              self.turns.shape)
 
     @property

@@ -19,7 +19,7 @@ from .._math import (
     power_coefficients,
 )
 from .._precision import guarded
-from .._validation import check_bool, check_positive_int, control_points
+from .._validation import broadcast_shapes, check_bool, check_positive_int, control_points
 from .base import ControlPointCurve
 
 Tensor = torch.Tensor
@@ -33,7 +33,7 @@ def _bezier_derivative(ctrl: Tensor, u: Tensor, k: int) -> Tensor:
     """
     degree = ctrl.shape[-2] - 1
     if k > degree:
-        shape = torch.broadcast_shapes(ctrl.shape[:-2], u.shape[:-1])
+        shape = broadcast_shapes(ctrl.shape[:-2], u.shape[:-1])
         return ctrl.new_zeros(*shape, u.shape[-1], ctrl.shape[-1])
     diffs = forward_differences(ctrl, k)
     c = falling_factorial(degree, k)
@@ -106,7 +106,7 @@ def _velocity_polynomial(segments: Tensor, lo: Tensor, hi: Tensor) -> Tensor | N
     m, degree = segments.shape[-3], segments.shape[-2] - 1
     batch = lo.shape[:-1]
     if (degree < 1 or degree - 1 > POWER_BASIS_MAX_DEGREE or lo.dtype != segments.dtype
-            or torch.broadcast_shapes(segments.shape[:-3], batch) != batch):
+            or broadcast_shapes(segments.shape[:-3], batch) != batch):
         return None
     coef = power_coefficients(forward_differences(segments, 1)) * float(degree * m)
     if m == 1:
@@ -228,7 +228,7 @@ def segment_derivative(segments: Tensor, t: Tensor, k: int,
             t = t.expand(*counts.shape[:-1], t.shape[-1])
     index, u = locate_segments(t, m)
     if k > degree:
-        shape = torch.broadcast_shapes(segments.shape[:-3], t.shape[:-1])
+        shape = broadcast_shapes(segments.shape[:-3], t.shape[:-1])
         return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
     c = falling_factorial(degree, k) * (m ** k if counts is not None else float(m) ** k)
     diffs = forward_differences(segments, k)

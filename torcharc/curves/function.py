@@ -7,7 +7,7 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
-from .._validation import check_positive_int
+from .._validation import broadcast_shapes, check_positive_int
 from .base import Curve
 
 Tensor = torch.Tensor
@@ -160,7 +160,7 @@ class FunctionCurve(Curve):
             raise ValueError(f"fn returns points of dimension D = {out.shape[-1]}, but dim = "
                              f"{dim} was given")
         try:
-            ok = torch.broadcast_shapes(out.shape[:-2], self._batch) == self._batch
+            ok = broadcast_shapes(out.shape[:-2], self._batch) == self._batch
         except RuntimeError:
             ok = False
         if not ok:
@@ -194,5 +194,5 @@ class FunctionCurve(Curve):
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
         out = forward_mode_derivatives(self._call, t, order)
-        shape = (*torch.broadcast_shapes(self._batch, t.shape[:-1]), t.shape[-1], self._dim)
+        shape = (*broadcast_shapes(self._batch, t.shape[:-1]), t.shape[-1], self._dim)
         return [d.expand(shape) for d in out]

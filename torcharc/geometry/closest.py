@@ -8,7 +8,7 @@ import torch
 
 from .._math import safe_norm
 from .._queries import check_curve
-from .._validation import as_float_tensor, check_finite, check_positive_int
+from .._validation import as_float_tensor, broadcast_shapes, check_finite, check_positive_int
 from ..arclength.pieces import piece_grid
 from ..arclength.table import ArcLengthTable
 from ..curves.base import Curve
@@ -172,7 +172,7 @@ def closest_point(curve: Curve, points, *, samples: int = 16, candidates: int = 
     check_finite("points", q)
     batch = tuple(curve.batch_shape)
     try:
-        out = torch.broadcast_shapes(q.shape[:-2], batch)
+        out = broadcast_shapes(q.shape[:-2], batch)
     except RuntimeError:
         out = None
     if out != torch.Size(batch):

@@ -21,7 +21,7 @@ import torch
 
 from .._math import safe_norm
 from .._queries import check_curve
-from .._validation import as_float_tensor, check_finite, check_positive_int
+from .._validation import as_float_tensor, broadcast_shapes, check_finite, check_positive_int
 from ..arclength.pieces import piece_grid
 from ..curves.base import Curve
 from .rotations import matrix_to_quaternion, quaternion_continuity
@@ -99,7 +99,7 @@ def _roll(roll, like: Tensor) -> Tensor | None:
     roll = as_float_tensor("roll", roll, dtype=like.dtype, device=device)
     if roll.ndim > 0:
         try:
-            torch.broadcast_shapes(roll.shape, like.shape[:-1])
+            broadcast_shapes(roll.shape, like.shape[:-1])
         except RuntimeError as err:
             raise ValueError(f"roll must be a number or broadcast to (*batch, N) = "
                              f"{tuple(like.shape[:-1])}, got shape {tuple(roll.shape)}") from err

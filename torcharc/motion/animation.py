@@ -10,7 +10,7 @@ import torch
 
 from .. import methods as M
 from .._math import safe_norm
-from .._validation import as_float_tensor, check_choice, check_positive_int
+from .._validation import as_float_tensor, broadcast_shapes, check_choice, check_positive_int
 from ..arclength.table import ArcLengthTable
 from ..curves.base import Curve
 from ..curves.catmull_rom import CatmullRom
@@ -320,7 +320,7 @@ def _animate(curve: Curve, profile: SpeedProfile, config: M.Method, *, fps, num_
     profile = profile.bind(length)          # in the curve's dtype and device; never in place
     batch = tuple(curve.batch_shape)
     try:
-        joint = torch.broadcast_shapes(tuple(profile.batch_shape), batch)
+        joint = broadcast_shapes(tuple(profile.batch_shape), batch)
     except RuntimeError:
         joint = None
     if joint != torch.Size(batch):

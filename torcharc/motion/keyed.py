@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 
 from .. import _interp1d as interp1d
-from .._validation import as_float_tensor, check_choice, check_finite
+from .._validation import as_float_tensor, broadcast_shapes, check_choice, check_finite
 
 Tensor = torch.Tensor
 
@@ -118,7 +118,7 @@ class DistanceKeyed:
         d, v = self.distances, self.values
         if self.period is None:
             return d, v
-        batch = torch.broadcast_shapes(d.shape[:-1], v.shape[:-2], self.period.shape)
+        batch = broadcast_shapes(d.shape[:-1], v.shape[:-2], self.period.shape)
         d = d.expand(*batch, d.shape[-1])
         v = v.expand(*batch, *v.shape[-2:])
         p = self.period.expand(batch)[..., None]
@@ -139,7 +139,7 @@ class DistanceKeyed:
             out = interp1d.linear(d, v, s)
         else:
             out = interp1d.hermite(d, v, interp1d.central_slopes(d, v), s)
-        batch = torch.broadcast_shapes(d.shape[:-1], v.shape[:-2], s.shape[:-1])
+        batch = broadcast_shapes(d.shape[:-1], v.shape[:-2], s.shape[:-1])
         out = out.expand(*batch, *out.shape[-2:])
         out = out.reshape(*out.shape[:-1], *self.value_shape)
         return out.select(out.ndim - 1 - len(self.value_shape), 0) if scalar else out

@@ -10,7 +10,7 @@ from typing import ClassVar
 import torch
 from torch import nn
 
-from ..._validation import as_float_tensor, check_finite
+from ..._validation import as_float_tensor, broadcast_shapes, check_finite
 
 Tensor = torch.Tensor
 
@@ -227,7 +227,7 @@ class SpeedProfile(nn.Module, abc.ABC):
         """
         p, tau, scalar = prepare(self, tau)
         out = p._distance(p._clamped(tau))
-        out = out.expand(torch.broadcast_shapes(out.shape, (*p.batch_shape, tau.shape[-1])))
+        out = out.expand(broadcast_shapes(out.shape, (*p.batch_shape, tau.shape[-1])))
         return out[..., 0] if scalar else out
 
     def speed(self, tau) -> Tensor:
@@ -236,7 +236,7 @@ class SpeedProfile(nn.Module, abc.ABC):
         inside = (tau >= 0) & (tau <= p.duration[..., None])
         v = p._speed(p._clamped(tau))
         v = torch.where(inside, v, torch.zeros_like(v))
-        v = v.expand(torch.broadcast_shapes(v.shape, (*p.batch_shape, tau.shape[-1])))
+        v = v.expand(broadcast_shapes(v.shape, (*p.batch_shape, tau.shape[-1])))
         return v[..., 0] if scalar else v
 
     def forward(self, tau) -> Tensor:

@@ -10,6 +10,7 @@ from torch import nn
 
 from ... import methods
 from ..._odeint import solve
+from ..._validation import broadcast_shapes
 from .base import SpeedProfile, check_positive
 
 Tensor = torch.Tensor
@@ -111,7 +112,7 @@ class SpeedFunction(SpeedProfile):
         self._register(T=("duration", duration))
         check_positive("duration", self.T)
         probe = self._call(fn, "fn", torch.zeros(1, dtype=self.dtype, device=self.device))
-        self._batch = torch.broadcast_shapes(probe.shape[:-1], self.T.shape)
+        self._batch = broadcast_shapes(probe.shape[:-1], self.T.shape)
 
     @property
     def fn(self) -> Callable[[Tensor], Tensor]:
@@ -142,7 +143,7 @@ class SpeedFunction(SpeedProfile):
 
     def _on_sorted(self, tau: Tensor, kind: str) -> Tensor:
         """Evaluate on the sorted unique values of ``tau`` (plus 0), then gather back."""
-        batch = torch.broadcast_shapes(self.batch_shape, tau.shape[:-1])
+        batch = broadcast_shapes(self.batch_shape, tau.shape[:-1])
         tau = tau.expand(*batch, tau.shape[-1])
         zero = torch.zeros(1, dtype=tau.dtype, device=tau.device)
         grid, inverse = torch.unique(torch.cat([zero, tau.detach().reshape(-1)]),

@@ -7,7 +7,7 @@ import abc
 import torch
 
 from ... import _interp1d as interp1d
-from ..._validation import check_choice
+from ..._validation import broadcast_shapes, check_choice
 from .base import SpeedProfile, check_positive
 
 Tensor = torch.Tensor
@@ -27,7 +27,7 @@ def _check_keys(times: Tensor, values: Tensor, names: tuple[str, str]) -> None:
     if times.shape[-1] < 2:
         raise ValueError(f"{names[0]} needs at least 2 keys, got shape {tuple(times.shape)}")
     try:
-        torch.broadcast_shapes(times.shape[:-1], values.shape[:-1])
+        broadcast_shapes(times.shape[:-1], values.shape[:-1])
     except RuntimeError as err:
         raise ValueError(f"batch shapes of {names[0]} {tuple(times.shape)} and {names[1]} "
                          f"{tuple(values.shape)} do not broadcast") from err
@@ -48,7 +48,7 @@ class _Keyed(SpeedProfile):
 
     @property
     def batch_shape(self) -> torch.Size:
-        return torch.broadcast_shapes(self.times.shape[:-1], self._keys().shape[:-1])
+        return broadcast_shapes(self.times.shape[:-1], self._keys().shape[:-1])
 
     @property
     def duration(self) -> Tensor:
