@@ -179,3 +179,22 @@ def test_a_ragged_table_reports_each_curves_error_ratio_as_alone():
     assert table.error_ratio.shape == (4,) and (table.error_ratio <= 1).all()
     torch.testing.assert_close(table.error_ratio, alone, rtol=1e-12, atol=0)
     assert torcharc.RaggedArcLengthTable(curve, size=16).error_ratio is None
+
+
+@pytest.mark.parametrize("options", [{"size": 16}, {"size": 24, "tol": 1e-6},
+                                     {"mode": "chord", "size": 40}])
+def test_a_table_from_a_given_size_keeps_buckets_apart(options):
+    """A fixed-size (or size-started) table spreads its intervals over the batch's pieces:
+    stacked with longer curves, a curve would get fewer of its own. Each curve's knots are
+    the ones it has alone."""
+    data = [_rand(2 * m, 2, seed=i) for i, m in enumerate((5, 6, 8))]
+    curve = torcharc.BezierSpline.ragged(data, degree=2, closed=True)
+    table = torcharc.RaggedArcLengthTable(curve, **options)
+    assert len(table.parts) == 3
+    u = torch.linspace(0, 1, 51, dtype=F64)
+    t = table.t_of_s(u, normalized=True)
+    for i, d in enumerate(data):
+        alone = torcharc.ArcLengthTable(torcharc.BezierSpline(d, degree=2, closed=True),
+                                        **options)
+        torch.testing.assert_close(t[i], alone.t_of_s(u, normalized=True), rtol=0,
+                                   atol=1e-14)

@@ -1,12 +1,12 @@
 """The arc-length table of a ragged batch: one table per group of like curves.
 
 Each bucket of a [`RaggedCurve`][torcharc.RaggedCurve] is a rectangular batch of
-equal-size curves. Buckets of one uniform piecewise Bezier family and degree (Bezier paths,
-Hermite, Catmull-Rom, polylines) whose segment counts are within a factor of two are
-measured together, their segments stacked with each curve's own count
-(`torcharc.curves.segment_rows.SegmentRows`): a table build and its lookups
-cost some hundreds of small tensor operations, and a font's seventy buckets are seven such
-groups. Each group (or bucket of another family) has its own
+equal-size curves. In a table refined to a tolerance (the default), buckets of one uniform
+piecewise Bezier family and degree (Bezier paths, Hermite, Catmull-Rom, polylines) whose
+segment counts are within a factor of two are measured together, their segments stacked
+with each curve's own count (`torcharc.curves.segment_rows.SegmentRows`): a table build
+and its lookups cost some hundreds of small tensor operations, and a font's seventy
+buckets are seven such groups. Each group (or bucket of another family) has its own
 [`ArcLengthTable`][torcharc.ArcLengthTable], in which every curve gets the intervals it
 needs (a narrower curve's other columns are free slots). A Hermite or linear table refined
 to a tolerance first predicts how many intervals each curve needs (one measurement,
@@ -73,7 +73,7 @@ class RaggedArcLengthTable(nn.Module):
         # within a factor of two are measured as one group (their segments stacked, each
         # curve keeping its own count): a table and its lookups cost some hundreds of small
         # tensor operations, and a font has some seventy buckets but seven such groups.
-        self._groups = _merged_groups(buckets)
+        self._groups = _merged_groups(buckets, options)
         # Each part is remembered by its group and its curves' positions in that group
         # (buffers, so state_dict and .to() carry them); its curve is gathered from the
         # ragged curve's packed tensors whenever it is used, never kept as a copy.
@@ -212,12 +212,19 @@ _MIN_SPLIT = 8
 _SPREAD = 4.0
 
 
-def _merged_groups(buckets) -> list[list[int]]:
+def _merged_groups(buckets, options: dict) -> list[list[int]]:
     """The buckets measured together: lists of bucket indices, those with one
-    `merge_key` in one list (in order of first appearance), every other bucket alone."""
+    `merge_key` in one list (in order of first appearance), every other bucket alone.
+
+    Only for a table refined to a tolerance from its own first layout (no ``size``): its
+    knots are each curve's own whatever the batch, so a curve's padded pieces become free
+    slots. A fixed-size table (or one started from ``size`` intervals) spreads its
+    intervals over the batch's pieces, padded ones included: its buckets stay apart, each
+    curve with the knots it has alone."""
+    merge = options.get("mode", "integrated") == "integrated" and options.get("size") is None
     groups: dict = {}
     for k, (_, bucket) in enumerate(buckets):
-        key = merge_key(bucket)
+        key = merge_key(bucket) if merge else None
         groups.setdefault(("bucket", k) if key is None else key, []).append(k)
     return list(groups.values())
 
