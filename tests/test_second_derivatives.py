@@ -98,11 +98,13 @@ def test_hessian_of_constant_speed_samples(name):
 
 
 @pytest.mark.parametrize("name", ["table", "newton", "ode"])
-def test_hessian_ragged_batch(name):
-    """A ragged batch of two cubic splines (2 and 4 segments): Hessian-vector products in
-    both curves' data equal the finite differences of the gradient along the direction, and
-    a direction in one curve's data moves only that curve's gradient."""
-    a = torch.randn(7, 2, generator=torch.Generator().manual_seed(1), dtype=F64)
+@pytest.mark.parametrize("first", [7, 10], ids=["apart", "stacked"])
+def test_hessian_ragged_batch(name, first):
+    """A ragged batch of two cubic splines (2 or 3, and 4 segments; 3 and 4 are measured as
+    one group of stacked segments): Hessian-vector products in both curves' data equal the
+    finite differences of the gradient along the direction, and a direction in one curve's
+    data moves only that curve's gradient."""
+    a = torch.randn(first, 2, generator=torch.Generator().manual_seed(1), dtype=F64)
     b = torch.randn(13, 2, generator=torch.Generator().manual_seed(2), dtype=F64)
     w = _weights(2, 9, 2)
     opts = _options(name)
@@ -111,7 +113,7 @@ def test_hessian_ragged_batch(name):
         curve = torcharc.BezierSpline.ragged([a, b], degree=3)
         return (torcharc.sample_constant_speed(curve, 9, **opts)[0] * w).sum()
 
-    za, zb = _weights(2, 7, 2)[1], _weights(3, 13, 2)[2]
+    za, zb = _weights(2, first, 2)[1], _weights(3, 13, 2)[2]
     for z in ((za, zb), (za, torch.zeros_like(zb))):
         _, Hz = hvp(f, (a, b), z)
         fd = _fd_directional(f, (a, b), z)
