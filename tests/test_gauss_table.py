@@ -273,24 +273,33 @@ def test_queries_next_to_a_zero_speed_converge_in_few_steps(dtype, monkeypatch):
 
 
 def test_free_slots_get_the_series_and_columns_of_a_zero_length_interval():
-    """A batch's free slots (zero-width intervals at the end of a row) are skipped when
-    the series and lookup columns are made: the real slots get what every slot would, the
-    free ones a zero series and the columns of ``F = y``."""
+    """Where most slots of a batch are free (zero-width intervals at the end of a row), only
+    the real intervals get series and lookup columns, and the free slots share one more:
+    a zero series and the columns of ``F = y``; a lookup reads each slot's through the
+    index. The real slots get what every slot would."""
     from torcharc.arclength import interpolant
     from torcharc.arclength.table import _series_and_columns
 
     g = torch.Generator().manual_seed(0)
     v = (torch.rand(3, 10, 12, generator=g, dtype=torch.float64) + 0.5).requires_grad_(True)
     real = torch.arange(10) < torch.tensor([[6], [2], [4]])         # 40 % of the slots
-    series, cols = _series_and_columns(v, real)
-    torch.testing.assert_close(series[:, real], interpolant.series(v)[:, real], rtol=1e-13,
-                               atol=1e-13)
+    series, cols, column = _series_and_columns(v, real)
+    R = int(real.sum())
+    assert series.shape == (13, R + 1) and cols.shape == (30, R + 1)
+    assert column.shape == real.shape and (column[~real] == R).all()
+    assert column[real].tolist() == list(range(R))
     # (The same to rounding: the products' kernels differ with the sizes.)
-    torch.testing.assert_close(cols[:, real], interpolant.columns(v.detach())[:, real],
+    torch.testing.assert_close(series[:, column[real]], interpolant.series(v)[:, real],
                                rtol=1e-13, atol=1e-13)
-    assert (series[:, ~real] == 0).all()
+    torch.testing.assert_close(cols[:, column[real]],
+                               interpolant.columns(v.detach())[:, real], rtol=1e-13,
+                               atol=1e-13)
+    assert (series[:, R] == 0).all()
     empty = interpolant.columns(torch.zeros(1, 12, dtype=torch.float64))
-    torch.testing.assert_close(cols[:, ~real], empty.expand(-1, int((~real).sum())))
+    torch.testing.assert_close(cols[:, R:], empty)
     # The series' gradient reaches the real slots' samples alone.
     series.sum().backward()
     assert (v.grad[~real] == 0).all() and (v.grad[real] != 0).any()
+    # With most slots real, every slot has its own (no index).
+    full = _series_and_columns(v.detach(), torch.arange(10) < torch.tensor([[9], [8], [7]]))
+    assert full[2] is None and full[1].shape == (30, 3, 10)

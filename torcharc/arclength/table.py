@@ -25,7 +25,6 @@ positions ``t_k`` and the search for the bracketing interval carry none.
 
 from __future__ import annotations
 
-import functools
 import math
 
 import torch
@@ -87,43 +86,36 @@ def default_max_size(pieces: int) -> int:
     return default_max_intervals(pieces)
 
 
-def _series_and_columns(v: Tensor, real: Tensor) -> tuple[Tensor, Tensor]:
-    """A ``"gauss"`` table's ``s(t)`` series (differentiable) and lookup columns from the
-    speed samples ``v`` ``(*batch, K, n)`` of its intervals, ``real`` ``(*batch, K)`` where
-    an interval has width. A ragged batch's table has many free slots (zero-width
-    intervals: two thirds of the slots of a font's): their series are zero and their columns
-    those of a zero-length interval (``F = y``), so only the real intervals are computed
-    when they are at most half the slots (with more, the search and the scatter cost what
-    they save: a rectangular batch of 1024 splines with 63 % real slots was 15 % slower;
-    under ``torch.compile``, where nothing is read back, every slot)."""
+def _series_and_columns(v: Tensor, real: Tensor) -> tuple[Tensor, Tensor, Tensor | None]:
+    """A ``"gauss"`` table's ``s(t)`` series (differentiable), lookup columns and their
+    slot index, from the speed samples ``v`` ``(*batch, K, n)`` of its intervals, ``real``
+    ``(*batch, K)`` where an interval has width.
+
+    Every slot has its own series and columns (``(n + 1, *batch, K)``, ``(2n + 6, *batch,
+    K)``; the index ``None``), except where most slots are free (zero-width intervals: two
+    thirds of the slots of a font's ragged table). There only the real intervals have
+    theirs, one after another, and one more column holds what every free slot reads (a
+    zero series, the columns of ``F = y``): ``(n + 1, R + 1)``, ``(2n + 6, R + 1)`` and the
+    index ``(*batch, K)`` of each slot's column. That skips the work and, more, the memory:
+    the slots' columns are tens of MB a table, whose pages each build would touch anew.
+    Where at least half the slots are real the search costs what it saves (a rectangular
+    batch of 1024 splines with 63 % real slots was 15 % slower), and under
+    ``torch.compile``, where nothing is read back, every slot has its own."""
     n = v.shape[-1]
     slots = real.numel()
     # (One curve has no free slots to skip: no search, no read back.)
     if torch.compiler.is_compiling() or slots == 0 or slots == real.shape[-1]:
-        return gauss_series.series(v), gauss_series.columns(v.detach())
+        return gauss_series.series(v), gauss_series.columns(v.detach()), None
     index = torch.nonzero(real.reshape(-1)).squeeze(-1)
     if 2 * index.numel() > slots:
-        return gauss_series.series(v), gauss_series.columns(v.detach())
-    picked = v.reshape(-1, n).index_select(0, index)
-    part = gauss_series.series(picked)
-    series = part.new_zeros(part.shape[0], slots).index_copy(1, index, part)
+        return gauss_series.series(v), gauss_series.columns(v.detach()), None
+    picked = torch.cat([v.reshape(-1, n).index_select(0, index), v.new_zeros(1, n)])
+    series = gauss_series.series(picked)                   # (the zero samples: a zero series)
     with torch.no_grad():
-        real_cols = gauss_series.columns(picked.detach())
-        cols = real_cols.new_zeros(real_cols.shape[0], slots)
-        # (A few constant rows: filling them beats copying an expanded column.)
-        for row, value in _empty_columns(n, v.dtype):
-            cols[row].fill_(value)
-        cols.index_copy_(1, index, real_cols)
-    shape = real.shape
-    return series.view(-1, *shape), cols.view(-1, *shape)
-
-
-@functools.lru_cache(maxsize=8)
-def _empty_columns(n: int, dtype: torch.dtype) -> tuple[tuple[int, float], ...]:
-    """The non-zero lookup columns of a zero-length interval (``F = y``) of an ``n``-node
-    table, as ``(row, value)`` pairs (computed once, on the CPU)."""
-    empty = gauss_series.columns(torch.zeros(1, n, dtype=dtype))[:, 0]
-    return tuple((row, value) for row, value in enumerate(empty.tolist()) if value != 0)
+        cols = gauss_series.columns(picked.detach())       # (and the columns of F = y)
+        flat = real.reshape(-1)
+        column = torch.where(flat, torch.cumsum(flat, 0) - 1, index.numel())
+    return series, cols, column.view(real.shape)
 
 
 def _knot_distances(curve, t: Tensor, lengths: Tensor, quadrature: Intervals | None
@@ -514,11 +506,11 @@ class ArcLengthTable(TableLayout, nn.Module):
             u = torch.where(positive, sd / torch.where(positive, L, torch.ones_like(L)), t)
             u = torch.cat([torch.zeros_like(u[..., :1]), u[..., 1:-1],
                            torch.ones_like(u[..., :1])], -1)
-        series, cols = _series_and_columns(v, hi > lo)
+        series, cols, column = _series_and_columns(v, hi > lo)
         buffers = {
             "t": t, "s": s, "speed": torch.cat([start, end[..., -1:]], -1), "end_speed": end,
             "length": s[..., -1], "lengths": lengths, "series": series,
-            "lookup_columns": cols, "t_columns": None,
+            "lookup_columns": cols, "column_of_slot": column, "t_columns": None,
             "s_inner": sd[..., 1:-1].contiguous(),
             "u_inner": u[..., 1:-1].contiguous(),
             "t_inner": t[..., 1:-1].contiguous(),
@@ -528,6 +520,16 @@ class ArcLengthTable(TableLayout, nn.Module):
             self.register_buffer(name, value)
         self.register_buffer("s_columns", None, persistent=False)
 
+    def _per_interval(self, name: str, k: Tensor) -> list[Tensor]:
+        """Each row of a ``"gauss"`` table's ``series`` or ``lookup_columns`` at intervals
+        ``k`` ``(*batch, N)``: from the slots' own columns, or through the slots' index
+        into the real intervals' (see `_series_and_columns`)."""
+        cols = getattr(self, name)
+        if self.column_of_slot is None:
+            return gauss_series.gathered(cols, k)
+        at = torch.gather(self.column_of_slot, -1, k)
+        return [torch.take(c, at) for c in cols.unbind(0)]
+
     def _gauss_t(self, k: Tensor, ud: Tensor) -> tuple[Tensor, Tensor, list[Tensor]]:
         """``t`` (detached), the local ``y`` and the gathered lookup columns of a ``"gauss"``
         table at detached fractions ``ud`` in intervals ``k``, both ``(*batch, N)``."""
@@ -535,7 +537,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         w = u1 - u0
         x = torch.where(w > 0, (ud - u0) / torch.where(w > 0, w, torch.ones_like(w)),
                         torch.zeros_like(w)).clamp(0.0, 1.0)
-        cs = gauss_series.gathered(self.lookup_columns, k)
+        cs = self._per_interval("lookup_columns", k)
         y = gauss_series.invert(cs, x, self._nodes)
         t0 = _gathered(self.t, k)
         return t0 + (_gathered(self.t, k, 1) - t0) * y, y, cs
@@ -550,7 +552,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         y = torch.where(positive, (t - t0) / torch.where(positive, dt, torch.ones_like(dt)),
                         torch.zeros_like(dt))
         return _gathered(self.s, k) + dt * gauss_series.clenshaw(
-            gauss_series.gathered(self.series, k), 2 * y - 1)
+            self._per_interval("series", k), 2 * y - 1)
 
     def _attach_gauss(self, t: Tensor, k: Tensor, u: Tensor, y: Tensor,
                       cs: list[Tensor]) -> Tensor:
@@ -575,7 +577,7 @@ class ArcLengthTable(TableLayout, nn.Module):
             v = torch.where(live, torch.where(v > floor, v, floor), one)
             inv_dt = torch.where(dt > 0, 1 / torch.where(dt > 0, dt, one), 0 * one)
         s0 = _gathered(self.s, k)
-        coef = gauss_series.gathered(self.series, k)
+        coef = self._per_interval("series", k)
         target = u * L
 
         def s_at(x):
