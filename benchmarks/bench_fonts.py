@@ -10,7 +10,8 @@ times only the sampling of every contour at 64 points equally spaced in arc leng
 - ``ragged table`` / ``ragged newton``: one call, ``sample_constant_speed(batch, 64)`` on
   the ragged batch ``BezierSpline.ragged([ctrl_0, ctrl_1, ...], degree=2, closed=True)``, with the
   default table or Newton method (default accuracy), the best of ``--ragged-repeat`` calls
-  (3; the target lines also give the first call's rate);
+  (3; the target lines also give the first call's rate), the one-call rows taking turns
+  call by call (so that a drift of the machine's speed meets every row alike);
 - ``table, ends``: the default table on the same contours with every line's control
   point moved from its midpoint (how ``glyph_contours`` writes a TrueType line) onto its
   start point, the other way outlines write lines: a speed that is zero at that end;
@@ -173,15 +174,20 @@ def _best(runs: list[tuple[Clock, PeakMemory]]) -> tuple[float, float, float]:
     return clock.wall, clock.cpu, mem.mb
 
 
-def ragged_row(curve, method: str, repeat: int):
-    """The best of ``repeat`` calls (wall s, cpu s, peak MB), ``t``, and the first call's
-    wall time (it also pays for memory first touched and caches first filled)."""
-    runs = []
+def ragged_rows(cases: dict, repeat: int) -> dict:
+    """Per case ``name: (curve, method)``: the best of ``repeat`` calls (wall s, cpu s,
+    peak MB), ``t``, and the first call's wall time (it also pays for memory first touched
+    and caches first filled). The cases take turns, call by call: a machine whose speed
+    drifts (a shared virtual machine's can halve for minutes) then slows every row alike,
+    where rows timed one after another would each meet a different phase."""
+    runs = {name: [] for name in cases}
+    out = {}
     for _ in range(repeat):
-        with PeakMemory() as mem, Clock() as clock:
-            out = torcharc.sample_constant_speed(curve, N_POINTS, method=method)
-        runs.append((clock, mem))
-    return (*_best(runs), out.t, runs[0][0].wall)
+        for name, (curve, method) in cases.items():
+            with PeakMemory() as mem, Clock() as clock:
+                out[name] = torcharc.sample_constant_speed(curve, N_POINTS, method=method).t
+            runs[name].append((clock, mem))
+    return {name: (*_best(r), out[name], r[0][0].wall) for name, r in runs.items()}
 
 
 def on_end_points(control_points: torch.Tensor) -> torch.Tensor:
@@ -393,22 +399,23 @@ def main(argv=None) -> list[dict]:
     # per contour as points asked for (or half), the sizing for many small curves with a
     # few points each, where a 1e-10 table would hold more knots than points.
     fixed = {f"ragged size={k}": methods.Table(size=k) for k in (N_POINTS, N_POINTS // 2)}
-    first = {}
-    for name, method in {"ragged table": "table", "ragged newton": "newton", **fixed}.items():
-        seconds, cpu, mb, t, first[name] = ragged_row(curve, method, args.ragged_repeat)
-        report(name, B, seconds, cpu, mb, {i: t[i] for i in check.tolist()},
-               f"one call, best of {args.ragged_repeat}")
     # The second variant of the target: every line's control point on its start point.
     ends = [Contour(on_end_points(d.control_points)) for d in data]
     lines = sum(int((e.control_points != d.control_points).any(-1).sum())
                 for e, d in zip(ends, data, strict=True))
     end_curve = torcharc.BezierSpline.ragged([e.control_points for e in ends], degree=2,
                                              closed=True)
-    seconds, cpu, mb, t, first["table, ends"] = ragged_row(end_curve, "table",
-                                                          args.ragged_repeat)
-    report("table, ends", B, seconds, cpu, mb, {i: t[i] for i in check.tolist()},
-           f"one call, best of {args.ragged_repeat}; {lines:,} lines' control points on "
-           f"their start points", data=ends)
+    cases = {"ragged table": (curve, "table"), "ragged newton": (curve, "newton"),
+             **{name: (curve, m) for name, m in fixed.items()},
+             "table, ends": (end_curve, "table")}
+    timed = ragged_rows(cases, args.ragged_repeat)
+    first = {name: row[4] for name, row in timed.items()}
+    for name, (seconds, cpu, mb, t, _) in timed.items():
+        note = f"one call, best of {args.ragged_repeat} (rows in turn)"
+        if name == "table, ends":
+            note += f"; {lines:,} lines' control points on their start points"
+        report(name, B, seconds, cpu, mb, {i: t[i] for i in check.tolist()}, note,
+               data=ends if name == "table, ends" else data)
     rows = subset(args.loop_contours)
     seconds, cpu, mb, ts = loop_row(data, rows, args.repeat)
     report("python loop", len(rows), seconds, cpu, mb, {i: ts[i] for i in check_of(rows).tolist()},
