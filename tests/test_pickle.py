@@ -64,6 +64,9 @@ CURVES = {
     "batched-BezierSpline": lambda k: torcharc.BezierSpline(_rand(3, 7, 2, seed=k)),
     "ragged-BezierSpline": lambda k: torcharc.BezierSpline.ragged(
         [_rand(5, 2, seed=k), _rand(9, 2, seed=k + 1), _rand(5, 2, seed=k + 2)], degree=2),
+    # 3 and 4 segments: one group of stacked segments in a default table
+    "ragged-BezierSpline-stacked": lambda k: torcharc.BezierSpline.ragged(
+        [_rand(7, 2, seed=k), _rand(9, 2, seed=k + 1), _rand(7, 2, seed=k + 2)], degree=2),
     "ragged-Hermite-flags": lambda k: torcharc.Hermite.ragged(
         [_rand(3, 2, seed=k), _rand(5, 2, seed=k + 1)],
         [_rand(3, 2, seed=k + 2), _rand(5, 2, seed=k + 3)], closed=[True, False]),
@@ -115,7 +118,8 @@ def test_bezier_spline_and_catmull_rom_pickle():
 
 
 @pytest.mark.parametrize("name", ["BezierSpline", "CatmullRom-1-closed", "NURBS",
-                                  "ragged-BezierSpline", "ragged-Hermite-flags"])
+                                  "ragged-BezierSpline", "ragged-BezierSpline-stacked",
+                                  "ragged-Hermite-flags"])
 @pytest.mark.parametrize("options", [{}, {"size": 32}], ids=["tol", "size"])
 def test_tables_survive_and_answer_for_their_copied_curve(name, options):
     curve = CURVES[name](0)
@@ -134,6 +138,38 @@ def test_tables_survive_and_answer_for_their_copied_curve(name, options):
         fresh = torcharc.methods.Table(**options).build(CURVES[name](10))
         fresh.load_state_dict(table.state_dict())
         _same([fresh.length, fresh.t_of_s(u, normalized=True)], want[:2])
+
+
+def _with_graph(kind: str):
+    """A curve whose tensors carry an autograd graph, and the leaf it depends on."""
+    P = _rand(9, 2, seed=3).requires_grad_(True)
+    if kind == "learnable":
+        return torcharc.BezierSpline(P.detach(), degree=2, learnable=True), None
+    if kind == "network output":                  # a buffer that is a function of P
+        return torcharc.BezierSpline(2 * P, degree=2), P
+    data = [_rand(7, 2, seed=4), _rand(9, 2, seed=5), _rand(5, 2, seed=6)]
+    return torcharc.BezierSpline.ragged(data, degree=2, learnable=True), None
+
+
+@pytest.mark.parametrize("kind", ["learnable", "network output", "ragged learnable"])
+def test_tables_built_with_gradients_survive_as_snapshots(kind):
+    """A table built with gradients on holds distances with an autograd graph (and a curve
+    made from a network's output holds that output), which torch does not deep-copy: every
+    copy holds their values, answers for its own copied curve, and the original keeps its
+    graph."""
+    curve, leaf = _with_graph(kind)
+    table = torcharc.methods.Table().build(curve)
+    assert table.length.grad_fn is not None
+    u = torch.linspace(0.0, 1.0, 11, dtype=F64)
+    want = [table.length.detach(), table.t_of_s(u, normalized=True).detach()]
+    for how, (twin_curve, twin) in _copies((curve, table)):
+        assert twin.length.grad_fn is None, how
+        _same([twin.length, twin.t_of_s(u, normalized=True)], want)
+        twin.check_for(twin_curve)
+        _same([torcharc.invert(twin_curve, u, normalized=True, table=twin)], [want[1]])
+    table.length.sum().backward()
+    grads = [leaf.grad] if leaf is not None else [p.grad for p in curve.parameters()]
+    assert all(g is not None and g.abs().sum() > 0 for g in grads)
 
 
 @pytest.mark.parametrize(("name", "method"), [

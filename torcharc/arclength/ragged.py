@@ -23,6 +23,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from .._copy import deepcopy_detached
 from .._queries import check_curve
 from ..curves.float32 import float32_view
 from ..curves.ragged import RaggedCurve, over_buckets
@@ -99,6 +100,10 @@ class RaggedArcLengthTable(nn.Module):
         first = self.parts[0]
         self.mode, self.interpolation, self.tol = first.mode, first.interpolation, first.tol
         self.register_buffer("length", self.combine([p.length for p in self.parts]))
+
+    def __deepcopy__(self, memo):
+        # (As a part table's: the copy holds the values of tensors with a graph.)
+        return deepcopy_detached(self, memo)
 
     def _gather(self) -> list:
         """Each part's curve, gathered now from the ragged curve's packed tensors (a group

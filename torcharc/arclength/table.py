@@ -30,6 +30,7 @@ import math
 import torch
 from torch import nn
 
+from .._copy import deepcopy_detached
 from .._math import blocks, safe_norm
 from .._queries import check_curve
 from .._validation import (
@@ -294,6 +295,11 @@ class ArcLengthTable(TableLayout, nn.Module):
                                  None if quadrature is None else getattr(quadrature, name))
         self._build(knots, measured, quadrature)
 
+
+    def __deepcopy__(self, memo):
+        # A table built with gradients on holds distances with an autograd graph, which
+        # torch does not deep-copy: the copy holds their values (see torcharc._copy).
+        return deepcopy_detached(self, memo)
 
     @classmethod
     def with_rows(cls, curve, select_rows, **options) -> ArcLengthTable:

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .._copy import deepcopy_detached
 from .._math import safe_norm
 from .._precision import compute_dtype, guarded
 from .._validation import as_float_tensor, broadcast_batch, check_device
@@ -45,6 +46,11 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
           or a scalar.
         - returns: ``(*batch, N, D)`` (``(*batch, D)`` for a scalar ``t``).
     """
+
+    def __deepcopy__(self, memo):
+        # A curve made from a network's output holds a tensor with an autograd graph, which
+        # torch does not deep-copy: the copy holds its values (see torcharc._copy).
+        return deepcopy_detached(self, memo)
 
     # ------------------------------------------------------------------ what a family supplies
     @property
