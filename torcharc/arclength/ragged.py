@@ -81,9 +81,12 @@ class RaggedArcLengthTable(nn.Module):
         rows, self._part_groups, self._whole = [], [], []
         for g, members in enumerate(self._groups):
             group_rows = torch.cat([buckets[k][0] for k in members])
-            group = (buckets[members[0]][1] if len(members) == 1 else
-                     SegmentRows.stack([buckets[k][1] for k in members]))
-            for index in _difficulty_groups(group, options):
+
+            def group(members=members):
+                return (buckets[members[0]][1] if len(members) == 1 else
+                        SegmentRows.stack([buckets[k][1] for k in members]))
+
+            for index in _difficulty_groups(group_rows.numel(), group, options):
                 self._whole.append(index is None)
                 if index is None:
                     index = torch.arange(group_rows.numel(), device=group_rows.device)
@@ -234,11 +237,12 @@ def _merged_groups(buckets, options: dict) -> list[list[int]]:
     return list(groups.values())
 
 
-def _difficulty_groups(bucket, options: dict) -> list[Tensor | None]:
-    """Positions within ``bucket`` of each group of curves whose predicted table sizes are
-    within a factor of two (``[None]``: the bucket whole, also when the hardest curve needs
-    at most ``_SPREAD`` times the median curve)."""
-    if bucket.batch_shape[0] < _MIN_SPLIT or options.get("mode", "integrated") != "integrated":
+def _difficulty_groups(count: int, curve, options: dict) -> list[Tensor | None]:
+    """Positions within a bucket (or group) of ``count`` curves of each group of curves whose
+    predicted table sizes are within a factor of two (``[None]``: the bucket whole, also
+    when the hardest curve needs at most ``_SPREAD`` times the median curve). ``curve()``
+    makes the bucket's curve, only where a prediction is needed (a default table's never)."""
+    if count < _MIN_SPLIT or options.get("mode", "integrated") != "integrated":
         return [None]
     if default_interpolation(options.get("mode", "integrated"), options.get("size"),
                              options.get("tol")) == "gauss" and options.get(
@@ -247,7 +251,7 @@ def _difficulty_groups(bucket, options: dict) -> list[Tensor | None]:
         # as h^9), so its widest curve costs the others little; the prediction would cost a
         # slow-point search and a measurement of the bucket.
         return [None]
-    need = ArcLengthTable.predicted_sizes(bucket, **options)
+    need = ArcLengthTable.predicted_sizes(curve(), **options)
     if need is None:
         return [None]
     spread = need.max() / need.median().clamp_min(1)

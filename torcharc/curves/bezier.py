@@ -230,22 +230,19 @@ def segment_derivative(segments: Tensor, t: Tensor, k: int,
     if k > degree:
         shape = broadcast_shapes(segments.shape[:-3], t.shape[:-1])
         return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
-    c = falling_factorial(degree, k) * (m ** k if counts is not None else float(m) ** k)
+    # The derivative's constant: a number, or per curve (n, 1) with per-curve counts; none
+    # where it is 1 (positions), whose products would only round.
+    if counts is None:
+        c = falling_factorial(degree, k) * float(m) ** k
+        c = None if c == 1.0 else c
+    else:
+        c = falling_factorial(degree, k) * m ** k if k else None
     diffs = forward_differences(segments, k)
-    if counts is not None:
-        coef = power_coefficients(diffs) if degree - k <= POWER_BASIS_MAX_DEGREE else None
-        if coef is not None:
-            c = c.unsqueeze(-1).unsqueeze(-1) if k else None
-            return _horner_per_query(coef * c if c is not None else coef, index, u)
-        basis, coef = bezier_basis(u, diffs)
-        gathered = _gather_segments(coef, index)
-        val = basis[..., 0:1] * gathered[..., 0, :]
-        for i in range(1, degree - k + 1):
-            val = val + basis[..., i:i + 1] * gathered[..., i, :]
-        return val * c.unsqueeze(-1) if k else val
     if index.ndim > 1 and degree - k <= POWER_BASIS_MAX_DEGREE:
         coef = power_coefficients(diffs)
-        return _horner_per_query(coef * c if c != 1.0 else coef, index, u)
+        if c is not None:
+            coef = coef * (c if counts is None else c.unsqueeze(-1).unsqueeze(-1))
+        return _horner_per_query(coef, index, u)
     # Difference the segments' control points first, then gather each query's segment:
     # (*batch, N, d+1-k, D).
     basis, coef = bezier_basis(u, diffs)
@@ -254,7 +251,9 @@ def segment_derivative(segments: Tensor, t: Tensor, k: int,
     val = basis[..., 0:1] * gathered[..., 0, :]
     for i in range(1, degree - k + 1):
         val = val + basis[..., i:i + 1] * gathered[..., i, :]
-    return val * c if c != 1.0 else val
+    if c is None:
+        return val
+    return val * (c if counts is None else c.unsqueeze(-1))
 
 
 def locate_segments(t: Tensor, m: int | Tensor) -> tuple[Tensor, Tensor]:
