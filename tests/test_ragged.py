@@ -161,8 +161,12 @@ def test_ragged_errors():
         torcharc.BezierSpline.ragged([torch.zeros(3, 2), torch.zeros(5, 3)], degree=2)
     with pytest.raises(ValueError, match=r"control_points\[0\] must have 2 dimension"):
         torcharc.BezierSpline.ragged([torch.zeros(2, 3, 2)], degree=2)
-    with pytest.raises(ValueError, match="must number degree·m"):
+    with pytest.raises(ValueError, match="curve 1 of the ragged batch: .*must number degree·m"):
         torcharc.BezierSpline.ragged([torch.zeros(3, 2), torch.zeros(4, 2)], degree=2)
+    # A curve's own error names it and its own shape, not its bucket's stacked one.
+    with pytest.raises(ValueError, match=r"curve 2 of the ragged batch: points needs at least 2 "
+                                         r"points .* got shape \(1, 2\)"):
+        torcharc.CatmullRom.ragged([torch.zeros(4, 2), torch.rand(3, 2), torch.zeros(1, 2)])
     with pytest.raises(ValueError, match=r"offsets of control_points must rise from 0 to"):
         torcharc.BezierSpline.from_packed(torch.zeros(6, 2), torch.tensor([0, 3, 7]), degree=2)
     with pytest.raises(TypeError, match="offsets of control_points must be an integer tensor"):

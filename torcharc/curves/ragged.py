@@ -160,8 +160,7 @@ class RaggedCurve(Curve):
         self.register_buffer("_order", torch.cat([getattr(self, f"bucket{k}_rows")
                                                   for k in range(self._buckets)]))
         self.register_buffer("_inverse", torch.argsort(self._order))
-        # Build every bucket once now, so that bad data fail here, not at first use.
-        self.buckets()
+        self._check_buckets()
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -235,6 +234,22 @@ class RaggedCurve(Curve):
         return cls(family, packed, options, learnable)
 
     # ------------------------------------------------------------------ the buckets
+    def _check_buckets(self) -> None:
+        """Build every bucket once, so that bad data fail here, not at first use, with the
+        family's own error for the first bad curve (its shapes, not the bucket's stacked
+        ones), named by its index in the batch."""
+        for k in range(self._buckets):
+            try:
+                self.bucket_part(k)
+            except (ValueError, TypeError) as err:
+                i = int(getattr(self, f"bucket{k}_rows")[0])
+                reason = err
+                try:
+                    self.curve(i)
+                except (ValueError, TypeError) as alone:
+                    reason = alone
+                raise type(reason)(f"curve {i} of the ragged batch: {reason}") from err
+
     def buckets(self) -> list[tuple[Tensor, Curve]]:
         """``[(rows, curve)]``: each bucket's batch rows ``(B_k,)`` and its rectangular
         curve of batch ``(B_k,)``, gathered from the packed data (gradients flow back)."""
