@@ -13,7 +13,6 @@ work), never the public functions again.
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass
 
 import torch
@@ -23,6 +22,7 @@ from ._precision import cast, guarded, is_half, no_autocast
 from ._queries import check_curve, expand_shared, is_empty, queries
 from .curves.base import Curve
 from .curves.float32 import float32_view
+from .curves.measuring import measuring
 
 Tensor = torch.Tensor
 
@@ -51,10 +51,12 @@ class Prepared:
         return self.work is not self.curve or guarded(self.curve)
 
     def computing(self):
-        """The context the work runs in: autocast off behind the precision boundary."""
+        """The context the work runs in: autocast off behind the precision boundary; else
+        the curve's derived data made once for the whole call (see `measuring`: a call
+        evaluates its curve many times)."""
         if self.guarded:
             return no_autocast(self.curve.device)
-        return contextlib.nullcontext()
+        return measuring(self.curve)
 
     def answer(self, value):
         """``value``'s floating tensors in the caller's dtype (a no-op for other curves)."""

@@ -41,6 +41,7 @@ from .._validation import (
     check_positive_int,
 )
 from ..curves.float32 import float32_view
+from ..curves.measuring import measuring
 from ..curves.ragged import is_ragged
 from . import interpolant as gauss_series
 from .brackets import bracket
@@ -252,6 +253,14 @@ class ArcLengthTable(TableLayout, nn.Module):
         # other way round (and a table's state_dict holds only the table).
         object.__setattr__(self, "curve", curve)
         self.tol = tol
+        # The build evaluates the curve many times: its derived data (segments, velocity
+        # coefficients) are made once for all of them (see `measuring`).
+        with measuring(curve):
+            self._measure_and_build(curve, mode, size, tol, max_size)
+
+    def _measure_and_build(self, curve, mode: str, size: int | None, tol: float | None,
+                           max_size: int | None) -> None:
+        """The layout and buffers of `__init__`, from its checked arguments."""
         # A refined table splits its pieces at slow points (cusps, where the speed has a
         # kink); a fixed-size one does not search for them (the search reads results back
         # from the device, and its layout already puts knots where the speed turns).
@@ -284,7 +293,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         # dtype's epsilon, where the rules' difference is rounding noise.
         quadrature = None
         if mode == "integrated" and tol is not None and tol > default_table_tol(
-                curve.dtype, interpolation) and edges.numel():
+                curve.dtype, self.interpolation) and edges.numel():
             quad_tol = max(min(default_quadrature_tol(curve.dtype), tol / 2),
                            torch.finfo(curve.dtype).eps / 2)
             quadrature = adaptive_intervals(curve, edges, tol=quad_tol, nodes=_QUADRATURE_NODES)
@@ -294,7 +303,6 @@ class ArcLengthTable(TableLayout, nn.Module):
             self.register_buffer(f"quadrature_{name}",
                                  None if quadrature is None else getattr(quadrature, name))
         self._build(knots, measured, quadrature)
-
 
     def __deepcopy__(self, memo):
         # A table built with gradients on holds distances with an autograd graph, which

@@ -7,6 +7,7 @@ polylines) converts its data to Bezier control points per segment and is evaluat
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 
 import torch
 
@@ -21,6 +22,7 @@ from .._math import (
 from .._precision import guarded
 from .._validation import broadcast_shapes, check_bool, check_positive_int, control_points
 from .base import ControlPointCurve
+from .measuring import once
 
 Tensor = torch.Tensor
 
@@ -90,15 +92,26 @@ class Bezier(ControlPointCurve):
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         if guarded(self):
             return None
-        return _velocity_polynomial(self.control_points.unsqueeze(-3), lo, hi)
+        return _velocity_polynomial(self.control_points.unsqueeze(-3), lo, hi,
+                                    lambda: once(self, "velocity", lambda: velocity_coefficients(
+                                        self.control_points.unsqueeze(-3))))
 
 
-def _velocity_polynomial(segments: Tensor, lo: Tensor, hi: Tensor) -> Tensor | None:
+def velocity_coefficients(segments: Tensor) -> Tensor:
+    """Power-form coefficients ``(*cb, m, r, D)`` of the velocity ``dP/dt`` of every one of
+    the uniform ``segments`` ``(*cb, m, d + 1, D)``, in the segment's own parameter."""
+    m, degree = segments.shape[-3], segments.shape[-2] - 1
+    return power_coefficients(forward_differences(segments, 1)) * float(degree * m)
+
+
+def _velocity_polynomial(segments: Tensor, lo: Tensor, hi: Tensor,
+                         coefficients: Callable[[], Tensor] | None = None) -> Tensor | None:
     """Power-form coefficients ``(D, *batch, I, r)`` of the velocity ``dP/dt`` on intervals
     ``[lo, hi]`` ``(*batch, I)`` that each lie on one of the uniform ``segments``, in the
     interval's own parameter ``y`` (``t = lo + (hi - lo)·y``): a Taylor shift of the
-    segment's power coefficients. ``None`` where the power basis does not apply (velocity of
-    degree above 3) or the shapes do not fit.
+    segment's power coefficients (`velocity_coefficients`, or ``coefficients()`` where the
+    caller keeps them). ``None`` where the power basis does not apply (velocity of degree
+    above 3) or the shapes do not fit.
 
     With it every interval's speed samples are one matrix product with the shared powers of
     the nodes (`Curve._interval_velocity`); a gather and a Horner step per node (and a
@@ -108,7 +121,7 @@ def _velocity_polynomial(segments: Tensor, lo: Tensor, hi: Tensor) -> Tensor | N
     if (degree < 1 or degree - 1 > POWER_BASIS_MAX_DEGREE or lo.dtype != segments.dtype
             or broadcast_shapes(segments.shape[:-3], batch) != batch):
         return None
-    coef = power_coefficients(forward_differences(segments, 1)) * float(degree * m)
+    coef = velocity_coefficients(segments) if coefficients is None else coefficients()
     if m == 1:
         # One segment: its coefficients broadcast over the intervals (no gather).
         a, end = lo, hi
@@ -198,17 +211,24 @@ class PiecewiseBezier(ControlPointCurve):
         m = self.num_segments
         return torch.arange(m + 1, dtype=self.dtype, device=self.device) / m
 
+    def _segments(self) -> Tensor:
+        """`segment_control_points`, made once while a table measures the curve (see
+        `measuring`)."""
+        return once(self, "segments", self.segment_control_points)
+
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
-        segments = self.segment_control_points()          # (*cb, m, d+1, D)
+        segments = self._segments()                       # (*cb, m, d+1, D)
         return [self._segment_derivative(segments, t, k) for k in range(order + 1)]
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
-        return self._segment_derivative(self.segment_control_points(), t, k)
+        return self._segment_derivative(self._segments(), t, k)
 
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         if guarded(self):
             return None
-        return _velocity_polynomial(self.segment_control_points(), lo, hi)
+        segments = self._segments()
+        return _velocity_polynomial(segments, lo, hi, lambda: once(
+            self, "velocity", lambda: velocity_coefficients(segments)))
 
     @staticmethod
     def _segment_derivative(segments: Tensor, t: Tensor, k: int) -> Tensor:

@@ -1,0 +1,119 @@
+"""A table build makes a curve's derived data once (`torcharc.curves.measuring`): the same
+table and gradients as making them at every evaluation, and nothing kept past the build."""
+
+from __future__ import annotations
+
+import contextlib
+
+import pytest
+import torch
+
+import torcharc
+from torcharc.arclength import table as table_module
+from torcharc.curves.catmull_rom import CatmullRom
+from torcharc.curves.measuring import measuring, once
+
+F64 = torch.float64
+
+
+def _waypoints(n: int = 12, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn(n, 2, generator=g, dtype=F64).cumsum(0)
+
+
+class _Counted(CatmullRom):
+    """A Catmull-Rom spline that counts how often its segments are made."""
+
+    made = 0
+
+    def segment_control_points(self):
+        type(self).made += 1
+        return super().segment_control_points()
+
+
+def test_a_build_makes_the_segments_once_and_an_evaluation_outside_makes_them_anew():
+    curve = _Counted(_waypoints())
+    _Counted.made = 0
+    torcharc.ArcLengthTable(curve)
+    assert _Counted.made == 1
+    curve(torch.linspace(0, 1, 5, dtype=F64))
+    curve.velocity(torch.linspace(0, 1, 5, dtype=F64))
+    assert _Counted.made == 3
+
+
+@pytest.mark.parametrize("method", ["table", "newton", "ode"])
+def test_a_public_call_makes_them_once_for_all_its_work(method):
+    """The entry points measure within one block: the table, the solver's evaluations and
+    the points returned share one making of the segments."""
+    curve = _Counted(_waypoints())
+    _Counted.made = 0
+    torcharc.sample_constant_speed(curve, 33, method=method)
+    assert _Counted.made == 1
+    _Counted.made = 0
+    torcharc.arc_length(curve)
+    assert _Counted.made == 1
+
+
+def _without_measuring(monkeypatch):
+    monkeypatch.setattr(table_module, "measuring", lambda curve: contextlib.nullcontext())
+
+
+@pytest.mark.parametrize("family", ["catmull_rom", "hermite", "bezier_spline", "bezier"])
+def test_the_table_and_its_gradients_are_those_of_evaluating_afresh(family, monkeypatch):
+    pts = _waypoints(13)
+
+    def make(p):
+        if family == "catmull_rom":
+            return torcharc.CatmullRom(p, alpha=0.5)
+        if family == "hermite":
+            return torcharc.Hermite(p, torch.roll(p, 1, 0) - p)
+        if family == "bezier_spline":
+            return torcharc.BezierSpline(p, degree=3)
+        return torcharc.Bezier(p[:8])
+
+    def run():
+        p = pts.clone().requires_grad_(True)
+        table = torcharc.ArcLengthTable(make(p))
+        t = table.t_of_s(torch.linspace(0, 1, 17, dtype=F64), normalized=True)
+        (table.length + t.sum()).backward()
+        return table, t.detach(), p.grad
+
+    kept, t_kept, g_kept = run()
+    _without_measuring(monkeypatch)
+    fresh, t_fresh, g_fresh = run()
+    assert torch.equal(kept.t, fresh.t)
+    torch.testing.assert_close(kept.s, fresh.s, rtol=1e-15, atol=0)
+    torch.testing.assert_close(t_kept, t_fresh, rtol=0, atol=1e-15)
+    torch.testing.assert_close(g_kept, g_fresh, rtol=1e-12, atol=1e-15)
+
+
+def test_a_build_after_the_data_change_measures_the_new_data():
+    curve = torcharc.CatmullRom(_waypoints(), learnable=True)
+    before = torcharc.ArcLengthTable(curve).length
+    with torch.no_grad():
+        curve.points.mul_(2.0)                  # an optimiser step, in place
+    after = torcharc.ArcLengthTable(curve).length
+    torch.testing.assert_close(after, 2 * before, rtol=1e-12, atol=0)
+
+
+def test_values_made_without_gradients_first_still_carry_them():
+    """A build asks for the segments without gradients first (its layout): the value kept
+    is made with them, so its samples' gradients reach the points."""
+    p = _waypoints().requires_grad_(True)
+    curve = torcharc.CatmullRom(p)
+    with measuring(curve):
+        with torch.no_grad():
+            first = curve._segments()
+        again = curve._segments()
+    assert first is again and again.requires_grad
+    assert once(curve, "segments", curve.segment_control_points) is not again
+
+
+def test_inference_mode_builds_and_answers():
+    curve = torcharc.CatmullRom(_waypoints())
+    with torch.inference_mode():
+        table = torcharc.ArcLengthTable(curve)
+        t = table.t_of_s(torch.linspace(0, 1, 9, dtype=F64), normalized=True)
+    expected = torcharc.ArcLengthTable(curve).t_of_s(torch.linspace(0, 1, 9, dtype=F64),
+                                                     normalized=True)
+    torch.testing.assert_close(t, expected, rtol=0, atol=1e-15)
