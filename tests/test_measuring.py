@@ -81,6 +81,7 @@ def test_the_table_and_its_gradients_are_those_of_evaluating_afresh(family, monk
     kept, t_kept, g_kept = run()
     _without_measuring(monkeypatch)
     fresh, t_fresh, g_fresh = run()
+    assert g_kept is not None and g_kept.abs().sum() > 0
     assert torch.equal(kept.t, fresh.t)
     torch.testing.assert_close(kept.s, fresh.s, rtol=1e-15, atol=0)
     torch.testing.assert_close(t_kept, t_fresh, rtol=0, atol=1e-15)
@@ -117,3 +118,47 @@ def test_inference_mode_builds_and_answers():
     expected = torcharc.ArcLengthTable(curve).t_of_s(torch.linspace(0, 1, 9, dtype=F64),
                                                      normalized=True)
     torch.testing.assert_close(t, expected, rtol=0, atol=1e-15)
+
+
+def _bspline(seed: int = 3, requires_grad: bool = False) -> torcharc.BSpline:
+    g = torch.Generator().manual_seed(seed)
+    pts = torch.randn(11, 2, generator=g, dtype=F64).cumsum(0).requires_grad_(requires_grad)
+    inner = torch.sort(torch.rand(7, generator=g, dtype=F64)).values
+    knots = torch.cat([torch.zeros(4, dtype=F64), inner, torch.ones(4, dtype=F64)])
+    return torcharc.BSpline(pts, degree=3, knots=knots)
+
+
+def test_a_bspline_measured_takes_each_interval_from_its_span_as_fitted_alone():
+    """Inside a measurement a B-spline fits each knot span's velocity once and shifts it
+    onto the intervals: the same polynomials as fitting every interval alone, to rounding."""
+    curve = _bspline()
+    edges = curve.breakpoints
+    g = torch.Generator().manual_seed(0)
+    span = torch.randint(0, edges.shape[0] - 1, (64,), generator=g)
+    a, b = torch.rand(2, 64, generator=g, dtype=F64).sort(0).values
+    w = edges[span + 1] - edges[span]
+    lo, hi = edges[span] + a * w, edges[span] + b * w
+    alone = curve._velocity_polynomial(lo, hi)
+    with measuring(curve):
+        shifted = curve._velocity_polynomial(lo, hi)
+    y = torch.linspace(0, 1, 7, dtype=F64)
+    powers = torch.stack([y ** k for k in range(alone.shape[-1])])
+    scale = alone.abs().amax()
+    torch.testing.assert_close(shifted @ powers, alone @ powers, rtol=0, atol=1e-13 * scale)
+
+
+def test_a_bspline_table_and_its_gradients_match_evaluating_afresh(monkeypatch):
+    def run():
+        curve = _bspline(requires_grad=True)
+        table = torcharc.ArcLengthTable(curve)
+        t = table.t_of_s(torch.linspace(0, 1, 17, dtype=F64), normalized=True)
+        (table.length + t.sum()).backward()
+        return table, t.detach(), curve.control_points.grad
+
+    kept, t_kept, g_kept = run()
+    _without_measuring(monkeypatch)
+    fresh, t_fresh, g_fresh = run()
+    assert g_kept is not None and g_kept.abs().sum() > 0
+    torch.testing.assert_close(kept.length, fresh.length, rtol=1e-14, atol=0)
+    torch.testing.assert_close(t_kept, t_fresh, rtol=0, atol=1e-13)
+    torch.testing.assert_close(g_kept, g_fresh, rtol=1e-10, atol=1e-12)

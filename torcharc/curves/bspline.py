@@ -17,6 +17,8 @@ import torch
 from .._precision import compute_dtype, guarded
 from .._validation import as_float_tensor, check_finite, check_positive_int, control_points
 from .base import ControlPointCurve, fitted_velocity_polynomial
+from .bezier import taylor_shift
+from .measuring import is_measured, once
 
 Tensor = torch.Tensor
 
@@ -230,7 +232,25 @@ class BSpline(ControlPointCurve):
         # polynomial.
         if self.weights is not None or guarded(self) or not 1 <= self._degree <= 8:
             return None
-        return fitted_velocity_polynomial(self, lo, hi, self._degree)
+        if not is_measured(self) or lo.dtype != self.dtype:
+            return fitted_velocity_polynomial(self, lo, hi, self._degree)
+        # While a call measures the curve (many times: see `measuring`), every knot span's
+        # polynomial is fitted once, and an interval's is its span's, Taylor-shifted onto
+        # it (as a Bezier path's from its segments').
+        edges = self._breakpoints
+        spans = once(self, "span_velocity", lambda: fitted_velocity_polynomial(
+            self, edges[:-1], edges[1:], self._degree))                   # (D, *batch, S, r)
+        span = (torch.searchsorted(edges, lo.detach().contiguous(), right=True) - 1).clamp_(
+            0, edges.shape[0] - 2)
+        start, width = edges[span], edges[span + 1] - edges[span]
+        # (Kept on [0, 1] by a rounding's worth at most, their gradients in lo and hi kept.)
+        a, end = ((x - start) / width for x in (lo, hi))
+        a, end = (y + (y.detach().clamp(0.0, 1.0) - y.detach()) for y in (a, end))
+        D, r = spans.shape[0], spans.shape[-1]
+        spans = spans.expand(D, *lo.shape[:-1], *spans.shape[-2:])
+        picked = torch.gather(spans, -2, span.expand(D, *span.shape).unsqueeze(-1).expand(
+            D, *span.shape, r))
+        return taylor_shift(picked, a, end)
 
     def _homogeneous_points(self) -> Tensor:
         """Control points seen by the evaluator: ``(*batch, n', D)`` or ``(*batch, n', D+1)``."""

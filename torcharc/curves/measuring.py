@@ -44,6 +44,13 @@ def _measuring(curve) -> Iterator[None]:
         _SCOPE.reset(token)
 
 
+def is_measured(curve) -> bool:
+    """Whether `once` values of ``curve`` are kept now (inside ``measuring(curve)``): a
+    family whose reuse has a price the first time pays it only then."""
+    scope = None if torch.compiler.is_compiling() else _SCOPE.get()
+    return scope is not None and scope[0] is curve
+
+
 def once(curve, key: str, make: Callable[[], torch.Tensor]) -> torch.Tensor:
     """``make()``, or inside ``measuring(curve)`` its first result under ``key``."""
     if torch.compiler.is_compiling():
