@@ -381,3 +381,26 @@ def test_validation_errors():
         BSpline(torch.zeros(5, 2, dtype=torch.long), 3)
     with pytest.raises(TypeError, match="knots must be a floating-point tensor"):
         BSpline(pts, 3, torch.arange(9))
+
+
+@pytest.mark.parametrize("family", ["bspline", "bezier"])
+@pytest.mark.parametrize("degree", [4, 5, 7, 8])
+def test_float32_high_degrees_keep_float32_accuracy(family, degree):
+    """Regression: a float32 B-spline of degree 5 had a length 2e-6 off (6e-5 at degree 7):
+    its velocity was fitted in a power form that float32 cannot hold at such degrees. Now
+    float32 fits only up to degree 3 and evaluates higher ones in their own basis: lengths
+    and constant-speed points within float32's tolerance, against the float64 curve."""
+    g = torch.Generator().manual_seed(degree)
+    n = degree + 5 if family == "bspline" else degree + 1
+    P = torch.randn(n, 2, generator=g, dtype=torch.float64).cumsum(0)
+
+    def make(p):
+        return torcharc.BSpline(p, degree=degree) if family == "bspline" else torcharc.Bezier(p)
+
+    exact = make(P)
+    L = torcharc.arc_length(exact)
+    assert abs(torcharc.arc_length(make(P.float())).double() - L) <= 5e-7 * L
+    t = torcharc.sample_constant_speed(make(P.float()), 33).t.double()
+    s = torcharc.arc_length(exact, t)
+    u = torch.linspace(0, 1, 33, dtype=torch.float64)
+    assert (s - u * L).abs().max() <= 1e-6 * L

@@ -44,14 +44,14 @@ def _without_polynomials(curve, monkeypatch):
     monkeypatch.setattr(type(curve), "_velocity_polynomial", lambda self, lo, hi: None)
 
 
-def _check_same_edges(curve, monkeypatch):
+def _check_same_edges(curve, monkeypatch, ulps: int = 64):
     fast = piece_edges(curve)
     with monkeypatch.context() as m:
         _without_polynomials(curve, m)
         slow = piece_edges(curve)
     assert fast.shape == slow.shape
     # The same splits, up to the last bits of a Newton step in the piece's own parameter.
-    assert torch.allclose(fast, slow, rtol=0, atol=64 * torch.finfo(fast.dtype).eps)
+    assert torch.allclose(fast, slow, rtol=0, atol=ulps * torch.finfo(fast.dtype).eps)
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, F64])
@@ -63,8 +63,9 @@ def test_polynomial_velocity_is_the_curves(dtype):
         edges = curve_breakpoints(curve)
         lo, hi = edges[..., :-1], edges[..., 1:]
         q = curve._velocity_polynomial(lo, hi)
-        if name == "Bezier degree 6":
-            # A velocity of degree above 3 keeps the Bernstein form: no power basis.
+        if name == "Bezier degree 6" and dtype == torch.float32:
+            # Above degree 3 a float32 velocity keeps the Bernstein form (float64 fits it:
+            # see `fitted_max_degree`).
             assert q is None
             continue
         assert q is not None, name
@@ -96,8 +97,11 @@ def test_slow_points_from_polynomials_match_the_curves_own(dtype, monkeypatch):
     # Cusps by construction: a cubic whose inner control points swap sides.
     points[0, :4] = torch.tensor([[0.0, 0.0], [1.0, 1.0], [0.0, 1.0], [1.0, 0.0]])
     for name, curve in _families(points).items():
+        # (A fitted velocity, a degree-6 Bezier's in float64, holds ~1e-13 of it: the
+        # splits agree to 2e-14 there.)
+        ulps = 256 if name == "Bezier degree 6" else 64
         try:
-            _check_same_edges(curve, monkeypatch)
+            _check_same_edges(curve, monkeypatch, ulps)
         except AssertionError as err:
             raise AssertionError(name) from err
 

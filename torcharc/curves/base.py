@@ -381,6 +381,15 @@ def _chebyshev_fit(r: int, dtype: torch.dtype, device: torch.device,
                                                                       device=device)
 
 
+def fitted_max_degree(dtype: torch.dtype) -> int:
+    """Highest degree of a polynomial piece whose velocity `fitted_velocity_polynomial` may
+    stand for in ``dtype``: its power form in an interval's own parameter holds the velocity
+    to ~1e-12 of it at degree 8 in float64, but float32's digits go from degree 4 (a float32
+    B-spline's length was off by 2e-7 at degree 4, 2e-6 at 5, 6e-5 at 7, measured): there
+    degree 3 at most, and higher degrees are evaluated in their own basis."""
+    return 8 if dtype == torch.float64 else 3
+
+
 def fitted_velocity_polynomial(curve: Curve, lo: Tensor, hi: Tensor, r: int) -> Tensor:
     """Power-form coefficients ``(D, *batch, I, r)`` of the velocity on intervals
     ``[lo, hi]`` ``(*batch, I)`` that each lie on one polynomial piece of ``curve`` whose

@@ -21,7 +21,7 @@ from .._math import (
 )
 from .._precision import guarded
 from .._validation import broadcast_shapes, check_bool, check_positive_int, control_points
-from .base import ControlPointCurve
+from .base import ControlPointCurve, fitted_max_degree, fitted_velocity_polynomial
 from .measuring import once
 
 Tensor = torch.Tensor
@@ -92,9 +92,18 @@ class Bezier(ControlPointCurve):
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         if guarded(self):
             return None
-        return _velocity_polynomial(self.control_points.unsqueeze(-3), lo, hi,
-                                    lambda: once(self, "velocity", lambda: velocity_coefficients(
-                                        self.control_points.unsqueeze(-3))))
+        degree = self.degree
+        if degree - 1 <= POWER_BASIS_MAX_DEGREE or lo.dtype != self.dtype:
+            return _velocity_polynomial(self.control_points.unsqueeze(-3), lo, hi,
+                                        lambda: once(self, "velocity", lambda: (
+                                            velocity_coefficients(
+                                                self.control_points.unsqueeze(-3)))))
+        # A higher degree has no power form of its own: its velocity is fitted on every
+        # interval, in the interval's own parameter (a fit on [0, 1] shifted onto short
+        # intervals loses digits to the shift at degree 8: 2e-11 of the velocity, measured).
+        if degree > fitted_max_degree(self.dtype):
+            return None
+        return fitted_velocity_polynomial(self, lo, hi, degree)
 
 
 def velocity_coefficients(segments: Tensor) -> Tensor:

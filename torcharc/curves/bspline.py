@@ -16,7 +16,7 @@ import torch
 
 from .._precision import compute_dtype, guarded
 from .._validation import as_float_tensor, check_finite, check_positive_int, control_points
-from .base import ControlPointCurve, fitted_velocity_polynomial
+from .base import ControlPointCurve, fitted_max_degree, fitted_velocity_polynomial
 from .bezier import taylor_shift
 from .measuring import is_measured, once
 
@@ -230,7 +230,8 @@ class BSpline(ControlPointCurve):
         # where the slow-point search and the tables' speed samples would otherwise
         # evaluate the recurrence at every node and every Newton step. A NURBS is not a
         # polynomial.
-        if self.weights is not None or guarded(self) or not 1 <= self._degree <= 8:
+        if (self.weights is not None or guarded(self)
+                or not 1 <= self._degree <= fitted_max_degree(self.dtype)):
             return None
         if not is_measured(self) or lo.dtype != self.dtype:
             return fitted_velocity_polynomial(self, lo, hi, self._degree)
