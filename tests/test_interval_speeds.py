@@ -180,21 +180,18 @@ def test_single_bezier_interval_speeds_match_node_by_node(degree, batch):
     torch.testing.assert_close(fast, ref, rtol=1e-12, atol=1e-12)
 
 
-def test_high_degree_beziers_fit_their_velocity_in_float64_only():
-    """Above degree 4 a Bezier has no power form of its own: in float64 its velocity is
-    fitted on each interval (up to degree 8, to ~1e-12 of it), in float32 (whose digits the
-    fit's power form loses) and above degree 8 the generic path evaluates every node."""
-    y = torch.tensor([0.0, 0.5, 1.0], dtype=F64)
+def test_degree_5_bezier_falls_back_to_node_by_node():
+    """Above degree 4 the power basis is not used for speeds (its conversion loses digits):
+    the generic path evaluates every node. Only the slow-point search takes a fit (float64,
+    up to degree 8), which holds the velocity to ~1e-12 of it."""
+    curve = torcharc.Bezier(torch.randn(2, 6, 2, dtype=F64))
     lo, hi = torch.zeros(2, 1, dtype=F64), torch.ones(2, 1, dtype=F64)
-    fitted = torcharc.Bezier(torch.randn(2, 6, 2, dtype=F64))
-    assert fitted._interval_velocity(lo, hi, torch.zeros(1, dtype=F64)) is not None
-    torch.testing.assert_close(speed_at_intervals(fitted, lo, hi, y),
-                               _by_nodes(fitted, lo, hi, y), rtol=1e-12, atol=1e-12)
-    for curve in (torcharc.Bezier(torch.randn(2, 10, 2, dtype=F64)),
-                  torcharc.Bezier(torch.randn(2, 6, 2, dtype=torch.float32))):
-        a, b, x = (v.to(curve.dtype) for v in (lo, hi, y))
-        assert curve._interval_velocity(a, b, x[:1] * 0) is None
-        torch.testing.assert_close(speed_at_intervals(curve, a, b, x), _by_nodes(curve, a, b, x))
+    assert curve._interval_velocity(lo, hi, torch.zeros(1, dtype=F64)) is None
+    y = torch.tensor([0.0, 0.5, 1.0], dtype=F64)
+    torch.testing.assert_close(speed_at_intervals(curve, lo, hi, y), _by_nodes(curve, lo, hi, y))
+    assert curve._search_polynomial(lo, hi) is not None
+    assert torcharc.Bezier(torch.randn(2, 6, 2))._search_polynomial(lo.float(), hi.float()) is None
+    assert torcharc.Bezier(torch.randn(2, 10, 2, dtype=F64))._search_polynomial(lo, hi) is None
 
 
 def test_a_table_built_under_inference_mode_does_not_spoil_later_gradients():

@@ -167,10 +167,10 @@ def test_a_bspline_table_and_its_gradients_match_evaluating_afresh(monkeypatch):
 @pytest.mark.parametrize("degree", [5, 7, 8])
 @pytest.mark.parametrize("batch", [(), (3,)])
 def test_a_high_degree_bezier_fits_its_velocity_alone_or_measured(degree, batch):
-    """Above the power basis's degrees a Bezier's velocity is fitted on every interval (in
-    a measurement too): its velocity from its control points' Bernstein form to a few
-    1e-12 of it (the power form's rounding: ~3e-14 at degree 5, ~4e-13 at 7, ~1e-12 at 8),
-    for shared and per-curve intervals."""
+    """Above the power basis's degrees the slow-point search takes a Bezier's velocity
+    fitted on every interval (in a measurement too): its velocity from its control points'
+    Bernstein form to a few 1e-12 of it (the power form's rounding: ~3e-14 at degree 5,
+    ~4e-13 at 7, ~1e-12 at 8), for shared and per-curve intervals."""
     g = torch.Generator().manual_seed(degree)
     curve = torcharc.Bezier(torch.randn(*batch, degree + 1, 3, generator=g, dtype=F64))
     for shape in [(16,), (*batch, 16)]:
@@ -180,9 +180,9 @@ def test_a_high_degree_bezier_fits_its_velocity_alone_or_measured(degree, batch)
         expected = curve.velocity(t.reshape(*t.shape[:-2], -1)).reshape(
             *batch, *t.shape[-2:], 3).movedim(-1, 0)
         powers = torch.stack([y ** k for k in range(degree)])
-        alone = curve._velocity_polynomial(lo, hi)
+        alone = curve._search_polynomial(lo, hi)
         with measuring(curve):
-            shifted = curve._velocity_polynomial(lo, hi)
+            shifted = curve._search_polynomial(lo, hi)
         scale = expected.abs().amax()
         for q in (alone, shifted):
             torch.testing.assert_close(q @ powers, expected, rtol=0, atol=4e-12 * scale)

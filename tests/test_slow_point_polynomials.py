@@ -63,9 +63,9 @@ def test_polynomial_velocity_is_the_curves(dtype):
         edges = curve_breakpoints(curve)
         lo, hi = edges[..., :-1], edges[..., 1:]
         q = curve._velocity_polynomial(lo, hi)
-        if name == "Bezier degree 6" and dtype == torch.float32:
-            # Above degree 3 a float32 velocity keeps the Bernstein form (float64 fits it:
-            # see `fitted_max_degree`).
+        if name == "Bezier degree 6":
+            # A velocity of degree above 3 keeps the Bernstein form: no power basis (the
+            # slow-point search takes a fit in float64: `Bezier._search_polynomial`).
             assert q is None
             continue
         assert q is not None, name
@@ -97,8 +97,8 @@ def test_slow_points_from_polynomials_match_the_curves_own(dtype, monkeypatch):
     # Cusps by construction: a cubic whose inner control points swap sides.
     points[0, :4] = torch.tensor([[0.0, 0.0], [1.0, 1.0], [0.0, 1.0], [1.0, 0.0]])
     for name, curve in _families(points).items():
-        # (A fitted velocity, a degree-6 Bezier's in float64, holds ~1e-13 of it: the
-        # splits agree to 2e-14 there.)
+        # (The search's fitted velocity, a degree-6 Bezier's in float64, holds ~1e-13 of
+        # it: the splits agree to 2e-14 there.)
         ulps = 256 if name == "Bezier degree 6" else 64
         try:
             _check_same_edges(curve, monkeypatch, ulps)

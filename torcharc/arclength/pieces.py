@@ -211,7 +211,7 @@ class _Polynomials:
 
     @classmethod
     def of(cls, curve, lo: Tensor, hi: Tensor) -> _Polynomials | None:
-        q = curve._velocity_polynomial(lo, hi)
+        q = curve._search_polynomial(lo, hi)
         return None if q is None else cls(q, lo, hi - lo)
 
     def at_pieces(self, piece: Tensor) -> _Polynomials:

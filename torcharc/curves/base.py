@@ -187,6 +187,12 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         """
         return None
 
+    def _search_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
+        """`_velocity_polynomial` as the slow-point search takes it: where a family has none
+        exact it may give a fit (a search needs the roots of ``P'·P''`` to a few units in the
+        last place of ``t``, not speeds exact to rounding, which the tables' samples need)."""
+        return self._velocity_polynomial(lo, hi)
+
     def _single(self, t, k: int, *, rounded: bool = True) -> Tensor:
         # rounded=False: a half-precision curve's result stays in float32 (for speed()).
         t, scalar = self._prepare_t(t)

@@ -92,18 +92,21 @@ class Bezier(ControlPointCurve):
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         if guarded(self):
             return None
-        degree = self.degree
-        if degree - 1 <= POWER_BASIS_MAX_DEGREE or lo.dtype != self.dtype:
-            return _velocity_polynomial(self.control_points.unsqueeze(-3), lo, hi,
-                                        lambda: once(self, "velocity", lambda: (
-                                            velocity_coefficients(
-                                                self.control_points.unsqueeze(-3)))))
-        # A higher degree has no power form of its own: its velocity is fitted on every
-        # interval, in the interval's own parameter (a fit on [0, 1] shifted onto short
-        # intervals loses digits to the shift at degree 8: 2e-11 of the velocity, measured).
-        if degree > fitted_max_degree(self.dtype):
+        return _velocity_polynomial(self.control_points.unsqueeze(-3), lo, hi,
+                                    lambda: once(self, "velocity", lambda: velocity_coefficients(
+                                        self.control_points.unsqueeze(-3))))
+
+    def _search_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
+        # Above degree 4 the velocity has no power form of its own (its conversion loses
+        # digits the tables' samples need): the slow-point search takes a fit on every
+        # interval instead, good to ~1e-12 of the velocity at degree 8 in float64 (where a
+        # search on the curve itself evaluates every Newton step through the Bernstein basis).
+        exact = self._velocity_polynomial(lo, hi)
+        if exact is not None or guarded(self) or lo.dtype != self.dtype:
+            return exact
+        if self.degree > fitted_max_degree(self.dtype):
             return None
-        return fitted_velocity_polynomial(self, lo, hi, degree)
+        return fitted_velocity_polynomial(self, lo, hi, self.degree)
 
 
 def velocity_coefficients(segments: Tensor) -> Tensor:

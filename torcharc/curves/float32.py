@@ -105,6 +105,10 @@ class Float32View(Curve):
         out = self.run(lambda c, *args: c._velocity_polynomial(*args), lo, hi)
         return None if out is None else out.to(self.dtype)
 
+    def _search_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
+        out = self.run(lambda c, *args: c._search_polynomial(*args), lo, hi)
+        return None if out is None else out.to(self.dtype)
+
     def extra_repr(self) -> str:
         return f"{type(self.base).__name__} in {self.base.dtype} computed in {self.dtype}"
 
