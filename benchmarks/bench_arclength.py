@@ -123,7 +123,8 @@ NEAR_CUSP = [[0.0, 0.0, 0.0], [1.0, 1e-3, 0.0], [-1.0, 1e-3, 0.0], [0.0, 1e-6, 0
 def near_cusp_in_batch(B: int, points: int, threads: int, repeat: int = 5) -> dict:
     """``B`` random cubics (3-D, N(0, 1) control points) against the same batch with its last
     curve replaced by the near-cusp cubic: CPU time of ``sample_constant_speed(curve,
-    points)`` (default table, median of ``repeat``), the table widths, and whether every
+    points)`` (default table, median of ``repeat`` calls of each, taking turns), the table
+    widths, and whether every
     curve's knots in the batch are its knots alone (the cost follows each curve's needs)."""
     import torch
 
@@ -135,17 +136,17 @@ def near_cusp_in_batch(B: int, points: int, threads: int, repeat: int = 5) -> di
     easy = torch.randn(B, 4, 3, generator=g, dtype=torch.float64)
     hard = torch.cat([easy[:-1], torch.tensor(NEAR_CUSP, dtype=torch.float64)[None]])
 
-    def cpu_time(control):
-        runs = []
-        for _ in range(repeat):
-            start = time.process_time()
-            torcharc.sample_constant_speed(torcharc.Bezier(control), points)
-            runs.append(time.process_time() - start)
-        return sorted(runs)[repeat // 2]
+    def call(control) -> float:
+        start = time.process_time()
+        torcharc.sample_constant_speed(torcharc.Bezier(control), points)
+        return time.process_time() - start
 
     with torch.no_grad():
-        cpu_time(easy[:8])                                   # warm-up
-        easy_s, hard_s = cpu_time(easy), cpu_time(hard)
+        call(easy[:8])                                       # warm-up
+        # The two batches take turns, call by call: a drift of the machine's speed meets
+        # both alike.
+        runs = [(call(easy), call(hard)) for _ in range(repeat)]
+        easy_s, hard_s = (sorted(r)[repeat // 2] for r in zip(*runs, strict=True))
         tables = [torcharc.ArcLengthTable(torcharc.Bezier(c)) for c in (easy, hard)]
         own = all(torch.equal(torch.unique_consecutive(tables[1].t[b]),
                               torch.unique_consecutive(
