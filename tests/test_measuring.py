@@ -128,14 +128,20 @@ def _bspline(seed: int = 3, requires_grad: bool = False) -> torcharc.BSpline:
     return torcharc.BSpline(pts, degree=3, knots=knots)
 
 
-def test_a_bspline_measured_takes_each_interval_from_its_span_as_fitted_alone():
+@pytest.mark.parametrize(("batch", "shape"), [((), (64,)), ((3,), (3, 64)), ((3,), (64,))])
+def test_a_bspline_measured_takes_each_interval_from_its_span_as_fitted_alone(batch, shape):
     """Inside a measurement a B-spline fits each knot span's velocity once and shifts it
-    onto the intervals: the same polynomials as fitting every interval alone, to rounding."""
+    onto the intervals: the same polynomials as fitting every interval alone, to rounding,
+    for a curve or a batch, with per-curve or shared intervals."""
     curve = _bspline()
+    if batch:
+        pts = curve.control_points
+        curve = torcharc.BSpline(torch.stack([pts, 2 * pts, pts.flip(0)]), degree=3,
+                                 knots=curve.knots)
     edges = curve.breakpoints
     g = torch.Generator().manual_seed(0)
-    span = torch.randint(0, edges.shape[0] - 1, (64,), generator=g)
-    a, b = torch.rand(2, 64, generator=g, dtype=F64).sort(0).values
+    span = torch.randint(0, edges.shape[0] - 1, shape, generator=g)
+    a, b = torch.rand(2, *shape, generator=g, dtype=F64).sort(0).values
     w = edges[span + 1] - edges[span]
     lo, hi = edges[span] + a * w, edges[span] + b * w
     alone = curve._velocity_polynomial(lo, hi)
@@ -144,6 +150,7 @@ def test_a_bspline_measured_takes_each_interval_from_its_span_as_fitted_alone():
     y = torch.linspace(0, 1, 7, dtype=F64)
     powers = torch.stack([y ** k for k in range(alone.shape[-1])])
     scale = alone.abs().amax()
+    assert shifted.shape == alone.shape == (2, *batch, 64, 3)
     torch.testing.assert_close(shifted @ powers, alone @ powers, rtol=0, atol=1e-13 * scale)
 
 

@@ -224,7 +224,7 @@ class PiecewiseBezier(ControlPointCurve):
         return torch.arange(m + 1, dtype=self.dtype, device=self.device) / m
 
     def _segments(self) -> Tensor:
-        """`segment_control_points`, made once while a table measures the curve (see
+        """`segment_control_points`, made once while a call measures the curve (see
         `measuring`)."""
         return once(self, "segments", self.segment_control_points)
 

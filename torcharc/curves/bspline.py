@@ -15,7 +15,13 @@ import math
 import torch
 
 from .._precision import compute_dtype, guarded
-from .._validation import as_float_tensor, check_finite, check_positive_int, control_points
+from .._validation import (
+    as_float_tensor,
+    broadcast_shapes,
+    check_finite,
+    check_positive_int,
+    control_points,
+)
 from .base import ControlPointCurve, fitted_max_degree, fitted_velocity_polynomial
 from .bezier import taylor_shift
 from .measuring import is_measured, once
@@ -248,10 +254,11 @@ class BSpline(ControlPointCurve):
         a, end = ((x - start) / width for x in (lo, hi))
         a, end = (y + (y.detach().clamp(0.0, 1.0) - y.detach()) for y in (a, end))
         D, r = spans.shape[0], spans.shape[-1]
-        spans = spans.expand(D, *lo.shape[:-1], *spans.shape[-2:])
-        picked = torch.gather(spans, -2, span.expand(D, *span.shape).unsqueeze(-1).expand(
-            D, *span.shape, r))
-        return taylor_shift(picked, a, end)
+        batch = broadcast_shapes(spans.shape[1:-2], lo.shape[:-1])
+        spans = spans.expand(D, *batch, *spans.shape[-2:])
+        index = span.unsqueeze(-1).expand(D, *batch, span.shape[-1], r)
+        a, end = (x.expand(*batch, x.shape[-1]) for x in (a, end))
+        return taylor_shift(torch.gather(spans, -2, index), a, end)
 
     def _homogeneous_points(self) -> Tensor:
         """Control points seen by the evaluator: ``(*batch, n', D)`` or ``(*batch, n', D+1)``."""
