@@ -242,13 +242,12 @@ class RaggedCurve(Curve):
             try:
                 self.bucket_part(k)
             except (ValueError, TypeError) as err:
-                i = int(getattr(self, f"bucket{k}_rows")[0])
-                reason = err
-                try:
-                    self.curve(i)
-                except (ValueError, TypeError) as alone:
-                    reason = alone
-                raise type(reason)(f"curve {i} of the ragged batch: {reason}") from err
+                for i in getattr(self, f"bucket{k}_rows").tolist():
+                    try:
+                        self.curve(i)
+                    except (ValueError, TypeError) as alone:
+                        raise type(alone)(f"curve {i} of the ragged batch: {alone}") from err
+                raise                            # (no curve fails alone: the bucket's error)
 
     def buckets(self) -> list[tuple[Tensor, Curve]]:
         """``[(rows, curve)]``: each bucket's batch rows ``(B_k,)`` and its rectangular
