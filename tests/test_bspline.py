@@ -404,3 +404,36 @@ def test_float32_high_degrees_keep_float32_accuracy(family, degree):
     s = torcharc.arc_length(exact, t)
     u = torch.linspace(0, 1, 33, dtype=torch.float64)
     assert (s - u * L).abs().max() <= 1e-6 * L
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_constant_speed_points_on_random_knots_match_scipy_quadrature(seed):
+    """The default table of a B-spline on a random knot vector (repeated knots, coincident
+    control points; each knot span's velocity fitted once per call and shifted onto the
+    table's intervals) against an independent reference: SciPy's BSpline derivative
+    integrated by ``scipy.integrate.quad`` between the knots."""
+    from scipy.integrate import quad
+
+    rng = np.random.default_rng(seed)
+    p = 2 + seed % 4
+    n = p + 3 + seed
+    pts = np.cumsum(rng.normal(size=(n, 2)), axis=0)
+    if seed % 2:
+        pts[n // 2] = pts[n // 2 - 1]
+    inner = np.sort(rng.uniform(0, 1, n - p - 1))
+    if seed % 3 == 0 and len(inner) > 1:
+        inner[1] = inner[0]
+    knots = np.concatenate([np.zeros(p + 1), inner, np.ones(p + 1)])
+    curve = BSpline(torch.tensor(pts), degree=p, knots=torch.tensor(knots))
+    t = torcharc.sample_constant_speed(curve, 21).t.numpy()
+    velocity = ScipyBSpline(knots, pts, p).derivative()
+    edges = np.unique(knots)
+
+    def s_of(u: float) -> float:
+        return sum(quad(lambda x: np.linalg.norm(velocity(x)), a, min(b, u),
+                        epsabs=1e-14, epsrel=1e-13, limit=200)[0]
+                   for a, b in zip(edges[:-1], edges[1:], strict=True) if a < u)
+
+    L = s_of(1.0)
+    s = np.array([s_of(x) for x in t])
+    assert np.abs(s - np.linspace(0, 1, 21) * L).max() <= 1e-10 * L

@@ -29,8 +29,7 @@ _SCOPE: contextvars.ContextVar[tuple[object, dict] | None] = contextvars.Context
 def measuring(curve) -> contextlib.AbstractContextManager:
     """Within the block, `once` values of ``curve`` are made once (see the module); a
     plain block under ``torch.compile`` (traced code keeps no Python-side state)."""
-    scope = None if torch.compiler.is_compiling() else _SCOPE.get()
-    if torch.compiler.is_compiling() or (scope is not None and scope[0] is curve):
+    if torch.compiler.is_compiling() or is_measured(curve):
         return contextlib.nullcontext()                 # (or within its block already)
     return _measuring(curve)
 
