@@ -109,6 +109,9 @@ def test_a_ragged_bucket_measures_only_the_rows_it_splits(dtype, monkeypatch):
         return original(self, lo, hi, curve)
 
     monkeypatch.setattr(table_module.ArcLengthTable, "_measure_kept", spy)
+    # (Without the layout from the speed's zeros, which lays out even the near-cusp in
+    # one go: here the rounds are what is tested.)
+    monkeypatch.setattr(table_module.ArcLengthTable, "_first_layout", lambda *a: None)
     table = torcharc.RaggedArcLengthTable(curve)
     (_, sub), = table.bucket_curves()
     whole = torcharc.ArcLengthTable(sub)                     # no row selection

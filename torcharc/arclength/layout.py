@@ -35,6 +35,7 @@ from .hermite import slope_ratios
 from .pieces import piece_grid
 from .quadrature import lost
 from .subdivide import cut_fraction, parts_needed, subdivide
+from .zero_layout import layout_from_zeros, piece_lengths, speed_zeros
 
 Tensor = torch.Tensor
 
@@ -185,6 +186,24 @@ class TableLayout:
         """Intervals a tolerance-driven table starts from: 8 per piece (Hermite, linear), one
         per piece for ``"gauss"`` (whose intervals resolve a smooth piece whole)."""
         return pieces if self.interpolation == "gauss" else 8 * pieces
+
+    def _first_layout(self, curve, edges: Tensor, tol: float, max_size: int) -> Tensor | None:
+        """Knots ``(*batch, K + 1)`` a ``"gauss"`` table's refinement starts from where its
+        pieces' speed zeros have a closed form (`zero_layout`): the intervals they predict,
+        checked and mended by `_refine`. ``None`` otherwise (the start is then one interval
+        per piece, and the first measurement predicts)."""
+        # (Only plane cubics have closed-form zeros here: the degree says so before the
+        # velocity is made.)
+        if (self.interpolation != "gauss" or curve.dim != 2 or not edges.numel()
+                or getattr(curve, "degree", 3) != 3):
+            return None
+        with torch.no_grad():
+            q = curve._velocity_polynomial(edges[..., :-1], edges[..., 1:])
+            zeros = None if q is None else speed_zeros(q)
+            if zeros is None:
+                return None
+            return layout_from_zeros(edges, *zeros, piece_lengths(q, edges), tol,
+                                     gauss_series.nodes_for(curve.dtype), max_size)
 
     def _order(self) -> int:
         """The error falls about as ``h^order`` when an interval is split."""

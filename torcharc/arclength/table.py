@@ -282,8 +282,10 @@ class ArcLengthTable(TableLayout, nn.Module):
             measured = self._refine_fixed(edges, tol, width)
             knots = measured[0]
         elif tol is not None:
-            measured = self._refine(piece_grid(edges, max(1, math.ceil(size / pieces))), tol,
-                                    max_size)
+            start = self._first_layout(curve, edges, tol, max_size)
+            if start is None:
+                start = piece_grid(edges, max(1, math.ceil(size / pieces)))
+            measured = self._refine(start, tol, max_size)
             knots = measured[0]
         else:
             knots = self._layout(edges, size)
