@@ -347,6 +347,12 @@ class TableLayout:
         else:
             budget = None                       # (the last round changed the intervals)
         self._error_ratio(state, tol, keep, budget)
+        if round_ == 0 and budget is not None:
+            # Nothing was split (the first layout sufficed): the intervals are the knots'
+            # own, in order, and their samples the pool's first block.
+            lo, hi, h, _, v0, v1 = state[:6]
+            samples = pool[0] if keep else None
+            return torch.cat([lo, hi[..., -1:]], -1), h, v0, v1, samples
         return self._sorted(state, keep, pool)
 
     def _error_ratio(self, state: list[Tensor], tol: float, keep: bool,
