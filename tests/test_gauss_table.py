@@ -303,3 +303,22 @@ def test_free_slots_get_the_series_and_columns_of_a_zero_length_interval():
     # With most slots real, every slot has its own (no index).
     full = _series_and_columns(v.detach(), torch.arange(10) < torch.tensor([[9], [8], [7]]))
     assert full[2] is None and full[1].shape == (30, 3, 10)
+
+
+def test_lookups_stop_a_hundredth_of_the_tolerance_from_their_series():
+    """A default table's queries stop once their Newton step is under ``sqrt(tol/1000)``
+    (`interpolant.converged_step`): each ``t`` is then within ``tol/100`` of ``L`` of the
+    table's own series (``s_of_t``, evaluated directly), a hundredth of what the series
+    itself may err; a table asked for 1e-14 inverts its series to rounding."""
+    g = torch.Generator().manual_seed(4)
+    P = torch.randn(128, 25, 2, generator=g, dtype=F64).cumsum(-2)
+    curve = torcharc.BezierSpline(P, degree=3)
+    u = torch.linspace(0, 1, 257, dtype=F64)
+    for tol, bound in ((None, 1e-12), (1e-14, 2e-15)):
+        table = torcharc.ArcLengthTable(curve, **({} if tol is None else {"tol": tol}))
+        t = table.t_of_s(u, normalized=True)
+        s = table.s_of_t(t)
+        L = table.length.unsqueeze(-1)
+        assert float(((s - u * L).abs() / L).max()) <= bound
+    assert interpolant.converged_step(F64, 1e-10) == pytest.approx(10 ** -6.5)
+    assert interpolant.converged_step(F64, None) == pytest.approx(0.1 * 2 ** -26)

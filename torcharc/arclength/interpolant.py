@@ -331,7 +331,18 @@ def _slow_ends(cs: list[Tensor], n: int) -> Tensor:
     return torch.where(torch.minimum(d0, d1) < _SLOW_SLOPE, torch.where(d0 <= d1, 1, 2), 0)
 
 
-def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None) -> Tensor:
+def converged_step(dtype: torch.dtype, tol: float | None) -> float:
+    """The Newton step on ``F`` below which a query stops: ``sqrt(eps)/10`` (the next step
+    would be at rounding level), or for a table with tolerance ``tol`` the larger
+    ``sqrt(tol/1000)``. The error after a step of ``δ`` is about ``K·δ²`` (``K = F''/2F'``,
+    a few at most in a table's intervals) in units of the interval, so a query stopped there
+    is within ``tol/100`` of ``L``, a hundredth of what the interpolant may err."""
+    small = 0.1 * torch.finfo(dtype).eps ** 0.5
+    return small if tol is None else max(small, (tol / 1000) ** 0.5)
+
+
+def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None,
+           converged: float | None = None) -> Tensor:
     """``y`` in ``[0, 1]`` with ``F(y) = x`` per query, from the gathered columns ``cs``
     (see `columns`) and fractions ``x`` ``(*batch, N)`` of the interval's length.
 
@@ -340,9 +351,10 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     or meets ``F' <= 0``, is a bisection); in an interval with a slow end the steps are
     Newton's on ``√F`` (or ``√(1 - F)``), which converge quadratically next to a zero of
     the speed, where those on ``F`` only halve the distance. Newton converges
-    quadratically, so a query whose step is below ``sqrt(eps)/10`` is at rounding level
-    after it; after `first_steps` steps for all (1 in float32, 2 in float64), those still
-    moving go on alone (up to 64 more).
+    quadratically, so a query whose step is below ``converged`` (`converged_step`: by
+    default ``sqrt(eps)/10``, after which it is at rounding level) stops; after
+    `first_steps` steps for all (1 in float32, 2 in float64), those still moving go on
+    alone (up to 64 more).
     ``iterations`` fixes the count instead (as under ``torch.compile``, where nothing is
     read back; there `_COMPILED_STEPS`).
     """
@@ -364,7 +376,7 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
         y, lo, hi, step = _newton_step(cs, x, y, lo, hi, n, slow)
     # The few queries still moving (next to a zero speed, where Newton from above only
     # halves its distance at first, or where the start was poor) go on alone.
-    small = 0.1 * torch.finfo(y.dtype).eps ** 0.5
+    small = converged_step(y.dtype, None) if converged is None else converged
     # (A query at an end of its interval does not go on: next to a zero speed its steps
     # would only chase F's rounding, and where it stands its s is already exact to it.)
     active = torch.nonzero(((step > small) & (x > 0) & (x < 1)).flatten()).squeeze(-1)

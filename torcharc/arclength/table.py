@@ -556,7 +556,8 @@ class ArcLengthTable(TableLayout, nn.Module):
         x = torch.where(w > 0, (ud - u0) / torch.where(w > 0, w, torch.ones_like(w)),
                         torch.zeros_like(w)).clamp(0.0, 1.0)
         cs = self._per_interval("lookup_columns", k)
-        y = gauss_series.invert(cs, x, self._nodes)
+        y = gauss_series.invert(cs, x, self._nodes,
+                                converged=gauss_series.converged_step(x.dtype, self.tol))
         t0 = _gathered(self.t, k)
         return t0 + (_gathered(self.t, k, 1) - t0) * y, y, cs
 
