@@ -235,7 +235,7 @@ def test_one_newton_step_in_float32_two_in_float64_suffice_for_most_queries(dtyp
     u0, u1 = (torch.gather(table.u_knots, -1, k + i) for i in (0, 1))
     x = ((u - u0) / (u1 - u0)).clamp(0, 1)
     n = interpolant.nodes_for(dtype)
-    cs = interpolant.gathered(table.lookup_columns, k)
+    cs = table._per_interval("lookup_columns", k)
     assert interpolant.first_steps(dtype) == steps
     y = interpolant.invert(cs, x, n, iterations=steps)
     _, _, _, step = interpolant._newton_step(cs, x, y, torch.zeros_like(y),
