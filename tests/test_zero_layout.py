@@ -27,9 +27,9 @@ F64 = torch.float64
 
 
 def _random_splines(seed: int, batch: int, segments: int = 8, scale: float = 1.0,
-                    dtype=F64, dim: int = 2) -> torcharc.BezierSpline:
+                    dtype=F64) -> torcharc.BezierSpline:
     g = torch.Generator().manual_seed(seed)
-    points = torch.randn(batch, 3 * segments + 1, dim, generator=g, dtype=F64).cumsum(-2)
+    points = torch.randn(batch, 3 * segments + 1, 2, generator=g, dtype=F64).cumsum(-2)
     return torcharc.BezierSpline((scale * points).to(dtype), degree=3)
 
 
@@ -40,27 +40,20 @@ def _pieces(curve):
 
 
 def _quartic_roots(q: np.ndarray) -> np.ndarray:
-    """The 4 roots of v·v for one piece's velocity ``q`` ``(D, 3)`` (power form)."""
-    vv = sum(np.polynomial.polynomial.polymul(q[d], q[d]) for d in range(q.shape[0]))
+    """The 4 roots of v·v for one piece's velocity ``q`` ``(2, 3)`` (power form)."""
+    vv = sum(np.polynomial.polynomial.polymul(q[d], q[d]) for d in range(2))
     return np.polynomial.polynomial.polyroots(vv)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-def test_the_zeros_are_the_roots_of_the_speeds_square(dim):
-    """Each piece's zeros, mirrored, are the four roots NumPy finds for ``v·v`` (in space:
-    for all but a few pieces where Newton from the plane's zeros does not settle, which
-    then give none)."""
-    edges, q = _pieces(_random_splines(0, 64, dim=dim))
+def test_the_zeros_are_the_roots_of_the_speeds_square():
+    """Each piece's zeros, mirrored, are the four roots NumPy finds for ``v·v``."""
+    edges, q = _pieces(_random_splines(0, 64))
     x, y, cusp = zero_layout.speed_zeros(q)
     qn = q.numpy()
-    checked = missing = 0
+    checked = 0
     for b in range(q.shape[1]):
         for p in range(q.shape[2]):
             if not edges[b, p + 1] > edges[b, p]:
-                continue
-            checked += 1
-            if dim == 3 and bool((y[b, p] >= zero_layout._FAR).all()):
-                missing += 1
                 continue
             roots = _quartic_roots(qn[:, b, p])
             upper = np.sort_complex(roots[roots.imag >= 0])
@@ -68,23 +61,9 @@ def test_the_zeros_are_the_roots_of_the_speeds_square(dim):
             # Random splines have simple zeros off the axis: both are kept.
             assert ours.shape == upper.shape == (2,)
             assert np.allclose(ours, upper, rtol=1e-7, atol=1e-9), (b, p, ours, upper)
-    assert checked > 400 and missing <= 0.02 * checked
+            checked += 1
+    assert checked > 400
     assert not bool(cusp.any())
-
-
-def test_a_plane_curve_in_space_has_its_plane_zeros():
-    """A cubic spline drawn in a tilted plane of space: its zeros are those of the same
-    spline in the plane's own coordinates."""
-    flat = _random_splines(7, 16).control_points
-    rotation = torch.linalg.qr(torch.randn(3, 3, generator=torch.Generator().manual_seed(1),
-                                           dtype=F64))[0]
-    space = torch.cat([flat, torch.zeros_like(flat[..., :1])], -1) @ rotation.T
-    x2, y2, _ = zero_layout.speed_zeros(_pieces(torcharc.BezierSpline(flat, degree=3))[1])
-    x3, y3, _ = zero_layout.speed_zeros(_pieces(torcharc.BezierSpline(space, degree=3))[1])
-    near = lambda a, b: (a - b).abs() <= 1e-8 * (1 + b.abs())      # noqa: E731
-    same = (near(x3, x2) & near(y3, y2)) | (near(x3, x2.flip(-1)) & near(y3, y2.flip(-1)))
-    real = (y2 < zero_layout._FAR).all(-1)
-    assert bool(same.all(-1)[real].all())
 
 
 def test_double_zeros_are_no_branch_points():
@@ -124,13 +103,12 @@ def _ellipse_rho(z: complex, a: float, b: float) -> float:
 
 @pytest.mark.parametrize("dtype", [torch.float32, F64])
 @settings(max_examples=12, deadline=None)
-@given(seed=st.integers(0, 10_000), scale=st.sampled_from([1e-3, 1.0, 1e3]),
-       dim=st.sampled_from([2, 3]))
-def test_every_interval_keeps_the_zeros_outside_its_ellipse(dtype, seed, scale, dim):
+@given(seed=st.integers(0, 10_000), scale=st.sampled_from([1e-3, 1.0, 1e3]))
+def test_every_interval_keeps_the_zeros_outside_its_ellipse(dtype, seed, scale):
     """The promise the layout is built on: every interval of a piece has every kept zero
     (floored at `_NEAREST`) outside the Bernstein ellipse of the parameter its share of
     the curve asks for, ``ρ^n ≥ K·share/(0.8·tol)``, computed here in complex arithmetic."""
-    curve = _random_splines(seed, 6, scale=scale, dtype=dtype, dim=dim)
+    curve = _random_splines(seed, 6, scale=scale, dtype=dtype)
     edges, q = _pieces(curve)
     x, y, cusp = zero_layout.speed_zeros(q)
     lengths = zero_layout.piece_lengths(q, edges)
@@ -162,12 +140,11 @@ def test_every_interval_keeps_the_zeros_outside_its_ellipse(dtype, seed, scale, 
                     assert rho >= need * (1 - slack), (b, p, a, c, rho, need)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-def test_a_curves_knots_in_a_batch_are_its_knots_alone(dim):
+def test_a_curves_knots_in_a_batch_are_its_knots_alone():
     """Only correctly rounded operations: the layout of a curve does not depend on the
     batch it is in (nor on the free pieces that pad its row)."""
     for dtype in (torch.float32, F64):
-        curve = _random_splines(3, 37, dtype=dtype, dim=dim)
+        curve = _random_splines(3, 37, dtype=dtype)
         edges, q = _pieces(curve)
         tol = torcharc.ArcLengthTable(curve).tol
         n = gauss_series.nodes_for(dtype)
@@ -188,12 +165,11 @@ def test_a_curves_knots_in_a_batch_are_its_knots_alone(dim):
             assert bool((whole[b, real:] == 1).all())
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-def test_the_first_measurement_mostly_suffices(monkeypatch, dim):
+def test_the_first_measurement_mostly_suffices(monkeypatch):
     """What the layout is for: on 256 random 8-segment splines the default table's first
     measurement meets the tolerance (no refinement round), with about the intervals the
     sampled start ends with after its rounds."""
-    curve = _random_splines(11, 256, dim=dim)
+    curve = _random_splines(11, 256)
     rounds = []
     original = layout_module.TableLayout._missed_parts
 

@@ -192,9 +192,9 @@ class TableLayout:
         pieces' speed zeros have a closed form (`zero_layout`): the intervals they predict,
         checked and mended by `_refine`. ``None`` otherwise (the start is then one interval
         per piece, and the first measurement predicts)."""
-        # (Only cubics in the plane or in space: the degree says so before the velocity is
-        # made.)
-        if (self.interpolation != "gauss" or curve.dim not in (2, 3) or not edges.numel()
+        # (Only plane cubics have closed-form zeros here: the degree says so before the
+        # velocity is made.)
+        if (self.interpolation != "gauss" or curve.dim != 2 or not edges.numel()
                 or getattr(curve, "degree", 3) != 3):
             return None
         with torch.no_grad():

@@ -22,11 +22,11 @@ interval and splits those the prediction missed: this layout only saves the roun
 The zeros have a closed form on cubic pieces in the plane (cubic Beziers and splines,
 Hermite, Catmull-Rom and cubic B-spline curves in 2-D): their velocity is quadratic and
 ``v·v = (v_x + i·v_y)(v_x - i·v_y)``, whose zeros are those of the complex quadratic
-``v_x + i·v_y`` and their conjugates. In space ``v·v`` is a real quartic: the plane's zeros
-of the velocity's projection, refined by Newton and deflated (`_zeros_in_space`). Other
-curves keep the sampled first layout (one interval a piece, the first measurement
-predicting the parts): quadratic pieces (fonts) have closed-form zeros too, but there this
-layout costs what the rounds it saves cost (measured on the whole DejaVu Sans font).
+``v_x + i·v_y`` and their conjugates. Other curves keep the sampled first layout (one
+interval a piece, the first measurement predicting the parts): quadratic pieces (fonts)
+have closed-form zeros too, but there this layout costs what the rounds it saves cost
+(measured on the whole DejaVu Sans font); in 3-D ``v·v`` is a real quartic (a Newton
+refinement of a projection's zeros was measured: see docs/how-it-works.md).
 """
 
 from __future__ import annotations
@@ -70,9 +70,8 @@ def _exp_asinh(u: Tensor) -> Tensor:
 
 
 def speed_zeros(q: Tensor) -> tuple[Tensor, Tensor, Tensor] | None:
-    """Zeros of ``v·v`` of odd order (the speed's branch points) of the velocities ``q``
-    ``(D, *batch, P, 3)`` of cubic pieces in the plane or in space (quadratic, power form in
-    each piece's ``y``, lowest first; in space `_zeros_in_space`),
+    """Zeros of ``v·v`` of odd order (the speed's branch points) of the plane velocities
+    ``q`` ``(2, *batch, P, 3)`` (quadratic, power form in each piece's ``y``, lowest first),
     as real parts ``x`` and distances ``y ≥ 0`` from the real axis, each ``(*batch, P, 2)``
     in ``y`` units, and whether a piece has a double zero on the real axis (a cusp),
     ``(*batch, P)``; ``None`` for other shapes (no closed form used).
@@ -84,14 +83,10 @@ def speed_zeros(q: Tensor) -> tuple[Tensor, Tensor, Tensor] | None:
     come out `_FAR` away, asking for no interval. (The table holds an interval next to a
     cusp to a tenth of its budget, `layout._SLOW_SAFETY`: `layout_from_zeros` asks its
     piece for that.)"""
-    if q.shape[0] not in (2, 3) or q.shape[-1] != 3:
+    if q.shape[0] != 2 or q.shape[-1] != 3:
         return None
-    if q.shape[0] == 2:
-        q = q.to(torch.float64 if q.dtype == torch.float64 else torch.float32)
-        x, y = _roots_of_complex_quadratic(q[0], q[1])
-        y = y.abs()
-    else:
-        x, y = _zeros_in_space(q.to(torch.float32 if q.device.type == "mps" else torch.float64))
+    q = q.to(torch.float64 if q.dtype == torch.float64 else torch.float32)
+    x, y = _roots_of_complex_quadratic(q[0], q[1])
     finite = torch.isfinite(x) & torch.isfinite(y)
     # Two equal zeros (the roots of v_x + i·v_y conjugate, as on a straight piece, or
     # equal) are double zeros of v·v: no branch point either.
@@ -132,75 +127,7 @@ def _roots_of_complex_quadratic(re: Tensor, im: Tensor) -> tuple[Tensor, Tensor]
 
     x1, y1 = divide(mr, mi, a2, b2)
     x2, y2 = divide(a0, b0, mr, mi)
-    return torch.stack([x1, x2], -1), torch.stack([y1, y2], -1)
-
-
-# Newton steps on v·v (complex y) from the plane's zeros, for cubic pieces in space.
-_SPACE_STEPS = 12
-# A zero Newton leaves with |v·v| above this fraction of the speed's size there is not
-# taken (its piece keeps the rounds' layout).
-_SPACE_RESIDUAL = 1e-6
-
-
-def _zeros_in_space(q: Tensor) -> tuple[Tensor, Tensor]:
-    """Zeros of ``v·v`` for quadratic velocities in space ``q`` ``(3, *batch, P, 3)``: real
-    parts and distances from the real axis ``(*batch, P, 2)`` (non-finite where none was
-    found). ``v·v`` is a real quartic with no closed form used here: the zeros of the
-    velocity's projection on the plane of its two leading coefficients (a reflection takes
-    that plane's normal to the third axis, then the plane's closed form) are refined by
-    Newton's method on ``v·v`` itself, `_SPACE_STEPS` steps in real arithmetic (a curve's
-    result does not depend on its batch); the settled one nearest the real axis (``|v·v|``
-    under `_SPACE_RESIDUAL` of ``|v|²`` there) is kept and the other pair follows by
-    deflation. Where neither settles the plane's zeros stand (a prediction only: the
-    measurement checks it). In float64 whatever the curve's dtype (Newton in float32 loses
-    the zeros of some pieces), except on devices without it."""
-    a, b, c = q.unbind(-1)                                        # (3, *batch, P) each
-    # The plane's normal: b × c, else a × c, else a × b (the largest), and the Householder
-    # reflection that takes it to the third axis.
-    crosses = torch.stack([torch.linalg.cross(b, c, dim=0), torch.linalg.cross(a, c, dim=0),
-                           torch.linalg.cross(a, b, dim=0)])       # (3 choices, 3, ...)
-    size = (crosses * crosses).sum(1)
-    n = torch.gather(crosses, 0, size.argmax(0, keepdim=True).unsqueeze(1).expand(
-        1, *crosses.shape[1:])).squeeze(0)
-    n = n / torch.sqrt((n * n).sum(0)).clamp_min(torch.finfo(n.dtype).tiny)
-    u = n.clone()
-    u[2] = u[2] + torch.where(n[2] >= 0, 1.0, -1.0).to(n.dtype)
-    uu = (u * u).sum(0).clamp_min(torch.finfo(n.dtype).tiny)
-    turned = q - 2 * u.unsqueeze(-1) * ((u.unsqueeze(-1) * q).sum(0) / uu.unsqueeze(-1))
-    yr, yi = _roots_of_complex_quadratic(turned[0], turned[1])    # (*batch, P, 2)
-    start = yr, yi
-    # Newton on f(y) = Σ_d (a + b y + c y²)², f' = 2 Σ_d v·(b + 2c y), y complex.
-    a, b, c = (v.unsqueeze(-1) for v in (a, b, c))                # (3, *batch, P, 1)
-    for _ in range(_SPACE_STEPS):
-        y2r, y2i = yr * yr - yi * yi, 2 * yr * yi
-        vr, vi = a + b * yr + c * y2r, b * yi + c * y2i
-        dr, di = b + 2 * c * yr, 2 * c * yi
-        fr, fi = (vr * vr - vi * vi).sum(0), 2 * (vr * vi).sum(0)
-        gr, gi = 2 * (vr * dr - vi * di).sum(0), 2 * (vr * di + vi * dr).sum(0)
-        g2 = gr * gr + gi * gi
-        yr = yr - (fr * gr + fi * gi) / g2
-        yi = yi - (fi * gr - fr * gi) / g2
-    y2r, y2i = yr * yr - yi * yi, 2 * yr * yi
-    vr, vi = a + b * yr + c * y2r, b * yi + c * y2i
-    residual = torch.sqrt((vr * vr - vi * vi).sum(0) ** 2 + (2 * (vr * vi).sum(0)) ** 2)
-    settled = residual <= _SPACE_RESIDUAL * (vr * vr + vi * vi).sum(0)
-    # The settled zero nearest the real axis, and the other pair by deflation: v·v over
-    # (y - z)(y - z̄) = y² - 2·Re z·y + |z|² is a real quadratic (no second Newton run
-    # that might find the same zero).
-    near = torch.where(settled, yi.abs(), math.inf).argmin(-1, keepdim=True)
-    xr, yr = torch.gather(yr, -1, near).squeeze(-1), torch.gather(yi, -1, near).abs().squeeze(-1)
-    a, b, c = a.squeeze(-1), b.squeeze(-1), c.squeeze(-1)
-    c4, c3 = (c * c).sum(0), 2 * (b * c).sum(0)
-    c2 = (b * b).sum(0) + 2 * (a * c).sum(0)
-    p, s_ = -2 * xr, xr * xr + yr * yr
-    q1 = c3 - p * c4
-    q0 = c2 - p * q1 - s_ * c4
-    x2 = -q1 / (2 * c4)
-    y2 = torch.sqrt((4 * c4 * q0 - q1 * q1).clamp_min(0)) / (2 * c4)
-    found = settled.any(-1, keepdim=True)
-    x = torch.where(found, torch.stack([xr, x2], -1), start[0])
-    y = torch.where(found, torch.stack([yr, y2], -1), start[1].abs())
-    return x, y
+    return torch.stack([x1, x2], -1), torch.stack([y1, y2], -1).abs()
 
 
 def piece_lengths(q: Tensor, edges: Tensor) -> Tensor:
@@ -244,7 +171,6 @@ def layout_from_zeros(edges: Tensor, x: Tensor, y: Tensor, cusp: Tensor, lengths
     ``ρ^n ≥ K·max(0.8·sqrt(tol), ℓ_p/L)/(0.8·tol)``, rounded up to a rung of `_ladder`."""
     shares, ratios, powers = _ladder(tol, nodes, x.dtype, x.device)
     # L by a running sum: the same bits whatever free pieces pad a curve's row.
-    lengths = lengths.to(x.dtype)
     L = torch.cumsum(lengths, -1)[..., -1:]
     share = (lengths / L).nan_to_num(1.0, 1.0, 1.0).clamp_min(_MARGIN * math.sqrt(tol))
     share = torch.where(cusp, _CUSP_SAFETY * share, share)
