@@ -239,3 +239,46 @@ def test_state_saved_after_an_s_lookup_loads_into_a_fresh_table():
     fresh = torcharc.reparametrize(torcharc.BezierSpline(curve.control_points.clone()))
     fresh.load_state_dict(state)
     torch.testing.assert_close(fresh.table.s_of_t(t), s, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+@pytest.mark.parametrize("name", list(_families(F64)))
+def test_speeds_of_real_intervals_alone_are_those_of_every_interval(name, dtype):
+    """`speed_at_real_intervals` samples only the real intervals of rows that end in free
+    slots (zero-width intervals at t = 1), each on its own row: bitwise the speeds
+    `speed_at_intervals` gives them, 0 in the free slots, and the same gradient."""
+    from torcharc.arclength.gauss import speed_at_real_intervals
+
+    curve = _families(dtype)[name]
+    knots = piece_grid(piece_edges(curve), 3)
+    if knots.ndim == 1:
+        knots = knots.expand(*curve.batch_shape, -1)
+    # The second row keeps a third of its intervals, the rest become free slots.
+    width = knots.shape[-1]
+    keep = torch.ones_like(knots, dtype=torch.bool)
+    keep[1, width // 3:] = False
+    knots = torch.where(keep, knots, torch.ones_like(knots))
+    lo, hi = knots[..., :-1], knots[..., 1:]
+    x, _ = gauss_legendre(6, dtype, lo.device)
+    points = curve.control_points if hasattr(curve, "control_points") else None
+    every = speed_at_intervals(curve, lo, hi, x)
+    real = speed_at_real_intervals(curve, lo, hi, x)
+    width_ok = hi > lo
+    assert torch.equal(real[width_ok], every[width_ok])
+    rows = curve._row_velocity_polynomial(lo[:1, :1].reshape(-1), hi[:1, :1].reshape(-1),
+                                          torch.zeros(1, dtype=torch.long))
+    if name.startswith("bezier_spline") or name in ("polyline", "catmull_rom_centripetal"):
+        assert rows is not None                   # (the piecewise Beziers take the packed path)
+    if rows is not None:
+        assert bool((real[~width_ok] == 0).all())
+    if points is not None and points.requires_grad is False and dtype == F64:
+        p = points.detach().clone().requires_grad_()
+        grads = []
+        for fn in (speed_at_intervals, speed_at_real_intervals):
+            c = (type(curve)(p, degree=curve.degree, closed=curve.closed)
+                 if name.startswith("bezier_spline") else None)
+            if c is None:
+                return
+            (g,) = torch.autograd.grad((fn(c, lo, hi, x)[width_ok] ** 2).sum(), p)
+            grads.append(g)
+        torch.testing.assert_close(grads[0], grads[1], rtol=1e-13, atol=1e-13)

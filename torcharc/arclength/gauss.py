@@ -89,3 +89,34 @@ def speed_at_intervals(curve, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor:
         v = curve.velocity(nodes.reshape(*lead, count * n))
         v = v.reshape(*v.shape[:-2], count, n, v.shape[-1]).movedim(-1, 0)
     return safe_norm(v, dim=0)
+
+
+# Below this share of real (positive-width) intervals a batch's speeds are sampled on its
+# real intervals alone (`speed_at_real_intervals`).
+PACKED_BELOW = 0.85
+
+
+def speed_at_real_intervals(curve, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor:
+    """`speed_at_intervals` where the free slots (zero-width intervals, which a batch's
+    narrower curves end in) are not sampled: their speeds are 0. Where the curve gives the
+    velocity of intervals on rows of its batch (`Curve._row_velocity_polynomial`) and under
+    `PACKED_BELOW` of the intervals are real, only the real ones are evaluated, each on its
+    own row (the same values as `speed_at_intervals` there); otherwise every interval, as
+    `speed_at_intervals` does (free slots then keep their speeds).
+
+    Shapes: ``lo``, ``hi`` ``(B, I)`` (the curve's batch ``(B,)``), ``y`` ``(n,)``;
+    returns ``(B, I, n)``."""
+    if lo.ndim != 2 or tuple(curve.batch_shape) != tuple(lo.shape[:1]):
+        return speed_at_intervals(curve, lo, hi, y)
+    real = (hi > lo).reshape(-1)
+    index = torch.nonzero(real).squeeze(-1)
+    if index.numel() >= PACKED_BELOW * real.numel():
+        return speed_at_intervals(curve, lo, hi, y)
+    rows = torch.div(index, lo.shape[-1], rounding_mode="floor")
+    q = curve._row_velocity_polynomial(lo.reshape(-1)[index], hi.reshape(-1)[index], rows)
+    if q is None:
+        return speed_at_intervals(curve, lo, hi, y)
+    powers = torch.stack([y ** k for k in range(q.shape[-1])])
+    v = safe_norm(torch.matmul(q, powers), dim=0)                       # (R, n)
+    out = v.new_zeros(real.numel(), y.numel()).index_copy(0, index, v)
+    return out.view(*lo.shape, y.numel())

@@ -30,7 +30,7 @@ import torch
 
 from .._math import blocks
 from . import interpolant as gauss_series
-from .gauss import gauss_legendre, speed_at_intervals
+from .gauss import gauss_legendre, speed_at_intervals, speed_at_real_intervals
 from .hermite import slope_ratios
 from .pieces import piece_grid
 from .quadrature import lost
@@ -484,7 +484,7 @@ class TableLayout:
         curve = self.curve if curve is None else curve
         n = gauss_series.nodes_for(curve.dtype)
         x, _ = gauss_legendre(n, lo.dtype, lo.device)
-        v = speed_at_intervals(curve, lo, hi, x)
+        v = speed_at_real_intervals(curve, lo, hi, x)
         with torch.no_grad():
             vd = v.detach()
             h, err = gauss_series.lengths_and_errors(vd, hi - lo)

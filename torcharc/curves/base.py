@@ -187,6 +187,13 @@ class Curve(nn.Module, metaclass=abc.ABCMeta):
         """
         return None
 
+    def _row_velocity_polynomial(self, lo: Tensor, hi: Tensor, rows: Tensor) -> Tensor | None:
+        """`_velocity_polynomial` of intervals ``[lo, hi]`` ``(R,)`` each on its own row
+        ``rows`` ``(R,)`` of the curve's flattened batch: ``(D, R, r)``, or ``None`` (the
+        default). The same values as the batched form's for those intervals (a table
+        measures only its real intervals through it, not its rows' free slots)."""
+        return None
+
     def _search_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         """`_velocity_polynomial` as the slow-point search takes it: where a family has none
         exact it may give a fit (a search needs the roots of ``P'·P''`` to a few units in the

@@ -242,6 +242,22 @@ class PiecewiseBezier(ControlPointCurve):
         return _velocity_polynomial(segments, lo, hi, lambda: once(
             self, "velocity", lambda: velocity_coefficients(segments)))
 
+    def _row_velocity_polynomial(self, lo: Tensor, hi: Tensor, rows: Tensor) -> Tensor | None:
+        segments = self._segments()
+        m, degree = segments.shape[-3], segments.shape[-2] - 1
+        if (guarded(self) or degree < 1 or degree - 1 > POWER_BASIS_MAX_DEGREE
+                or lo.dtype != segments.dtype):
+            return None
+        coef = once(self, "velocity", lambda: velocity_coefficients(segments))
+        batch = self.batch_shape
+        r, D = coef.shape[-2:]
+        # The planes `_gather_planes` picks from, each row's segments one after another.
+        planes = coef.expand(*batch, m, r, D).movedim(-1, 0).reshape(D, -1, r)
+        index, a = locate_segments(lo, m)
+        end = interval_end(hi, index, m)
+        picked = planes.index_select(1, rows * m + index)          # (D, R, r)
+        return taylor_shift(picked, a, end)
+
     @staticmethod
     def _segment_derivative(segments: Tensor, t: Tensor, k: int) -> Tensor:
         return segment_derivative(segments, t, k)
