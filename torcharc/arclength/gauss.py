@@ -106,7 +106,9 @@ def speed_at_real_intervals(curve, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor:
 
     Shapes: ``lo``, ``hi`` ``(B, I)`` (the curve's batch ``(B,)``), ``y`` ``(n,)``;
     returns ``(B, I, n)``."""
-    if lo.ndim != 2 or tuple(curve.batch_shape) != tuple(lo.shape[:1]):
+    # (Under torch.compile nothing is read back: every slot is sampled.)
+    if (lo.ndim != 2 or tuple(curve.batch_shape) != tuple(lo.shape[:1])
+            or torch.compiler.is_compiling()):
         return speed_at_intervals(curve, lo, hi, y)
     real = (hi > lo).reshape(-1)
     index = torch.nonzero(real).squeeze(-1)
