@@ -39,8 +39,11 @@ import torch
 Tensor = torch.Tensor
 
 # An interval's error is about K·ℓ·ρ^-n (ℓ its length; K the speed's size on the ellipse
-# over its size on the interval, and the series' constant): calibrated on 1024 random
-# 8-segment splines and on a cubic with a cusp (see tests/test_zero_layout.py).
+# over its size on the interval, and the series' constant), K per node count: calibrated on
+# the training benchmark's 1024 random 8-segment splines (at these values the first
+# measurement meets the tolerance on all of them; float32's rounding asks for more), and
+# checked on other random splines by tests/test_zero_layout.py; any other node count
+# takes the larger.
 _CALIBRATION = {12: 2.0, 8: 6.0}
 _CALIBRATION_OTHER = 6.0
 # Each interval's estimated error must stay under this fraction of tol·L (layout.py).

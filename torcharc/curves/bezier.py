@@ -243,6 +243,9 @@ class PiecewiseBezier(ControlPointCurve):
             self, "velocity", lambda: velocity_coefficients(segments)))
 
     def _row_velocity_polynomial(self, lo: Tensor, hi: Tensor, rows: Tensor) -> Tensor | None:
+        # (A subclass whose velocity is not this polynomial, a rational one, has no rows.)
+        if type(self)._velocity_polynomial is not PiecewiseBezier._velocity_polynomial:
+            return None
         segments = self._segments()
         m, degree = segments.shape[-3], segments.shape[-2] - 1
         if (guarded(self) or degree < 1 or degree - 1 > POWER_BASIS_MAX_DEGREE
