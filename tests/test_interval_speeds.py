@@ -260,7 +260,6 @@ def test_speeds_of_real_intervals_alone_are_those_of_every_interval(name, dtype)
     knots = torch.where(keep, knots, torch.ones_like(knots))
     lo, hi = knots[..., :-1], knots[..., 1:]
     x, _ = gauss_legendre(6, dtype, lo.device)
-    points = curve.control_points if hasattr(curve, "control_points") else None
     every = speed_at_intervals(curve, lo, hi, x)
     real = speed_at_real_intervals(curve, lo, hi, x)
     width_ok = hi > lo
@@ -271,14 +270,9 @@ def test_speeds_of_real_intervals_alone_are_those_of_every_interval(name, dtype)
         assert rows is not None                   # (the piecewise Beziers take the packed path)
     if rows is not None:
         assert bool((real[~width_ok] == 0).all())
-    if points is not None and points.requires_grad is False and dtype == F64:
-        p = points.detach().clone().requires_grad_()
-        grads = []
-        for fn in (speed_at_intervals, speed_at_real_intervals):
-            c = (type(curve)(p, degree=curve.degree, closed=curve.closed)
-                 if name.startswith("bezier_spline") else None)
-            if c is None:
-                return
-            (g,) = torch.autograd.grad((fn(c, lo, hi, x)[width_ok] ** 2).sum(), p)
-            grads.append(g)
+    if name.startswith("bezier_spline") and dtype == F64:
+        p = curve.control_points.detach().clone().requires_grad_()
+        c = type(curve)(p, degree=curve.degree, closed=curve.closed)
+        grads = [torch.autograd.grad((fn(c, lo, hi, x)[width_ok] ** 2).sum(), p)[0]
+                 for fn in (speed_at_intervals, speed_at_real_intervals)]
         torch.testing.assert_close(grads[0], grads[1], rtol=1e-13, atol=1e-13)

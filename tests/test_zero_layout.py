@@ -114,12 +114,14 @@ def test_every_interval_keeps_the_zeros_outside_its_ellipse(dtype, seed, scale):
     lengths = zero_layout.piece_lengths(q, edges)
     tol = torcharc.ArcLengthTable(curve).tol
     n = gauss_series.nodes_for(dtype)
-    knots = zero_layout.layout_from_zeros(edges, x, y, cusp, lengths, tol, n, 10_000)
+    margin, slow = layout_module._MARGIN, layout_module._SLOW_SAFETY
+    knots = zero_layout.layout_from_zeros(edges, x, y, cusp, lengths, tol, n, 10_000,
+                                          margin=margin, slow_safety=slow)
     K = zero_layout._CALIBRATION[n]
     e, kn = edges.double().numpy(), knots.double().numpy()
     L = lengths.double().sum(-1, keepdim=True)
-    share = (lengths.double() / L).clamp_min(0.8 * math.sqrt(tol))
-    share = torch.where(cusp, zero_layout._CUSP_SAFETY * share, share).numpy()
+    share = (lengths.double() / L).clamp_min(margin * math.sqrt(tol))
+    share = torch.where(cusp, zero_layout._CUSP_EXTRA * slow * share, share).numpy()
     xs, ys = x.double().numpy(), y.double().clamp_min(zero_layout._NEAREST).numpy()
     # (float32 places the knots in float32: an interval near a zero is a few 1e-3 wide.)
     slack = 1e-6 if dtype == F64 else 3e-3
@@ -131,7 +133,7 @@ def test_every_interval_keeps_the_zeros_outside_its_ellipse(dtype, seed, scale):
             inside = kn[b][(kn[b] >= lo) & (kn[b] <= hi)]
             if hi <= lo or inside.size > zero_layout._MOST_PER_RUN:
                 continue
-            need = (K * share[b, p] / (0.8 * tol)) ** (1 / n)
+            need = (K * share[b, p] / (margin * tol)) ** (1 / n)
             zs = [lo + (hi - lo) * (xs[b, p, k] + 1j * ys[b, p, k]) for k in range(2)
                   if ys[b, p, k] < zero_layout._FAR]
             for a, c in zip(inside[:-1], inside[1:], strict=True):
@@ -152,7 +154,8 @@ def test_a_curves_knots_in_a_batch_are_its_knots_alone():
         def layout(e, qq, tol=tol, n=n):
             return zero_layout.layout_from_zeros(e, *zero_layout.speed_zeros(qq),
                                                  zero_layout.piece_lengths(qq, e), tol, n,
-                                                 10_000)
+                                                 10_000, margin=layout_module._MARGIN,
+                                                 slow_safety=layout_module._SLOW_SAFETY)
 
         whole = layout(edges, q)
         for b in (0, 17, 36):

@@ -91,6 +91,14 @@ def speed_at_intervals(curve, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor:
     return safe_norm(v, dim=0)
 
 
+def polynomial_speeds(q: Tensor, y: Tensor) -> Tensor:
+    """Speeds ``(*rest, n)`` of the velocities ``q`` ``(D, *rest, r)`` (power form, lowest
+    first) at the shared local parameters ``y`` ``(n,)``: one matrix product with their
+    powers, then the norm over the coordinates."""
+    powers = torch.stack([y ** k for k in range(q.shape[-1])])
+    return safe_norm(torch.matmul(q, powers), dim=0)
+
+
 # Below this share of real (positive-width) intervals a batch's speeds are sampled on its
 # real intervals alone (`speed_at_real_intervals`).
 PACKED_BELOW = 0.85
@@ -118,7 +126,6 @@ def speed_at_real_intervals(curve, lo: Tensor, hi: Tensor, y: Tensor) -> Tensor:
     q = curve._row_velocity_polynomial(lo.reshape(-1)[index], hi.reshape(-1)[index], rows)
     if q is None:
         return speed_at_intervals(curve, lo, hi, y)
-    powers = torch.stack([y ** k for k in range(q.shape[-1])])
-    v = safe_norm(torch.matmul(q, powers), dim=0)                       # (R, n)
+    v = polynomial_speeds(q, y)                                         # (R, n)
     out = v.new_zeros(real.numel(), y.numel()).index_copy(0, index, v)
     return out.view(*lo.shape, y.numel())

@@ -203,7 +203,8 @@ class TableLayout:
             if zeros is None:
                 return None
             return layout_from_zeros(edges, *zeros, piece_lengths(q, edges), tol,
-                                     gauss_series.nodes_for(curve.dtype), max_size)
+                                     gauss_series.nodes_for(curve.dtype), max_size,
+                                     margin=_MARGIN, slow_safety=_SLOW_SAFETY)
 
     def _order(self) -> int:
         """The error falls about as ``h^order`` when an interval is split."""

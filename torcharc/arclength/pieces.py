@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 
 from .._math import safe_norm
-from .gauss import inside, speed_at_intervals
+from .gauss import inside, polynomial_speeds, speed_at_intervals
 
 Tensor = torch.Tensor
 
@@ -247,8 +247,7 @@ class _Polynomials:
 
     def speed_at(self, y: Tensor) -> Tensor:
         """Speed at the shared local parameters ``y`` ``(n,)``: ``(*batch, C, n)``."""
-        powers = torch.stack([y ** k for k in range(self.q.shape[-1])])
-        return safe_norm(torch.matmul(self.q, powers), dim=0)
+        return polynomial_speeds(self.q, y)
 
     def rise_at_ends(self) -> Tensor:
         """``v·dv/dy`` (``v`` the velocity) at ``y = 0`` and ``y = 1``, ``(*batch, C, 2)``:

@@ -46,8 +46,6 @@ Tensor = torch.Tensor
 # takes the larger.
 _CALIBRATION = {12: 2.0, 8: 6.0}
 _CALIBRATION_OTHER = 6.0
-# Each interval's estimated error must stay under this fraction of tol·L (layout.py).
-_MARGIN = 0.8
 # A zero nearer the real axis than this fraction of its piece's width counts as this near
 # (a near-cusp as close as that is graded down to it; `_DOUBLE` and closer is a cusp).
 _NEAREST = 1e-6
@@ -56,11 +54,11 @@ _NEAREST = 1e-6
 # width): it then asks for no interval.
 _FAR = 1e15
 _DOUBLE = 1e-6
-# Next to a slow end the table holds an interval's estimated error to a tenth
-# (`layout._SLOW_SAFETY`): a piece with a cusp is asked for that, and three times more
-# (the speed's own zero there raises the series' constant; at ten times, the cubic
-# [[0, 0], [1, 1], [0, 1], [1, 0]] misses by 1.3×).
-_CUSP_SAFETY = 30.0
+# Next to a slow end the table holds an interval's estimated error to a fraction of its
+# budget (`slow_safety`, a tenth): a piece with a cusp is asked for that, and this many
+# times more (the speed's own zero there raises the series' constant; without it, the
+# cubic [[0, 0], [1, 1], [0, 1], [1, 0]] misses by 1.3×).
+_CUSP_EXTRA = 3.0
 # At most this many intervals per run of a piece (two runs a piece): the rounds go on
 # where a prediction would be larger.
 _MOST_PER_RUN = 32
@@ -84,8 +82,7 @@ def speed_zeros(q: Tensor) -> tuple[Tensor, Tensor, Tensor] | None:
     factor there), so are two equal ones (a straight piece: ``v = d·s(y)``, the speed
     ``|d|·|s(y)|``), and a zero at infinity (a degenerate leading coefficient) is none: all
     come out `_FAR` away, asking for no interval. (The table holds an interval next to a
-    cusp to a tenth of its budget, `layout._SLOW_SAFETY`: `layout_from_zeros` asks its
-    piece for that.)"""
+    cusp to a tenth of its budget: `layout_from_zeros` asks its piece for that.)"""
     if q.shape[0] != 2 or q.shape[-1] != 3:
         return None
     q = q.to(torch.float64 if q.dtype == torch.float64 else torch.float32)
@@ -144,16 +141,16 @@ def piece_lengths(q: Tensor, edges: Tensor) -> Tensor:
 
 
 @functools.lru_cache(maxsize=16)
-def _ladder(tol: float, nodes: int, dtype: torch.dtype, device: torch.device
-            ) -> tuple[Tensor, ...]:
+def _ladder(tol: float, nodes: int, margin: float, cusp_safety: float, dtype: torch.dtype,
+            device: torch.device) -> tuple[Tensor, ...]:
     """The ellipse parameters a piece may be asked for, ``ρ_j = 1.5·1.05^j``, and for each
     the share ``ℓ_p/L`` up to which it suffices (``(J,)``, increasing), ``A/B`` ``(J,)`` and
     the powers ``r_j^k`` ``(J, _MOST_PER_RUN + 1)``, ``r_j = e^(2·asinh(1/A_j))``: Python floats,
     made once (the same bits on every call and device)."""
     K = _CALIBRATION.get(nodes, _CALIBRATION_OTHER)
-    top = max(2.0, (_CUSP_SAFETY * K / (_MARGIN * tol)) ** (1.0 / nodes))
+    top = max(2.0, (cusp_safety * K / (margin * tol)) ** (1.0 / nodes))
     rhos = [1.5 * 1.05 ** j for j in range(1 + math.ceil(math.log(top / 1.5) / math.log(1.05)))]
-    share = [r ** nodes * _MARGIN * tol / K for r in rhos]
+    share = [r ** nodes * margin * tol / K for r in rhos]
     A = [(r + 1 / r) / 2 for r in rhos]
     ratio = [a / ((r - 1 / r) / 2) for a, r in zip(A, rhos, strict=True)]
     powers = [[math.exp(2 * math.asinh(1 / a)) ** k for k in range(_MOST_PER_RUN + 1)]
@@ -162,21 +159,25 @@ def _ladder(tol: float, nodes: int, dtype: torch.dtype, device: torch.device
 
 
 def layout_from_zeros(edges: Tensor, x: Tensor, y: Tensor, cusp: Tensor, lengths: Tensor,
-                      tol: float, nodes: int, max_size: int) -> Tensor | None:
+                      tol: float, nodes: int, max_size: int, *, margin: float,
+                      slow_safety: float) -> Tensor | None:
     """Knots ``(*batch, K + 1)`` of a ``"gauss"`` table's first layout (sorted, every edge
     among them; a curve needing fewer than the batch's widest gets free slots at ``t = 1``)
     from the pieces' ``edges`` ``(*batch, P + 1)``, their speed zeros and cusps
     (`speed_zeros`, in each piece's ``y``) and lengths (`piece_lengths`, ``(*batch, P)``).
     ``None`` where it would exceed ``max_size`` intervals.
 
-    A piece's intervals must meet ``0.8·tol·L`` (and ``sqrt(tol)`` of their own length, see
-    `error_budget`): one with a share ``ℓ_p/L`` of the curve is asked for
-    ``ρ^n ≥ K·max(0.8·sqrt(tol), ℓ_p/L)/(0.8·tol)``, rounded up to a rung of `_ladder`."""
-    shares, ratios, powers = _ladder(tol, nodes, x.dtype, x.device)
+    A piece's intervals must meet ``margin·tol·L`` (and ``sqrt(tol)`` of their own length,
+    see `error_budget`; ``margin`` and ``slow_safety`` are the refinement's, 0.8 and 10):
+    one with a share ``ℓ_p/L`` of the curve is asked for
+    ``ρ^n ≥ K·max(margin·sqrt(tol), ℓ_p/L)/(margin·tol)``, rounded up to a rung of
+    `_ladder`."""
+    cusp_safety = _CUSP_EXTRA * slow_safety
+    shares, ratios, powers = _ladder(tol, nodes, margin, cusp_safety, x.dtype, x.device)
     # L by a running sum: the same bits whatever free pieces pad a curve's row.
     L = torch.cumsum(lengths, -1)[..., -1:]
-    share = (lengths / L).nan_to_num(1.0, 1.0, 1.0).clamp_min(_MARGIN * math.sqrt(tol))
-    share = torch.where(cusp, _CUSP_SAFETY * share, share)
+    share = (lengths / L).nan_to_num(1.0, 1.0, 1.0).clamp_min(margin * math.sqrt(tol))
+    share = torch.where(cusp, cusp_safety * share, share)
     level = torch.searchsorted(shares, share.contiguous()).clamp_max(shares.shape[0] - 1)
     e = edges.to(x.dtype)
     lo, hi = e[..., :-1], e[..., 1:]

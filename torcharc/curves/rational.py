@@ -113,9 +113,6 @@ class RationalBezierSpline(PiecewiseBezier):
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         return None                             # not a polynomial: the nodes one by one
 
-    def _row_velocity_polynomial(self, lo: Tensor, hi: Tensor, rows: Tensor) -> Tensor | None:
-        return None
-
     def extra_repr(self) -> str:
         return (f"{super().extra_repr()}, degree={self._degree}, m={self.num_segments}, "
                 f"closed={self._closed}")
