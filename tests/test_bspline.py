@@ -7,7 +7,10 @@ import math
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.interpolate import BSpline as ScipyBSpline
+from torch._dynamo.testing import CompileCounter
 
 import torcharc
 from torcharc import BSpline
@@ -91,7 +94,7 @@ T = np.concatenate([np.linspace(0.0, 1.0, 41), [0.3141, 0.999999]])
 
 # ---------------------------------------------------------------------------- positions
 @pytest.mark.parametrize("kind", ["uniform", "multiple", "unclamped"])
-@pytest.mark.parametrize("p", range(1, 6))
+@pytest.mark.parametrize("p", [1, 2, 3, 4, 5, 8])
 def test_positions_match_cox_de_boor(p, kind):
     n = 2 * p + 3
     knots = knot_vectors(p, n)[kind]
@@ -102,8 +105,75 @@ def test_positions_match_cox_de_boor(p, kind):
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
 
+@settings(max_examples=60, deadline=None)
+@given(p=st.integers(1, 9), spans=st.integers(1, 8), data=st.data())
+def test_bezier_extraction_is_exact_and_convex(p, spans, data):
+    """Each span's extraction matrix maps its control points onto Bezier control points
+    whose Bezier curve is the span (against SciPy at the span's own points), and each row
+    is a convex combination (the blossom's triangle): on random knot vectors with repeated
+    knots, up to degree 9."""
+    from torcharc.curves.bspline import bezier_extraction
+
+    steps = data.draw(st.lists(st.sampled_from([0.0, 0.05, 0.3, 1.0, 2.5]),
+                               min_size=spans - 1, max_size=spans - 1))
+    inner = list(np.cumsum(np.array(steps) + 1e-3)) if spans > 1 else []
+    top = (inner[-1] if inner else 0.0) + 1.0
+    knots = np.array([0.0] * (p + 1) + inner + [top] * (p + 1))
+    n = len(knots) - p - 1
+    span_ids = torch.tensor([i for i in range(p, n) if knots[i] < knots[i + 1]])
+    E = bezier_extraction(torch.tensor(knots), span_ids, p).numpy()
+    assert (E >= -1e-15).all()
+    np.testing.assert_allclose(E.sum(-1), 1.0, rtol=0, atol=1e-14)
+    ctrl = random_points(n, 2, seed=p + 10 * spans).numpy()
+    ref = ScipyBSpline(knots, ctrl, p)
+    x = np.linspace(0.0, 1.0, 9)
+    bern = np.stack([math.comb(p, i) * x ** i * (1 - x) ** (p - i) for i in range(p + 1)], -1)
+    for span, matrix in zip(span_ids.tolist(), E, strict=True):
+        bezier = matrix @ ctrl[span - p: span + 1]
+        a, b = knots[span], knots[span + 1]
+        # (SciPy's argument a + x·(b - a) carries a rounding of the knots' size: on a
+        # narrow span the curve moves by that times its slope, ~p·|C|/(b - a).)
+        scale = max(1.0, np.abs(ctrl).max()) * max(1.0, top / (b - a))
+        np.testing.assert_allclose(bern @ bezier, ref(a + x * (b - a)), rtol=0,
+                                   atol=1e-13 * scale)
+
+
+def test_span_segments_follow_dtype_moves():
+    """The extraction is made per dtype and device: a float32 curve moved to float64 is
+    evaluated in float64 from its knots, as the recurrence evaluates it (not from float32
+    matrices), and back again."""
+    knots = torch.tensor([0, 0, 0, 0, 0.1, 0.45, 0.7, 1, 1, 1, 1.0])
+    curve = BSpline(random_points(7, 2, seed=3).float(), 3, knots)
+    t = torch.linspace(0, 1, 33)
+    curve(t)
+    wide = curve.double()
+    got = wide.derivatives(t.double(), 2)
+    want = wide._cox_de_boor(t.double(), 2)
+    for g, w in zip(got, want, strict=True):
+        torch.testing.assert_close(g, w, rtol=1e-13, atol=1e-13)
+    narrow = wide.float()
+    torch.testing.assert_close(narrow(t), narrow._cox_de_boor(t, 0)[0], rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("rational", [False, True])
+def test_traced_evaluation_takes_the_recurrence(rational):
+    """Under torch.compile the recurrence is traced (the extraction reads knots back to the
+    host and keeps Python-side state): one graph, the same values as eager evaluation."""
+    torch._dynamo.reset()
+    ctrl = random_points(2, 8, 2, seed=4)
+    w = 0.5 + random_points(2, 8, seed=5).abs() if rational else None
+    curve = BSpline(ctrl, 3, torch.tensor([0, 0, 0, 0, .2, .5, .5, .8, 1, 1, 1, 1.],
+                                          dtype=F64), w)
+    t = torch.rand(2, 17, dtype=F64, generator=torch.Generator().manual_seed(0))
+    counts = CompileCounter()
+    traced = torch.compile(lambda x: curve.derivatives(x, 2), backend=counts, fullgraph=True)
+    for g, e in zip(traced(t), curve.derivatives(t, 2), strict=True):
+        torch.testing.assert_close(g, e, rtol=1e-12, atol=1e-12)
+    assert counts.frame_count == 1
+
+
 @pytest.mark.parametrize("kind", ["uniform", "multiple", "unclamped"])
-@pytest.mark.parametrize("p", range(1, 6))
+@pytest.mark.parametrize("p", [1, 2, 3, 4, 5, 8, 10])
 def test_derivatives_match_scipy(p, kind):
     n = 2 * p + 3
     knots = np.array(knot_vectors(p, n)[kind])

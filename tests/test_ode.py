@@ -324,8 +324,8 @@ def test_bspline_with_a_point_span(grid, dtype, tol):
     (torch.full((2, 5, 3), -1e8, dtype=F64), 4)], ids=["0.3", "10", "batch_1e8"])
 def test_bspline_of_coincident_points_is_a_point(points, degree):
     """Coincident control points: the speed is rounding noise, the curve is lost in rounding.
-    The length is rounding-level small and quick, and ``t = u`` exactly (as on a curve of
-    length 0), with both layouts; absolute distances give ``t`` in ``[0, 1]``."""
+    The length is rounding-level small (or 0) and quick, and ``t = u`` exactly (as on a
+    curve of length 0), with both layouts; absolute distances give ``t`` in ``[0, 1]``."""
     import warnings
 
     curve = torcharc.BSpline(points, degree=degree)
@@ -342,7 +342,11 @@ def test_bspline_of_coincident_points_is_a_point(points, degree):
     for t in ts:
         assert torch.equal(t, u.expand_as(t))
     assert bool(torch.isfinite(t_abs).all()) and bool(((t_abs >= 0) & (t_abs <= 1)).all())
-    assert bool((t_abs[..., 0] == 0).all()) and bool((t_abs[..., -1] == 1).all())
+    # A length of rounding noise is a length (s = L at t = 1); one exactly 0 (the span
+    # segments of equal points are equal) answers distances with t = 0, as documented.
+    positive = (L > 0).unsqueeze(-1)
+    assert bool((t_abs[..., 0] == 0).all())
+    assert bool(torch.where(positive, t_abs[..., -1:] == 1, t_abs == 0).all())
 
 
 def _noisy(seed: int, size: float):

@@ -288,23 +288,32 @@ def segment_derivative(segments: Tensor, t: Tensor, k: int,
         c = None if c == 1.0 else c
     else:
         c = falling_factorial(degree, k) * m ** k if k else None
-    diffs = forward_differences(segments, k)
-    if index.ndim > 1 and degree - k <= POWER_BASIS_MAX_DEGREE:
-        coef = power_coefficients(diffs)
+    return pieces_at(forward_differences(segments, k), index, u, c)
+
+
+def pieces_at(pieces: Tensor, index: Tensor, u: Tensor,
+              c: float | Tensor | None = None) -> Tensor:
+    """Bezier ``pieces`` ``(*cb, m, r, D)`` (a curve's segments, or their forward
+    differences) at per-query ``(index, u)`` ``(N,)`` or ``(*batch, N)``, times ``c``: a
+    number, per-curve factors ``(*cb, 1)``, or ``None`` (no product, which would only
+    round). Returns ``(*batch, N, D)``."""
+    per_curve = isinstance(c, Tensor)
+    if index.ndim > 1 and pieces.shape[-2] - 1 <= POWER_BASIS_MAX_DEGREE:
+        coef = power_coefficients(pieces)
         if c is not None:
-            coef = coef * (c if counts is None else c.unsqueeze(-1).unsqueeze(-1))
+            coef = coef * (c.unsqueeze(-1).unsqueeze(-1) if per_curve else c)
         return _horner_per_query(coef, index, u)
     # Difference the segments' control points first, then gather each query's segment:
     # (*batch, N, d+1-k, D).
-    basis, coef = bezier_basis(u, diffs)
+    basis, coef = bezier_basis(u, pieces)
     gathered = _gather_segments(coef, index)
     # An explicit sum over the few control points beats a reduction over a tiny axis.
     val = basis[..., 0:1] * gathered[..., 0, :]
-    for i in range(1, degree - k + 1):
+    for i in range(1, pieces.shape[-2]):
         val = val + basis[..., i:i + 1] * gathered[..., i, :]
     if c is None:
         return val
-    return val * (c if counts is None else c.unsqueeze(-1))
+    return val * (c.unsqueeze(-1) if per_curve else c)
 
 
 def locate_segments(t: Tensor, m: int | Tensor) -> tuple[Tensor, Tensor]:

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
+from .._math import falling_factorial, forward_differences
 from .._precision import compute_dtype, guarded
 from .._validation import (
     as_float_tensor,
@@ -23,10 +25,14 @@ from .._validation import (
     control_points,
 )
 from .base import ControlPointCurve, fitted_max_degree, fitted_velocity_polynomial
-from .bezier import taylor_shift
+from .bezier import pieces_at, taylor_shift
 from .measuring import is_measured, once
 
 Tensor = torch.Tensor
+
+
+#: Derivatives up to this order are evaluated from the knot spans' Bezier segments.
+_SPAN_MAX_ORDER = 2
 
 
 def _basis_function_derivatives(knots: Tensor, span: Tensor, u: Tensor, degree: int,
@@ -271,6 +277,82 @@ class BSpline(ControlPointCurve):
         return pts
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
+        if torch.compiler.is_compiling() or order > _SPAN_MAX_ORDER:
+            derivs = self._cox_de_boor(t, order)
+        else:
+            derivs = [self._span_derivative(t, k) for k in range(order + 1)]
+        if self.weights is None:
+            return derivs
+        return rational_derivatives(derivs, order)
+
+    def _derivative(self, t: Tensor, k: int) -> Tensor:
+        if (self.weights is None and k <= _SPAN_MAX_ORDER
+                and not torch.compiler.is_compiling()):
+            return self._span_derivative(t, k)
+        return self._derivatives(t, k)[k]
+
+    # Every knot span is a polynomial of degree p: its Bezier control points, a fixed
+    # linear map of the span's p + 1 control points (Bezier extraction), make positions,
+    # velocities and accelerations piecewise Bezier evaluations, a dozen tensor operations
+    # where the Cox–de Boor recurrence takes ~200 (its triangle of basis functions is
+    # unrolled in Python). Higher orders come from the recurrence: the k-th forward
+    # difference of Bezier points cancels, losing ~2^k roundings of the points' size
+    # (measured at degree 10: 1e-11 of the 4th derivative, 3e-7 of the 10th, where the
+    # recurrence's derivative basis stays at 1e-15).
+    def _extraction(self) -> tuple[Tensor, Tensor]:
+        """``(spans (S,), matrices (S, p+1, p+1))``: the knot span of each interval between
+        breakpoints and its extraction matrix, ``segment = matrix @ points[span-p..span]``;
+        made from the knots at first use and kept while the knots, their dtype and device
+        stay the same."""
+        knots = self.knots
+        try:
+            version = knots._version
+        except RuntimeError:                  # an inference tensor has no version counter
+            version = None
+        key = (knots.dtype, knots.device, knots.data_ptr(), version)
+        kept = self.__dict__.get("_extraction_kept")
+        if kept is not None and kept[0] == key:
+            return kept[1]
+        breaks = self._breakpoints
+        # The span the recurrence would pick at each interval's start (a breakpoint lands on
+        # the span to its right), so both evaluations agree on every interval.
+        spans = (torch.searchsorted(self._t_knots, breaks[:-1].contiguous(), right=True)
+                 - 1).clamp_(self._degree, self._last_span)
+        value = spans, bezier_extraction(knots, spans, self._degree).to(knots.dtype)
+        self.__dict__["_extraction_kept"] = (key, value)
+        return value
+
+    def _span_segments(self) -> Tensor:
+        """Bezier control points of every interval between breakpoints, of the homogeneous
+        points for a NURBS: ``(*batch, S, p + 1, E)``."""
+        spans, matrices = self._extraction()
+        p = self._degree
+        windows = self._homogeneous_points().unfold(-2, p + 1, 1).transpose(-1, -2)
+        return torch.matmul(matrices, windows.index_select(-3, spans - p))
+
+    def _span_derivative(self, t: Tensor, k: int) -> Tensor:
+        """``d^k/dt^k`` of the (homogeneous) curve at ``t`` from its span segments."""
+        p = self._degree
+        segments = once(self, "span_segments", self._span_segments)
+        if k > p:
+            shape = broadcast_shapes(segments.shape[:-3], t.shape[:-1])
+            return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
+        breaks = self._breakpoints
+        index = (torch.searchsorted(breaks, t.detach().contiguous(), right=True) - 1).clamp_(
+            0, breaks.shape[0] - 2)
+        start, width = breaks[index], breaks[index + 1] - breaks[index]
+        u = (t - start) / width
+        u = u + (u.detach().clamp(0.0, 1.0) - u.detach())     # (du/dt = 1/width kept)
+        diffs = forward_differences(segments, k)
+        if k:
+            # d/dt = (1/width) d/du on each interval, with the Bezier derivative's p!/(p-k)!.
+            widths = breaks[1:] - breaks[:-1]
+            scale = falling_factorial(p, k) / widths ** k
+            diffs = diffs * scale[:, None, None]
+        return pieces_at(diffs, index, u)
+
+    def _cox_de_boor(self, t: Tensor, order: int) -> list[Tensor]:
+        """Derivatives ``0..order`` of the (homogeneous) curve by the recurrence itself."""
         p = self._degree
         knots = self.knots.detach()
         num = knots.shape[0] - p - 1
@@ -303,10 +385,37 @@ class BSpline(ControlPointCurve):
         basis = basis.reshape(basis.shape[:1] + (1,) * extra + basis.shape[1:])
         values = torch.matmul(basis.unsqueeze(-2), gathered).squeeze(-2)
         derivs = list(values.unbind(0))
-        derivs += [torch.zeros_like(derivs[0]) for _ in range(order - n_basis)]
-        if self.weights is None:
-            return derivs
-        return rational_derivatives(derivs, order)
+        return derivs + [torch.zeros_like(derivs[0]) for _ in range(order - n_basis)]
+
+
+def bezier_extraction(knots: Tensor, spans: Tensor, degree: int) -> Tensor:
+    """Bezier extraction matrices ``(S, p + 1, p + 1)`` of the knot spans ``spans`` ``(S,)``
+    (non-empty, ``p <= span``): entry ``[i, m, j]`` is the weight of control point
+    ``span_i - p + j`` in the ``m``-th Bezier control point of span ``i``.
+
+    The ``m``-th Bezier point of a span ``[a, b]`` is the spline's blossom at ``p - m``
+    copies of ``a`` and ``m`` of ``b`` (Ramshaw), which de Boor's triangle evaluates with one
+    argument per level; run on unit vectors it gives the weights. Every step is a convex
+    combination (each argument lies in the span), so the weights are exact to a few
+    roundings at any degree, where a Taylor expansion at the span's start loses digits
+    (1e-12 at degree 10, measured). Computed in float64 on the CPU, once per knot vector.
+    """
+    p = degree
+    # (NumPy: a few dozen operations on arrays of a few numbers, made once per knot vector,
+    # cost a tenth of what tensor operations cost there.)
+    k = knots.detach().to("cpu", torch.float64).numpy()
+    span = spans.detach().cpu().numpy()
+    a, b = k[span], k[span + 1]                                       # (S,)
+    # Argument of each level for each Bezier point: a for the first p - m levels, then b.
+    first = np.arange(p)[None, :] < (p - np.arange(p + 1))[:, None]   # (p+1, p)
+    x = np.where(first, a[:, None, None], b[:, None, None])           # (S, p+1, p)
+    d = [np.broadcast_to(row, (span.shape[0], p + 1, p + 1)) for row in np.eye(p + 1)]
+    for r in range(1, p + 1):
+        for j in range(p, r - 1, -1):                # descending: d[j - 1] is still level r-1
+            lo, hi = k[span - p + j], k[span + j + 1 - r]
+            alpha = ((x[..., r - 1] - lo[:, None]) / (hi - lo)[:, None])[..., None]
+            d[j] = d[j - 1] + alpha * (d[j] - d[j - 1])
+    return torch.from_numpy(np.ascontiguousarray(d[p])).to(knots.device)
 
 
 def rational_derivatives(homogeneous: list[Tensor], order: int) -> list[Tensor]:
