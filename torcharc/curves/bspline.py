@@ -1,11 +1,14 @@
 """B-splines and NURBS of any degree, on any knot vector, with derivatives of any order.
 
-Evaluation follows *The NURBS Book* (Piegl & Tiller): the knot span of every query is found
-with `torch.searchsorted` on the (detached) knots, the ``p + 1`` non-zero basis
-functions and their derivatives come from algorithm A2.3 (``DersBasisFuns``), vectorised over
-all queries at once, and the ``p + 1`` control points of each query are gathered and
-contracted. Rational curves (NURBS) are evaluated in homogeneous coordinates and
-differentiated by the quotient rule (eq. 4.8, algorithm A4.2).
+Positions, velocities and accelerations come from each knot span's Bezier segment: its
+control points are a fixed linear map of the span's ``p + 1`` control points (Bezier
+extraction, `bezier_extraction`, made once per knot vector), and a query is then a piecewise
+Bezier evaluation. Higher derivatives and traced calls follow *The NURBS Book* (Piegl &
+Tiller): the knot span of every query is found with `torch.searchsorted` on the (detached)
+knots, the ``p + 1`` non-zero basis functions and their derivatives come from algorithm A2.3
+(``DersBasisFuns``), vectorised over all queries at once, and the ``p + 1`` control points of
+each query are gathered and contracted. Rational curves (NURBS) are evaluated in homogeneous
+coordinates and differentiated by the quotient rule (eq. 4.8, algorithm A4.2).
 """
 
 from __future__ import annotations
@@ -302,24 +305,24 @@ class BSpline(ControlPointCurve):
     def _extraction(self) -> tuple[Tensor, Tensor]:
         """``(spans (S,), matrices (S, p+1, p+1))``: the knot span of each interval between
         breakpoints and its extraction matrix, ``segment = matrix @ points[span-p..span]``;
-        made from the knots at first use and kept while the knots, their dtype and device
-        stay the same."""
+        made from the knots at first use and kept while the knots stay the same tensor."""
         knots = self.knots
         try:
             version = knots._version
         except RuntimeError:                  # an inference tensor has no version counter
             version = None
-        key = (knots.dtype, knots.device, knots.data_ptr(), version)
+        # Kept with the very knot tensor it was made from (a move to another dtype or
+        # device makes a new one) and its version (an in-place edit bumps it).
         kept = self.__dict__.get("_extraction_kept")
-        if kept is not None and kept[0] == key:
-            return kept[1]
+        if kept is not None and kept[0] is knots and kept[1] == version:
+            return kept[2]
         breaks = self._breakpoints
         # The span the recurrence would pick at each interval's start (a breakpoint lands on
         # the span to its right), so both evaluations agree on every interval.
         spans = (torch.searchsorted(self._t_knots, breaks[:-1].contiguous(), right=True)
                  - 1).clamp_(self._degree, self._last_span)
         value = spans, bezier_extraction(knots, spans, self._degree).to(knots.dtype)
-        self.__dict__["_extraction_kept"] = (key, value)
+        self.__dict__["_extraction_kept"] = (knots, version, value)
         return value
 
     def _span_segments(self) -> Tensor:
