@@ -160,6 +160,30 @@ def test_spline_segment_mapping(degree):
     torch.testing.assert_close(curve.breakpoints, torch.linspace(0, 1, m + 1, dtype=F64))
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+@pytest.mark.parametrize("m", [1, 3, 7, 12, 47])
+def test_segment_location_is_the_same_searched_or_floored(m, dtype):
+    """A few queries find their segment by a search among the joints, many by the rounding-
+    corrected floor: the same segment and local parameter, bitwise, at the joints, one unit
+    in the last place past them and between (a curve's points do not depend on how many
+    points a call asks for). Segment k holds k/m <= t < (k+1)/m, t = 1 the last."""
+    from torcharc.curves.bezier import locate_segments
+
+    joints = torch.arange(m + 1, dtype=dtype) / m
+    g = torch.Generator().manual_seed(m)
+    t = torch.cat([joints, torch.nextafter(joints, torch.full_like(joints, 2.0)),
+                   torch.nextafter(joints, torch.full_like(joints, -1.0)),
+                   torch.rand(2000, generator=g, dtype=dtype)]).clamp(0, 1)
+    few = locate_segments(t, m)
+    many = locate_segments(t.repeat(4), m)                  # over the search's query count
+    assert torch.equal(few[0], many[0][: t.numel()]) and torch.equal(few[1], many[1][: t.numel()])
+    index, u = few
+    want = torch.searchsorted(joints.double(), t.double(), right=True).clamp_max(m) - 1
+    assert torch.equal(index, want.clamp_max(m - 1))
+    assert bool(((u >= 0) & (u <= 1)).all())
+    assert bool((u[: m + 1][:-1] == 0).all())                # a joint starts its segment
+
+
 def test_spline_segment_control_points():
     ctrl = random_ctrl(7, 3, seed=1, batch=(2,)).requires_grad_(True)
     segs = BezierSpline(ctrl).segment_control_points()

@@ -7,6 +7,7 @@ polylines) converts its data to Bezier control points per segment and is evaluat
 from __future__ import annotations
 
 import abc
+import functools
 from collections.abc import Callable
 
 import torch
@@ -331,17 +332,38 @@ def locate_segments(t: Tensor, m: int | Tensor) -> tuple[Tensor, Tensor]:
     Shape: ``t`` any shape; returns ``index`` (int64) and ``u``, both of that shape.
     """
     td = t.detach()
-    if isinstance(m, Tensor):
-        seg = torch.minimum((td * m).floor_().clamp_(min=0), m - 1)
+    if isinstance(m, Tensor) or t.numel() > _SEARCHED:
+        if isinstance(m, Tensor):
+            seg = torch.minimum((td * m).floor_().clamp_(min=0), m - 1)
+        else:
+            seg = (td * m).floor_().clamp_(0, m - 1)
+        # k/m as a correctly rounded division: the very values of `breakpoints`.
+        up = (td >= (seg + 1) / m) & (seg < m - 1)
+        down = td < seg / m
+        seg = seg + up.to(seg.dtype) - down.to(seg.dtype)
+        u = (t - seg / m) * m
+        index = seg.long()
     else:
-        seg = (td * m).floor_().clamp_(0, m - 1)
-    # k/m as a correctly rounded division: the very values of `breakpoints`.
-    up = (td >= (seg + 1) / m) & (seg < m - 1)
-    down = td < seg / m
-    seg = seg + up.to(seg.dtype) - down.to(seg.dtype)
-    u = (t - seg / m) * m
+        # A few queries with one count for the batch: a search among the joints
+        # themselves, the same segment and u (b_k is k/m either way) in a third of the
+        # operations, which is what a small call pays for.
+        joints = _joints(m, t.dtype, t.device, torch.is_grad_enabled())
+        index = torch.searchsorted(joints, td.contiguous(), right=True).sub_(1).clamp_(0, m - 1)
+        u = (t - joints[index]) * m
     shift = u.detach().clamp(0.0, 1.0) - u.detach()
-    return seg.long(), u + shift
+    return index, u + shift
+
+
+# Up to this many queries `locate_segments` searches the joints: half the time of the
+# rounding-corrected floor at 2,000 queries, twice it from 16,000 (one CPU thread).
+_SEARCHED = 4096
+
+
+@functools.lru_cache(maxsize=64)
+def _joints(m: int, dtype: torch.dtype, device: torch.device, grad: bool) -> Tensor:
+    # The breakpoints k/m, made once per count, dtype and device (`grad` in the key: one
+    # made under inference_mode is an inference tensor, see `_math._power_matrix`).
+    return torch.arange(m + 1, dtype=dtype, device=device) / m
 
 
 def _horner_per_query(coef: Tensor, index: Tensor, u: Tensor) -> Tensor:
