@@ -184,6 +184,33 @@ def test_segment_location_is_the_same_searched_or_floored(m, dtype):
     assert bool((u[: m + 1][:-1] == 0).all())                # a joint starts its segment
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+@pytest.mark.parametrize("degree", [0, 1, 4, 7, 12, 20])
+def test_bernstein_basis_against_exact_values(degree, dtype):
+    """The Bernstein basis (products of powers) against 40-digit values: within a few
+    roundings of each basis function's own size (and of 1 in all), at the ends, next to
+    them and between, with a gradient that gradcheck accepts."""
+    import mpmath
+
+    from torcharc._math import bernstein_basis
+
+    mpmath.mp.dps = 40
+    g = torch.Generator().manual_seed(degree)
+    t = torch.cat([torch.tensor([0.0, 1.0, 0.5, 1e-7, 1 - 2.0 ** -20], dtype=dtype),
+                   torch.rand(40, generator=g, dtype=dtype)])
+    got = bernstein_basis(t, degree).double()
+    want = torch.tensor([[float(mpmath.binomial(degree, i) * mpmath.mpf(x) ** i
+                                * (1 - mpmath.mpf(x)) ** (degree - i))
+                          for i in range(degree + 1)] for x in t.tolist()], dtype=F64)
+    eps = torch.finfo(dtype).eps
+    bound = (degree + 3) * eps * want.abs() + torch.finfo(dtype).tiny / eps
+    assert bool(((got - want).abs() <= bound).all())
+    np.testing.assert_allclose(got.sum(-1).numpy(), 1.0, rtol=0, atol=(degree + 3) * eps)
+    if dtype == F64 and degree:
+        x = t[:8].clone().requires_grad_(True)
+        assert torch.autograd.gradcheck(lambda y: bernstein_basis(y, degree), (x,))
+
+
 def test_spline_segment_control_points():
     ctrl = random_ctrl(7, 3, seed=1, batch=(2,)).requires_grad_(True)
     segs = BezierSpline(ctrl).segment_control_points()

@@ -85,22 +85,26 @@ def safe_norm(v: Tensor, dim: int = -1) -> Tensor:
 def bernstein_basis(t: Tensor, degree: int) -> Tensor:
     """Bernstein basis ``B_{i,degree}(t)`` for ``i = 0..degree``, shape ``(*t.shape, degree+1)``.
 
-    Built with the triangular (de Casteljau) recursion
-    ``B_{i,k} = (1 - t) B_{i,k-1} + t B_{i-1,k-1}``: every step is a convex combination of
-    non-negative numbers, so it is as stable as de Casteljau's algorithm for any degree, yet
-    the O(degree^2) work is done once per parameter value, not once per coordinate and curve.
+    ``C(d, i)·t^i·(1 - t)^(d - i)``, both powers from one `vander` kernel each: a product of
+    non-negative factors, each power within ``i`` roundings, so every value is within
+    ``(d + 2)`` roundings of itself (as the triangular recursion, which was measured equal
+    against 40-digit references up to degree 20) in six tensor operations where the
+    recursion takes ``d²``.
     """
     if degree < 0:
         return torch.zeros(*t.shape, 0, dtype=t.dtype, device=t.device)
-    s = 1.0 - t
-    basis = [torch.ones_like(t)]
-    for _ in range(degree):
-        nxt = [s * basis[0]]
-        for i in range(1, len(basis)):
-            nxt.append(s * basis[i] + t * basis[i - 1])
-        nxt.append(t * basis[-1])
-        basis = nxt
-    return torch.stack(basis, dim=-1)
+    if degree == 0:
+        return torch.ones_like(t).unsqueeze(-1)
+    up = torch.linalg.vander(t, N=degree + 1)
+    down = torch.linalg.vander(1.0 - t, N=degree + 1).flip(-1)
+    return up * down * _binomials(degree, t.dtype, t.device, torch.is_grad_enabled())
+
+
+@functools.lru_cache(maxsize=32)
+def _binomials(degree: int, dtype: torch.dtype, device: torch.device, grad: bool) -> Tensor:
+    # Made once per degree, dtype and device (`grad` in the key, see `_power_matrix`).
+    return torch.tensor([float(math.comb(degree, i)) for i in range(degree + 1)],
+                        dtype=dtype, device=device)
 
 
 def forward_differences(points: Tensor, order: int, dim: int = -2) -> Tensor:
