@@ -138,6 +138,40 @@ def test_bezier_extraction_is_exact_and_convex(p, spans, data):
                                    atol=1e-13 * scale)
 
 
+@settings(max_examples=80, deadline=None)
+@given(p=st.integers(1, 6), extra=st.integers(0, 10), closed=st.booleans(),
+       rational=st.booleans(), batched=st.booleans(), data=st.data())
+def test_span_segments_equal_the_recurrence(p, extra, closed, rational, batched, data):
+    """Positions, velocities and accelerations from the spans' Bezier segments against the
+    recurrence (algorithm A2.3, its own code): on random knot vectors with repeated
+    interior knots (up to a discontinuity, multiplicity p + 1) and unclamped ends, closed
+    and rational splines, shared and per-curve parameters, at the breakpoints and between."""
+    from torcharc.curves.bspline import rational_derivatives
+
+    n = p + 1 + extra
+    rng = np.random.default_rng(data.draw(st.integers(0, 2 ** 16)))
+    batch = (2,) if batched else ()
+    pts = torch.tensor(rng.normal(size=(*batch, n, 2)))
+    w = torch.tensor(rng.uniform(0.3, 2.0, size=(*batch, n))) if rational else None
+    knots = None
+    if not closed and data.draw(st.booleans()):
+        inner = np.sort(rng.choice([0.1, 0.25, 0.5, 0.7], size=n - p - 1))
+        clamped = data.draw(st.booleans())
+        ends = ((np.zeros(p + 1), np.ones(p + 1)) if clamped else
+                (np.sort(rng.uniform(-1, 0, p + 1)), np.sort(rng.uniform(1, 2, p + 1))))
+        knots = torch.tensor(np.concatenate([ends[0], inner, ends[1]]))
+    curve = BSpline(pts, degree=p, knots=knots, weights=w, closed=closed)
+    t = torch.cat([torch.linspace(0, 1, 41, dtype=F64), curve.breakpoints])
+    if batched and data.draw(st.booleans()):
+        t = torch.rand(*batch, 23, dtype=F64, generator=torch.Generator().manual_seed(p))
+    got = curve.derivatives(t, 2)
+    want = curve._cox_de_boor(t, 2)
+    if rational:
+        want = rational_derivatives(want, 2)
+    for g, e in zip(got, want, strict=True):
+        assert float((g - e).abs().max()) <= 1e-12 * max(1.0, float(e.abs().max()))
+
+
 def test_span_segments_follow_dtype_moves():
     """The extraction is made per dtype and device: a float32 curve moved to float64 is
     evaluated in float64 from its knots, as the recurrence evaluates it (not from float32
