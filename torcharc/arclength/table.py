@@ -47,6 +47,7 @@ from . import interpolant as gauss_series
 from .brackets import bracket
 from .gauss import gauss_legendre, inside, speed_at_intervals
 from .hermite import hermite_columns, hermite_s_of_t, hermite_t_of_s, slope_ratios
+from .implicit import ImplicitLookup, Lookup, columns_at, newton_expression
 from .layout import TableLayout, error_budget
 from .pieces import piece_edges, piece_grid
 from .quadrature import Intervals, adaptive_intervals, default_max_intervals, resolution
@@ -540,13 +541,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         """Each row of a ``"gauss"`` table's ``series`` or ``lookup_columns`` at intervals
         ``k`` ``(*batch, N)``: from the slots' own columns, or through the slots' index
         into the real intervals' (see `_series_and_columns`)."""
-        cols = getattr(self, name)
-        if self.column_of_slot is None:
-            return gauss_series.gathered(cols, k)
-        at = torch.gather(self.column_of_slot, -1, k)
-        if at.numel() * cols.shape[0] <= gauss_series.ONE_GATHER:
-            return list(cols.index_select(1, at.reshape(-1)).view(-1, *at.shape).unbind(0))
-        return [torch.take(c, at) for c in cols.unbind(0)]
+        return columns_at(getattr(self, name), k, self.column_of_slot)
 
     def _gauss_t(self, k: Tensor, ud: Tensor) -> tuple[Tensor, Tensor, list[Tensor]]:
         """``t`` (detached), the local ``y`` and the gathered lookup columns of a ``"gauss"``
@@ -577,8 +572,8 @@ class ArcLengthTable(TableLayout, nn.Module):
                       cs: list[Tensor]) -> Tensor:
         """``t`` (detached, at local ``y`` of intervals ``k``, found with the gathered
         columns ``cs``) carrying the implicit gradient of ``s(t; θ) = u·L(θ)`` through the
-        table's ``s(t)``: two Newton steps from ``t`` written differentiably (the speed in
-        them held at its value), so first and second derivatives are exact."""
+        table's ``s(t)``: that of two Newton steps from ``t`` (the speed in them held at its
+        value), so first and second derivatives are exact (see `implicit`)."""
         if not torch.is_grad_enabled() or not (u.requires_grad or self.s.requires_grad):
             return t
         L = self.length.unsqueeze(-1)
@@ -590,22 +585,17 @@ class ArcLengthTable(TableLayout, nn.Module):
             # The speed of the table's s(t) at t: h·F'(y)/Δt.
             n = self._nodes
             h = _gathered(self.s, k, 1).detach() - _gathered(self.s, k).detach()
-            v = gauss_series.slope(cs, y, n) * h / torch.where(dt > 0, dt, one)
+            slope = gauss_series.slope(cs, y, n) * h / torch.where(dt > 0, dt, one)
             floor = (torch.finfo(t.dtype).eps * L.detach().abs()).clamp_min(
-                torch.finfo(t.dtype).tiny).expand_as(v)
-            v = torch.where(live, torch.where(v > floor, v, floor), one)
+                torch.finfo(t.dtype).tiny).expand_as(slope)
+            v = torch.where(live, torch.where(slope > floor, slope, floor), one)
             inv_dt = torch.where(dt > 0, 1 / torch.where(dt > 0, dt, one), 0 * one)
-        s0 = _gathered(self.s, k)
-        coef = self._per_interval("series", k)
-        target = u * L
-
-        def s_at(x):
-            return s0 + dt * gauss_series.clenshaw(coef, 2 * ((x - t0) * inv_dt) - 1)
-
-        t1 = t - (s_at(t) - target) / v
-        t2 = t1 - (s_at(t1) - target) / v
-        change = torch.where(live, t2 - t, torch.zeros_like(t))
-        return t + (change - change.detach())
+        found = Lookup(k=k, t0=t0, dt=dt, inv_dt=inv_dt, t=t, v=v,
+                       slope=torch.where(live, slope, one), live=live,
+                       column_of_slot=self.column_of_slot)
+        if torch.compiler.is_compiling():
+            return newton_expression(found, u, self.length, self.s, self.series)
+        return ImplicitLookup.apply(found, u, self.length, self.s, self.series)
 
 
     # ------------------------------------------------------------------ queries

@@ -1,0 +1,140 @@
+"""The gradient of a ``"gauss"`` table's lookup ``t(u)``, by the implicit function theorem.
+
+A lookup finds ``t`` with ``s(t; θ) = u·L(θ)`` (``s`` the table's series, ``θ`` the curve's
+parameters) without autograd; the gradient is attached afterwards. Written as two Newton
+steps from ``t`` in differentiable operations (the speed in them held at its value,
+`newton_expression`), ``t`` carries exact first and second derivatives, but every lookup
+then gathers each interval's series coefficients with gradients and evaluates the series
+twice through autograd: at a million queries that was half the lookup's time, and more in
+the backward pass.
+
+`ImplicitLookup` computes the first derivative directly instead:
+``dt = -(ds(t) - d(u·L))·(2 - s'/v)/v``, the first derivative of those two steps, where
+``ds(t) = ds_k + Δt·Σ_j dc_j·T_j(z)``: its backward pass scatters ``-w``, ``-w·Δt·T_j(z)``
+(the Chebyshev values made on the fly, one at a time) and ``w·L``, ``w·u`` onto ``s``, the
+series, ``u`` and ``L``. A backward pass that builds a graph of its own
+(``create_graph=True``: Hessians, gradient penalties) differentiates the two Newton steps
+instead, so second derivatives stay exact. Under ``torch.compile`` the steps are traced
+as they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from . import interpolant as gauss_series
+
+Tensor = torch.Tensor
+
+
+def columns_at(cols: Tensor, k: Tensor, column_of_slot: Tensor | None) -> list[Tensor]:
+    """Each row of a ``"gauss"`` table's ``series`` or ``lookup_columns`` ``cols`` at
+    intervals ``k`` ``(*batch, N)``: from the slots' own columns ``(C, *batch, I)``, or
+    through the slots' index ``column_of_slot`` into the real intervals' ``(C, R)``."""
+    if column_of_slot is None:
+        return gauss_series.gathered(cols, k)
+    at = torch.gather(column_of_slot, -1, k)
+    if at.numel() * cols.shape[0] <= gauss_series.ONE_GATHER:
+        return list(cols.index_select(1, at.reshape(-1)).view(-1, *at.shape).unbind(0))
+    return [torch.take(c, at) for c in cols.unbind(0)]
+
+
+@dataclass
+class Lookup:
+    """What a lookup found, all ``(*batch, N)`` and without gradient: the intervals ``k``,
+    their starts ``t0``, widths ``dt`` and ``1/dt`` (0 on empty ones), ``t`` itself, the
+    held speed ``v`` (floored) and the series' own ``slope`` there, and which queries
+    carry a gradient (``live``: inside a non-empty interval of a curve with a length)."""
+
+    k: Tensor
+    t0: Tensor
+    dt: Tensor
+    inv_dt: Tensor
+    t: Tensor
+    v: Tensor
+    slope: Tensor
+    live: Tensor
+    column_of_slot: Tensor | None
+
+
+def newton_expression(found: Lookup, u: Tensor, length: Tensor, s: Tensor,
+                      series: Tensor) -> Tensor:
+    """``t`` plus two differentiable Newton steps on ``s(t) = u·L`` (their change held at
+    0 in value): exact first and second derivatives in ``u``, ``length``, ``s`` and the
+    ``series``."""
+    t, dt, t0, inv_dt = found.t, found.dt, found.t0, found.inv_dt
+    s0 = torch.gather(s, -1, found.k)
+    coef = columns_at(series, found.k, found.column_of_slot)
+    target = u * length.unsqueeze(-1)
+
+    def s_at(x):
+        return s0 + dt * gauss_series.clenshaw(coef, 2 * ((x - t0) * inv_dt) - 1)
+
+    t1 = t - (s_at(t) - target) / found.v
+    t2 = t1 - (s_at(t1) - target) / found.v
+    change = torch.where(found.live, t2 - t, torch.zeros_like(t))
+    return t + (change - change.detach())
+
+
+class ImplicitLookup(torch.autograd.Function):
+    """``t`` (its value unchanged) with the gradient of `newton_expression`, computed
+    directly in a plain backward pass (see the module)."""
+
+    @staticmethod
+    def forward(ctx, found: Lookup, u: Tensor, length: Tensor, s: Tensor,
+                series: Tensor) -> Tensor:
+        ctx.found = found
+        ctx.save_for_backward(u, length, s, series)
+        return found.t.clone()
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        found: Lookup = ctx.found
+        u, length, s, series = ctx.saved_tensors
+        needs = ctx.needs_input_grad[1:]
+        if torch.is_grad_enabled():
+            # A backward pass with a graph of its own: the two steps' derivatives, exact to
+            # the second order. Each input through an alias of its own: the length is a view
+            # of s, and a gradient taken at s itself would count the path through the
+            # length once more (autograd adds the length's own gradient to s again).
+            with torch.enable_grad():
+                alias = [x.view_as(x) for x in (u, length, s, series)]
+                t = newton_expression(found, *alias)
+            inputs = [x for x, need in zip(alias, needs, strict=True) if need]
+            got = iter(torch.autograd.grad(t, inputs, grad, create_graph=True,
+                                           allow_unused=True))
+            return (None, *(next(got) if need else None for need in needs))
+        with torch.no_grad():
+            # d t2 = -(ds(t) - d(u·L))·(2 - s'/v)/v: w is the factor of -(ds - d(u·L)).
+            w = torch.where(found.live, grad * (2 - found.slope / found.v) / found.v, 0.0)
+            grad_u = w * length.unsqueeze(-1) if needs[0] else None
+            grad_length = (w * u).sum(-1) if needs[1] else None
+            grad_s = torch.zeros_like(s).scatter_add_(-1, found.k, -w) if needs[2] else None
+            grad_series = _series_gradient(found, -w * found.dt, series) if needs[3] else None
+        return None, grad_u, grad_length, grad_s, grad_series
+
+
+def _series_gradient(found: Lookup, weight: Tensor, series: Tensor) -> Tensor:
+    """``Σ_queries weight·T_j(z)`` onto each query's interval of every row ``j`` of
+    ``series`` (its shape), the Chebyshev values made one row at a time."""
+    out = torch.zeros_like(series)
+    z = 2 * ((found.t - found.t0) * found.inv_dt) - 1
+    if found.column_of_slot is None:
+        def add(j, values):
+            out[j].scatter_add_(-1, found.k, values)
+    else:
+        at = torch.gather(found.column_of_slot, -1, found.k).reshape(-1)
+
+        def add(j, values):
+            out[j].index_add_(0, at, values.reshape(-1))
+    before, current = torch.ones_like(z), z
+    add(0, weight)
+    if series.shape[0] > 1:
+        add(1, weight * z)
+    two_z = 2 * z
+    for j in range(2, series.shape[0]):
+        before, current = current, torch.addcmul(-before, two_z, current)
+        add(j, weight * current)
+    return out
