@@ -283,7 +283,7 @@ class BSpline(ControlPointCurve):
         if torch.compiler.is_compiling() or order > _SPAN_MAX_ORDER:
             derivs = self._cox_de_boor(t, order)
         else:
-            derivs = [self._span_derivative(t, k) for k in range(order + 1)]
+            derivs = self._span_derivatives(t, range(order + 1))
         if self.weights is None:
             return derivs
         return rational_derivatives(derivs, order)
@@ -291,7 +291,7 @@ class BSpline(ControlPointCurve):
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         if (self.weights is None and k <= _SPAN_MAX_ORDER
                 and not torch.compiler.is_compiling()):
-            return self._span_derivative(t, k)
+            return self._span_derivatives(t, [k])[0]
         return self._derivatives(t, k)[k]
 
     # Every knot span is a polynomial of degree p: its Bezier control points, a fixed
@@ -333,26 +333,31 @@ class BSpline(ControlPointCurve):
         windows = self._homogeneous_points().unfold(-2, p + 1, 1).transpose(-1, -2)
         return torch.matmul(matrices, windows.index_select(-3, spans - p))
 
-    def _span_derivative(self, t: Tensor, k: int) -> Tensor:
-        """``d^k/dt^k`` of the (homogeneous) curve at ``t`` from its span segments."""
+    def _span_derivatives(self, t: Tensor, orders) -> list[Tensor]:
+        """``d^k/dt^k`` of the (homogeneous) curve at ``t`` from its span segments, for each
+        ``k`` of ``orders`` (the segments, spans and local parameters made once)."""
         p = self._degree
         segments = once(self, "span_segments", self._span_segments)
-        if k > p:
-            shape = broadcast_shapes(segments.shape[:-3], t.shape[:-1])
-            return segments.new_zeros(*shape, t.shape[-1], segments.shape[-1])
         breaks = self._breakpoints
         index = (torch.searchsorted(breaks, t.detach().contiguous(), right=True) - 1).clamp_(
             0, breaks.shape[0] - 2)
         start, width = breaks[index], breaks[index + 1] - breaks[index]
         u = (t - start) / width
         u = u + (u.detach().clamp(0.0, 1.0) - u.detach())     # (du/dt = 1/width kept)
-        diffs = forward_differences(segments, k)
-        if k:
-            # d/dt = (1/width) d/du on each interval, with the Bezier derivative's p!/(p-k)!.
-            widths = breaks[1:] - breaks[:-1]
-            scale = falling_factorial(p, k) / widths ** k
-            diffs = diffs * scale[:, None, None]
-        return pieces_at(diffs, index, u)
+        out = []
+        for k in orders:
+            if k > p:
+                shape = broadcast_shapes(segments.shape[:-3], t.shape[:-1])
+                out.append(segments.new_zeros(*shape, t.shape[-1], segments.shape[-1]))
+                continue
+            diffs = forward_differences(segments, k)
+            if k:
+                # d/dt = (1/width) d/du on each interval, with the Bezier derivative's
+                # p!/(p-k)!.
+                scale = falling_factorial(p, k) / (breaks[1:] - breaks[:-1]) ** k
+                diffs = diffs * scale[:, None, None]
+            out.append(pieces_at(diffs, index, u))
+        return out
 
     def _cox_de_boor(self, t: Tensor, order: int) -> list[Tensor]:
         """Derivatives ``0..order`` of the (homogeneous) curve by the recurrence itself."""
