@@ -321,7 +321,9 @@ class BSpline(ControlPointCurve):
         # the span to its right), so both evaluations agree on every interval.
         spans = (torch.searchsorted(self._t_knots, breaks[:-1].contiguous(), right=True)
                  - 1).clamp_(self._degree, self._last_span)
-        value = spans, bezier_extraction(knots, spans, self._degree).to(knots.dtype)
+        # (Rounded on the host, then moved: a device may have no float64.)
+        matrices = bezier_extraction(knots, spans, self._degree)
+        value = spans, matrices.to(knots.dtype).to(knots.device)
         self.__dict__["_extraction_kept"] = (knots, version, value)
         return value
 
@@ -406,7 +408,8 @@ def bezier_extraction(knots: Tensor, spans: Tensor, degree: int) -> Tensor:
     argument per level; run on unit vectors it gives the weights. Every step is a convex
     combination (each argument lies in the span), so the weights are exact to a few
     roundings at any degree, where a Taylor expansion at the span's start loses digits
-    (1e-12 at degree 10, measured). Computed in float64 on the CPU, once per knot vector.
+    (1e-12 at degree 10, measured). Computed in float64 on the CPU (and returned there),
+    once per knot vector.
     """
     p = degree
     # (NumPy: a few dozen operations on arrays of a few numbers, made once per knot vector,
@@ -423,7 +426,7 @@ def bezier_extraction(knots: Tensor, spans: Tensor, degree: int) -> Tensor:
             lo, hi = k[span - p + j], k[span + j + 1 - r]
             alpha = ((x[..., r - 1] - lo[:, None]) / (hi - lo)[:, None])[..., None]
             d[j] = d[j - 1] + alpha * (d[j] - d[j - 1])
-    return torch.from_numpy(np.ascontiguousarray(d[p])).to(knots.device)
+    return torch.from_numpy(np.ascontiguousarray(d[p]))
 
 
 def rational_derivatives(homogeneous: list[Tensor], order: int) -> list[Tensor]:
