@@ -36,9 +36,11 @@ def columns_at(cols: Tensor, k: Tensor, column_of_slot: Tensor | None) -> list[T
     if column_of_slot is None:
         return gauss_series.gathered(cols, k)
     at = torch.gather(column_of_slot, -1, k)
+    flat = at.reshape(-1)
     if at.numel() * cols.shape[0] <= gauss_series.ONE_GATHER:
-        return list(cols.index_select(1, at.reshape(-1)).view(-1, *at.shape).unbind(0))
-    return [torch.take(c, at) for c in cols.unbind(0)]
+        return list(cols.index_select(1, flat).view(-1, *at.shape).unbind(0))
+    # (One row at a time; index_select on a row is 3-4x faster than torch.take.)
+    return [c.index_select(0, flat).view(at.shape) for c in cols.unbind(0)]
 
 
 @dataclass
