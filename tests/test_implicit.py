@@ -113,3 +113,23 @@ def test_gradcheck_and_gradgradcheck_through_the_lookup():
     inputs = (points.clone().requires_grad_(True), distances.clone().requires_grad_(True))
     assert gradcheck(f, inputs, eps=1e-6, atol=1e-7, rtol=1e-5)
     assert gradgradcheck(f, inputs, eps=1e-6, atol=1e-6, rtol=1e-4)
+
+
+@pytest.mark.parametrize("packed", [False, True])
+def test_vectorized_jacobian_equals_the_loop(packed):
+    """``jacobian(..., vectorize=True)`` runs the backward pass under vmap (batched
+    gradients): the same Jacobian as one backward pass per output, series per slot and
+    packed."""
+    from torch.autograd.functional import jacobian
+
+    points = _splines(9, 4, 1)
+    if packed:
+        points[0] = torch.tensor([[0, 0], [1, 1e-3], [-1, 1e-3], [0, 1e-6]], dtype=F64)
+    assert (torcharc.ArcLengthTable(torcharc.BezierSpline(points)).column_of_slot
+            is not None) == packed
+
+    def f(p):
+        return torcharc.sample_constant_speed(torcharc.BezierSpline(p), 7).t
+
+    torch.testing.assert_close(jacobian(f, points, vectorize=True), jacobian(f, points),
+                               rtol=1e-12, atol=1e-12)

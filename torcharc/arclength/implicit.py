@@ -113,7 +113,9 @@ class ImplicitLookup(torch.autograd.Function):
             w = torch.where(found.live, grad * (2 - found.slope / found.v) / found.v, 0.0)
             grad_u = w * length.unsqueeze(-1) if needs[0] else None
             grad_length = (w * u).sum(-1) if needs[1] else None
-            grad_s = torch.zeros_like(s).scatter_add_(-1, found.k, -w) if needs[2] else None
+            # (Out-of-place scatters throughout: a vectorised Jacobian runs this backward
+            # under vmap, where an in-place scatter into a plain zero tensor cannot batch.)
+            grad_s = torch.zeros_like(s).scatter_add(-1, found.k, -w) if needs[2] else None
             grad_series = _series_gradient(found, -w * found.dt, series) if needs[3] else None
         return None, grad_u, grad_length, grad_s, grad_series
 
@@ -121,22 +123,22 @@ class ImplicitLookup(torch.autograd.Function):
 def _series_gradient(found: Lookup, weight: Tensor, series: Tensor) -> Tensor:
     """``Σ_queries weight·T_j(z)`` onto each query's interval of every row ``j`` of
     ``series`` (its shape), the Chebyshev values made one row at a time."""
-    out = torch.zeros_like(series)
     z = 2 * ((found.t - found.t0) * found.inv_dt) - 1
+    row = torch.zeros_like(series[0])
     if found.column_of_slot is None:
-        def add(j, values):
-            out[j].scatter_add_(-1, found.k, values)
+        def onto(values):
+            return row.scatter_add(-1, found.k, values)
     else:
         at = torch.gather(found.column_of_slot, -1, found.k).reshape(-1)
 
-        def add(j, values):
-            out[j].index_add_(0, at, values.reshape(-1))
-    before, current = torch.ones_like(z), z
-    add(0, weight)
+        def onto(values):
+            return row.index_add(0, at, values.reshape(-1))
+    rows = [onto(weight)]
     if series.shape[0] > 1:
-        add(1, weight * z)
+        rows.append(onto(weight * z))
+    before, current = torch.ones_like(z), z
     two_z = 2 * z
-    for j in range(2, series.shape[0]):
+    for _ in range(2, series.shape[0]):
         before, current = current, torch.addcmul(-before, two_z, current)
-        add(j, weight * current)
-    return out
+        rows.append(onto(weight * current))
+    return torch.stack(rows)
