@@ -27,8 +27,7 @@ def _through_newton_steps(monkeypatch):
     """Within the block every lookup attaches its gradient through the two Newton steps
     themselves (as under torch.compile)."""
     with monkeypatch.context() as m:
-        m.setattr(implicit.ImplicitLookup, "apply",
-                  staticmethod(lambda *args: implicit.newton_expression(*args)))
+        m.setattr(torcharc.arclength.table, "attach", implicit.newton_expression)
         yield
 
 
@@ -133,3 +132,28 @@ def test_vectorized_jacobian_equals_the_loop(packed):
 
     torch.testing.assert_close(jacobian(f, points, vectorize=True), jacobian(f, points),
                                rtol=1e-12, atol=1e-12)
+
+
+def test_torch_func_transforms_take_the_newton_steps():
+    """torch.func's grad, jacrev and jacrev of grad through the lookup (their backward
+    passes build graphs of their own under the transform): the same gradient as plain
+    autograd and the same Hessian as autograd's double backward."""
+    from torch.autograd.functional import hessian
+
+    points = _splines(10, 1, 2)[0]
+    u = torch.linspace(0, 1, 11, dtype=F64)
+
+    def t_of(p):
+        return torcharc.invert(torcharc.BezierSpline(p), u, normalized=True)
+
+    def f(p):
+        return (t_of(p) * torch.linspace(1, 2, 11, dtype=F64)).sum()
+
+    leaf = points.clone().requires_grad_(True)
+    (plain,) = torch.autograd.grad(f(leaf), leaf)
+    torch.testing.assert_close(torch.func.grad(f)(points), plain, rtol=1e-12, atol=1e-14)
+    jacobian = torch.func.jacrev(t_of)(points)
+    torch.testing.assert_close(jacobian[3], torch.autograd.grad(
+        t_of(leaf)[3], leaf)[0], rtol=1e-12, atol=1e-14)
+    torch.testing.assert_close(torch.func.jacrev(torch.func.grad(f))(points),
+                               hessian(f, points), rtol=1e-10, atol=1e-12)

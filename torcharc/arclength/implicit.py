@@ -82,20 +82,25 @@ def newton_expression(found: Lookup, u: Tensor, length: Tensor, s: Tensor,
 
 class ImplicitLookup(torch.autograd.Function):
     """``t`` (its value unchanged) with the gradient of `newton_expression`, computed
-    directly in a plain backward pass (see the module)."""
+    directly in a plain backward pass (see the module). Every tensor comes in as an
+    argument (`attach` unpacks a `Lookup`), so that torch.func's transforms see them."""
 
     @staticmethod
-    def forward(ctx, found: Lookup, u: Tensor, length: Tensor, s: Tensor,
-                series: Tensor) -> Tensor:
-        ctx.found = found
-        ctx.save_for_backward(u, length, s, series)
-        return found.t.clone()
+    def forward(t, k, t0, dt, inv_dt, v, slope, live, column_of_slot, u, length, s, series):
+        return t.clone()
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        ctx.save_for_backward(*inputs)
 
     @staticmethod
     def backward(ctx, grad: Tensor):
-        found: Lookup = ctx.found
-        u, length, s, series = ctx.saved_tensors
-        needs = ctx.needs_input_grad[1:]
+        t, k, t0, dt, inv_dt, v, slope, live, column_of_slot, u, length, s, series = (
+            ctx.saved_tensors)
+        found = Lookup(k=k, t0=t0, dt=dt, inv_dt=inv_dt, t=t, v=v, slope=slope, live=live,
+                       column_of_slot=column_of_slot)
+        needs = ctx.needs_input_grad[-4:]
+        none = (None,) * 9
         if torch.is_grad_enabled():
             # A backward pass with a graph of its own: the two steps' derivatives, exact to
             # the second order. Each input through an alias of its own: the length is a view
@@ -103,21 +108,42 @@ class ImplicitLookup(torch.autograd.Function):
             # length once more (autograd adds the length's own gradient to s again).
             with torch.enable_grad():
                 alias = [x.view_as(x) for x in (u, length, s, series)]
-                t = newton_expression(found, *alias)
+                t_steps = newton_expression(found, *alias)
             inputs = [x for x, need in zip(alias, needs, strict=True) if need]
-            got = iter(torch.autograd.grad(t, inputs, grad, create_graph=True,
+            got = iter(torch.autograd.grad(t_steps, inputs, grad, create_graph=True,
                                            allow_unused=True))
-            return (None, *(next(got) if need else None for need in needs))
+            return (*none, *(next(got) if need else None for need in needs))
         with torch.no_grad():
             # d t2 = -(ds(t) - d(u·L))·(2 - s'/v)/v: w is the factor of -(ds - d(u·L)).
-            w = torch.where(found.live, grad * (2 - found.slope / found.v) / found.v, 0.0)
+            w = torch.where(live, grad * (2 - slope / v) / v, 0.0)
             grad_u = w * length.unsqueeze(-1) if needs[0] else None
             grad_length = (w * u).sum(-1) if needs[1] else None
             # (Out-of-place scatters throughout: a vectorised Jacobian runs this backward
             # under vmap, where an in-place scatter into a plain zero tensor cannot batch.)
-            grad_s = torch.zeros_like(s).scatter_add(-1, found.k, -w) if needs[2] else None
-            grad_series = _series_gradient(found, -w * found.dt, series) if needs[3] else None
-        return None, grad_u, grad_length, grad_s, grad_series
+            grad_s = torch.zeros_like(s).scatter_add(-1, k, -w) if needs[2] else None
+            grad_series = _series_gradient(found, -w * dt, series) if needs[3] else None
+        return (*none, grad_u, grad_length, grad_s, grad_series)
+
+
+def attach(found: Lookup, u: Tensor, length: Tensor, s: Tensor, series: Tensor) -> Tensor:
+    """``found.t`` carrying the gradient of `newton_expression`: the steps themselves under
+    ``torch.compile`` and inside torch.func's transforms (``grad``, ``jacrev``, ``hessian``
+    of them: their backward passes build graphs of their own under a transform, which
+    `ImplicitLookup`'s would answer through ``torch.autograd.grad``), `ImplicitLookup`
+    otherwise."""
+    if torch.compiler.is_compiling() or _transformed():
+        return newton_expression(found, u, length, s, series)
+    return ImplicitLookup.apply(found.t, found.k, found.t0, found.dt, found.inv_dt, found.v,
+                                found.slope, found.live, found.column_of_slot, u, length, s,
+                                series)
+
+
+def _transformed() -> bool:
+    """Whether a torch.func transform (grad, vjp, jacrev, vmap, ...) is active."""
+    try:
+        return torch._C._functorch.maybe_current_level() is not None
+    except AttributeError:                      # (a torch without it has no transforms)
+        return False
 
 
 def _series_gradient(found: Lookup, weight: Tensor, series: Tensor) -> Tensor:

@@ -47,7 +47,7 @@ from . import interpolant as gauss_series
 from .brackets import bracket
 from .gauss import gauss_legendre, inside, speed_at_intervals
 from .hermite import hermite_columns, hermite_s_of_t, hermite_t_of_s, slope_ratios
-from .implicit import ImplicitLookup, Lookup, columns_at, newton_expression
+from .implicit import Lookup, attach, columns_at
 from .layout import TableLayout, error_budget
 from .pieces import piece_edges, piece_grid
 from .quadrature import Intervals, adaptive_intervals, default_max_intervals, resolution
@@ -593,9 +593,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         found = Lookup(k=k, t0=t0, dt=dt, inv_dt=inv_dt, t=t, v=v,
                        slope=torch.where(live, slope, one), live=live,
                        column_of_slot=self.column_of_slot)
-        if torch.compiler.is_compiling():
-            return newton_expression(found, u, self.length, self.s, self.series)
-        return ImplicitLookup.apply(found, u, self.length, self.s, self.series)
+        return attach(found, u, self.length, self.s, self.series)
 
 
     # ------------------------------------------------------------------ queries
