@@ -14,8 +14,9 @@ the backward pass.
 (the Chebyshev values made on the fly, one at a time) and ``w·L``, ``w·u`` onto ``s``, the
 series, ``u`` and ``L``. A backward pass that builds a graph of its own
 (``create_graph=True``: Hessians, gradient penalties) differentiates the two Newton steps
-instead, so second derivatives stay exact. Under ``torch.compile`` the steps are traced
-as they are.
+instead, so second derivatives stay exact. Under ``torch.compile`` and inside torch.func's
+transforms the steps are taken as they are; the scatters are out of place, so a vectorised
+Jacobian (the backward pass under vmap) works too.
 """
 
 from __future__ import annotations
