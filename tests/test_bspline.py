@@ -541,3 +541,21 @@ def test_constant_speed_points_on_random_knots_match_scipy_quadrature(seed):
     L = s_of(1.0)
     s = np.array([s_of(x) for x in t])
     assert np.abs(s - np.linspace(0, 1, 21) * L).max() <= 1e-10 * L
+
+
+def test_vmap_over_knots_and_control_points():
+    """torch.func.vmap over a spline's control points (span segments, batched) and over its
+    knots (the recurrence: no host copy of batched knots to extract from) give each
+    spline's own positions."""
+    from torch.func import functional_call, vmap
+
+    t = torch.linspace(0, 1, 9, dtype=F64)
+    P = random_points(3, 7, 2, seed=11)
+    curve = BSpline(P[0], 3, torch.tensor([0, 0, 0, 0, .3, .6, .8, 1, 1, 1, 1.], dtype=F64))
+    over_points = vmap(lambda p: functional_call(curve, {"control_points": p}, (t,)))(P)
+    for i in range(3):
+        torch.testing.assert_close(over_points[i], BSpline(P[i], 3, curve.knots)(t),
+                                   rtol=0, atol=1e-15)
+    knots = curve.knots.expand(2, -1)
+    over_knots = vmap(lambda k: functional_call(curve, {"knots": k}, (t,)))(knots)
+    torch.testing.assert_close(over_knots[1], curve(t), rtol=0, atol=1e-14)

@@ -280,7 +280,7 @@ class BSpline(ControlPointCurve):
         return pts
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
-        if torch.compiler.is_compiling() or order > _SPAN_MAX_ORDER:
+        if not self._spans_apply() or order > _SPAN_MAX_ORDER:
             derivs = self._cox_de_boor(t, order)
         else:
             derivs = self._span_derivatives(t, range(order + 1))
@@ -289,10 +289,21 @@ class BSpline(ControlPointCurve):
         return rational_derivatives(derivs, order)
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
-        if (self.weights is None and k <= _SPAN_MAX_ORDER
-                and not torch.compiler.is_compiling()):
+        if self.weights is None and k <= _SPAN_MAX_ORDER and self._spans_apply():
             return self._span_derivatives(t, [k])[0]
         return self._derivatives(t, k)[k]
+
+    def _spans_apply(self) -> bool:
+        """Whether this call may evaluate through the span segments: not when traced (the
+        extraction reads the knots back to the host and keeps Python-side state), nor when
+        the knots are transformed by torch.func (``vmap`` over them: there is no host copy
+        to read)."""
+        if torch.compiler.is_compiling():
+            return False
+        try:
+            return not torch._C._functorch.is_functorch_wrapped_tensor(self.knots)
+        except AttributeError:                  # (a torch without torch.func)
+            return True
 
     # Every knot span is a polynomial of degree p: its Bezier control points, a fixed
     # linear map of the span's p + 1 control points (Bezier extraction), make positions,
