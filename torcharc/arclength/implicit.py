@@ -141,10 +141,7 @@ def attach(found: Lookup, u: Tensor, length: Tensor, s: Tensor, series: Tensor) 
 
 def _transformed() -> bool:
     """Whether a torch.func transform (grad, vjp, jacrev, vmap, ...) is active."""
-    try:
-        return torch._C._functorch.maybe_current_level() is not None
-    except AttributeError:                      # (a torch without it has no transforms)
-        return False
+    return torch._C._functorch.maybe_current_level() is not None
 
 
 def _series_gradient(found: Lookup, weight: Tensor, series: Tensor) -> Tensor:

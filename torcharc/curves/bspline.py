@@ -256,12 +256,8 @@ class BSpline(ControlPointCurve):
         edges = self._breakpoints
         spans = once(self, "span_velocity", lambda: fitted_velocity_polynomial(
             self, edges[:-1], edges[1:], self._degree))                   # (D, *batch, S, r)
-        span = (torch.searchsorted(edges, lo.detach().contiguous(), right=True) - 1).clamp_(
-            0, edges.shape[0] - 2)
-        start, width = edges[span], edges[span + 1] - edges[span]
-        # (Kept on [0, 1] by a rounding's worth at most, their gradients in lo and hi kept.)
-        a, end = ((x - start) / width for x in (lo, hi))
-        a, end = (y + (y.detach().clamp(0.0, 1.0) - y.detach()) for y in (a, end))
+        span = self._interval_of(lo)
+        a, end = (self._local(x, span) for x in (lo, hi))
         D, r = spans.shape[0], spans.shape[-1]
         batch = broadcast_shapes(spans.shape[1:-2], lo.shape[:-1])
         spans = spans.expand(D, *batch, *spans.shape[-2:])
@@ -298,12 +294,23 @@ class BSpline(ControlPointCurve):
         extraction reads the knots back to the host and keeps Python-side state), nor when
         the knots are transformed by torch.func (``vmap`` over them: there is no host copy
         to read)."""
-        if torch.compiler.is_compiling():
-            return False
-        try:
-            return not torch._C._functorch.is_functorch_wrapped_tensor(self.knots)
-        except AttributeError:                  # (a torch without torch.func)
-            return True
+        return not (torch.compiler.is_compiling()
+                    or torch._C._functorch.is_functorch_wrapped_tensor(self.knots))
+
+    def _interval_of(self, t: Tensor) -> Tensor:
+        """Index of the interval between breakpoints that holds each ``t`` (a breakpoint
+        belongs to the interval on its right, ``t = 1`` to the last), the same shape."""
+        breaks = self._breakpoints
+        return (torch.searchsorted(breaks, t.detach().contiguous(), right=True) - 1).clamp_(
+            0, breaks.shape[0] - 2)
+
+    def _local(self, t: Tensor, index: Tensor) -> Tensor:
+        """``t``'s parameter in its interval ``index``, kept on ``[0, 1]`` by a rounding's
+        worth at most (its gradient, ``1/width``, kept)."""
+        breaks = self._breakpoints
+        start = breaks[index]
+        u = (t - start) / (breaks[index + 1] - start)
+        return u + (u.detach().clamp(0.0, 1.0) - u.detach())
 
     # Every knot span is a polynomial of degree p: its Bezier control points, a fixed
     # linear map of the span's p + 1 control points (Bezier extraction), make positions,
@@ -352,11 +359,8 @@ class BSpline(ControlPointCurve):
         p = self._degree
         segments = once(self, "span_segments", self._span_segments)
         breaks = self._breakpoints
-        index = (torch.searchsorted(breaks, t.detach().contiguous(), right=True) - 1).clamp_(
-            0, breaks.shape[0] - 2)
-        start, width = breaks[index], breaks[index + 1] - breaks[index]
-        u = (t - start) / width
-        u = u + (u.detach().clamp(0.0, 1.0) - u.detach())     # (du/dt = 1/width kept)
+        index = self._interval_of(t)
+        u = self._local(t, index)
         out = []
         for k in orders:
             if k > p:
