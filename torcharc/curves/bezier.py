@@ -254,12 +254,10 @@ class PiecewiseBezier(ControlPointCurve):
             return None
         coef = once(self, "velocity", lambda: velocity_coefficients(segments))
         batch = self.batch_shape
-        r, D = coef.shape[-2:]
-        # The planes `_gather_planes` picks from, each row's segments one after another.
-        planes = coef.expand(*batch, m, r, D).movedim(-1, 0).reshape(D, -1, r)
+        r = coef.shape[-2]
         index, a = locate_segments(lo, m)
         end = interval_end(hi, index, m)
-        picked = planes.index_select(1, rows * m + index)          # (D, R, r)
+        picked = _plane_rows(_planes(coef, batch), rows * m + index, r)   # (D, R, r)
         return taylor_shift(picked, a, end)
 
     @staticmethod
@@ -390,21 +388,36 @@ def _horner_per_query(coef: Tensor, index: Tensor, u: Tensor) -> Tensor:
 
 def _gather_planes(segments: Tensor, index: Tensor) -> Tensor:
     """Each query's segment, coordinates first: ``(*cb, m, r, D)`` and ``index``
-    ``(*batch, I)`` -> ``(D, *batch, I, r)``.
-
-    Picks along the rows of ``(D, B·m, r)`` coordinate planes, so the gradient is an
-    ``index_add`` of a contiguous source. Gathering ``(r, D)`` blocks and moving ``D`` first
-    afterwards makes it an ``index_add`` of a permuted source, which inductor's multi-threaded
-    CPU code (torch 2.13) writes out of bounds: heap corruption (docs/learning.md).
-    """
+    ``(*batch, I)`` -> ``(D, *batch, I, r)``."""
     m, r, D = segments.shape[-3:]
     batch = index.shape[:-1]
+    offsets = torch.arange(0, batch.numel() * m, m, device=index.device).reshape(*batch, 1)
+    return _plane_rows(_planes(segments, batch), index + offsets, r)
+
+
+def _planes(segments: Tensor, batch: tuple[int, ...]) -> Tensor:
+    """``(*cb, m, r, D)`` segments as ``(D, B·m·r)`` coordinate planes, broadcast to
+    ``batch``: each curve's segments one after another."""
+    m, r, D = segments.shape[-3:]
     # Broadcast to the intervals' batch before moving the coordinates first: an expand after
     # the move would line the batch up with the coordinate axis.
-    planes = segments.expand(*batch, m, r, D).movedim(-1, 0).reshape(D, -1, r)
-    offsets = torch.arange(0, planes.shape[1], m, device=index.device).reshape(*batch, 1)
-    picked = planes.index_select(1, (index + offsets).reshape(-1))
-    return picked.reshape(D, *batch, index.shape[-1], r)
+    return segments.expand(*batch, m, r, D).movedim(-1, 0).reshape(D, -1)
+
+
+def _plane_rows(planes: Tensor, rows: Tensor, r: int) -> Tensor:
+    """Rows ``rows`` (any shape) of ``r`` numbers of the ``(D, ·)`` `_planes`:
+    ``(D, *rows.shape, r)``.
+
+    One ``gather`` of single numbers (the same element index in every plane), so the
+    gradient is one ``scatter_add`` of a contiguous source. An ``index_select`` of rows has
+    an ``index_add`` for gradient, which on the CPU adds row by row (one kernel call per
+    row: 7 ms for 90,000 intervals, a tenth of a training step); gathering ``(r, D)``
+    blocks and moving ``D`` first afterwards makes it an ``index_add`` of a permuted
+    source, which inductor's multi-threaded CPU code (torch 2.13) writes out of bounds:
+    heap corruption (docs/learning.md)."""
+    at = (rows * r).unsqueeze(-1) + torch.arange(r, device=rows.device)
+    picked = torch.gather(planes, 1, at.reshape(1, -1).expand(planes.shape[0], -1))
+    return picked.view(planes.shape[0], *rows.shape, r)
 
 
 def _gather_segments(segments: Tensor, index: Tensor) -> Tensor:
