@@ -276,3 +276,22 @@ def test_speeds_of_real_intervals_alone_are_those_of_every_interval(name, dtype)
         grads = [torch.autograd.grad((fn(c, lo, hi, x)[width_ok] ** 2).sum(), p)[0]
                  for fn in (speed_at_intervals, speed_at_real_intervals)]
         torch.testing.assert_close(grads[0], grads[1], rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_rows_gathered_as_numbers_equal_index_select_with_its_gradient(dtype):
+    """`rows_at` (the rows of speed samples a table keeps, picked by one gather) gives
+    ``index_select``'s values and gradient to the bit, repeated and unsorted rows too."""
+    from torcharc._math import rows_at
+
+    g = torch.Generator().manual_seed(3)
+    x = torch.randn(50, 8, generator=g, dtype=dtype, requires_grad=True)
+    index = torch.tensor([7, 3, 3, 49, 0, 7, 12])
+    w = torch.randn(index.numel(), 8, generator=g, dtype=dtype)
+    got = rows_at(x, index)
+    (grad_got,) = torch.autograd.grad((got * w).sum(), x)
+    want = x.index_select(0, index)
+    (grad_want,) = torch.autograd.grad((want * w).sum(), x)
+    assert got.shape == (7, 8) and torch.equal(got, want)
+    assert torch.equal(grad_got, grad_want)
+    assert rows_at(x, index[:0]).shape == (0, 8)

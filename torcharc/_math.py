@@ -30,6 +30,17 @@ def blocks(count: int, rows: int, bytes_per_item: int) -> int:
     return count if per >= count else per
 
 
+def rows_at(x: Tensor, index: Tensor) -> Tensor:
+    """Rows ``index`` ``(R,)`` of ``x`` ``(M, n)``: ``(R, n)``, gathered as single numbers.
+
+    The same values as ``x.index_select(0, index)``, but the gradient is one
+    ``scatter_add``: ``index_select``'s is an ``index_add``, which on the CPU adds row by
+    row (one kernel call per row: 7 ms for 90,000 rows of 8)."""
+    n = x.shape[-1]
+    at = (index * n).unsqueeze(-1) + torch.arange(n, device=index.device)
+    return x.reshape(-1).gather(0, at.reshape(-1)).view(-1, n)
+
+
 def _norm_forward(v: Tensor, dim: int) -> Tensor:
     size = v.shape[dim]
     if 1 <= size <= 4:

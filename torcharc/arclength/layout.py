@@ -28,7 +28,7 @@ import warnings
 
 import torch
 
-from .._math import blocks
+from .._math import blocks, rows_at
 from . import interpolant as gauss_series
 from .gauss import gauss_legendre, speed_at_intervals, speed_at_real_intervals
 from .hermite import slope_ratios
@@ -468,11 +468,11 @@ class TableLayout:
             where_ = torch.gather(state[6], -1, order_)
             v = torch.cat(pool, -2) if len(pool) > 1 else pool[0]
             # Rows of the flattened pool: one index per interval (a gather along -2 would
-            # read an expanded index per sample), and its backward one index_add.
+            # read an expanded index per sample), and its backward one scatter_add.
             rows = v.shape[-2]
             start = torch.arange(0, where_[..., 0].numel() * rows, rows, device=v.device)
             flat = where_ + start.reshape(*where_.shape[:-1], 1)
-            samples = v.reshape(-1, v.shape[-1]).index_select(0, flat.reshape(-1)).reshape(
+            samples = rows_at(v.reshape(-1, v.shape[-1]), flat.reshape(-1)).reshape(
                 *where_.shape, v.shape[-1])
         elif keep:
             v = state[6]

@@ -31,7 +31,7 @@ import torch
 from torch import nn
 
 from .._copy import deepcopy_detached
-from .._math import blocks, safe_norm
+from .._math import blocks, rows_at, safe_norm
 from .._queries import check_curve
 from .._validation import (
     as_float_tensor,
@@ -101,9 +101,11 @@ def _series_and_columns(v: Tensor, real: Tensor) -> tuple[Tensor, Tensor, Tensor
     zero series, the columns of ``F = y``): ``(n + 1, R + 1)``, ``(2n + 6, R + 1)`` and the
     index ``(*batch, K)`` of each slot's column. That skips the work and, more, the memory:
     the slots' columns are tens of MB a table, whose pages each build would touch anew.
-    Where at least half the slots are real the search costs what it saves (a rectangular
-    batch of 1024 splines with 63 % real slots was 15 % slower), and under
-    ``torch.compile``, where nothing is read back, every slot has its own."""
+    Where at least half the slots are real every slot keeps its own: packing a rectangular
+    batch of 1024 random splines (60 % real slots) was 4–7 % faster, but its products
+    round differently with the number of real intervals, and a ragged bucket's answers must
+    be each curve's alone to the bit. Under ``torch.compile``, where nothing is read back,
+    every slot has its own."""
     n = v.shape[-1]
     slots = real.numel()
     # (One curve has no free slots to skip: no search, no read back.)
@@ -112,7 +114,7 @@ def _series_and_columns(v: Tensor, real: Tensor) -> tuple[Tensor, Tensor, Tensor
     index = torch.nonzero(real.reshape(-1)).squeeze(-1)
     if 2 * index.numel() > slots:
         return gauss_series.series(v), gauss_series.columns(v.detach()), None
-    picked = torch.cat([v.reshape(-1, n).index_select(0, index), v.new_zeros(1, n)])
+    picked = torch.cat([rows_at(v.reshape(-1, n), index), v.new_zeros(1, n)])
     series = gauss_series.series(picked)                   # (the zero samples: a zero series)
     with torch.no_grad():
         cols = gauss_series.columns(picked.detach())       # (and the columns of F = y)
