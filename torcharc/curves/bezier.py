@@ -257,7 +257,7 @@ class PiecewiseBezier(ControlPointCurve):
         r = coef.shape[-2]
         index, a = locate_segments(lo, m)
         end = interval_end(hi, index, m)
-        picked = _plane_rows(_planes(coef, batch), rows * m + index, r)   # (D, R, r)
+        picked = plane_rows(_planes(coef, batch), rows * m + index, r)   # (D, R, r)
         return taylor_shift(picked, a, end)
 
     @staticmethod
@@ -392,7 +392,7 @@ def _gather_planes(segments: Tensor, index: Tensor) -> Tensor:
     m, r, D = segments.shape[-3:]
     batch = index.shape[:-1]
     offsets = torch.arange(0, batch.numel() * m, m, device=index.device).reshape(*batch, 1)
-    return _plane_rows(_planes(segments, batch), index + offsets, r)
+    return plane_rows(_planes(segments, batch), index + offsets, r)
 
 
 def _planes(segments: Tensor, batch: tuple[int, ...]) -> Tensor:
@@ -404,7 +404,7 @@ def _planes(segments: Tensor, batch: tuple[int, ...]) -> Tensor:
     return segments.expand(*batch, m, r, D).movedim(-1, 0).reshape(D, -1)
 
 
-def _plane_rows(planes: Tensor, rows: Tensor, r: int) -> Tensor:
+def plane_rows(planes: Tensor, rows: Tensor, r: int) -> Tensor:
     """Rows ``rows`` (any shape) of ``r`` numbers of the ``(D, ·)`` `_planes`:
     ``(D, *rows.shape, r)``.
 

@@ -27,6 +27,7 @@ from .bezier import (
     PiecewiseBezier,
     interval_end,
     locate_segments,
+    plane_rows,
     segment_derivative,
     taylor_shift,
 )
@@ -177,8 +178,7 @@ class SegmentRows(Curve):
                 else self._index)
         flat = index + (rows * width).unsqueeze(-1)
         planes = self._velocity_planes()
-        picked = planes.index_select(1, flat.reshape(-1)).reshape(
-            planes.shape[0], *lo.shape, planes.shape[-1])
+        picked = plane_rows(planes.reshape(planes.shape[0], -1), flat, planes.shape[-1])
         return taylor_shift(picked, a, end)
 
     def extra_repr(self) -> str:
