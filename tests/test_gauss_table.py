@@ -322,3 +322,30 @@ def test_lookups_stop_a_hundredth_of_the_tolerance_from_their_series():
         assert float(((s - u * L).abs() / L).max()) <= bound
     assert interpolant.converged_step(F64, 1e-10) == pytest.approx(10 ** -6.5)
     assert interpolant.converged_step(F64, None) == pytest.approx(0.1 * 2 ** -26)
+
+
+def test_end_speeds_of_a_batch_with_free_slots_are_the_curves_own():
+    """In a batch whose widest curve (a near-cusp) leaves most slots of the others free
+    (their speed samples taken on the real intervals alone), every interval's ``speed`` and
+    ``end_speed`` are the curve's speed at its ends seen from inside it, and a free slot's
+    (at ``t = 1``) the speed at the curve's end."""
+    from torcharc.arclength.gauss import PACKED_BELOW, speed_at_intervals
+
+    g = torch.Generator().manual_seed(5)
+    points = torch.randn(6, 13, 2, generator=g, dtype=torch.float64).cumsum(-2)
+    points[0, :4] = torch.tensor([[0, 0], [1, 1e-3], [-1, 1e-3], [0, 1e-6]], dtype=torch.float64)
+    curve = torcharc.BezierSpline(points)
+    table = torcharc.ArcLengthTable(curve)
+    lo, hi = table.t[..., :-1], table.t[..., 1:]
+    real = hi > lo
+    assert real.double().mean() < PACKED_BELOW and (~real).any()
+    want = speed_at_intervals(curve, lo, hi, torch.tensor([0.0, 1.0], dtype=torch.float64))
+    torch.testing.assert_close(table.speed[..., :-1][real], want[..., 0][real], rtol=1e-13,
+                               atol=0)
+    torch.testing.assert_close(table.end_speed[real], want[..., 1][real], rtol=1e-13, atol=0)
+    at_end = curve.speed(torch.tensor([1.0], dtype=torch.float64))      # (6, 1)
+    free_start = torch.where(~real, table.speed[..., :-1], at_end)
+    free_end = torch.where(~real, table.end_speed, at_end)
+    torch.testing.assert_close(free_start, at_end.expand_as(free_start), rtol=1e-13, atol=0)
+    torch.testing.assert_close(free_end, at_end.expand_as(free_end), rtol=1e-13, atol=0)
+    torch.testing.assert_close(table.speed[..., -1:], at_end, rtol=1e-13, atol=0)
