@@ -189,3 +189,22 @@ def test_default_training_step_does_not_recompile():
         torch.testing.assert_close(loss.detach(), eager, rtol=1e-9, atol=0)
     torch._dynamo.reset()
     assert len(compiled) == 1
+
+
+def test_compiled_default_step_warns_of_nothing():
+    """Tracing the default training step raises no warning from the library's cached
+    constants (dynamo warns at every call of an ``lru_cache``-wrapped function it traces;
+    there were five): a user's compiled step stays quiet. Eager calls still take the cache."""
+    from torcharc._math import _power_matrix
+
+    torch._dynamo.reset()
+    step = torch.compile(_default_loss, backend=lambda gm, example_inputs: gm.forward)
+    control = _splines(4).requires_grad_()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        step(control).backward()
+    torch._dynamo.reset()
+    cached = [str(w.message)[:120] for w in caught if "lru_cache" in str(w.message)]
+    assert cached == []
+    assert _power_matrix(3, F64, torch.device("cpu"), False) is _power_matrix(
+        3, F64, torch.device("cpu"), False)

@@ -12,6 +12,29 @@ from ._validation import broadcast_shapes
 Tensor = torch.Tensor
 
 
+def cached(maxsize: int):
+    """``functools.lru_cache(maxsize)`` for the small constant tables the library makes once
+    (Gauss–Legendre nodes, basis maps), which ``torch.compile`` traces through instead.
+
+    Dynamo ignores an ``lru_cache`` wrapper and traces the function itself, warning at every
+    call site (five ``UserWarning``s on a compiled training step); while compiling, the
+    function is called directly, so a compiled call traces what it did before, silently."""
+
+    def wrap(fn):
+        memo = functools.lru_cache(maxsize=maxsize)(fn)
+
+        @functools.wraps(fn)
+        def call(*args, **kwargs):
+            if torch.compiler.is_compiling():
+                return fn(*args, **kwargs)
+            return memo(*args, **kwargs)
+
+        call.cache_clear = memo.cache_clear
+        return call
+
+    return wrap
+
+
 #: Target size of the intermediates of one block of a large evaluation (see `blocks`).
 BLOCK_BYTES = 8 << 20
 
@@ -111,7 +134,7 @@ def bernstein_basis(t: Tensor, degree: int) -> Tensor:
     return up * down * _binomials(degree, t.dtype, t.device, torch.is_grad_enabled())
 
 
-@functools.lru_cache(maxsize=32)
+@cached(maxsize=32)
 def _binomials(degree: int, dtype: torch.dtype, device: torch.device, grad: bool) -> Tensor:
     # Made once per degree, dtype and device (`grad` in the key, see `_power_matrix`).
     return torch.tensor([float(math.comb(degree, i)) for i in range(degree + 1)],
@@ -135,7 +158,7 @@ def falling_factorial(n: int, k: int) -> float:
 POWER_BASIS_MAX_DEGREE = 3
 
 
-@functools.lru_cache(maxsize=16)
+@cached(maxsize=16)
 def _bernstein_to_power(degree: int) -> tuple[tuple[float, ...], ...]:
     """``M`` with ``Σ_i B_{i,d}(u) c_i = Σ_j u^j (M c)_j``.
 
@@ -157,7 +180,7 @@ def power_coefficients(control: Tensor) -> Tensor:
     return torch.matmul(m, control)
 
 
-@functools.lru_cache(maxsize=32)
+@cached(maxsize=32)
 def _power_matrix(degree: int, dtype: torch.dtype, device: torch.device,
                   grad: bool) -> Tensor:
     # Made once per degree, dtype and device: a tensor from Python lists costs more than the

@@ -18,11 +18,10 @@ Shapes: speed samples ``v`` ``(*batch, I, n)``; lookup columns ``(2n + 6, *batch
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import torch
 
+from .._math import cached
 from .gauss import gauss_legendre
 
 Tensor = torch.Tensor
@@ -42,7 +41,7 @@ def nodes_for(dtype: torch.dtype) -> int:
     return NODES.get(dtype, NODES[torch.float32])
 
 
-@functools.lru_cache(maxsize=16)
+@cached(maxsize=16)
 def _maps_f64(n: int) -> tuple[np.ndarray, ...]:
     """Float64 maps from ``n`` speed samples at the Gauss–Legendre nodes of ``[0, 1]``:
     ``A`` ``(n, n)`` to the Chebyshev coefficients of ``p`` (``a = v @ A``), ``M``
@@ -81,7 +80,7 @@ def maps(n: int, dtype: torch.dtype, device: torch.device) -> tuple[Tensor, ...]
     return _maps(n, dtype, device, torch.is_grad_enabled())
 
 
-@functools.lru_cache(maxsize=16)
+@cached(maxsize=16)
 def _maps(n: int, dtype: torch.dtype, device: torch.device, grad: bool) -> tuple[Tensor, ...]:
     return tuple(torch.tensor(m, dtype=dtype, device=device) for m in _constants(n)[0])
 
@@ -147,7 +146,7 @@ def columns(v: Tensor) -> Tensor:
     return cols.view(cols.shape[0], *lead)
 
 
-@functools.lru_cache(maxsize=16)
+@cached(maxsize=16)
 def _column_map(n: int, dtype: torch.dtype, device: torch.device, grad: bool) -> Tensor:
     """``(2n + 6, n)``: from ``n`` speed samples to ``Q``'s Chebyshev coefficients
     (``n + 1``), ``p``'s power-form coefficients in ``w = 2z`` (``n``: ``m_j/2^j``), the

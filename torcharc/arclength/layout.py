@@ -22,13 +22,12 @@ interpolants.
 
 from __future__ import annotations
 
-import functools
 import math
 import warnings
 
 import torch
 
-from .._math import blocks, rows_at
+from .._math import blocks, cached, rows_at
 from . import interpolant as gauss_series
 from .gauss import gauss_legendre, speed_at_intervals, speed_at_real_intervals
 from .hermite import slope_ratios
@@ -99,7 +98,7 @@ def error_budget(lengths: Tensor, tol: float, res: Tensor, relative: bool = Fals
     return torch.where(lost(L, res), torch.full_like(budget, torch.inf), budget)
 
 
-@functools.lru_cache(maxsize=8)
+@cached(maxsize=8)
 
 
 def _length_picks(nodes: int, dtype: torch.dtype, device: torch.device,
@@ -116,7 +115,7 @@ def _length_picks(nodes: int, dtype: torch.dtype, device: torch.device,
     return picks
 
 
-@functools.lru_cache(maxsize=8)
+@cached(maxsize=8)
 
 
 def _check_maps(dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor, Tensor]:

@@ -31,10 +31,11 @@ refinement of a projection's zeros was measured: see docs/how-it-works.md).
 
 from __future__ import annotations
 
-import functools
 import math
 
 import torch
+
+from .._math import cached
 
 Tensor = torch.Tensor
 
@@ -140,7 +141,7 @@ def piece_lengths(q: Tensor, edges: Tensor) -> Tensor:
     return w * torch.matmul(v, v.new_tensor([1 / 6, 1 / 6, 2 / 3]))
 
 
-@functools.lru_cache(maxsize=16)
+@cached(maxsize=16)
 def _ladder(tol: float, nodes: int, margin: float, cusp_safety: float, dtype: torch.dtype,
             device: torch.device) -> tuple[Tensor, ...]:
     """The ellipse parameters a piece may be asked for, ``ρ_j = 1.5·1.05^j``, and for each

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import abc
-import functools
 import math
 
 import numpy as np
@@ -11,7 +10,7 @@ import torch
 from torch import nn
 
 from .._copy import deepcopy_detached
-from .._math import safe_norm
+from .._math import cached, safe_norm
 from .._precision import compute_dtype, guarded
 from .._validation import as_float_tensor, broadcast_batch, check_device
 
@@ -381,7 +380,7 @@ class ControlPointCurve(Curve):
         return self._reference.device
 
 
-@functools.lru_cache(maxsize=32)
+@cached(maxsize=32)
 def _chebyshev_fit(r: int, dtype: torch.dtype, device: torch.device,
                    grad: bool) -> tuple[Tensor, Tensor]:
     """The ``r`` Chebyshev points of ``(0, 1)`` and the transposed inverse of their

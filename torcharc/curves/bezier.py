@@ -7,7 +7,6 @@ polylines) converts its data to Bezier control points per segment and is evaluat
 from __future__ import annotations
 
 import abc
-import functools
 from collections.abc import Callable
 
 import torch
@@ -15,6 +14,7 @@ import torch
 from .._math import (
     POWER_BASIS_MAX_DEGREE,
     bezier_basis,
+    cached,
     falling_factorial,
     forward_differences,
     horner,
@@ -357,7 +357,7 @@ def locate_segments(t: Tensor, m: int | Tensor) -> tuple[Tensor, Tensor]:
 _SEARCHED = 4096
 
 
-@functools.lru_cache(maxsize=64)
+@cached(maxsize=64)
 def _joints(m: int, dtype: torch.dtype, device: torch.device, grad: bool) -> Tensor:
     # The breakpoints k/m, made once per count, dtype and device (`grad` in the key: one
     # made under inference_mode is an inference tensor, see `_math._power_matrix`).
