@@ -424,14 +424,23 @@ def run_splines(case: Case, points: int, repeat: int) -> Result:
     return Result("splines UnitSpeedAdapter", case.name, ms, le, se, note)
 
 
+def threejs_missing() -> str | None:
+    """Why the three.js rows cannot run here (node or the ``three`` package missing), or
+    ``None``."""
+    if shutil.which("node") is None:
+        return "three.js skipped: node not found"
+    if not (HERE / "node_modules" / "three").is_dir():
+        return "three.js skipped: run `npm install --prefix benchmarks` (package three)"
+    return None
+
+
 def run_threejs(all_cases: list[Case], repeat: int,
                 clock_name: str = "wall") -> tuple[list[Result], str]:
     """three.js rows through node, or ([], why not)."""
+    why = threejs_missing()
+    if why is not None:
+        return [], why
     node = shutil.which("node")
-    if node is None:
-        return [], "three.js skipped: node not found"
-    if not (HERE / "node_modules" / "three").is_dir():
-        return [], "three.js skipped: run `npm install --prefix benchmarks` (package three)"
     specs = []
     for case in all_cases:
         if case.circle is not None:
@@ -655,6 +664,14 @@ def main(argv=None) -> list[Result]:
             missing.append(module)
     for module in missing:
         print(f"{module} skipped: not installed (pip install -e '.[bench]')")
+    if args.write_docs:
+        # The section's targets compare with the peers: written without one, it would
+        # drop that comparison from the docs.
+        absent = [f"{m}: pip install -e '.[bench]'" for m in missing]
+        if threejs_missing() is not None:
+            absent.append(threejs_missing())
+        if absent:
+            raise SystemExit("--write-docs needs every peer; missing: " + "; ".join(absent))
     for case in all_cases:
         for name, config in TORCHARC.items():
             results.append(run_torcharc(case, name, config, args.repeat))

@@ -109,3 +109,16 @@ def test_peers_curves_are_torcharcs_curves(monkeypatch):
         t = torch.linspace(0, 1, 33, dtype=torch.float64)
         s = torcharc.arc_length(case.make(), t).numpy()
         assert np.abs(s - case.ref.s(t.numpy())).max() <= 1e-12 * case.ref.length, case.name
+
+
+def test_peers_refuses_to_write_docs_without_a_peer(monkeypatch):
+    """``peers.py --write-docs`` with three.js (or a Python peer) missing stops before it
+    measures, naming what is missing: the docs' section would otherwise lose the targets'
+    comparison with the peers."""
+    peers = _load("peers.py", monkeypatch)
+    monkeypatch.setattr(peers, "threejs_missing", lambda: "three.js skipped: node not found")
+    written = []
+    monkeypatch.setattr(peers._docs, "write_section", lambda *a, **k: written.append(a))
+    with pytest.raises(SystemExit, match="needs every peer.*node not found"):
+        peers.main(["--smoke", "--write-docs"])
+    assert written == []
