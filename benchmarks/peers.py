@@ -668,8 +668,7 @@ def main(argv=None) -> list[Result]:
         # The section's targets compare with the peers: written without one, it would
         # drop that comparison from the docs.
         absent = [f"{m}: pip install -e '.[bench]'" for m in missing]
-        if threejs_missing() is not None:
-            absent.append(threejs_missing())
+        absent += [why for why in [threejs_missing()] if why is not None]
         if absent:
             raise SystemExit("--write-docs needs every peer; missing: " + "; ".join(absent))
     for case in all_cases:

@@ -14,7 +14,7 @@ Tensor = torch.Tensor
 
 def cached(maxsize: int):
     """``functools.lru_cache(maxsize)`` for the small constant tables the library makes once
-    (Gauss–Legendre nodes, basis maps), which ``torch.compile`` traces through instead.
+    (basis and quadrature maps, calibration ladders), traced through by ``torch.compile``.
 
     Dynamo ignores an ``lru_cache`` wrapper and traces the function itself, warning at every
     call site (five ``UserWarning``s on a compiled training step); while compiling, the
