@@ -264,8 +264,8 @@ def test_unknown_options_list_the_valid_ones():
         torcharc.invert(c, [0.5], method="ode", size=3)
     with pytest.raises(TypeError, match=r"unknown option\(s\) \['grid'\]"):
         torcharc.reparametrize(c, method="newton", grid="shared")
-    with pytest.raises(TypeError, match=r"unknown option\(s\) \['nodes'\]"):
-        torcharc.sample_constant_speed(c, 5, method="table", nodes=4)
+    with pytest.raises(TypeError, match=r"unknown option\(s\) \['order'\].*'nodes'"):
+        torcharc.sample_constant_speed(c, 5, method="table", order=4)
 
 
 # ---------------------------------------------------------------------------- dtypes

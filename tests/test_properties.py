@@ -32,6 +32,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import torcharc
+from torcharc import methods
 
 F64 = torch.float64
 F32 = torch.float32
@@ -760,6 +761,33 @@ def test_float32(case, method):
     good = _well_conditioned(case, refs)
     errors = spacing_errors(case, t, u.to(F64).numpy(), dtype=F32)
     for ok, err in zip(good, errors, strict=True):
+        if ok:
+            assert err <= FLOAT32, err
+
+
+@pytest.mark.parametrize("dtype, nodes, count", [(F32, None, 64), (F32, 12, TARGETS),
+                                                 (F64, 8, TARGETS)])
+@examples(3)
+@given(case=cases())
+@example(case=SLOW_POINT_QUADRATIC)
+def test_table_with_the_other_node_count_keeps_its_promise(case, dtype, nodes, count):
+    """A ``"gauss"`` table with the node count its dtype does not default to (a float32
+    table answering at most 64 targets per curve, which takes 12; an explicit ``nodes=``)
+    keeps the default table's promise: monotone with exact ends, spacing within the
+    default tolerance in float64 and within 1e-5 on well-conditioned float32 curves."""
+    u = torch.linspace(0.0, 1.0, count, dtype=dtype)
+    method = methods.Table(nodes=nodes)
+    with answered(f"invert(method={method}) on {case.family}"):
+        t = torcharc.invert(case.curve(dtype), u, normalized=True, method=method)
+    rows = case.flat(t)
+    assert np.isfinite(rows).all()
+    assert (rows[:, 0] == 0).all() and (rows[:, -1] == 1).all(), rows[:, [0, -1]]
+    assert (np.diff(rows, axis=-1) >= 0).all()
+    errors = spacing_errors(case, t, u.to(F64).numpy(), dtype=dtype)
+    if dtype == F64:
+        _check_tolerance(errors, SPACING["table"], f"table with {nodes} nodes")
+        return
+    for ok, err in zip(_well_conditioned(case, case.references(F32)), errors, strict=True):
         if ok:
             assert err <= FLOAT32, err
 

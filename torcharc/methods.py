@@ -26,7 +26,9 @@ from .arclength.ode import ode_arc_length
 from .arclength.pieces import piece_edges
 from .arclength.quadrature import adaptive_intervals
 from .arclength.ragged import RaggedArcLengthTable
-from .arclength.table import INTERPOLATIONS, MODES, ArcLengthTable
+from .arclength import interpolant
+from .arclength.table import (INTERPOLATIONS, MODES, ArcLengthTable, check_nodes,
+                               default_interpolation)
 from .curves.ragged import is_ragged, over_buckets
 from .inverse.newton import newton_invert, newton_measure
 from .inverse.ode import GRIDS, ode_invert
@@ -171,6 +173,10 @@ class Table(Method):
             table sized by ``tol`` (the default table), ``"hermite"`` for a fixed-size or
             chord table.
         max_size: cap on intervals per curve; default ``None``: ``16384 + 64·pieces``.
+        nodes: Gauss–Legendre nodes per interval of a ``"gauss"`` table, 8 or 12; default
+            ``None``: 12 in float64; in float32 12 for a table built to answer at most 64
+            targets per curve (``invert``, ``sample_constant_speed``: fewer, longer
+            intervals, a cheaper build where the build is most of the call), else 8.
     """
 
     name: ClassVar[str] = "table"
@@ -180,6 +186,7 @@ class Table(Method):
     mode: str = "integrated"
     interpolation: str | None = None
     max_size: int | None = None
+    nodes: int | None = None
 
     def _validate(self) -> None:
         if self.size is not None:
@@ -193,23 +200,35 @@ class Table(Method):
         if self.tol is not None and self.mode == "chord":
             raise ValueError("tol applies to mode='integrated' only; a chord table is sized by "
                              "size=")
+        if self.nodes is not None:
+            check_nodes(self.nodes, self._interpolation(), torch.float64)
 
-    def build(self, curve) -> ArcLengthTable | RaggedArcLengthTable:
+    def _interpolation(self) -> str:
+        return (default_interpolation(self.mode, self.size, self.tol)
+                if self.interpolation is None else self.interpolation)
+
+    def build(self, curve, queries: int | None = None) -> ArcLengthTable | RaggedArcLengthTable:
         """A new table of ``curve`` with these options: an
         [`ArcLengthTable`][torcharc.ArcLengthTable], or for a ragged batch a
-        [`RaggedArcLengthTable`][torcharc.RaggedArcLengthTable]."""
+        [`RaggedArcLengthTable`][torcharc.RaggedArcLengthTable]. ``queries``: how many targets
+        per curve the call answers, if known (it picks a float32 table's ``nodes``)."""
         kind = RaggedArcLengthTable if is_ragged(curve) else ArcLengthTable
-        return kind(curve, **dataclasses.asdict(self))
+        options = dataclasses.asdict(self)
+        if self.nodes is None and queries is not None and self._interpolation() == "gauss":
+            # (Every curve of a ragged batch answers as many: each its own table's count.)
+            options["nodes"] = interpolant.nodes_for(curve.dtype, queries)
+        return kind(curve, **options)
 
-    def table_for(self, curve, table=None) -> ArcLengthTable | RaggedArcLengthTable:
-        return self.build(curve) if table is None else check_table(table, curve)
+    def table_for(self, curve, table=None, queries: int | None = None
+                  ) -> ArcLengthTable | RaggedArcLengthTable:
+        return self.build(curve, queries) if table is None else check_table(table, curve)
 
     def arc_length(self, curve, t=None, *, table=None) -> Tensor:
         table = self.table_for(curve, table)
         return table.length if t is None else table.s_of_t(t)
 
     def invert(self, curve, x, *, shared, normalized, wrap, table=None) -> Tensor:
-        table = self.table_for(curve, table)
+        table = self.table_for(curve, table, queries=x.shape[-1])
         if wrap and is_ragged(curve):
             # A ragged batch may mix closed and open curves (its buckets never do): wrap
             # bucket by bucket.

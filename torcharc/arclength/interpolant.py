@@ -36,8 +36,25 @@ def order(n: int) -> int:
     return max(2, (3 * n) // 4)
 
 
-def nodes_for(dtype: torch.dtype) -> int:
-    """Gauss–Legendre nodes per interval of a ``"gauss"`` table of this dtype."""
+#: The node counts a ``"gauss"`` table may be asked for (those its first layout is calibrated
+#: for, see `zero_layout`).
+NODE_CHOICES = (8, 12)
+#: A float32 table built for at most this many queries per curve takes 12 nodes: fewer,
+#: longer intervals (about 0.55 times as many on random cubic splines) make its build, the
+#: larger part of such a call, cheaper, and the few lookups pay little for the longer
+#: series. Measured on training steps of 1024 float32 cubic splines (benchmarks/
+#: train_step.py's model, 1 to 8 segments): 12 nodes cost 0.73-1.00 of 8 at N <= 64 and
+#: 0.91-1.13 at N = 96-128; at N = 1001 1.38. (A rule by the number of targets alone gives
+#: each curve of a ragged batch the count it gets alone.)
+FEW_QUERIES = 64
+
+
+def nodes_for(dtype: torch.dtype, queries: int | None = None) -> int:
+    """Gauss–Legendre nodes per interval of a ``"gauss"`` table of this dtype; ``queries``:
+    how many targets per curve the call that builds it answers, if known (float32 takes 12
+    nodes for at most `FEW_QUERIES`)."""
+    if queries is not None and queries <= FEW_QUERIES and dtype != torch.float64:
+        return 12
     return NODES.get(dtype, NODES[torch.float32])
 
 

@@ -179,7 +179,8 @@ def _pooled(measured: list[Tensor], pool: list[Tensor] | None) -> list[Tensor]:
 
 class TableLayout:
     """The layout half of [`ArcLengthTable`][torcharc.ArcLengthTable]: measuring intervals and
-    placing knots. Uses the table's ``curve``, ``interpolation`` and ``resolution``."""
+    placing knots. Uses the table's ``curve``, ``interpolation``, ``resolution`` and
+    ``_gauss_nodes`` (a ``"gauss"`` table's Gauss–Legendre nodes per interval)."""
 
     def _start_size(self, pieces: int) -> int:
         """Intervals a tolerance-driven table starts from: 8 per piece (Hermite, linear), one
@@ -202,13 +203,13 @@ class TableLayout:
             if zeros is None:
                 return None
             return layout_from_zeros(edges, *zeros, piece_lengths(q, edges), tol,
-                                     gauss_series.nodes_for(curve.dtype), max_size,
+                                     self._gauss_nodes, max_size,
                                      margin=_MARGIN, slow_safety=_SLOW_SAFETY)
 
     def _order(self) -> int:
         """The error falls about as ``h^order`` when an interval is split."""
         if self.interpolation == "gauss":
-            return gauss_series.order(gauss_series.nodes_for(self.curve.dtype))
+            return gauss_series.order(self._gauss_nodes)
         return 2 if self.interpolation == "linear" else 4
 
     def _measure(self, lo: Tensor, hi: Tensor, exact: bool = True,
@@ -223,8 +224,7 @@ class TableLayout:
         """
         curve = self.curve if curve is None else curve
         if self.interpolation == "gauss":
-            n = gauss_series.nodes_for(curve.dtype)
-            x, _ = gauss_legendre(n, lo.dtype, lo.device)
+            x, _ = gauss_legendre(self._gauss_nodes, lo.dtype, lo.device)
             v = speed_at_intervals(curve, lo, hi, x)
             h, err = gauss_series.lengths_and_errors(v, hi - lo)
             # (The speeds at the nodes nearest the ends stand for the end speeds: a
@@ -482,8 +482,7 @@ class TableLayout:
         """`_measure` of a ``"gauss"`` table, plus the speed samples ``(*batch, I, n)``
         themselves, taken in the caller's autograd mode (the rest without gradients)."""
         curve = self.curve if curve is None else curve
-        n = gauss_series.nodes_for(curve.dtype)
-        x, _ = gauss_legendre(n, lo.dtype, lo.device)
+        x, _ = gauss_legendre(self._gauss_nodes, lo.dtype, lo.device)
         v = speed_at_real_intervals(curve, lo, hi, x)
         with torch.no_grad():
             vd = v.detach()

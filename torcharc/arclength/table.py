@@ -82,6 +82,21 @@ def default_interpolation(mode: str, size: int | None, tol: float | None) -> str
     return "hermite"
 
 
+def check_nodes(nodes, interpolation: str, dtype: torch.dtype) -> int:
+    """A ``"gauss"`` table's Gauss–Legendre nodes per interval: ``nodes`` (one of
+    `interpolant.NODE_CHOICES`), by default `interpolant.nodes_for` the dtype."""
+    if nodes is None:
+        return gauss_series.nodes_for(dtype)
+    choices = gauss_series.NODE_CHOICES
+    if isinstance(nodes, bool) or not isinstance(nodes, int) or nodes not in choices:
+        raise ValueError(f"nodes must be one of {choices} (Gauss–Legendre nodes per interval "
+                         f"of a 'gauss' table), got {nodes!r}")
+    if interpolation != "gauss":
+        raise ValueError(f"nodes applies to interpolation='gauss' only (the series of its "
+                         f"intervals), got interpolation={interpolation!r}")
+    return nodes
+
+
 def default_max_size(pieces: int) -> int:
     """The cap on intervals per curve when none is given: ``16384 + 64·pieces``, so a long
     spline gets the same accuracy per piece as a short one (the quadrature's cap,
@@ -189,6 +204,10 @@ class ArcLengthTable(TableLayout, nn.Module):
             ``max_size`` (never fewer than the pieces plus the rounds' parts), else 16
             intervals per piece plus three rounds of splits (see
             `_refine_fixed`); ``error_ratio`` says whether each curve fits.
+        nodes: Gauss–Legendre nodes per interval of a ``"gauss"`` table, 8 or 12 (more
+            nodes: fewer, longer intervals, so a cheaper build and dearer lookups). Default
+            12 in float64 and 8 in float32; ``methods.Table`` asks a float32 table for 12
+            when the call that builds it answers at most 64 targets per curve.
 
     The table is an ``nn.Module`` whose tensors are buffers: ``.to()`` moves it (a table held
     by a module, as in [`ArcLengthCurve`][torcharc.ArcLengthCurve], moves with it). It
@@ -223,7 +242,7 @@ class ArcLengthTable(TableLayout, nn.Module):
 
     def __init__(self, curve, *, size: int | None = None, tol: float | None = None,
                  mode: str = "integrated", interpolation: str | None = None,
-                 max_size: int | None = None) -> None:
+                 max_size: int | None = None, nodes: int | None = None) -> None:
         super().__init__()
         check_curve(curve)
         if is_ragged(curve):
@@ -244,6 +263,7 @@ class ArcLengthTable(TableLayout, nn.Module):
             size = check_positive_int("size", size)
         if max_size is not None:
             max_size = check_positive_int("max_size", max_size)
+        self._gauss_nodes = check_nodes(nodes, self.interpolation, curve.dtype)
         if tol is not None:
             if mode == "chord":
                 raise ValueError("tol applies to mode='integrated' only; a chord table is "
@@ -340,7 +360,7 @@ class ArcLengthTable(TableLayout, nn.Module):
     @torch.no_grad()
     def predicted_sizes(cls, curve, *, size: int | None = None, tol: float | None = None,
                         interpolation: str | None = None, mode: str = "integrated",
-                        **_) -> Tensor | None:
+                        nodes: int | None = None, **_) -> Tensor | None:
         """Intervals each curve's tolerance-driven table is predicted to need, ``(*batch,)``
         (int64), from the first measurement of its refinement (the one whose ``h^4``
         prediction lays out the knots); ``None`` for a fixed-size table. A ragged table uses
@@ -354,6 +374,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         if interpolation is None:
             interpolation = default_interpolation(mode, size, tol)
         probe.interpolation = interpolation
+        probe._gauss_nodes = check_nodes(nodes, interpolation, probe.curve.dtype)
         tol = default_table_tol(probe.curve.dtype, interpolation) if tol is None else tol
         edges = piece_edges(probe.curve)
         pieces = edges.shape[-1] - 1
@@ -507,8 +528,7 @@ class ArcLengthTable(TableLayout, nn.Module):
         the curve through them, ``s_k`` and ``L``), the lengths, and the packed series
         columns of every interval (see `interpolant.columns`)."""
         lo, hi = t[..., :-1], t[..., 1:]
-        n = gauss_series.nodes_for(self.curve.dtype)
-        x, w = gauss_legendre(n, lo.dtype, lo.device)
+        x, w = gauss_legendre(self._gauss_nodes, lo.dtype, lo.device)
         if v is None:
             v = speed_at_intervals(self.curve, lo, hi, x)               # (*batch, K, n)
         dt = hi - lo
