@@ -22,13 +22,18 @@ import torch
 from ._odeint import ADAPTIVE, BACKENDS, MAX_STEPS, ODEOptions
 from ._queries import expand_shared
 from ._validation import check_choice, check_positive_int
+from .arclength import interpolant
 from .arclength.ode import ode_arc_length
 from .arclength.pieces import piece_edges
 from .arclength.quadrature import adaptive_intervals
 from .arclength.ragged import RaggedArcLengthTable
-from .arclength import interpolant
-from .arclength.table import (INTERPOLATIONS, MODES, ArcLengthTable, check_nodes,
-                               default_interpolation)
+from .arclength.table import (
+    INTERPOLATIONS,
+    MODES,
+    ArcLengthTable,
+    check_nodes,
+    default_interpolation,
+)
 from .curves.ragged import is_ragged, over_buckets
 from .inverse.newton import newton_invert, newton_measure
 from .inverse.ode import GRIDS, ode_invert
