@@ -285,7 +285,7 @@ def test_free_slots_get_the_series_and_columns_of_a_zero_length_interval():
     real = torch.arange(10) < torch.tensor([[6], [2], [4]])         # 40 % of the slots
     series, cols, column = _series_and_columns(v, real)
     R = int(real.sum())
-    assert series.shape == (13, R + 1) and cols.shape == (30, R + 1)
+    assert series.shape == (13, R + 1) and cols.shape == (31, R + 1)
     assert column.shape == real.shape and (column[~real] == R).all()
     assert column[real].tolist() == list(range(R))
     # (The same to rounding: the products' kernels differ with the sizes.)
@@ -302,7 +302,7 @@ def test_free_slots_get_the_series_and_columns_of_a_zero_length_interval():
     assert (v.grad[~real] == 0).all() and (v.grad[real] != 0).any()
     # With most slots real, every slot has its own (no index).
     full = _series_and_columns(v.detach(), torch.arange(10) < torch.tensor([[9], [8], [7]]))
-    assert full[2] is None and full[1].shape == (30, 3, 10)
+    assert full[2] is None and full[1].shape == (31, 3, 10)
 
 
 def test_lookups_stop_a_hundredth_of_the_tolerance_from_their_series():
@@ -349,3 +349,21 @@ def test_end_speeds_of_a_batch_with_free_slots_are_the_curves_own():
     torch.testing.assert_close(free_start, at_end.expand_as(free_start), rtol=1e-13, atol=0)
     torch.testing.assert_close(free_end, at_end.expand_as(free_end), rtol=1e-13, atol=0)
     torch.testing.assert_close(table.speed[..., -1:], at_end, rtol=1e-13, atol=0)
+
+
+def test_the_limited_end_is_a_column_of_each_interval():
+    """The last lookup column says which end's slope the start limited (1 the start, 2 the
+    end, 0 none), as the start's own slopes ``y'(0) = c_1`` and ``y'(1) = Σ j·c_j`` do."""
+    from torcharc.arclength import interpolant
+
+    n = 12
+    y, _ = interpolant.gauss_legendre_np(n)
+    y = torch.tensor(y, dtype=torch.float64)
+    v = torch.stack([1e-3 + y ** 2, 1e-3 + (1 - y) ** 2, 1 + 0 * y, 0 * y])
+    cols = interpolant.columns(v)
+    assert cols.shape == (2 * n + 7, 4)
+    assert cols[-1].tolist() == [1.0, 2.0, 0.0, 0.0]
+    c = cols[2 * n + 1: 2 * n + 6]
+    slope_end = sum((j + 1) * c[j] for j in range(5))
+    assert bool((c[0, :1] >= 3).all()) and bool((slope_end[1:2] >= 3 - 1e-6).all())
+    assert bool((c[0, 2:3] < 3).all()) and bool((slope_end[2:3] < 3 - 1e-6).all())

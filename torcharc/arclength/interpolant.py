@@ -13,7 +13,7 @@ last two Chebyshev coefficients of ``p`` estimate that error. ``t(s)`` is ``s(y)
 solved by safeguarded Newton on ``F = Q/Q(1)`` from a quintic Hermite start; every step is
 one evaluation of the two series (no evaluation of the curve).
 
-Shapes: speed samples ``v`` ``(*batch, I, n)``; lookup columns ``(2n + 6, *batch, I)``.
+Shapes: speed samples ``v`` ``(*batch, I, n)``; lookup columns ``(2n + 7, *batch, I)``.
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def lengths_and_errors(v: Tensor, dt: Tensor) -> tuple[Tensor, Tensor]:
 
 
 def columns(v: Tensor) -> Tensor:
-    """Lookup columns ``(2n + 6, *batch, I)`` (each contiguous) from detached speed
+    """Lookup columns ``(2n + 7, *batch, I)`` (each contiguous) from detached speed
     samples: ``F``'s Chebyshev coefficients (``n + 1``, ``F = Q/Q(1)``: 0 at ``y = 0``, 1
     at ``y = 1``), ``F' = p/Q(1)`` in powers of ``2z`` (``n``: Newton's slope, one Horner
     step per term; its rounding slows Newton by a factor near ``1 + eps``, the root is
@@ -135,21 +135,24 @@ def columns(v: Tensor) -> Tensor:
     ``c_1 … c_5`` of the start, the quintic Hermite interpolant of the inverse ``y(x)``
     through both ends with its slopes ``1/F'`` and curvatures ``-F''/F'^3`` there. Where an
     end is slow (``F' < 1/3``, its slope Fritsch–Carlson-limited to 3) or a curvature is
-    large, the start is the monotone cubic through the ends and slopes instead. An interval
-    of zero length gets ``F = y``.
+    large, the start is the monotone cubic through the ends and slopes instead. The last
+    column says which end the start limited (`_limited_ends`: 1 the start, 2 the end, else
+    0; a property of the interval, made once here rather than from five columns per
+    query). An interval of zero length gets ``F = y``.
 
     Every quantity is linear in the samples before the division by ``Q(1)``: one product
-    with a ``(2n + 6, n)`` map (`_column_map`), laid out column by column as the lookups
-    gather them, whose last 5 rows (``F'``, ``F''`` at both ends and ``Q(1)``) the start's
-    coefficients then replace: no transposing copy, no concatenation."""
+    with a ``(2n + 7, n)`` map (`_column_map`), laid out column by column as the lookups
+    gather them, whose rows for ``F'``, ``F''`` at both ends and ``Q(1)`` the start's
+    coefficients then replace, and whose last (zero) row the limited end: no transposing
+    copy, no concatenation."""
     n = v.shape[-1]
     lead = v.shape[:-1]
     flat = v.reshape(-1, n)
     cols = torch.matmul(_column_map(n, v.dtype, v.device, torch.is_grad_enabled()), flat.T)
-    q1 = cols[-1:].clone()                                       # Q(1) = Σ_j w_j v_j
+    q1 = cols[2 * n + 5: 2 * n + 6].clone()                      # Q(1) = Σ_j w_j v_j
     live = q1 > 0
     inv = torch.where(live, 1 / torch.where(live, q1, torch.ones_like(q1)), torch.zeros_like(q1))
-    scaled = cols[:-1].mul_(inv)
+    scaled = cols[: 2 * n + 5].mul_(inv)
     # F = y where the interval has no length: (1 + z)/2, F' = 1.
     b, m = scaled[: n + 1], scaled[n + 1: 2 * n + 1]
     line = torch.zeros_like(b[:, :1])
@@ -159,15 +162,17 @@ def columns(v: Tensor) -> Tensor:
     flat_slope[0] = 1.0
     torch.where(live, m, flat_slope, out=m)
     start = _start(scaled[2 * n + 1:], live)
-    cols[2 * n + 1:] = start
+    cols[2 * n + 1: 2 * n + 6] = start
+    cols[2 * n + 6] = _limited_ends(start)
     return cols.view(cols.shape[0], *lead)
 
 
 @cached(maxsize=16)
 def _column_map(n: int, dtype: torch.dtype, device: torch.device, grad: bool) -> Tensor:
-    """``(2n + 6, n)``: from ``n`` speed samples to ``Q``'s Chebyshev coefficients
+    """``(2n + 7, n)``: from ``n`` speed samples to ``Q``'s Chebyshev coefficients
     (``n + 1``), ``p``'s power-form coefficients in ``w = 2z`` (``n``: ``m_j/2^j``), the
-    four end values ``p(0), p(1), dp/dy(0), dp/dy(1)`` of `_start`, and ``Q(1)`` (last)."""
+    four end values ``p(0), p(1), dp/dy(0), dp/dy(1)`` of `_start`, ``Q(1)``, and a zero
+    row (the limited end's column)."""
     return torch.tensor(_constants(n)[1], dtype=dtype, device=device)
 
 
@@ -178,7 +183,8 @@ def _column_rows(n: int) -> np.ndarray:
     sign = 1.0 - 2.0 * (k % 2)                       # T_k(-1) = (-1)^k
     # F'' = 2 dF'/dz, with T_k'(1) = k² and T_k'(-1) = (-1)^(k+1) k².
     ends = A @ np.stack([sign, np.ones(n), -2 * sign * k * k, 2.0 * k * k], -1)
-    return np.concatenate([M.T, (P * 0.5 ** k).T, ends.T, M.sum(-1)[None]], 0)
+    return np.concatenate([M.T, (P * 0.5 ** k).T, ends.T, M.sum(-1)[None], np.zeros((1, n))],
+                          0)
 
 
 _CONSTANTS: dict[int, tuple[tuple[list, ...], list]] = {}
@@ -328,14 +334,14 @@ def _newton_step(cs, x, y, lo, hi, n, slow_end: Tensor | None = None):
 _SLOW_SLOPE = 0.1
 
 
-def _limited_ends(cs: list[Tensor]) -> Tensor:
-    """Per query, the end of its interval whose slope the start limited (``F' <= 1/3``, the
-    inverse's slope held at 3; 1 the start, 2 the end, else 0), from the start's columns
-    ``c_1 … c_5``: ``y'(0) = c_1``, ``y'(1) = Σ j·c_j``."""
-    c = cs[-5:]
+def _limited_ends(c: Tensor) -> Tensor:
+    """Per interval, the end whose slope the start limited (``F' <= 1/3``, the inverse's
+    slope held at 3; 1 the start, 2 the end, else 0, in the columns' dtype), from the
+    start's coefficients ``c_1 … c_5`` ``(5, *rest)``: ``y'(0) = c_1``,
+    ``y'(1) = Σ j·c_j``."""
     r0 = c[0]
     r1 = c[0] + 2 * c[1] + 3 * c[2] + 4 * c[3] + 5 * c[4]
-    return torch.where(r0 >= 3, 1, torch.where(r1 >= 3 - 1e-6, 2, 0))
+    return torch.where(r0 >= 3, 1.0, torch.where(r1 >= 3 - 1e-6, 2.0, 0.0))
 
 
 def _slow_ends(cs: list[Tensor], n: int) -> Tensor:
@@ -374,8 +380,9 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     ``iterations`` fixes the count instead (as under ``torch.compile``, where nothing is
     read back; there `_COMPILED_STEPS`).
     """
-    y = cs[-1]
-    for c in reversed(cs[-5:-1]):
+    start = cs[2 * n + 1: 2 * n + 6]
+    y = start[-1]
+    for c in reversed(start[:-1]):
         y = torch.addcmul(c, x, y)
     y = (y * x).clamp_(0.0, 1.0)
     lo, hi = torch.zeros_like(y), torch.ones_like(y)
@@ -385,7 +392,7 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
         return y
     # Intervals whose start took the cubic's limited slope (F' <= 1/3 at an end) may hold
     # a zero of the speed: their steps go by the square root from the first.
-    slow = _limited_ends(cs)
+    slow = cs[2 * n + 6]
     if not bool(slow.any()):
         slow = None                                 # (the usual case: no steps by roots)
     for _ in range(first_steps(y.dtype)):

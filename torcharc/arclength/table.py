@@ -109,11 +109,11 @@ def _series_and_columns(v: Tensor, real: Tensor) -> tuple[Tensor, Tensor, Tensor
     slot index, from the speed samples ``v`` ``(*batch, K, n)`` of its intervals, ``real``
     ``(*batch, K)`` where an interval has width.
 
-    Every slot has its own series and columns (``(n + 1, *batch, K)``, ``(2n + 6, *batch,
+    Every slot has its own series and columns (``(n + 1, *batch, K)``, ``(2n + 7, *batch,
     K)``; the index ``None``), except where most slots are free (zero-width intervals: two
     thirds of the slots of a font's ragged table). There only the real intervals have
     theirs, one after another, and one more column holds what every free slot reads (a
-    zero series, the columns of ``F = y``): ``(n + 1, R + 1)``, ``(2n + 6, R + 1)`` and the
+    zero series, the columns of ``F = y``): ``(n + 1, R + 1)``, ``(2n + 7, R + 1)`` and the
     index ``(*batch, K)`` of each slot's column. That skips the work and, more, the memory:
     the slots' columns are tens of MB a table, whose pages each build would touch anew.
     Where at least half the slots are real every slot keeps its own: packing a rectangular
@@ -796,8 +796,8 @@ class ArcLengthTable(TableLayout, nn.Module):
         faster. Blocks hold at least four queries per knot: the merge visits every knot."""
         count = x.shape[-1]
         rows = x.numel() // max(1, count)
-        # A "gauss" lookup gathers 2n + 6 columns per query and iterates on them.
-        width = (2 * self._nodes + 6 if self.interpolation == "gauss"
+        # A "gauss" lookup gathers 2n + 7 columns per query and iterates on them.
+        width = (2 * self._nodes + 7 if self.interpolation == "gauss"
                  else 1)
         return max(blocks(count, rows, x.element_size() * width), 4 * self.t.shape[-1])
 
