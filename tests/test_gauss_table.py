@@ -367,3 +367,45 @@ def test_the_limited_end_is_a_column_of_each_interval():
     slope_end = sum((j + 1) * c[j] for j in range(5))
     assert bool((c[0, :1] >= 3).all()) and bool((slope_end[1:2] >= 3 - 1e-6).all())
     assert bool((c[0, 2:3] < 3).all()) and bool((slope_end[2:3] < 3 - 1e-6).all())
+
+
+def test_a_query_at_an_end_of_its_interval_is_that_end():
+    """x = 0 and x = 1 give y = 0 and y = 1 exactly, also where F(0) rounds below 0 next
+    to a zero of the speed (Newton's step from there leaves [0, 1], and a bisection would
+    have moved the query half way across its interval)."""
+    from torcharc.arclength import interpolant
+
+    n = 8
+    y, _ = interpolant.gauss_legendre_np(n)
+    v = torch.tensor(y, dtype=torch.float64).unsqueeze(0)            # speed ∝ y: F = y²
+    cols = interpolant.columns(v)
+    for shift in (-4e-16, 0.0, 4e-16):                # F(0) a few roundings below, at, above 0
+        cs = [c.expand(3).contiguous() for c in cols.unbind(0)]
+        cs[0] = cs[0] + shift
+        x = torch.tensor([0.0, 0.25, 1.0], dtype=torch.float64)
+        got = interpolant.invert(cs, x, n)
+        assert got[0] == 0.0 and got[2] == 1.0, (shift, got.tolist())
+        assert abs(float(got[1]) - 0.5) < 1e-12
+
+
+def test_a_target_on_the_knot_of_a_turning_point_is_that_knot():
+    """A NURBS spike out and back along a line (one control point off the origin), in a
+    batch with two other cubic NURBS (a hypothesis find): its turning point, a zero of the
+    speed, is the knot at t = 0.5 and half its length; u = 0.5 is t = 0.5 exactly with
+    either node count, and t stays monotone."""
+    spike = torch.zeros(7, 3, dtype=torch.float64)
+    spike[3, 0] = 1.0
+    tiny = torch.tensor([[-1.9647, -2.0127, -1.9647], [-1.9682, -1.9647, -1.9013],
+                         [-1.9647, -1.9647, -2.0321], [-1.9647, -1.9623, -2.0276],
+                         [-1.9469, -1.9647, -2.0116], [-2.1000, -2.0069, -1.9749],
+                         [-1.9647, -1.9965, -1.9647]], dtype=torch.float64) * 1e-7
+    other = torch.tensor([[.318, -.127, .318], [.318, -.127, .318], [.318, .318, -.321],
+                          [.318, .377, .318], [0., .318, .318], [-1., .318, .251],
+                          [.318, .035, .318]], dtype=torch.float64)
+    weights = torch.tensor([1.0, 1.0, 8.0], dtype=torch.float64)[:, None].expand(3, 7)
+    curve = torcharc.BSpline(torch.stack([tiny, other, spike]), weights=weights)
+    u = torch.linspace(0, 1, 1001, dtype=torch.float64)
+    for nodes in (8, 12):
+        t = torcharc.invert(curve, u, normalized=True, method=methods.Table(nodes=nodes))
+        assert float(t[2, 500]) == 0.5, (nodes, float(t[2, 500]))
+        assert bool((t.diff() >= 0).all())

@@ -384,8 +384,12 @@ def invert(cs: list[Tensor], x: Tensor, n: int, *, iterations: int | None = None
     y = start[-1]
     for c in reversed(start[:-1]):
         y = torch.addcmul(c, x, y)
-    y = (y * x).clamp_(0.0, 1.0)
-    lo, hi = torch.zeros_like(y), torch.ones_like(y)
+    # A query at an end of its interval (x = 0 or 1) is that end: its bracket is the end
+    # alone (floor and ceiling of x in [0, 1]), so no step moves it. (Next to a zero of the
+    # speed a rounding of F(0) below 0 would otherwise send its Newton step out of [0, 1]
+    # and its bisection half way across the interval.)
+    lo, hi = torch.floor(x), torch.ceil(x)
+    y = (y * x).clamp_(lo, hi)
     if iterations is not None or torch.compiler.is_compiling():
         for _ in range(_COMPILED_STEPS if iterations is None else iterations):
             y, lo, hi, _ = _newton_step(cs, x, y, lo, hi, n)
