@@ -151,9 +151,11 @@ def test_torch_func_transforms_take_the_newton_steps():
 
     leaf = points.clone().requires_grad_(True)
     (plain,) = torch.autograd.grad(f(leaf), leaf)
-    torch.testing.assert_close(torch.func.grad(f)(points), plain, rtol=1e-12, atol=1e-14)
+    # (The plain backward takes the lookup as converged, the steps differentiate what is
+    # left of its residual, at most tol/100 of L: the two agree to a few 1e-12.)
+    torch.testing.assert_close(torch.func.grad(f)(points), plain, rtol=2e-11, atol=1e-13)
     jacobian = torch.func.jacrev(t_of)(points)
     torch.testing.assert_close(jacobian[3], torch.autograd.grad(
-        t_of(leaf)[3], leaf)[0], rtol=1e-12, atol=1e-14)
+        t_of(leaf)[3], leaf)[0], rtol=2e-11, atol=1e-13)
     torch.testing.assert_close(torch.func.jacrev(torch.func.grad(f))(points),
                                hessian(f, points), rtol=1e-10, atol=1e-12)

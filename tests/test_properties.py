@@ -765,14 +765,16 @@ def test_float32(case, method):
             assert err <= FLOAT32, err
 
 
-@pytest.mark.parametrize("dtype, nodes, count", [(F32, None, 64), (F32, 12, TARGETS),
-                                                 (F64, 8, TARGETS)])
+@pytest.mark.parametrize("dtype, nodes, count", [(F32, None, 64), (F64, None, 64),
+                                                 (F32, 12, TARGETS), (F32, 16, TARGETS),
+                                                 (F64, 8, TARGETS), (F64, 16, TARGETS)])
 @examples(3)
 @given(case=cases())
 @example(case=SLOW_POINT_QUADRATIC)
 def test_table_with_the_other_node_count_keeps_its_promise(case, dtype, nodes, count):
-    """A ``"gauss"`` table with the node count its dtype does not default to (a float32
-    table answering at most 64 targets per curve, which takes 12; an explicit ``nodes=``)
+    """A ``"gauss"`` table with a node count its dtype does not default to (a table answering
+    at most 64 targets per curve, which takes 12 in float32 and 16 in float64; an explicit
+    ``nodes=``)
     keeps the default table's promise: monotone with exact ends, spacing within the
     default tolerance in float64 and within 1e-5 on well-conditioned float32 curves."""
     u = torch.linspace(0.0, 1.0, count, dtype=dtype)

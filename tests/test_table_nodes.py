@@ -22,7 +22,8 @@ def _spline(dtype, batch=3, segments=4, seed=0):
 @pytest.mark.parametrize("dtype, queries, nodes", [
     (F32, None, 8), (F32, 2, 12), (F32, interpolant.FEW_QUERIES, 12),
     (F32, interpolant.FEW_QUERIES + 1, 8), (F32, 1001, 8),
-    (F64, None, 12), (F64, 2, 12), (F64, 1001, 12)])
+    (F64, None, 12), (F64, 2, 16), (F64, interpolant.FEW_QUERIES, 16),
+    (F64, interpolant.FEW_QUERIES + 1, 12), (F64, 1001, 12)])
 def test_the_node_count_follows_the_dtype_and_the_queries(dtype, queries, nodes):
     table = methods.Table().build(_spline(dtype), queries)
     assert table._nodes == nodes
@@ -39,16 +40,17 @@ def test_an_explicit_node_count_wins_and_a_default_table_keeps_its_own():
     assert methods.Table().build(half, 33)._nodes == 12
 
 
-def test_sample_constant_speed_with_few_points_uses_the_12_node_table():
-    """The default path at N <= 64 in float32 is the 12-node table, to the bit."""
-    curve = _spline(F32)
-    u = torch.linspace(0, 1, 64, dtype=F32)
+@pytest.mark.parametrize("dtype, few, usual", [(F32, 12, 8), (F64, 16, 12)])
+def test_sample_constant_speed_with_few_points_uses_the_few_queries_table(dtype, few, usual):
+    """The default path at N <= 64 is the table with more nodes, to the bit."""
+    curve = _spline(dtype)
+    u = torch.linspace(0, 1, 64, dtype=dtype)
     alone = torcharc.invert(curve, u, normalized=True,
-                            table=torcharc.ArcLengthTable(curve, nodes=12))
+                            table=torcharc.ArcLengthTable(curve, nodes=few))
     assert torch.equal(torcharc.sample_constant_speed(curve, 64).t, alone)
-    eight = torcharc.invert(curve, u, normalized=True,
-                            table=torcharc.ArcLengthTable(curve, nodes=8))
-    assert not torch.equal(alone, eight)          # (the two tables are different ones)
+    other = torcharc.invert(curve, u, normalized=True,
+                            table=torcharc.ArcLengthTable(curve, nodes=usual))
+    assert not torch.equal(alone, other)          # (the two tables are different ones)
 
 
 @pytest.mark.parametrize("dtype", [F32, F64])
@@ -76,12 +78,13 @@ def test_a_ragged_batch_with_few_points_is_each_curve_alone():
         alone = torcharc.sample_constant_speed(torcharc.BezierSpline(d, degree=3), 48).t
         torch.testing.assert_close(t[i], alone, rtol=0, atol=4e-7)
     assert all(part._nodes == 12 for part in methods.Table().build(ragged, 48).parts)
+    assert all(part._nodes == 8 for part in methods.Table().build(ragged, 65).parts)
 
 
-@pytest.mark.parametrize("options", [dict(nodes=7), dict(nodes=16), dict(nodes=True),
+@pytest.mark.parametrize("options", [dict(nodes=7), dict(nodes=32), dict(nodes=True),
                                      dict(nodes=12.0), dict(nodes="12")])
 def test_an_unknown_node_count_is_a_clear_error(options):
-    with pytest.raises(ValueError, match=r"nodes must be one of \(8, 12\).*got"):
+    with pytest.raises(ValueError, match=r"nodes must be one of \(8, 12, 16\).*got"):
         methods.Table(**options)
     with pytest.raises(ValueError, match="nodes must be one of"):
         torcharc.ArcLengthTable(_spline(F64), **options)

@@ -101,10 +101,11 @@ def _ellipse_rho(z: complex, a: float, b: float) -> float:
     return max(abs(w), 1 / abs(w))
 
 
-@pytest.mark.parametrize("dtype", [torch.float32, F64])
+@pytest.mark.parametrize("dtype, queries", [(torch.float32, None), (F64, None),
+                                            (torch.float32, 64), (F64, 64)])
 @settings(max_examples=12, deadline=None)
 @given(seed=st.integers(0, 10_000), scale=st.sampled_from([1e-3, 1.0, 1e3]))
-def test_every_interval_keeps_the_zeros_outside_its_ellipse(dtype, seed, scale):
+def test_every_interval_keeps_the_zeros_outside_its_ellipse(dtype, queries, seed, scale):
     """The promise the layout is built on: every interval of a piece has every kept zero
     (floored at `_NEAREST`) outside the Bernstein ellipse of the parameter its share of
     the curve asks for, ``ρ^n ≥ K·share/(0.8·tol)``, computed here in complex arithmetic."""
@@ -113,7 +114,7 @@ def test_every_interval_keeps_the_zeros_outside_its_ellipse(dtype, seed, scale):
     x, y, cusp = zero_layout.speed_zeros(q)
     lengths = zero_layout.piece_lengths(q, edges)
     tol = torcharc.ArcLengthTable(curve).tol
-    n = gauss_series.nodes_for(dtype)
+    n = gauss_series.nodes_for(dtype, queries)
     margin, slow = layout_module._MARGIN, layout_module._SLOW_SAFETY
     knots = zero_layout.layout_from_zeros(edges, x, y, cusp, lengths, tol, n, 10_000,
                                           margin=margin, slow_safety=slow)
@@ -168,11 +169,13 @@ def test_a_curves_knots_in_a_batch_are_its_knots_alone():
             assert bool((whole[b, real:] == 1).all())
 
 
-def test_the_first_measurement_mostly_suffices(monkeypatch):
+@pytest.mark.parametrize("dtype, nodes", [(F64, 12), (F64, 16), (torch.float32, 8),
+                                          (torch.float32, 12)])
+def test_the_first_measurement_mostly_suffices(monkeypatch, dtype, nodes):
     """What the layout is for: on 256 random 8-segment splines the default table's first
     measurement meets the tolerance (no refinement round), with about the intervals the
-    sampled start ends with after its rounds."""
-    curve = _random_splines(11, 256)
+    sampled start ends with after its rounds (each node count a default takes)."""
+    curve = _random_splines(11, 256, dtype=dtype)
     rounds = []
     original = layout_module.TableLayout._missed_parts
 
@@ -182,11 +185,11 @@ def test_the_first_measurement_mostly_suffices(monkeypatch):
         return parts
 
     monkeypatch.setattr(layout_module.TableLayout, "_missed_parts", spy)
-    table = torcharc.ArcLengthTable(curve)
+    table = torcharc.ArcLengthTable(curve, nodes=nodes)
     predicted_rounds = list(rounds)
     rounds.clear()
     monkeypatch.setattr(layout_module.TableLayout, "_first_layout", lambda *a: None)
-    sampled = torcharc.ArcLengthTable(curve)
+    sampled = torcharc.ArcLengthTable(curve, nodes=nodes)
     assert predicted_rounds == [False]
     assert len(rounds) >= 3                       # the sampled start refines in rounds
     real = (table.t.diff(dim=-1) > 0).sum()

@@ -178,10 +178,11 @@ class Table(Method):
             table sized by ``tol`` (the default table), ``"hermite"`` for a fixed-size or
             chord table.
         max_size: cap on intervals per curve; default ``None``: ``16384 + 64·pieces``.
-        nodes: Gauss–Legendre nodes per interval of a ``"gauss"`` table, 8 or 12; default
-            ``None``: 12 in float64; in float32 12 for a table built to answer at most 64
-            targets per curve (``invert``, ``sample_constant_speed``: fewer, longer
-            intervals, a cheaper build where the build is most of the call), else 8.
+        nodes: Gauss–Legendre nodes per interval of a ``"gauss"`` table, 8, 12 or 16;
+            default ``None``: for a table built to answer at most 64 targets per curve
+            (``invert``, ``sample_constant_speed``) 16 in float64 and 12 in float32 (fewer,
+            longer intervals: a cheaper build where the build is most of the call), else
+            12 and 8.
     """
 
     name: ClassVar[str] = "table"

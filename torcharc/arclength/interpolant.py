@@ -38,24 +38,25 @@ def order(n: int) -> int:
 
 #: The node counts a ``"gauss"`` table may be asked for (those its first layout is calibrated
 #: for, see `zero_layout`).
-NODE_CHOICES = (8, 12)
-#: A float32 table built for at most this many queries per curve takes 12 nodes: fewer,
-#: longer intervals (about 0.55 times as many on random cubic splines) make its build, the
-#: larger part of such a call, cheaper, and the few lookups pay little for the longer
-#: series. Measured on training steps of 1024 float32 cubic splines (benchmarks/
-#: train_step.py's model, 1 to 8 segments): 12 nodes cost 0.73-1.00 of 8 at N <= 64 and
-#: 0.91-1.13 at N = 96-128; at N = 1001 1.38. (A rule by the number of targets alone gives
-#: each curve of a ragged batch the count it gets alone.)
+NODE_CHOICES = (8, 12, 16)
+#: A table built for at most this many queries per curve takes more nodes (12 in float32,
+#: 16 in float64): fewer, longer intervals make its build, the larger part of such a call,
+#: cheaper, and the few lookups pay little for the longer series. Measured on training
+#: steps of 1024 cubic splines (benchmarks/train_step.py's model, 1 to 8 segments,
+#: alternating steps in one process): in float32 12 nodes cost 0.73-1.00 of 8 at N <= 64,
+#: 0.91-1.13 at N = 96-128 and 1.38 at N = 1001 (16 nodes: 1.02 of 12 at N = 64); in
+#: float64 16 nodes cost 0.87 of 12 at N = 64 and 1.24 at N = 1001. (A rule by the number
+#: of targets alone gives each curve of a ragged batch the count it gets alone.)
 FEW_QUERIES = 64
+_FEW_QUERIES_NODES = {torch.float64: 16, torch.float32: 12}
 
 
 def nodes_for(dtype: torch.dtype, queries: int | None = None) -> int:
     """Gauss–Legendre nodes per interval of a ``"gauss"`` table of this dtype; ``queries``:
-    how many targets per curve the call that builds it answers, if known (float32 takes 12
-    nodes for at most `FEW_QUERIES`)."""
-    if queries is not None and queries <= FEW_QUERIES and dtype != torch.float64:
-        return 12
-    return NODES.get(dtype, NODES[torch.float32])
+    how many targets per curve the call that builds it answers, if known (at most
+    `FEW_QUERIES` take 16 nodes in float64, 12 in float32)."""
+    table = _FEW_QUERIES_NODES if queries is not None and queries <= FEW_QUERIES else NODES
+    return table.get(dtype, table[torch.float32])
 
 
 @cached(maxsize=16)
@@ -188,7 +189,7 @@ def _column_rows(n: int) -> np.ndarray:
 
 
 _CONSTANTS: dict[int, tuple[tuple[list, ...], list]] = {}
-for _n in sorted(set(NODES.values())):
+for _n in NODE_CHOICES:
     _constants(_n)
 
 

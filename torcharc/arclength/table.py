@@ -204,10 +204,10 @@ class ArcLengthTable(TableLayout, nn.Module):
             ``max_size`` (never fewer than the pieces plus the rounds' parts), else 16
             intervals per piece plus three rounds of splits (see
             `_refine_fixed`); ``error_ratio`` says whether each curve fits.
-        nodes: Gauss–Legendre nodes per interval of a ``"gauss"`` table, 8 or 12 (more
+        nodes: Gauss–Legendre nodes per interval of a ``"gauss"`` table, 8, 12 or 16 (more
             nodes: fewer, longer intervals, so a cheaper build and dearer lookups). Default
-            12 in float64 and 8 in float32; ``methods.Table`` asks a float32 table for 12
-            when the call that builds it answers at most 64 targets per curve.
+            12 in float64 and 8 in float32; ``methods.Table`` asks for 16 and 12 when the
+            call that builds the table answers at most 64 targets per curve.
 
     The table is an ``nn.Module`` whose tensors are buffers: ``.to()`` moves it (a table held
     by a module, as in [`ArcLengthCurve`][torcharc.ArcLengthCurve], moves with it). It

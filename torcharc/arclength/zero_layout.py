@@ -44,8 +44,9 @@ Tensor = torch.Tensor
 # the training benchmark's 1024 random 8-segment splines (at these values the first
 # measurement meets the tolerance on all of them; float32's rounding asks for more), and
 # checked on other random splines by tests/test_zero_layout.py; any other node count
-# takes the larger.
-_CALIBRATION = {12: 2.0, 8: 6.0}
+# takes the larger. (16 nodes, a float64 table for few queries: at 2.0 the first
+# measurement's largest error on those splines is 0.15 of its budget.)
+_CALIBRATION = {16: 2.0, 12: 2.0, 8: 6.0}
 _CALIBRATION_OTHER = 6.0
 # A zero nearer the real axis than this fraction of its piece's width counts as this near
 # (a near-cusp as close as that is graded down to it; `_DOUBLE` and closer is a cusp).
