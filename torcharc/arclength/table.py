@@ -565,10 +565,13 @@ class ArcLengthTable(TableLayout, nn.Module):
         into the real intervals' (see `_series_and_columns`)."""
         return columns_at(getattr(self, name), k, self.column_of_slot)
 
-    def _gauss_t(self, k: Tensor, ud: Tensor) -> tuple[Tensor, Tensor, list[Tensor]]:
-        """``t`` (detached), the local ``y`` and the gathered lookup columns of a ``"gauss"``
-        table at detached fractions ``ud`` in intervals ``k``, both ``(*batch, N)``."""
-        u0, u1 = _gathered(self.u_knots, k), _gathered(self.u_knots, k, 1)
+    def _gauss_t(self, k: Tensor, ud: Tensor) -> tuple[Tensor, Tensor, list[Tensor], Tensor,
+                                                       Tensor]:
+        """``t`` (detached), the local ``y``, the gathered lookup columns and the intervals'
+        starts ``t0`` and widths ``dt`` (the knots carry no gradient) of a ``"gauss"`` table
+        at detached fractions ``ud`` in intervals ``k``, all ``(*batch, N)``."""
+        k1 = k + 1
+        u0, u1 = _gathered(self.u_knots, k), _gathered(self.u_knots, k1)
         w = u1 - u0
         x = torch.where(w > 0, (ud - u0) / torch.where(w > 0, w, torch.ones_like(w)),
                         torch.zeros_like(w)).clamp(0.0, 1.0)
@@ -576,7 +579,8 @@ class ArcLengthTable(TableLayout, nn.Module):
         y = gauss_series.invert(cs, x, self._nodes,
                                 converged=gauss_series.converged_step(x.dtype, self.tol))
         t0 = _gathered(self.t, k)
-        return t0 + (_gathered(self.t, k, 1) - t0) * y, y, cs
+        dt = _gathered(self.t, k1) - t0
+        return t0 + dt * y, y, cs, t0, dt
 
     def _gauss_s(self, k: Tensor, t: Tensor) -> Tensor:
         """The ``"gauss"`` table's ``s(t)`` on intervals ``k`` at parameters ``t`` (in
@@ -590,17 +594,16 @@ class ArcLengthTable(TableLayout, nn.Module):
         return _gathered(self.s, k) + dt * gauss_series.clenshaw(
             self._per_interval("series", k), 2 * y - 1)
 
-    def _attach_gauss(self, t: Tensor, k: Tensor, u: Tensor, y: Tensor,
-                      cs: list[Tensor]) -> Tensor:
-        """``t`` (detached, at local ``y`` of intervals ``k``, found with the gathered
-        columns ``cs``) carrying the implicit gradient of ``s(t; θ) = u·L(θ)`` through the
-        table's ``s(t)``: that of two Newton steps from ``t`` (the speed in them held at its
-        value), so first and second derivatives are exact (see `implicit`)."""
+    def _attach_gauss(self, t: Tensor, k: Tensor, u: Tensor, y: Tensor, cs: list[Tensor],
+                      t0: Tensor, dt: Tensor) -> Tensor:
+        """``t`` (detached, at local ``y`` of intervals ``k`` with starts ``t0`` and widths
+        ``dt``, found with the gathered columns ``cs``) carrying the implicit gradient of
+        ``s(t; θ) = u·L(θ)`` through the table's ``s(t)``: that of two Newton steps from
+        ``t`` (the speed in them held at its value), so first and second derivatives are
+        exact (see `implicit`)."""
         if not torch.is_grad_enabled() or not (u.requires_grad or self.s.requires_grad):
             return t
         L = self.length.unsqueeze(-1)
-        t0 = _gathered(self.t, k)
-        dt = _gathered(self.t, k, 1) - t0
         with torch.no_grad():
             one = torch.ones_like(t)
             live = (dt > 0) & (u > 0) & (u < 1) & (L > 0)
@@ -736,9 +739,9 @@ class ArcLengthTable(TableLayout, nn.Module):
         k = bracket(self.u_inner, ud, guide, scale)
         if self.interpolation == "gauss":
             with torch.no_grad():
-                t, y, cs = self._gauss_t(k, ud)
+                t, y, cs, t0, dt = self._gauss_t(k, ud)
             t = t.masked_fill_(ud >= 1, 1.0).masked_fill_(ud <= 0, 0.0)
-            return self._attach_gauss(t, k, u, y, cs)
+            return self._attach_gauss(t, k, u, y, cs, t0, dt)
         # (In place: the lookup's result is a fresh tensor without gradient.)
         t = self._interpolate(k, ud, self.t_columns)
         t = t.masked_fill_(ud >= 1, 1.0).masked_fill_(ud <= 0, 0.0)
