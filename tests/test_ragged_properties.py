@@ -132,6 +132,13 @@ class Batch:
         p = next(iter(self.data[i].values()))
         return float(np.linalg.norm(p.max(0) - p.min(0)))
 
+    def magnitude(self, i: int) -> float:
+        """The largest coordinate of curve ``i``'s points and tangents: with its extent, the
+        scale of its evaluation's rounding (a Hermite point adds tangents a few times the
+        points' size)."""
+        return max(float(np.abs(v).max()) for k, v in self.data[i].items()
+                   if k in ("points", "tangents", "control_points"))
+
 
 def _wrapped(a: np.ndarray, closed: bool) -> np.ndarray:
     return np.concatenate([a, a[:1]]) if closed else a
@@ -479,7 +486,7 @@ def test_spacing_gives_each_curve_its_documented_count_packed(batch, method, par
         assert p.shape == (counts[i], curve.dim) and tb.shape == (counts[i],)
         assert float(tb[0]) == 0.0 and bool((tb.diff() >= 0).all()) and float(tb[-1]) <= 1.0
         torch.testing.assert_close(p, batch.alone(i)(tb), rtol=0, atol=1e-13 * (
-            batch.extent(i) + float(np.abs(next(iter(batch.data[i].values()))).max())))
+            batch.extent(i) + batch.magnitude(i)))
         if ref.length > 0:
             err = np.abs(ref.s(_rows(tb)) - each[i] * np.arange(counts[i])).max()
             assert err <= SPACING[method] * ref.length, (i, err / ref.length)
