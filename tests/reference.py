@@ -449,6 +449,12 @@ def bspline(ctrl: np.ndarray, degree: int, knots=None, weights=None,
             closed: bool = False) -> Reference:
     """B-spline / NURBS through `scipy.interpolate.BSpline` (homogeneous coordinates)."""
     c = np.asarray(ctrl, dtype=np.float64)
+    # Lengths do not change under a translation, and the rational velocity
+    # (A' - W'·P)/W cancels to the control points' magnitude: far from the origin (a
+    # curve 1 long at 2e8) its rounding would be noise to the quadrature. Relative to the
+    # first point the coordinates are the curve's own size (``c - c_0`` rounds relative to
+    # it), so the reference stays exact to its extent.
+    c = c - c[:1]
     n = c.shape[0]
     w = None if weights is None else np.asarray(weights, dtype=np.float64)
     kv = bspline_knots(n, degree, closed, knots)

@@ -167,7 +167,7 @@ def test_span_segments_equal_the_recurrence(p, extra, closed, rational, batched,
     got = curve.derivatives(t, 2)
     want = curve._cox_de_boor(t, 2)
     if rational:
-        want = rational_derivatives(want, 2)
+        want = rational_derivatives(want, 2, curve.control_points[..., :1, :])
     for g, e in zip(got, want, strict=True):
         assert float((g - e).abs().max()) <= 1e-12 * max(1.0, float(e.abs().max()))
 

@@ -300,3 +300,37 @@ def test_errors():
         RationalBezierSpline(pts, w, degree=2.0)
     with pytest.raises(ValueError, match=r"control_points must be finite"):
         RationalBezierSpline(torch.full((3, 2), math.inf, dtype=F64), w[:3], degree=2)
+
+
+@pytest.mark.parametrize("family", ["rational_bezier", "nurbs"])
+def test_a_circle_far_from_the_origin_keeps_the_default_accuracy(family):
+    """A full circle of radius 1 centred at (2e8, -3e8), as four rational quadratics
+    (`RationalBezierSpline`, and the same curve as a clamped quadratic NURBS): its length is
+    2π to 1e-12 and the default table's constant-speed parameters are within its float64
+    tolerance of the closed form ``s(t) = atan2`` of the local point (the quotient rule
+    cancels to the coordinates' size, 2e8; about the first control point it keeps the
+    curve's)."""
+    from torcharc.arclength.table import default_table_tol
+
+    local, w = circle_points(1.0, 4)
+    center = torch.tensor([2e8, -3e8], dtype=F64)
+    closed_local = torch.cat([local, local[:1]])
+    w_closed = torch.cat([w, w[:1]])
+    if family == "nurbs":
+        knots = torch.tensor([0, 0, 0, .25, .25, .5, .5, .75, .75, 1, 1, 1], dtype=F64)
+        curve = torcharc.BSpline(closed_local + center, degree=2, knots=knots,
+                                 weights=w_closed)
+    else:
+        curve = RationalBezierSpline(closed_local + center, w_closed, degree=2)
+    L = float(torcharc.arc_length(curve))
+    assert abs(L - 2 * math.pi) <= 1e-12 * 2 * math.pi
+    n = 65
+    _, t = torcharc.sample_constant_speed(curve, n)
+    # The point of the same curve about its centre, exactly: segment by segment.
+    p = explicit(closed_local, w_closed, 2, t.detach())
+    angle = torch.atan2(p[:, 1], p[:, 0])
+    s = torch.remainder(angle, 2 * math.pi)
+    s[-1] = 2 * math.pi if float(t[-1]) == 1.0 else s[-1]
+    want = torch.linspace(0, 1, n, dtype=F64) * 2 * math.pi
+    err = float((s - want).abs().max()) / (2 * math.pi)
+    assert err <= default_table_tol(F64), err

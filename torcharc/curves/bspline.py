@@ -8,7 +8,8 @@ Tiller): the knot span of every query is found with `torch.searchsorted` on the 
 knots, the ``p + 1`` non-zero basis functions and their derivatives come from algorithm A2.3
 (``DersBasisFuns``), vectorised over all queries at once, and the ``p + 1`` control points of
 each query are gathered and contracted. Rational curves (NURBS) are evaluated in homogeneous
-coordinates and differentiated by the quotient rule (eq. 4.8, algorithm A4.2).
+coordinates about their first control point and differentiated by the quotient rule
+(eq. 4.8, algorithm A4.2).
 """
 
 from __future__ import annotations
@@ -266,11 +267,13 @@ class BSpline(ControlPointCurve):
         return taylor_shift(torch.gather(spans, -2, index), a, end)
 
     def _homogeneous_points(self) -> Tensor:
-        """Control points seen by the evaluator: ``(*batch, n', D)`` or ``(*batch, n', D+1)``."""
+        """Control points seen by the evaluator: ``(*batch, n', D)``, or for a NURBS
+        ``(*batch, n', D+1)``, homogeneous about its first control point (see
+        `rational_derivatives`)."""
         pts = self.control_points
         if self.weights is not None:
             w = self.weights[..., None]
-            pts = torch.cat([pts * w, w], dim=-1)
+            pts = torch.cat([(pts - pts[..., :1, :]) * w, w], dim=-1)
         if self._closed:
             pts = torch.cat([pts, pts[..., : self._degree, :]], dim=-2)
         return pts
@@ -282,7 +285,7 @@ class BSpline(ControlPointCurve):
             derivs = self._span_derivatives(t, range(order + 1))
         if self.weights is None:
             return derivs
-        return rational_derivatives(derivs, order)
+        return rational_derivatives(derivs, order, self.control_points[..., :1, :])
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         if self.weights is None and k <= _SPAN_MAX_ORDER and self._spans_apply():
@@ -444,10 +447,17 @@ def bezier_extraction(knots: Tensor, spans: Tensor, degree: int) -> Tensor:
     return torch.from_numpy(np.ascontiguousarray(d[p]))
 
 
-def rational_derivatives(homogeneous: list[Tensor], order: int) -> list[Tensor]:
+def rational_derivatives(homogeneous: list[Tensor], order: int,
+                         origin: Tensor | None = None) -> list[Tensor]:
     """Derivatives ``0..order`` of a rational curve from those of its homogeneous form
-    ``(w·C, w)`` ``(..., D + 1)``, by the quotient rule
-    ``C^(k) = (A^(k) - Σ_{i=1..k} C(k,i) w^(i) C^(k-i)) / w`` (NURBS Book 4.8)."""
+    ``(w·(C - origin), w)`` ``(..., D + 1)``, by the quotient rule
+    ``C^(k) = (A^(k) - Σ_{i=1..k} C(k,i) w^(i) C^(k-i)) / w`` (NURBS Book 4.8), the
+    position then moved back by ``origin`` (broadcast against it).
+
+    The quotient rule cancels: its terms are the size of the coordinates, its result that
+    of the curve. About an origin on the curve's control polygon (its first point) the
+    coordinates are the curve's own size, so a curve far from the world's origin (1 long
+    at 2e8) keeps its derivatives to rounding of its size, not of 2e8's."""
     a = [h[..., :-1] for h in homogeneous]
     w = [h[..., -1:] for h in homogeneous]
     out: list[Tensor] = []
@@ -456,6 +466,8 @@ def rational_derivatives(homogeneous: list[Tensor], order: int) -> list[Tensor]:
         for i in range(1, k + 1):
             v = v - math.comb(k, i) * w[i] * out[k - i]
         out.append(v / w[0])
+    if origin is not None:
+        out[0] = out[0] + origin
     return out
 
 

@@ -22,7 +22,9 @@ class RationalBezierSpline(PiecewiseBezier):
     The path is evaluated as the polynomial Bezier path of the homogeneous points
     ``(w_i C_i, w_i)`` in ``D + 1`` dimensions, then projected; derivatives up to any order
     follow exactly from the quotient rule (``P' = (X' - P w')/w``,
-    ``P'' = (X'' - 2P'w' - P w'')/w``, ...). Global ``t`` maps uniformly onto segments as
+    ``P'' = (X'' - 2P'w' - P w'')/w``, ...), about the first control point (the quotient
+    rule cancels to the coordinates' size: so it is the curve's own, and a curve far from
+    the origin keeps its accuracy). Global ``t`` maps uniformly onto segments as
     for [`BezierSpline`][torcharc.BezierSpline]: segment ``k`` covers ``[b_k, b_{k+1}]``
     with ``b_k = k/m`` (the [`PiecewiseBezier`][torcharc.PiecewiseBezier] base owns
     ``degree``, ``closed``, ``num_segments`` and these
@@ -103,9 +105,12 @@ class RationalBezierSpline(PiecewiseBezier):
         return self._segments(torch.cat([self.control_points * w, w], dim=-1))
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
-        segments = self.homogeneous_segments()
+        # Homogeneous about the first control point: see `rational_derivatives`.
+        origin = self.control_points[..., :1, :]
+        w = self.weights[..., None]
+        segments = self._segments(torch.cat([(self.control_points - origin) * w, w], dim=-1))
         homogeneous = [self._segment_derivative(segments, t, k) for k in range(order + 1)]
-        return rational_derivatives(homogeneous, order)
+        return rational_derivatives(homogeneous, order, origin)
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         return self._derivatives(t, k)[k]       # the quotient rule needs the lower orders
