@@ -166,8 +166,10 @@ def test_span_segments_equal_the_recurrence(p, extra, closed, rational, batched,
         t = torch.rand(*batch, 23, dtype=F64, generator=torch.Generator().manual_seed(p))
     got = curve.derivatives(t, 2)
     want = curve._cox_de_boor(t, 2)
-    if rational:
-        want = rational_derivatives(want, 2, curve.control_points[..., :1, :])
+    # (The recurrence runs about the first control point, as the spans do.)
+    origin = curve.control_points[..., :1, :]
+    want = (rational_derivatives(want, 2, origin) if rational else
+            [want[0] + origin, *want[1:]])
     for g, e in zip(got, want, strict=True):
         assert float((g - e).abs().max()) <= 1e-12 * max(1.0, float(e.abs().max()))
 
@@ -182,11 +184,13 @@ def test_span_segments_follow_dtype_moves():
     curve(t)
     wide = curve.double()
     got = wide.derivatives(t.double(), 2)
-    want = wide._cox_de_boor(t.double(), 2)
+    want = wide._cox_de_boor(t.double(), 2)          # about the first control point
+    want[0] = want[0] + wide.control_points[..., :1, :]
     for g, w in zip(got, want, strict=True):
         torch.testing.assert_close(g, w, rtol=1e-13, atol=1e-13)
     narrow = wide.float()
-    torch.testing.assert_close(narrow(t), narrow._cox_de_boor(t, 0)[0], rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(narrow(t), narrow._cox_de_boor(t, 0)[0]
+                               + narrow.control_points[..., :1, :], rtol=1e-6, atol=1e-6)
 
 
 @pytest.mark.parametrize("rational", [False, True])
@@ -559,3 +563,31 @@ def test_vmap_over_knots_and_control_points():
     knots = curve.knots.expand(2, -1)
     over_knots = vmap(lambda k: functional_call(curve, {"knots": k}, (t,)))(knots)
     torch.testing.assert_close(over_knots[1], curve(t), rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("rational", [False, True])
+def test_a_spline_far_from_the_origin_keeps_the_default_accuracy(rational):
+    """A cubic B-spline of 7 random points 1 apart, placed at (3e7, -2e7): its length and
+    the default table's constant-speed parameters are within the float64 tolerance of the
+    reference of the same points about the origin (exact: each differs from the offset by
+    less than a factor of two). The spans' Bezier points are sums of control points,
+    rounded to the coordinates' size (3.7e-9 here, 1.6e-9 of the length before they were
+    made about the first control point)."""
+    import reference as R
+
+    from torcharc.arclength.table import default_table_tol
+
+    rng = np.random.default_rng(7)
+    offset = np.array([3e7, -2e7])
+    world = rng.normal(size=(7, 2)) + offset
+    local = world - offset                               # exact (Sterbenz)
+    w = rng.uniform(0.5, 2.0, size=7) if rational else None
+    curve = BSpline(torch.tensor(world), degree=3,
+                    weights=None if w is None else torch.tensor(w))
+    ref = R.bspline(local, 3, weights=w)
+    tol = default_table_tol(F64)
+    assert abs(float(torcharc.arc_length(curve)) - ref.length) <= tol * ref.length
+    _, t = torcharc.sample_constant_speed(curve, 65)
+    u = np.linspace(0.0, 1.0, 65)
+    err = np.abs(ref.s(t.numpy()) - u * ref.length).max() / ref.length
+    assert err <= tol, err

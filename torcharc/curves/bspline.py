@@ -266,14 +266,20 @@ class BSpline(ControlPointCurve):
         a, end = (x.expand(*batch, x.shape[-1]) for x in (a, end))
         return taylor_shift(torch.gather(spans, -2, index), a, end)
 
+    def _origin(self) -> Tensor:
+        """The first control point ``(*batch, 1, D)``: the evaluator's origin."""
+        return self.control_points[..., :1, :]
+
     def _homogeneous_points(self) -> Tensor:
-        """Control points seen by the evaluator: ``(*batch, n', D)``, or for a NURBS
-        ``(*batch, n', D+1)``, homogeneous about its first control point (see
-        `rational_derivatives`)."""
-        pts = self.control_points
+        """Control points seen by the evaluator, about `_origin`: ``(*batch, n', D)``, or for
+        a NURBS ``(*batch, n', D+1)``, homogeneous. (The spans' Bezier points are sums of
+        control points, rounded to the coordinates' size; about the origin that is the
+        curve's own size, and derivatives, their differences, keep the curve's accuracy
+        far from the world's origin: see `rational_derivatives`.)"""
+        pts = self.control_points - self._origin()
         if self.weights is not None:
             w = self.weights[..., None]
-            pts = torch.cat([(pts - pts[..., :1, :]) * w, w], dim=-1)
+            pts = torch.cat([pts * w, w], dim=-1)
         if self._closed:
             pts = torch.cat([pts, pts[..., : self._degree, :]], dim=-2)
         return pts
@@ -284,12 +290,13 @@ class BSpline(ControlPointCurve):
         else:
             derivs = self._span_derivatives(t, range(order + 1))
         if self.weights is None:
-            return derivs
-        return rational_derivatives(derivs, order, self.control_points[..., :1, :])
+            return [derivs[0] + self._origin(), *derivs[1:]]
+        return rational_derivatives(derivs, order, self._origin())
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
         if self.weights is None and k <= _SPAN_MAX_ORDER and self._spans_apply():
-            return self._span_derivatives(t, [k])[0]
+            value = self._span_derivatives(t, [k])[0]
+            return value + self._origin() if k == 0 else value
         return self._derivatives(t, k)[k]
 
     def _spans_apply(self) -> bool:
