@@ -446,20 +446,23 @@ def test_reproduction_collapsing_float32_table():
     u = torch.linspace(0, 1, 5)
     t = table.t_of_s(u, normalized=True)
     _assert_monotone_with_exact_ends(t)
-    # s(t)/L = t³: a coarse table (8 intervals) within 1e-3 of the length. So is the default
-    # table: the length is one unit in the last place of the coordinates, below the table's
-    # resolution, so no knots are added for its tolerance.
+    # s(t)/L = t³: a coarse table (8 intervals) within 1e-3 of the length.
     assert float((t.double() ** 3 - u.double()).abs().max()) <= 1e-3
     assert bool(torch.isfinite(table.t_columns).all() and torch.isfinite(table._s_columns()).all())
+    # The curve is one unit in the last place of its coordinates long, but its velocity,
+    # a difference of its points, is exact: its resolution is the rounding of its own
+    # size, and every method meets float32's accuracy on it (t = u^(1/3) to 1e-6).
     default = ArcLengthTable(curve)
-    assert float(default.resolution) >= 0.5 * float(default.length)
+    assert float(default.resolution) <= torch.finfo(torch.float32).eps * float(default.length)
     t = default.t_of_s(u, normalized=True)
     _assert_monotone_with_exact_ends(t)
-    assert float((t.double() ** 3 - u.double()).abs().max()) <= 1e-3
+    assert float((t.double() ** 3 - u.double()).abs().max()) <= 1e-6
+    u = torch.linspace(0, 1, 65)
     for method in INVERSIONS:
         samples = torcharc.sample_constant_speed(curve, 65, method=method)
         _assert_monotone_with_exact_ends(samples.t)
         assert bool(torch.isfinite(samples.points).all())
+        assert float((samples.t.double() ** 3 - u.double()).abs().max()) <= 1e-6, method
 
 
 def _unit_shape() -> tuple[np.ndarray, object]:

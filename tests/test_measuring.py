@@ -26,9 +26,9 @@ class _Counted(CatmullRom):
 
     made = 0
 
-    def segment_control_points(self):
+    def _segments_about(self, origin):
         type(self).made += 1
-        return super().segment_control_points()
+        return super()._segments_about(origin)
 
 
 def test_a_build_makes_the_segments_once_and_an_evaluation_outside_makes_them_anew():

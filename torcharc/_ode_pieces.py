@@ -87,7 +87,7 @@ def rounding(curve, edges: Tensor) -> tuple[Tensor, Tensor]:
     """The curve's resolution and whether it is lost in rounding, both ``(*batch, 1)``.
 
     The resolution is [resolution][torcharc.arclength.quadrature.resolution]
-    (``½·eps·max|P|``, the distance its coordinates resolve); a curve is lost when its
+    (``½·eps·max|P - P(0)|``, the rounding of the curve's own size); a curve is lost when its
     first measurement (16-point Gauss–Legendre per piece, as the quadrature's) is
     [lost][torcharc.arclength.quadrature.lost]: its speeds are noise, and the quadrature
     and the table keep their first measurement of it.

@@ -30,11 +30,16 @@ _LOST_RESOLUTIONS = 64
 
 
 def resolution(curve, edges: Tensor) -> Tensor:
-    """Half a unit in the last place of the curve's coordinates, ``½·eps·max|P|`` over 4
-    points per piece, ``(*batch, 1)``, detached: the distance its coordinates resolve."""
+    """Half a unit in the last place of the curve's own size, ``½·eps·max|P - P(0)|`` over
+    4 points per piece, ``(*batch, 1)``, detached: what rounding leaves of its lengths.
+
+    The curve's size, not its coordinates': every family's velocity is made from
+    differences of its data, or about its first data point (see
+    `torcharc.PiecewiseBezier`), so a curve far from the world's origin (a survey in UTM
+    metres, a level of a game) measures to its own rounding, not to 2e8's."""
     with torch.no_grad():
         pts = curve(piece_grid(edges, 4))
-        scale = pts.abs().amax(-1).amax(-1, keepdim=True)
+        scale = (pts - pts[..., :1, :]).abs().amax(-1).amax(-1, keepdim=True)
     return 0.5 * torch.finfo(scale.dtype).eps * scale
 
 

@@ -224,17 +224,39 @@ class PiecewiseBezier(ControlPointCurve):
         m = self.num_segments
         return torch.arange(m + 1, dtype=self.dtype, device=self.device) / m
 
+    #: Whether the family makes its segments' Bezier points by arithmetic on its data
+    #: (Hermite's ``p + m/3``, Catmull-Rom's): they then round to the coordinates' size, and
+    #: the evaluator makes them about the first data point instead (`_origin`), so that
+    #: derivatives, their differences, keep the curve's own accuracy far from the world's
+    #: origin (float32 Hermite at 1e4: 3e-5 of the length, not 1e-7).
+    _ABOUT_ORIGIN = False
+
+    def _origin(self) -> Tensor | None:
+        """The first data row ``(*batch, 1, D)`` for families `_ABOUT_ORIGIN`, else None."""
+        return self._reference[..., :1, :] if self._ABOUT_ORIGIN else None
+
+    def _segments_about(self, origin: Tensor | None) -> Tensor:
+        """`segment_control_points` less ``origin`` (``None``: as they are), made from
+        data less ``origin`` by families `_ABOUT_ORIGIN`."""
+        return self.segment_control_points()
+
     def _segments(self) -> Tensor:
-        """`segment_control_points`, made once while a call measures the curve (see
-        `measuring`)."""
-        return once(self, "segments", self.segment_control_points)
+        """The segments the evaluator uses (about `_origin`), made once while a call
+        measures the curve (see `measuring`)."""
+        return once(self, "segments", lambda: self._segments_about(self._origin()))
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
         segments = self._segments()                       # (*cb, m, d+1, D)
-        return [self._segment_derivative(segments, t, k) for k in range(order + 1)]
+        out = [self._segment_derivative(segments, t, k) for k in range(order + 1)]
+        origin = self._origin()
+        if origin is not None:
+            out[0] = out[0] + origin
+        return out
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
-        return self._segment_derivative(self._segments(), t, k)
+        value = self._segment_derivative(self._segments(), t, k)
+        origin = self._origin() if k == 0 else None
+        return value if origin is None else value + origin
 
     def _velocity_polynomial(self, lo: Tensor, hi: Tensor) -> Tensor | None:
         if guarded(self):

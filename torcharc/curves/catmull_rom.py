@@ -121,9 +121,14 @@ class CatmullRom(PiecewiseBezier):
         """Knot exponent: 0 uniform, 0.5 centripetal, 1 chordal."""
         return self._alpha
 
+    _ABOUT_ORIGIN = True
+
     def segment_control_points(self) -> Tensor:
         """Bezier control points of every segment, shape ``(*batch, m, 4, D)``."""
-        p = self.points
+        return self._segments_about(None)
+
+    def _segments_about(self, origin: Tensor | None) -> Tensor:
+        p = self.points if origin is None else self.points - origin
         if self._closed:
             ext = torch.cat([p[..., -1:, :], p, p[..., :2, :]], dim=-2)       # n + 3 points
         else:

@@ -82,9 +82,16 @@ class Hermite(PiecewiseBezier):
     def _reference(self) -> Tensor:
         return self.points
 
+    _ABOUT_ORIGIN = True
+
     def segment_control_points(self) -> Tensor:
         """Bezier control points of every segment, shape ``(*batch, m, 4, D)``."""
+        return self._segments_about(None)
+
+    def _segments_about(self, origin: Tensor | None) -> Tensor:
         p, v = self.points, self.tangents
+        if origin is not None:
+            p = p - origin
         if self._closed:
             p = torch.cat([p, p[..., :1, :]], dim=-2)
             v = torch.cat([v, v[..., :1, :]], dim=-2)

@@ -54,13 +54,20 @@ class SegmentRows(Curve):
           ``k/m_b`` and then 1.0 (zero-width pieces).
     """
 
-    def __init__(self, segments: Tensor, counts: Tensor, closed: bool = False) -> None:
+    def __init__(self, segments: Tensor, counts: Tensor, closed: bool = False,
+                 origins: Tensor | None = None) -> None:
         super().__init__()
         if segments.ndim != 4 or counts.shape != segments.shape[:1]:
             raise ValueError(f"segments must have shape (n, m_max, degree + 1, D) and counts "
                              f"(n,), got {tuple(segments.shape)} and {tuple(counts.shape)}")
+        if origins is not None and origins.shape != (segments.shape[0], 1, segments.shape[-1]):
+            raise ValueError(f"origins must have shape (n, 1, D) = ({segments.shape[0]}, 1, "
+                             f"{segments.shape[-1]}), got {tuple(origins.shape)}")
         self.register_buffer("_all_segments", segments)
         self.register_buffer("counts", counts)
+        # Each curve's segments are about its origin where its family makes them so (see
+        # `PiecewiseBezier._ABOUT_ORIGIN`): positions add it back, as the curve alone does.
+        self.register_buffer("_all_origins", origins)
         self._closed = bool(closed)
         # A batch of rows of another batch (`rows`): its segments are the parent's rows
         # ``_index``, whose velocity coefficients it reads in place (the refinement of a
@@ -73,14 +80,18 @@ class SegmentRows(Curve):
         """The curves of several batches ``(n_i,)`` of one uniform piecewise Bezier family
         and degree (see `merge_key`), one after another, as one batch
         ``(Σ n_i,)``; gradients flow back to each curve's data."""
-        parts = [c.segment_control_points().expand(*c.batch_shape, -1, -1, -1)
+        parts = [c._segments_about(c._origin()).expand(*c.batch_shape, -1, -1, -1)
                  for c in curves]
         width = max(p.shape[-3] for p in parts)
         segments = torch.cat([F.pad(p, (0, 0, 0, 0, 0, width - p.shape[-3])) for p in parts])
         counts = torch.cat([torch.full(c.batch_shape, p.shape[-3], dtype=torch.int64,
                                        device=p.device) for c, p in zip(curves, parts,
                                                                           strict=True)])
-        return cls(segments, counts, curves[0].closed)
+        origins = None
+        if curves[0]._origin() is not None:           # (one family: all or none have one)
+            origins = torch.cat([c._origin().expand(*c.batch_shape, 1, c.dim)
+                                 for c in curves])
+        return cls(segments, counts, curves[0].closed, origins)
 
     def rows(self, index: Tensor) -> SegmentRows:
         """Curves ``index`` ``(k,)`` of the batch, as a batch ``(k,)`` (gradients flow back)."""
@@ -89,6 +100,7 @@ class SegmentRows(Curve):
         Curve.__init__(view)
         view.register_buffer("_all_segments", parent._all_segments)
         view.register_buffer("counts", self.counts.index_select(0, index))
+        view.register_buffer("_all_origins", parent._all_origins)
         view._closed = self._closed
         view._index = index if self._index is None else self._index.index_select(0, index)
         object.__setattr__(view, "_parent", parent)
@@ -105,6 +117,18 @@ class SegmentRows(Curve):
         if self._index is None:
             return self._all_segments
         return self._all_segments.index_select(0, self._index)
+
+    @property
+    def origins(self) -> Tensor | None:
+        """Each curve's origin ``(n, 1, D)``, its segments' zero, or ``None`` (they are
+        absolute)."""
+        if self._all_origins is None or self._index is None:
+            return self._all_origins
+        return self._all_origins.index_select(0, self._index)
+
+    def _moved(self, positions: Tensor) -> Tensor:
+        origins = self.origins
+        return positions if origins is None else positions + origins
 
     @property
     def _counts(self) -> Tensor:
@@ -142,11 +166,13 @@ class SegmentRows(Curve):
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
         segments, m = self.segments, self._counts
-        return [segment_derivative(segments, t, k, m)
-                for k in range(order + 1)]
+        out = [segment_derivative(segments, t, k, m) for k in range(order + 1)]
+        out[0] = self._moved(out[0])
+        return out
 
     def _derivative(self, t: Tensor, k: int) -> Tensor:
-        return segment_derivative(self.segments, t, k, self._counts)
+        value = segment_derivative(self.segments, t, k, self._counts)
+        return self._moved(value) if k == 0 else value
 
     def _velocity_planes(self) -> Tensor:
         """The velocity's power-form coefficients of every segment of the parent batch,

@@ -102,7 +102,7 @@ def _solve(curve, quadrature, table, knots_s: Tensor, L: Tensor, s_d: Tensor, to
     # The table's own estimate on the interval just found: the start, ~tol·L from t*.
     t = table.t_in_interval(idx, s_d).clamp(lo, hi)
     eps = torch.finfo(t.dtype).eps
-    # Residuals below the table's resolution (half an ulp of the coordinates) are noise; a
+    # Residuals below the table's resolution (half an ulp of the curve's size) are noise; a
     # curve only a few times longer than it is a point written with rounding noise, whose
     # speeds no iteration can trust: it keeps the table's (monotone) answer.
     resolution = table.resolution.unsqueeze(-1)
