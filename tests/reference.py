@@ -364,7 +364,10 @@ def hermite_segments(p0, t0, p1, t1) -> np.ndarray:
 
 
 def hermite(points: np.ndarray, tangents: np.ndarray) -> Reference:
+    # About the first point (lengths do not change under a translation): ``p + m/3`` would
+    # round to the coordinates' size, not the curve's.
     p, v = np.asarray(points, dtype=np.float64), np.asarray(tangents, dtype=np.float64)
+    p = p - p[:1]
     seg = hermite_segments(p[:-1], v[:-1], p[1:], v[1:])
     return PiecewiseReference(BezierPieces(seg, uniform_edges(len(p) - 1)))
 
@@ -401,7 +404,8 @@ def catmull_rom_segments(points: np.ndarray, alpha: float, closed: bool) -> np.n
 
 
 def catmull_rom(points: np.ndarray, alpha: float, closed: bool) -> Reference:
-    seg = catmull_rom_segments(points, alpha, closed)
+    points = np.asarray(points, dtype=np.float64)
+    seg = catmull_rom_segments(points - points[:1], alpha, closed)      # (as `hermite`)
     return PiecewiseReference(BezierPieces(seg, uniform_edges(seg.shape[0])))
 
 
