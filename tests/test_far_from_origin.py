@@ -24,16 +24,19 @@ F32, F64 = torch.float32, torch.float64
 FLOAT32 = 1e-6
 
 
+#: ``(alpha, closed)`` of the Catmull-Rom variants.
+CATMULL_ROM = {"catmull_rom": (0.5, False), "catmull_rom_chordal_closed": (1.0, True),
+               "catmull_rom_uniform": (0.0, False)}
+
+
 def _family(name: str, world: np.ndarray, tangents: np.ndarray, weights: np.ndarray,
             dtype: torch.dtype):
-    """The torcharc curve of ``name`` on ``world`` and its reference on the same data about
-    the origin (``local``)."""
+    """The torcharc curve of ``name`` on ``world`` (its tangents and weights as given)."""
     pts = torch.tensor(world, dtype=dtype)
     if name == "hermite":
         return torcharc.Hermite(pts, torch.tensor(tangents, dtype=dtype))
-    if name.startswith("catmull_rom"):
-        alpha, closed = {"catmull_rom": (0.5, False), "catmull_rom_chordal_closed": (1.0, True),
-                         "catmull_rom_uniform": (0.0, False)}[name]
+    if name in CATMULL_ROM:
+        alpha, closed = CATMULL_ROM[name]
         return torcharc.CatmullRom(pts, alpha=alpha, closed=closed)
     if name == "bspline":
         return torcharc.BSpline(pts, degree=3)
@@ -45,12 +48,11 @@ def _family(name: str, world: np.ndarray, tangents: np.ndarray, weights: np.ndar
 
 
 def _reference(name: str, local: np.ndarray, tangents: np.ndarray, weights: np.ndarray):
+    """The independent reference of the same curve on the data about the origin."""
     if name == "hermite":
         return R.hermite(local, tangents)
-    if name.startswith("catmull_rom"):
-        alpha, closed = {"catmull_rom": (0.5, False), "catmull_rom_chordal_closed": (1.0, True),
-                         "catmull_rom_uniform": (0.0, False)}[name]
-        return R.catmull_rom(local, alpha, closed)
+    if name in CATMULL_ROM:
+        return R.catmull_rom(local, *CATMULL_ROM[name])
     if name == "bspline":
         return R.bspline(local, 3)
     if name == "nurbs":
