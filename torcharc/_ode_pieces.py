@@ -109,9 +109,9 @@ RESOLUTION_SHARE = 4
 def noise_floor(curve, res: Tensor, width: Tensor, vmax: Tensor) -> Tensor:
     """The speed error that rounding leaves in ``‖P'‖`` on segments of ``width``:
     ``eps·vmax`` (the speed's own rounding, ``vmax`` its largest sampled value) plus
-    ``res / (4·width)`` (moving the coordinates by a quarter of their resolution across the
+    ``res / (4·width)`` (moving the curve by a quarter of its resolution across the
     segment). Integrated over a segment it is a length error of ``eps·vmax·width + res/4``:
-    below the rounding of the length and of the coordinates.
+    below the rounding of the length and of the curve's size.
 
     Shape: ``res`` ``(*batch, 1)``, ``width`` and ``vmax`` ``(*batch, M)``; returns
     ``(*batch, M)``."""

@@ -78,7 +78,7 @@ class _HalfRate(nn.Module):
     Every argument has the state's shape ``(*batch, K)``: each element is an independent
     solve from ``start`` over an arc length ``H`` in the time ``w = √(s / H)``, on the piece
     ``[a, b]`` (``t`` is kept strictly inside it, on the piece's own polynomial). Where
-    ``chord`` is set (a piece no longer than the coordinates' resolution, whose speeds are
+    ``chord`` is set (a piece no longer than the curve's resolution, whose speeds are
     rounding noise) the speed is the piece's mean ``mean = length / width`` instead: ``t``
     moves evenly along it, ``dx/dw = 2 w H / length`` (``x = w²/2`` on a half piece).
     ``noise`` is the speed error rounding leaves on the piece
@@ -120,7 +120,7 @@ class _HalfRate(nn.Module):
 
         In ``s`` that is ``|dx| · width · noise``, so the floors of a solve add up to at most
         ``width · noise = eps·vmax·width + res/4``: a length error below the rounding of the
-        piece's length and of the coordinates. Near a zero of the speed, or on a piece a
+        piece's length and of the curve's size. Near a zero of the speed, or on a piece a
         few resolutions long, the speed's rounding noise is large beside it and no step
         size resolves ``x`` to ``rtol``; there the floor lets the steps through.
         """
@@ -291,7 +291,7 @@ def _own_invert(curve, target: Tensor, edges: Tensor, lengths: Tensor, res: Tens
 
     Error control in ``x`` (the fraction of the piece's width) has an absolute floor of
     ``res / length``: an error in ``x`` moves ``s`` by about ``length`` times it, and errors
-    in ``s`` below the coordinates' resolution ``res`` are not asked for. A piece no longer
+    in ``s`` below the curve's resolution ``res`` are not asked for. A piece no longer
     than ``res``, and every piece of a curve lost in rounding (``gone``, ``(*batch, 1)``), is
     crossed evenly (``t`` linear in ``s``, its speeds being rounding noise)."""
     lo, hi = edges[..., :-1], edges[..., 1:]
