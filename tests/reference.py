@@ -185,11 +185,23 @@ class Reference:
         raise NotImplementedError
 
 
+#: Breakpoints of `_quad_vec`'s second try.
+_GRADED = tuple(sorted({*(10.0 ** -k for k in range(2, 13, 2)),
+                        *(1.0 - 10.0 ** -k for k in range(2, 13, 2))}))
+
+
 def _quad_vec(f: Callable[[float], np.ndarray], count: int, epsabs: float) -> np.ndarray:
     if count == 0:
         return np.zeros(0)
     res, err, info = integrate.quad_vec(f, 0.0, 1.0, epsabs=epsabs, epsrel=0.0, norm="max",
                                         limit=4000, full_output=True)
+    if not info.success and err > 1e3 * epsabs:
+        # A near-kink next to an end (a speed that nearly vanishes just past it) asks the
+        # bisections for more than rounding lets their error estimates show: again, with
+        # breakpoints graded geometrically towards both ends.
+        res, err, info = integrate.quad_vec(f, 0.0, 1.0, epsabs=epsabs, epsrel=0.0,
+                                            norm="max", limit=4000, full_output=True,
+                                            points=_GRADED)
     if not info.success and err > 1e3 * epsabs:
         raise RuntimeError(f"reference quadrature failed: error {err:.2e} > {epsabs:.2e} "
                            f"({info.message})")
