@@ -217,7 +217,7 @@ class Table(Method):
         """A new table of ``curve`` with these options: an
         [`ArcLengthTable`][torcharc.ArcLengthTable], or for a ragged batch a
         [`RaggedArcLengthTable`][torcharc.RaggedArcLengthTable]. ``queries``: how many targets
-        per curve the call answers, if known (it picks a float32 table's ``nodes``)."""
+        per curve the call answers, if known (it picks a ``"gauss"`` table's ``nodes``)."""
         kind = RaggedArcLengthTable if is_ragged(curve) else ArcLengthTable
         options = dataclasses.asdict(self)
         if self.nodes is None and queries is not None and self._interpolation() == "gauss":

@@ -101,14 +101,19 @@ class RationalBezierSpline(PiecewiseBezier):
         The polynomial Bezier path of these points projects (divide by the last coordinate)
         onto the curve.
         """
+        return self._homogeneous_about(None)
+
+    def _homogeneous_about(self, origin: Tensor | None) -> Tensor:
+        """`homogeneous_segments` of the control points less ``origin`` (``None``: as they
+        are)."""
+        pts = self.control_points if origin is None else self.control_points - origin
         w = self.weights[..., None]
-        return self._segments(torch.cat([self.control_points * w, w], dim=-1))
+        return self._segments(torch.cat([pts * w, w], dim=-1))
 
     def _derivatives(self, t: Tensor, order: int) -> list[Tensor]:
         # Homogeneous about the first control point: see `rational_derivatives`.
         origin = self.control_points[..., :1, :]
-        w = self.weights[..., None]
-        segments = self._segments(torch.cat([(self.control_points - origin) * w, w], dim=-1))
+        segments = self._homogeneous_about(origin)
         homogeneous = [self._segment_derivative(segments, t, k) for k in range(order + 1)]
         return rational_derivatives(homogeneous, order, origin)
 
